@@ -1,0 +1,41 @@
+# Predict-the-Goal (I-SNN paper, appendix 10) at the CPU scale. Method configs add to this file:
+#   intentlab fit --config configs/isnn/goal/base.yaml --config configs/isnn/goal/ids.yaml
+# or use the method files alone (each starts by including this one through the sweep/README).
+seed_everything: 0
+trainer:
+  max_epochs: 8
+  accelerator: cpu
+  devices: 1
+  log_every_n_steps: 25
+  logger:
+    class_path: intentlab.tracking.IntentlabMLFlowLogger
+    init_args:
+      experiment_name: isnn-goal
+data:
+  class_path: datamodules.predict_the_goal.PredictTheGoalDataModule
+  init_args:
+    num_targets: 5
+    image_size: 32
+    target_radius: 0.07
+    num_train: 20000
+    num_val: 1000
+    num_test: 2000
+    batch_size: 128
+    seed: 0
+model:
+  class_path: lightning_modules.intention_policy.IntentionPolicy
+  init_args:
+    # the appendix's comparison: standard-normal z for IDS as for the CVAE, one conv layer
+    intention_prior: normal
+    intention_dim: 5
+    num_samples: 5
+    loss: l1
+    likelihood_scale: 0.05
+    hit_radius: ${data.init_args.target_radius}
+    trunk_channels: [16]
+    trunk_kernel_sizes: [5]
+    trunk_strides: [1]
+    lr: 0.001
+checkpoint:
+  monitor: val/min_dist
+  mode: min

@@ -1,0 +1,1 @@
+"""On-disk data formats."""

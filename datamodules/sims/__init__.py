@@ -1,0 +1,1 @@
+"""Simulators and demonstrators. They depend on numpy (and MuJoCo), never on torch."""

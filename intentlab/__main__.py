@@ -1,0 +1,3 @@
+from intentlab.cli import main
+
+main()

@@ -1,0 +1,127 @@
+"""``intentlab``: Lightning's CLI for training and evaluation, plus the project's subcommands.
+
+``intentlab fit|validate|test|predict --config FILE [--config FILE2] [--dotted.key value]`` is
+LightningCLI (OmegaConf parser mode, so configs may interpolate ``${...}``), set up so that every
+run is tracked in MLflow (see :mod:`intentlab.tracking`), checkpoints go to
+``checkpoints/<experiment>/<run name>/`` and ``fit --ckpt_path last`` resumes both the training
+state and the same MLflow run. ``fit`` ends with a test on the best checkpoint unless
+``--test_after_fit false``.
+
+``intentlab sweep FILE`` and ``intentlab report SWEEP`` are documented in :mod:`intentlab.sweep`
+and :mod:`intentlab.report`.
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+from typing import Any
+
+import lightning.pytorch as pl
+import torch
+from lightning.pytorch.callbacks import ModelCheckpoint
+from lightning.pytorch.cli import LightningArgumentParser, LightningCLI
+
+from intentlab.tracking import RUN_ID_KEY, IntentlabMLFlowLogger, LogConfigToMLflow, RunRecorder
+
+LOGGER_CLASS = f"{IntentlabMLFlowLogger.__module__}.{IntentlabMLFlowLogger.__name__}"
+CHECKPOINT_ROOT = Path("checkpoints")
+
+
+def _get(ns: Any, key: str, default: Any = None) -> Any:
+    value = ns.get(key, default) if hasattr(ns, "get") else getattr(ns, key, default)
+    return default if value is None else value
+
+
+def run_id_from_checkpoint(path: Path) -> str | None:
+    """The MLflow run id stored in a checkpoint by :class:`RunRecorder`, if any."""
+    checkpoint = torch.load(path, map_location="cpu", weights_only=False)
+    if not isinstance(checkpoint, dict) or "state_dict" not in checkpoint:
+        raise ValueError(f"ckpt_path={path} is not a Lightning checkpoint (no 'state_dict' in it)")
+    return checkpoint.get(RUN_ID_KEY)
+
+
+class IntentlabCLI(LightningCLI):
+    def __init__(self, args: list[str] | None = None, run: bool = True) -> None:
+        super().__init__(
+            model_class=pl.LightningModule,
+            datamodule_class=pl.LightningDataModule,
+            subclass_mode_model=True,
+            subclass_mode_data=True,
+            save_config_callback=LogConfigToMLflow,
+            save_config_kwargs={"save_to_log_dir": False},
+            parser_kwargs={"parser_mode": "omegaconf"},
+            trainer_defaults={"logger": {"class_path": LOGGER_CLASS}},
+            seed_everything_default=0,
+            args=args,
+            run=run,
+        )
+
+    def add_arguments_to_parser(self, parser: LightningArgumentParser) -> None:
+        parser.add_lightning_class_args(ModelCheckpoint, "checkpoint")
+        parser.set_defaults({"checkpoint.save_last": True})
+        parser.add_argument(
+            "--test_after_fit", type=bool, default=True, help="after fit, test the best checkpoint (fit only)"
+        )
+
+    def instantiate_trainer(self, **kwargs: Any) -> pl.Trainer:
+        trainer = super().instantiate_trainer(**kwargs)
+        trainer.callbacks.append(RunRecorder())  # always on, whatever callbacks the config lists
+        return trainer
+
+    # ---- run naming, checkpoint folder, resume --------------------------------------------------
+    def _logger_args(self, cfg: Any) -> Any | None:
+        logger = _get(cfg.trainer, "logger")
+        for entry in logger if isinstance(logger, list) else [logger]:
+            if entry is not None and _get(entry, "class_path") == LOGGER_CLASS:
+                return entry.init_args
+        return None
+
+    def before_instantiate_classes(self) -> None:
+        cfg = self.config[self.subcommand] if self.subcommand else self.config
+        logger_args = self._logger_args(cfg)
+        config_files = [Path(str(p)) for p in (_get(cfg, "config") or []) if p is not None]
+        experiment = _get(logger_args, "experiment_name", "intentlab") if logger_args is not None else "intentlab"
+        run_name = _get(logger_args, "run_name") if logger_args is not None else None
+        if logger_args is not None and run_name is None:
+            run_name = config_files[-1].stem if config_files else "run"
+            logger_args.run_name = run_name
+        if _get(cfg.checkpoint, "dirpath") is None:
+            cfg.checkpoint.dirpath = str(CHECKPOINT_ROOT / experiment / (run_name or "run"))
+        ckpt_path = _get(cfg, "ckpt_path")
+        if ckpt_path is None or logger_args is None or _get(logger_args, "run_id") is not None:
+            return
+        path = Path(cfg.checkpoint.dirpath) / "last.ckpt" if ckpt_path == "last" else Path(str(ckpt_path))
+        if ckpt_path in ("best", "last", "hpc", "registry") and not path.is_file():
+            return  # Lightning resolves it (or says what is missing)
+        if not path.is_file():
+            raise FileNotFoundError(f"ckpt_path={ckpt_path}: no such checkpoint file")
+        run_id = run_id_from_checkpoint(path)
+        if run_id:
+            logger_args.run_id = run_id  # continue the same MLflow run
+
+    def after_fit(self) -> None:
+        if not self.config[self.subcommand].get("test_after_fit", True) or self.trainer.interrupted:
+            return
+        if not hasattr(self.datamodule, "test_dataloader"):
+            return
+        best = getattr(self.trainer.checkpoint_callback, "best_model_path", "")
+        self.trainer.test(self.model, datamodule=self.datamodule, ckpt_path=best or None)
+
+
+def main(argv: list[str] | None = None) -> None:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if argv and argv[0] == "sweep":
+        from intentlab.sweep import main as sweep_main
+
+        sweep_main(argv[1:])
+    elif argv and argv[0] == "report":
+        from intentlab.report import main as report_main
+
+        report_main(argv[1:])
+    else:
+        IntentlabCLI(args=argv)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,184 @@
+"""MLflow tracking: where runs go, what each run records, and how a resumed fit continues its run.
+
+* Store: ``$MLFLOW_TRACKING_URI`` if set, else ``sqlite:///mlruns/mlflow.db`` with artifacts under
+  ``mlruns/artifacts/`` (MLflow 3 no longer accepts a plain ``./mlruns`` file store).
+* :class:`IntentlabMLFlowLogger` -- Lightning's MLFlowLogger with those defaults; when given a
+  ``run_id`` (a resumed fit) it marks that run RUNNING again and keeps logging into it.
+* :class:`RunRecorder` -- tags every run with the git commit, dirty flag and the data set
+  fingerprint, and stores the MLflow run id inside every checkpoint so ``--ckpt_path last``
+  continues the same run.
+* :class:`LogConfigToMLflow` -- replaces LightningCLI's SaveConfigCallback (which needs a log_dir
+  that MLflow does not have): logs the resolved config YAML as an artifact and every config value
+  as a flattened parameter.
+"""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import warnings
+from pathlib import Path
+from typing import Any
+
+import lightning.pytorch as pl
+from lightning.pytorch.cli import SaveConfigCallback
+from lightning.pytorch.loggers import MLFlowLogger
+
+DEFAULT_TRACKING_URI = "sqlite:///mlruns/mlflow.db"
+RUN_ID_KEY = "mlflow_run_id"
+MAX_PARAM_LENGTH = 6000  # MLflow 3's limit on a parameter value
+
+
+def tracking_uri() -> str:
+    return os.environ.get("MLFLOW_TRACKING_URI") or DEFAULT_TRACKING_URI
+
+
+def sqlite_store_dir(uri: str) -> Path | None:
+    """The folder holding a ``sqlite:///`` store, created if missing; None for other stores."""
+    if not uri.startswith("sqlite:///"):
+        return None
+    folder = Path(uri[len("sqlite:///") :]).parent
+    folder.mkdir(parents=True, exist_ok=True)
+    return folder.resolve()
+
+
+def default_artifact_location(uri: str, experiment_name: str) -> str | None:
+    """Artifacts of a local sqlite store live beside it, in ``artifacts/<experiment>``."""
+    folder = sqlite_store_dir(uri)
+    if folder is None:
+        return None  # a tracking server decides for itself
+    safe = "".join(ch if ch.isalnum() or ch in "-_." else "_" for ch in experiment_name)
+    return (folder / "artifacts" / safe).as_uri()
+
+
+class IntentlabMLFlowLogger(MLFlowLogger):
+    """MLFlowLogger that defaults to the project's store and can reopen a run to resume it."""
+
+    def __init__(
+        self,
+        experiment_name: str = "intentlab",
+        run_name: str | None = None,
+        tracking_uri: str | None = None,
+        tags: dict[str, Any] | None = None,
+        log_model: bool = False,
+        run_id: str | None = None,
+        parent_run_id: str | None = None,
+    ) -> None:
+        uri = tracking_uri or globals()["tracking_uri"]()
+        tags = dict(tags or {})
+        if parent_run_id:
+            tags["mlflow.parentRunId"] = parent_run_id
+        super().__init__(
+            experiment_name=experiment_name,
+            run_name=run_name,
+            tracking_uri=uri,
+            tags=tags,
+            log_model=log_model,
+            artifact_location=default_artifact_location(uri, experiment_name),
+            run_id=run_id,
+        )
+        self._resumed = run_id is not None
+
+    @property
+    def experiment(self):
+        first_access = not self._initialized
+        client = super().experiment
+        if first_access and self._resumed:
+            client.update_run(self._run_id, status="RUNNING")
+        return client
+
+    def log_text(self, text: str, artifact_file: str) -> None:
+        self.experiment.log_text(self.run_id, text, artifact_file)
+
+    def log_figure(self, figure, artifact_file: str) -> None:
+        self.experiment.log_figure(self.run_id, figure, artifact_file)
+
+
+def git_state(cwd: str | Path | None = None) -> dict[str, str]:
+    """The commit and dirty flag of the working tree, or 'unknown' outside a git checkout."""
+    def git(*args: str) -> str:
+        return subprocess.run(["git", *args], cwd=cwd, capture_output=True, text=True, check=True).stdout.strip()
+
+    try:
+        commit = git("rev-parse", "HEAD")
+        dirty = bool(git("status", "--porcelain", "--untracked-files=no"))
+    except (OSError, subprocess.CalledProcessError):
+        return {"git_commit": "unknown", "git_dirty": "unknown"}
+    return {"git_commit": commit, "git_dirty": str(dirty).lower(), "mlflow.source.git.commit": commit}
+
+
+def flatten(config: Any, prefix: str = "") -> dict[str, Any]:
+    """Flatten nested dicts/lists to dotted keys; ``init_args`` levels are dropped for readability."""
+    out: dict[str, Any] = {}
+    if isinstance(config, dict):
+        items = config.items()
+    elif isinstance(config, (list, tuple)) and any(isinstance(v, (dict, list, tuple)) for v in config):
+        items = ((str(i), v) for i, v in enumerate(config))
+    else:
+        return {prefix: config}
+    for key, value in items:
+        if key == "init_args":
+            out.update(flatten(value, prefix))
+            continue
+        out.update(flatten(value, f"{prefix}.{key}" if prefix else str(key)))
+    return out
+
+
+def mlflow_logger(trainer: pl.Trainer) -> IntentlabMLFlowLogger | None:
+    for logger in trainer.loggers:
+        if isinstance(logger, MLFlowLogger):
+            return logger
+    return None
+
+
+def log_params_once(logger: MLFlowLogger, params: dict[str, Any]) -> None:
+    """Log parameters; on a resumed run keep those already there (MLflow params are immutable)."""
+    from mlflow.entities import Param
+
+    client, run_id = logger.experiment, logger.run_id
+    existing = client.get_run(run_id).data.params
+    fresh = []
+    for key, value in params.items():
+        text = "None" if value is None else str(value)
+        text = text[:MAX_PARAM_LENGTH]
+        if key in existing:
+            if existing[key] != text:
+                warnings.warn(f"parameter {key!r} changed on resume ({existing[key]!r} -> {text!r}); keeping the first")
+            continue
+        fresh.append(Param(key=key[:250], value=text))
+    for i in range(0, len(fresh), 100):
+        client.log_batch(run_id, params=fresh[i : i + 100])
+
+
+class LogConfigToMLflow(SaveConfigCallback):
+    """Log the resolved config as ``config.yaml`` and its flattened values as parameters."""
+
+    def save_config(self, trainer: pl.Trainer, pl_module: pl.LightningModule, stage: str) -> None:
+        logger = mlflow_logger(trainer)
+        if logger is None or trainer.global_rank != 0:
+            return
+        text = self.parser.dump(self.config, skip_none=False)
+        logger.experiment.log_text(logger.run_id, text, f"config_{stage}.yaml" if stage != "fit" else "config.yaml")
+        import yaml
+
+        log_params_once(logger, flatten(yaml.safe_load(text)))
+
+
+class RunRecorder(pl.Callback):
+    """Tag the run (git state, data fingerprint) and put the run id into every checkpoint."""
+
+    def setup(self, trainer: pl.Trainer, pl_module: pl.LightningModule, stage: str) -> None:
+        logger = mlflow_logger(trainer)
+        if logger is None or trainer.global_rank != 0:
+            return
+        tags = git_state(Path(__file__).resolve().parent)
+        fingerprint = getattr(trainer.datamodule, "fingerprint", None)
+        if fingerprint:
+            tags["data_fingerprint"] = str(fingerprint)
+        for key, value in tags.items():
+            logger.experiment.set_tag(logger.run_id, key, value)
+
+    def on_save_checkpoint(self, trainer, pl_module, checkpoint: dict[str, Any]) -> None:
+        logger = mlflow_logger(trainer)
+        if logger is not None:
+            checkpoint[RUN_ID_KEY] = logger.run_id

@@ -1,0 +1,1 @@
+"""Plain ``nn.Module`` building blocks; nothing here knows about Lightning."""

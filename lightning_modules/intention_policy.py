@@ -1,0 +1,264 @@
+"""The I-SNN method family (paper "Imitation learning from visual data with multiple intentions").
+
+One LightningModule, variants as constructor arguments:
+
+* ``objective="ids"``  intention-driven sampling, section 4.3 / Algorithm 1 (``alpha`` = kept fraction)
+* ``objective="snn"``  the generalized EM of Tang & Salakhutdinov (2013), appendix 7
+* ``objective="mc"``   plain Monte Carlo over the N samples (IDS with alpha = 1)
+* ``objective="deterministic"``  the NN baseline of section 5: the same network, no intention module
+* ``objective="cvae"`` the CVAE baseline of appendix 10: recognition q(z | keypoints, u) and
+  conditional prior p(z | keypoints), loss = reconstruction + KL(q || p), optional KL annealing
+
+Per-sample loss of a window (one z per window, Algorithm 1):
+``L(z) = sum_t ||f(x_t, z) - u_t||_1`` (or squared L2), i.e. ``-log r(z)`` up to the likelihood scale.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from typing import Literal
+
+import lightning.pytorch as pl
+import torch
+from jsonargparse.typing import PositiveFloat, PositiveInt, restricted_number_type
+from torch import nn
+
+from lightning_modules.components.gaussian_encoder import GaussianEncoder
+from lightning_modules.components.intention_policy_net import IntentionPolicyNet
+from lightning_modules.components.intention_prior import IntentionPrior
+from lightning_modules.logging_utils import log_figure
+from lightning_modules.metrics.goal import Coverage, MinDistance
+from lightning_modules.objectives.best_of_many import best_of_many
+from lightning_modules.objectives.optimistic_buffer import OptimisticBuffer
+
+KeptFraction = restricted_number_type("KeptFraction", float, [(">", 0), ("<=", 1)])
+Objective = Literal["ids", "snn", "mc", "deterministic", "cvae"]
+
+
+class IntentionPolicy(pl.LightningModule):
+    """I-SNN policy and its baselines.
+
+    Args:
+        objective: which training objective (see the module docstring).
+        num_samples: N, intention samples per window during training (paper: 5).
+        alpha: IDS kept fraction in [1/N, 1]; None means 1/N (Algorithm 1's argmin).
+        intention_dim: M, the dimension of z (paper: 5).
+        intention_prior: ``multinomial`` (uniform over {0..prior_values-1}^M, section 5.1) or ``normal``.
+        loss: ``l1`` (paper's choice, section 5.1) or ``l2``.
+        likelihood_scale: b in log r(z) = -L(z) / b; the SNN softmax temperature and the scale of
+            the reported marginal negative log-likelihood. IDS and MC do not depend on it.
+        test_sampling: ``optimistic`` (z from the buffer of recent best training z) or ``prior``.
+        buffer_size: K of the optimistic buffer.
+        eval_samples: intention samples per example at validation/test (coverage uses them all).
+        hit_radius: coverage radius in units of the image side (the data's target radius).
+        kl_weight, kl_anneal_steps, cvae_hidden: the CVAE's KL weight, its linear warm-up from 0
+            over that many steps (0 = none), and the hidden sizes of q and p.
+    """
+
+    def __init__(
+        self,
+        objective: Objective = "ids",
+        num_samples: PositiveInt = 5,
+        alpha: KeptFraction | None = None,
+        intention_dim: PositiveInt = 5,
+        intention_prior: Literal["multinomial", "normal"] = "multinomial",
+        prior_values: PositiveInt = 5,
+        loss: Literal["l1", "l2"] = "l1",
+        likelihood_scale: PositiveFloat = 1.0,
+        test_sampling: Literal["optimistic", "prior"] = "optimistic",
+        buffer_size: PositiveInt = 1000,
+        eval_samples: PositiveInt = 10,
+        hit_radius: PositiveFloat = 0.07,
+        action_dim: PositiveInt = 2,
+        pose_dim: int = 0,
+        trunk_channels: Sequence[int] = (16,),
+        trunk_kernel_sizes: Sequence[int] = (5,),
+        trunk_strides: Sequence[int] = (1,),
+        attention_hidden: Sequence[int] = (64,),
+        control_hidden: Sequence[int] = (64, 64),
+        learnable_temperature: bool = True,
+        kl_weight: float = 1.0,
+        kl_anneal_steps: int = 0,
+        cvae_hidden: Sequence[int] = (64, 64),
+        lr: PositiveFloat = 1e-3,
+    ) -> None:
+        super().__init__()
+        if alpha is not None and alpha < 1.0 / num_samples - 1e-9:
+            raise ValueError(
+                f"model.alpha={alpha} is below 1/N = 1/{num_samples}: IDS keeps floor(alpha * N) >= 1 samples; "
+                f"use alpha in [{1.0 / num_samples:.4g}, 1]"
+            )
+        if objective == "deterministic" and num_samples != 1:
+            num_samples = 1  # a deterministic network has one prediction per input
+        if objective == "cvae" and test_sampling != "prior":
+            raise ValueError("model.test_sampling must be 'prior' for objective='cvae' (z ~ p(z | x) at test time)")
+        self.save_hyperparameters(logger=False)  # the CLI logs the whole resolved config instead
+        self.net = IntentionPolicyNet(
+            action_dim=action_dim,
+            intention_dim=None if objective == "deterministic" else intention_dim,
+            pose_dim=pose_dim,
+            trunk_channels=trunk_channels,
+            trunk_kernel_sizes=trunk_kernel_sizes,
+            trunk_strides=trunk_strides,
+            attention_hidden=attention_hidden,
+            control_hidden=control_hidden,
+            learnable_temperature=learnable_temperature,
+        )
+        self.prior = IntentionPrior("normal" if objective == "cvae" else intention_prior, intention_dim, prior_values)
+        self.buffer = OptimisticBuffer(buffer_size, intention_dim)
+        if objective == "cvae":
+            kp_dim = 2 * self.net.num_keypoints + pose_dim
+            self.recognition = GaussianEncoder(kp_dim + action_dim, intention_dim, cvae_hidden)
+            self.conditional_prior = GaussianEncoder(kp_dim, intention_dim, cvae_hidden)
+        self.metrics = nn.ModuleDict(
+            {
+                stage: nn.ModuleDict({"min_dist": MinDistance(), "coverage": Coverage(hit_radius)})
+                for stage in ("val", "test")
+            }
+        )
+        self._figure_batch: dict | None = None
+
+    # ---- pieces -------------------------------------------------------------------------------
+    @property
+    def objective(self) -> str:
+        return self.hparams.objective
+
+    def setup(self, stage: str) -> None:
+        dm = getattr(self.trainer, "datamodule", None)
+        for field in ("action_dim", "pose_dim"):
+            if dm is not None and hasattr(dm, field) and getattr(dm, field) != self.hparams[field]:
+                raise ValueError(
+                    f"model.init_args.{field}={self.hparams[field]} but the data provides {field}={getattr(dm, field)}; "
+                    f"set model.init_args.{field}: {getattr(dm, field)}"
+                )
+
+    def window_losses(self, predictions: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
+        """``predictions [B, N, T, D]``, ``actions [B, T, D]`` -> ``L [B, N]`` summed over steps and dims."""
+        err = predictions - actions.unsqueeze(1)
+        per_step = err.abs() if self.hparams.loss == "l1" else err.square()
+        return per_step.sum(dim=(-1, -2))
+
+    def conditioning(self, keypoints: torch.Tensor, pose: torch.Tensor | None) -> torch.Tensor:
+        """Window summary for the CVAE networks: mean over steps of [keypoints, pose]."""
+        feats = keypoints.flatten(-2)
+        if pose is not None and self.hparams.pose_dim:
+            feats = torch.cat([feats, pose], dim=-1)
+        return feats.mean(dim=1)
+
+    def sample_test_intentions(self, keypoints: torch.Tensor, pose: torch.Tensor | None, count: int) -> torch.Tensor | None:
+        """Test-time z ``[B, count, M]``: optimistic buffer, prior, or the CVAE's p(z | x)."""
+        b = keypoints.shape[0]
+        if self.objective == "deterministic":
+            return None
+        if self.objective == "cvae":
+            return self.conditional_prior(self.conditioning(keypoints, pose)).sample((count,)).transpose(0, 1)
+        if self.hparams.test_sampling == "optimistic" and len(self.buffer) > 0:
+            return self.buffer.sample((b, count))
+        return self.prior.sample((b, count), device=keypoints.device)
+
+    @torch.no_grad()
+    def predict_actions(self, batch: dict, count: int) -> torch.Tensor:
+        """``count`` predictions per example, one z each: ``[B, count, T, D]``."""
+        keypoints = self.net.encode(batch["image"])
+        z = self.sample_test_intentions(keypoints, batch.get("pose"), count)
+        actions, _ = self.net.head(keypoints, z, batch.get("pose"))
+        return actions.expand(-1, count, -1, -1) if actions.shape[1] == 1 else actions
+
+    # ---- training -----------------------------------------------------------------------------
+    def training_step(self, batch: dict, batch_idx: int) -> torch.Tensor:
+        keypoints = self.net.encode(batch["image"])  # the trunk runs once per batch
+        if self.objective == "cvae":
+            return self._cvae_step(batch, keypoints)
+        b, n = keypoints.shape[0], self.hparams.num_samples
+        z = None if self.objective == "deterministic" else self.prior.sample((b, n), device=self.device)
+        predictions, _ = self.net.head(keypoints, z, batch.get("pose"))
+        losses = self.window_losses(predictions, batch["action"])  # [B, N]
+        reduction = {"ids": "ids", "snn": "snn", "mc": "mean", "deterministic": "mean"}[self.objective]
+        result = best_of_many(losses, reduction, self.hparams.alpha, temperature=self.hparams.likelihood_scale)
+        if z is not None:
+            self.buffer.push(z[torch.arange(b, device=z.device), result.best_index])
+        steps = batch["action"].shape[1]
+        self.log_dict(
+            {
+                "train/loss": result.loss,
+                "train/best_loss": losses.detach().min(dim=1).values.mean() / steps,
+                "train/mean_loss": losses.detach().mean() / steps,
+                "train/marginal_nll": self.marginal_nll(losses.detach()) / steps,
+            },
+            prog_bar=False,
+            on_step=True,
+            on_epoch=True,
+            batch_size=b,
+        )
+        return result.loss
+
+    def marginal_nll(self, losses: torch.Tensor) -> torch.Tensor:
+        """-log (1/N sum_i exp(-L_i / b)): the MC estimate of Eq. (1), up to the likelihood's constant."""
+        scaled = -losses / self.hparams.likelihood_scale
+        return -(torch.logsumexp(scaled, dim=1) - math.log(losses.shape[1])).mean()
+
+    def _cvae_step(self, batch: dict, keypoints: torch.Tensor) -> torch.Tensor:
+        pose, actions = batch.get("pose"), batch["action"]
+        cond = self.conditioning(keypoints, pose)
+        q = self.recognition(torch.cat([cond, actions.mean(dim=1)], dim=-1))
+        p = self.conditional_prior(cond)
+        z = q.rsample().unsqueeze(1)  # [B, 1, M]
+        predictions, _ = self.net.head(keypoints, z, pose)
+        recon = self.window_losses(predictions, actions).mean()
+        kl = torch.distributions.kl_divergence(q, p).sum(dim=-1).mean()
+        warmup = self.hparams.kl_anneal_steps
+        beta = self.hparams.kl_weight * (min(1.0, self.global_step / warmup) if warmup > 0 else 1.0)
+        loss = recon + beta * kl
+        steps = actions.shape[1]
+        self.log_dict(
+            {"train/loss": loss, "train/best_loss": recon.detach() / steps, "train/kl": kl.detach(), "train/kl_weight": beta},
+            on_step=True,
+            on_epoch=True,
+            batch_size=actions.shape[0],
+        )
+        return loss
+
+    # ---- evaluation ---------------------------------------------------------------------------
+    def _evaluate(self, batch: dict, stage: str) -> torch.Tensor:
+        predictions = self.predict_actions(batch, self.hparams.eval_samples)  # [B, S, T, D]
+        first_step = predictions[:, :, 0]  # [B, S, 2]: a single-step task
+        metrics = self.metrics[stage]
+        if "targets" in batch:
+            metrics["min_dist"].update(first_step, batch["targets"])
+            metrics["coverage"].update(first_step, batch["targets"])
+            self.log(f"{stage}/min_dist", metrics["min_dist"], on_epoch=True, prog_bar=True)
+            self.log(f"{stage}/coverage", metrics["coverage"], on_epoch=True, prog_bar=True)
+        label_error = self.window_losses(predictions, batch["action"]).min(dim=1).values.mean()
+        self.log(f"{stage}/best_loss", label_error, on_epoch=True, batch_size=predictions.shape[0])
+        return predictions
+
+    def validation_step(self, batch: dict, batch_idx: int) -> None:
+        self._evaluate(batch, "val")
+
+    def test_step(self, batch: dict, batch_idx: int) -> None:
+        predictions = self._evaluate(batch, "test")
+        if batch_idx == 0:
+            self._figure_batch = {"batch": batch, "predictions": predictions}
+
+    def on_test_epoch_end(self) -> None:
+        if self._figure_batch is None or "targets" not in self._figure_batch["batch"]:
+            return
+        from lightning_modules.plots.goal_predictions import goal_prediction_grid
+
+        batch, predictions = self._figure_batch["batch"], self._figure_batch["predictions"]
+        shown = min(9, predictions.shape[0])
+        fig = goal_prediction_grid(
+            batch["image"][:shown, 0].permute(0, 2, 3, 1).cpu().numpy(),
+            batch["action"][:shown, 0].cpu().numpy(),
+            predictions[:shown, :, 0].cpu().numpy(),
+            title=f"{self.objective}: predictions for {predictions.shape[1]} intention samples",
+        )
+        log_figure(self.trainer, fig, "figures/predict_the_goal.png")
+        self._figure_batch = None
+
+    def predict_step(self, batch: dict, batch_idx: int) -> torch.Tensor:
+        return self.predict_actions(batch, self.hparams.eval_samples)
+
+    def configure_optimizers(self):
+        return torch.optim.Adam(self.parameters(), lr=self.hparams.lr)

@@ -1,0 +1,1 @@
+"""Objectives shared by the method families (best-of-many reducers, optimistic buffer, ...)."""

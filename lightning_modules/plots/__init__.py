@@ -1,0 +1,1 @@
+"""Figures logged by the method families (matplotlib, no Lightning)."""
