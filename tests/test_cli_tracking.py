@@ -1,0 +1,60 @@
+"""End-to-end runs through the real ``intentlab`` CLI, read back from MLflow."""
+
+import signal
+
+import pytest
+import yaml
+from conftest import TINY_GOAL, goal_configs, run_cli
+from mlflow import MlflowClient
+
+
+def client(workdir):
+    return MlflowClient(f"sqlite:///{workdir}/mlruns/mlflow.db")
+
+
+def only_run(workdir, experiment="isnn-goal"):
+    c = client(workdir)
+    exp = c.get_experiment_by_name(experiment)
+    runs = c.search_runs([exp.experiment_id])
+    assert len(runs) == 1, [r.info.run_name for r in runs]
+    return c, runs[0]
+
+
+def test_fit_writes_an_mlflow_run_with_params_metrics_config_and_figure(workdir):
+    run_cli(["fit", *goal_configs("ids"), *TINY_GOAL, "--model.init_args.alpha", "0.4"], workdir)
+    c, run = only_run(workdir)
+    assert run.info.status == "FINISHED" and run.info.run_name == "goal-ids"
+    params = run.data.params
+    assert params["model.objective"] == "ids" and params["model.alpha"] == "0.4"
+    assert params["model.num_samples"] == "5" and params["data.num_targets"] == "5"
+    assert params["model.hit_radius"] == params["data.target_radius"] == "0.07"  # ${...} was resolved
+    for key in ("train/loss_epoch", "val/min_dist", "val/coverage", "test/min_dist", "test/coverage"):
+        assert key in run.data.metrics, key
+    assert 0.0 <= run.data.metrics["test/coverage"] <= 1.0
+    assert run.data.tags["data_fingerprint"] and run.data.tags["git_commit"]
+    artifacts = {a.path for a in c.list_artifacts(run.info.run_id)}
+    assert "config.yaml" in artifacts
+    config = yaml.safe_load(open(c.download_artifacts(run.info.run_id, "config.yaml", str(workdir))))
+    assert config["model"]["init_args"]["objective"] == "ids" and config["model"]["init_args"]["alpha"] == 0.4
+    assert config["model"]["init_args"]["hit_radius"] == 0.07
+    assert {a.path for a in c.list_artifacts(run.info.run_id, "figures")} == {"figures/predict_the_goal.png"}
+    assert (workdir / "checkpoints" / "isnn-goal" / "goal-ids" / "last.ckpt").is_file()
+
+
+def test_killed_fit_resumes_the_same_mlflow_run(workdir):
+    # The first process is SIGKILLed at the start of its second epoch, after epoch 0's checkpoint.
+    killer = ["--trainer.callbacks+=crash_callback.KillAtEpoch", "--trainer.callbacks.kill_at_epoch=1"]
+    env = {"PYTHONPATH": str(__import__("pathlib").Path(__file__).parent)}
+    args = ["fit", *goal_configs("ids"), *TINY_GOAL, "--trainer.max_epochs", "3"]
+    first = run_cli([*args, *killer], workdir, check=False, env=env)
+    assert first.returncode == -signal.SIGKILL, first.stderr[-2000:]
+    c, run = only_run(workdir)
+    assert run.info.status == "RUNNING"  # killed: nobody could close it
+    run_cli([*args, "--ckpt_path", "last"], workdir)
+    c, resumed = only_run(workdir)  # still exactly one run
+    assert resumed.info.run_id == run.info.run_id and resumed.info.status == "FINISHED"
+    # no gap: epoch 0 was logged before the kill, epochs 1 and 2 after the resume
+    for key in ("train/loss_epoch", "val/min_dist"):
+        steps = [m.step for m in c.get_metric_history(run.info.run_id, key)]
+        assert len(steps) == 3 and steps == sorted(set(steps)), (key, steps)
+    assert "test/min_dist" in resumed.data.metrics

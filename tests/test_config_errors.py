@@ -1,0 +1,40 @@
+"""Bad configs fail at parse or construction time, before any data or training, naming the field."""
+
+import pytest
+from conftest import TINY_GOAL, goal_configs
+
+from intentlab.cli import IntentlabCLI
+
+
+def parse_error(capsys, args):
+    with pytest.raises(SystemExit) as exc:
+        IntentlabCLI(args=["fit", *goal_configs("ids"), *TINY_GOAL, *args])
+    assert exc.value.code != 0
+    return capsys.readouterr().err
+
+
+def test_unknown_key_is_rejected_with_its_name(workdir, capsys):
+    err = parse_error(capsys, ["--model.init_args.num_sampels", "3"])
+    assert "num_sampels" in err
+
+
+def test_alpha_above_one_is_rejected_naming_alpha(workdir, capsys):
+    err = parse_error(capsys, ["--model.init_args.alpha", "1.5"])
+    assert "alpha" in err
+
+
+def test_zero_samples_is_rejected_naming_num_samples(workdir, capsys):
+    err = parse_error(capsys, ["--model.init_args.num_samples", "0"])
+    assert "num_samples" in err
+
+
+def test_alpha_below_one_over_n_fails_before_training(workdir):
+    with pytest.raises(ValueError, match=r"model.alpha=0.1 is below 1/N"):
+        IntentlabCLI(args=["fit", *goal_configs("ids"), *TINY_GOAL, "--model.init_args.alpha", "0.1"])
+    assert not (workdir / "data").exists()  # nothing was generated
+
+
+def test_mismatched_action_dim_names_the_field(workdir):
+    with pytest.raises(ValueError, match=r"model.init_args.action_dim=3"):
+        IntentlabCLI(args=["fit", *goal_configs("ids"), *TINY_GOAL, "--model.init_args.action_dim", "3",
+                           "--trainer.max_epochs", "1"])
