@@ -1,9 +1,9 @@
-# Predict-the-Goal (I-SNN paper, appendix 10) at the CPU scale. Method configs add to this file:
+# Predict-the-Goal (I-SNN paper, appendix 10) at the CPU scale; a method file goes on top:
 #   intentlab fit --config configs/isnn/goal/base.yaml --config configs/isnn/goal/ids.yaml
-# or use the method files alone (each starts by including this one through the sweep/README).
+# Paper scale (64 x 64 images): add --config configs/isnn/goal/paper_scale.yaml
 seed_everything: 0
 trainer:
-  max_epochs: 8
+  max_epochs: 10
   accelerator: cpu
   devices: 1
   log_every_n_steps: 25
@@ -20,7 +20,7 @@ data:
     num_train: 20000
     num_val: 1000
     num_test: 2000
-    batch_size: 128
+    batch_size: 64
     seed: 0
 model:
   class_path: lightning_modules.intention_policy.IntentionPolicy
@@ -32,10 +32,10 @@ model:
     loss: l1
     likelihood_scale: 0.05
     hit_radius: ${data.init_args.target_radius}
-    trunk_channels: [16]
+    trunk_channels: [32]
     trunk_kernel_sizes: [5]
-    trunk_strides: [1]
-    lr: 0.001
+    trunk_strides: [2]
+    lr: 0.003
 checkpoint:
   monitor: val/min_dist
   mode: min

@@ -1,0 +1,135 @@
+"""``intentlab report SWEEP``: the paper-style table of a sweep, read back from MLflow.
+
+Rows are variants, columns the sweep file's metrics as ``mean ± std`` over seeds (sample std),
+plus the number of seeds and the mean wall time of a child. The table is printed, written as
+Markdown and CSV with a bar plot to ``reports/<sweep>/`` and logged to the parent run.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+from intentlab.sweep import PARENT_TAG, SEED_TAG, VARIANT_TAG, WALL_TAG, Sweep
+
+
+@dataclass
+class Row:
+    variant: str
+    values: dict[str, list[float]]
+    seeds: list[str]
+    wall_s: list[float]
+
+
+def mean_std(values: list[float]) -> tuple[float, float]:
+    n = len(values)
+    if n == 0:
+        return math.nan, math.nan
+    mean = sum(values) / n
+    std = math.sqrt(sum((v - mean) ** 2 for v in values) / (n - 1)) if n > 1 else 0.0
+    return mean, std
+
+
+def collect(sweep_name: str, metrics: list[str] | None = None):
+    """The latest parent run of the sweep, its metric list and one Row per variant (FINISHED children)."""
+    from mlflow import MlflowClient
+
+    from intentlab.tracking import tracking_uri
+
+    client = MlflowClient(tracking_uri())
+    exp = client.get_experiment_by_name(sweep_name)
+    if exp is None:
+        raise SystemExit(f"no MLflow experiment named {sweep_name!r} in {tracking_uri()}; run the sweep first")
+    parents = client.search_runs([exp.experiment_id], f"tags.{PARENT_TAG} = '{sweep_name}'", order_by=["start_time DESC"])
+    if not parents:
+        raise SystemExit(f"experiment {sweep_name!r} has no sweep parent run")
+    parent = parents[0]
+    if metrics is None:
+        try:
+            local = client.download_artifacts(parent.info.run_id, "")
+            sweep_files = list(Path(local).glob("*.yaml"))
+            metrics = Sweep.load(sweep_files[0]).metrics if sweep_files else None
+        except Exception:
+            metrics = None
+    children = client.search_runs([exp.experiment_id], f"tags.`mlflow.parentRunId` = '{parent.info.run_id}'",
+                                  order_by=["start_time ASC"], max_results=10000)
+    rows: dict[str, Row] = {}
+    for child in children:
+        if child.info.status != "FINISHED":
+            continue
+        variant = child.data.tags.get(VARIANT_TAG, child.info.run_name)
+        row = rows.setdefault(variant, Row(variant, {}, [], []))
+        row.seeds.append(child.data.tags.get(SEED_TAG, "?"))
+        if WALL_TAG in child.data.tags:
+            row.wall_s.append(float(child.data.tags[WALL_TAG]))
+        elif child.info.end_time and child.info.start_time:
+            row.wall_s.append((child.info.end_time - child.info.start_time) / 1000)
+        for key in metrics or sorted(child.data.metrics):
+            if key in child.data.metrics:
+                row.values.setdefault(key, []).append(child.data.metrics[key])
+    if metrics is None:
+        metrics = sorted({k for r in rows.values() for k in r.values if k.startswith("test/")})
+    return client, parent, metrics, list(rows.values())
+
+
+def table(metrics: list[str], rows: list[Row]) -> tuple[str, list[list[str]]]:
+    header = ["variant", *metrics, "seeds", "wall time / run"]
+    body = []
+    for row in rows:
+        cells = [row.variant]
+        for m in metrics:
+            mean, std = mean_std(row.values.get(m, []))
+            cells.append("n/a" if math.isnan(mean) else f"{mean:.3f} ± {std:.3f}")
+        wall = mean_std(row.wall_s)[0]
+        cells += [f"{len(row.seeds)} ({','.join(row.seeds)})", "n/a" if math.isnan(wall) else f"{wall:.0f} s"]
+        body.append(cells)
+    md = ["| " + " | ".join(header) + " |", "|" + "|".join("---" for _ in header) + "|"]
+    md += ["| " + " | ".join(cells) + " |" for cells in body]
+    return "\n".join(md), [header, *body]
+
+
+def bar_plot(metrics: list[str], rows: list[Row], path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, len(metrics), figsize=(3.2 * len(metrics) + 1, 3.2), squeeze=False)
+    names = [r.variant for r in rows]
+    for ax, metric in zip(axes[0], metrics):
+        stats = [mean_std(r.values.get(metric, [])) for r in rows]
+        ax.bar(range(len(rows)), [s[0] for s in stats], yerr=[s[1] for s in stats], capsize=3, color="tab:blue")
+        ax.set_xticks(range(len(rows)), names, rotation=45, ha="right", fontsize=8)
+        ax.set_title(metric, fontsize=9)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(prog="intentlab report", description=__doc__.split("\n\n")[0])
+    parser.add_argument("sweep", help="sweep name or sweep YAML file")
+    parser.add_argument("--metrics", nargs="*", default=None, help="metrics to show (default: the sweep file's)")
+    parser.add_argument("--out", default=None, help="output folder (default: reports/<sweep>)")
+    args = parser.parse_args(argv)
+    metrics = args.metrics
+    name = args.sweep
+    if name.endswith((".yaml", ".yml")):
+        sweep = Sweep.load(name)
+        name, metrics = sweep.name, metrics or sweep.metrics
+    client, parent, metrics, rows = collect(name, metrics)
+    md, cells = table(metrics, rows)
+    out = Path(args.out or Path("reports") / name)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "report.md").write_text(md + "\n")
+    with open(out / "report.csv", "w", newline="") as f:
+        csv.writer(f).writerows(cells)
+    if rows:
+        bar_plot(metrics, rows, out / "report.png")
+    for file in ("report.md", "report.csv", "report.png"):
+        if (out / file).exists():
+            client.log_artifact(parent.info.run_id, str(out / file), "report")
+    print(f"\n{name} (parent run {parent.info.run_id})\n\n{md}\n\nwritten to {out}/ and logged to the parent run")
