@@ -1,0 +1,92 @@
+"""The I-SNN LightningModule: objectives, the trunk-once head, CVAE gradients, checkpoint round trip."""
+
+import lightning.pytorch as pl
+import pytest
+import torch
+
+from lightning_modules.intention_policy import IntentionPolicy
+
+TINY_NET = dict(trunk_channels=(4,), trunk_kernel_sizes=(3,), trunk_strides=(2,), attention_hidden=(8,),
+                control_hidden=(8,), buffer_size=16)
+
+
+def batch(b=6, t=1, size=12, k=3):
+    torch.manual_seed(0)
+    targets = torch.rand(b, k, 2)
+    return {"image": torch.rand(b, t, 3, size, size), "action": targets[:, :1].expand(b, t, 2).clone(), "targets": targets}
+
+
+def module(**kw):
+    m = IntentionPolicy(**{**TINY_NET, **kw})
+    m.log_dict = lambda *a, **k: None
+    m.log = lambda *a, **k: None
+    return m
+
+
+def test_trunk_runs_once_per_batch_whatever_n(monkeypatch):
+    m = module(objective="ids", num_samples=7)
+    calls = []
+    original = m.net.trunk.forward
+    monkeypatch.setattr(m.net.trunk, "forward", lambda x: calls.append(x.shape) or original(x))
+    m.training_step(batch(b=6, t=2), 0)
+    assert calls == [torch.Size([12, 3, 12, 12])]  # B * T frames, a single call
+
+
+def test_ids_training_pushes_the_best_z_of_each_window_into_the_buffer():
+    m = module(objective="ids", num_samples=5, intention_prior="multinomial")
+    torch.manual_seed(3)
+    m.training_step(batch(b=6), 0)
+    assert len(m.buffer) == 6
+    assert set(m.buffer.values[:6].unique().tolist()) <= {0.0, 1.0, 2.0, 3.0, 4.0}
+
+
+@pytest.mark.parametrize("objective", ["ids", "snn", "mc", "deterministic", "cvae"])
+def test_every_objective_trains_and_gives_gradients(objective):
+    extra = {"test_sampling": "prior"} if objective == "cvae" else {}
+    m = module(objective=objective, **extra)
+    loss = m.training_step(batch(), 0)
+    loss.backward()
+    assert torch.isfinite(loss)
+    assert m.net.trunk.layers[0].weight.grad.abs().sum() > 0
+    if objective == "cvae":
+        assert m.recognition.net[0].weight.grad.abs().sum() > 0
+        assert m.conditional_prior.net[0].weight.grad.abs().sum() > 0
+    preds = m.predict_actions(batch(), 4)
+    assert preds.shape == (6, 4, 1, 2)
+    if objective == "deterministic":
+        torch.testing.assert_close(preds[:, 0], preds[:, 3])
+
+
+def test_cvae_kl_weight_is_annealed_linearly():
+    m = module(objective="cvae", test_sampling="prior", kl_weight=0.5, kl_anneal_steps=100)
+    logged = {}
+    m.log_dict = lambda d, **k: logged.update(d)
+    m.training_step(batch(), 0)  # global_step 0 without a trainer
+    assert logged["train/kl_weight"] == 0.0
+
+
+def test_cvae_requires_prior_test_sampling():
+    with pytest.raises(ValueError, match="test_sampling"):
+        IntentionPolicy(objective="cvae", test_sampling="optimistic")
+
+
+def test_optimistic_buffer_survives_a_checkpoint_round_trip(tmp_path):
+    m = module(objective="ids", intention_prior="normal")
+    m.buffer.push(torch.randn(10, 5))
+    trainer = pl.Trainer(logger=False, enable_checkpointing=False, enable_progress_bar=False, max_epochs=0)
+    trainer.strategy.connect(m)
+    path = tmp_path / "m.ckpt"
+    trainer.save_checkpoint(path)
+    reloaded = IntentionPolicy.load_from_checkpoint(path)
+    torch.testing.assert_close(reloaded.buffer.values, m.buffer.values)
+    assert len(reloaded.buffer) == 10
+    m.eval(), reloaded.eval()
+    torch.manual_seed(7)
+    a = m.predict_actions(batch(), 6)
+    torch.manual_seed(7)
+    b = reloaded.predict_actions(batch(), 6)
+    torch.testing.assert_close(a, b)  # same buffer, same draws: the same predictions
+    keypoints = reloaded.net.encode(batch()["image"])
+    drawn = reloaded.sample_test_intentions(keypoints, None, 50).reshape(-1, 5)
+    stored = m.buffer.values[:10]
+    assert all((row == stored).all(dim=1).any() for row in drawn)  # every test z comes from the buffer
