@@ -22,6 +22,7 @@ import torch
 from lightning.pytorch.callbacks import ModelCheckpoint
 from lightning.pytorch.cli import LightningArgumentParser, LightningCLI
 
+from intentlab.progress import EpochSummary
 from intentlab.tracking import RUN_ID_KEY, IntentlabMLFlowLogger, LogConfigToMLflow, RunRecorder
 
 LOGGER_CLASS = f"{IntentlabMLFlowLogger.__module__}.{IntentlabMLFlowLogger.__name__}"
@@ -66,7 +67,7 @@ class IntentlabCLI(LightningCLI):
 
     def instantiate_trainer(self, **kwargs: Any) -> pl.Trainer:
         trainer = super().instantiate_trainer(**kwargs)
-        trainer.callbacks.append(RunRecorder())  # always on, whatever callbacks the config lists
+        trainer.callbacks += [RunRecorder(), EpochSummary()]  # always on, whatever callbacks the config lists
         return trainer
 
     # ---- run naming, checkpoint folder, resume --------------------------------------------------

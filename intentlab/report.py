@@ -133,3 +133,13 @@ def main(argv: list[str] | None = None) -> None:
         if (out / file).exists():
             client.log_artifact(parent.info.run_id, str(out / file), "report")
     print(f"\n{name} (parent run {parent.info.run_id})\n\n{md}\n\nwritten to {out}/ and logged to the parent run")
+    print(f"open the dashboard: {dashboard_command()}")
+
+
+def dashboard_command() -> str:
+    from intentlab.tracking import tracking_uri
+
+    uri = tracking_uri()
+    if uri.startswith("sqlite:///"):
+        return f".venv/bin/mlflow ui --backend-store-uri {uri} --host 127.0.0.1 --port 5000  (then http://127.0.0.1:5000)"
+    return f"open {uri} in a browser"
