@@ -24,8 +24,6 @@ import argparse
 import hashlib
 import itertools
 import json
-import subprocess
-import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -34,25 +32,23 @@ from typing import Any
 import yaml
 
 SWEEP_TAG, VARIANT_TAG, SEED_TAG, HASH_TAG = "sweep", "variant", "seed", "config_hash"
-PARENT_TAG, WALL_TAG = "sweep_parent", "wall_time_s"
+PARENT_TAG, WALL_TAG, SWEEP_HASH_TAG = "sweep_parent", "wall_time_s", "sweep_hash"
 
 
-@dataclass(frozen=True)
+@dataclass
 class Child:
+    """One (variant, seed) run. ``config_hash`` is the hash of its resolved config, set by
+    :func:`resolve` (every default filled in, so a changed default also changes the hash)."""
+
     variant: str
     seed: int
     configs: tuple[str, ...]
     overrides: dict[str, Any] = field(default_factory=dict)
+    config_hash: str = ""
 
     @property
     def name(self) -> str:
         return f"{self.variant}-seed{self.seed}"
-
-    @property
-    def config_hash(self) -> str:
-        texts = [Path(c).read_text() for c in self.configs]
-        blob = json.dumps({"configs": texts, "overrides": self.overrides, "seed": self.seed}, sort_keys=True, default=str)
-        return hashlib.sha256(blob.encode()).hexdigest()[:16]
 
     def cli_args(self) -> list[str]:
         args: list[str] = []
@@ -117,96 +113,78 @@ class Sweep:
         return out
 
 
-def child_command(sweep: Sweep, child: Child, parent_run_id: str | None) -> list[str]:
-    tags = {SWEEP_TAG: sweep.name, VARIANT_TAG: child.variant, SEED_TAG: str(child.seed), HASH_TAG: child.config_hash}
-    cmd = [sys.executable, "-m", "intentlab", "fit", *child.cli_args(),
-           "--trainer.logger.init_args.experiment_name", sweep.name,
-           "--trainer.logger.init_args.run_name", child.name,
-           "--trainer.logger.init_args.tags", json.dumps(tags),
-           "--trainer.enable_progress_bar", "false"]
-    if parent_run_id:
-        cmd += ["--trainer.logger.init_args.parent_run_id", parent_run_id]
-    return cmd
+def content_hash(name: str, children: list[Child]) -> str:
+    """Hash of a sweep's resolved children; the parent run is keyed by it."""
+    blob = json.dumps([name, *(c.config_hash for c in children)])
+    return hashlib.sha256(blob.encode()).hexdigest()[:16]
 
 
-def start_parent(sweep: Sweep) -> str:
-    from mlflow import MlflowClient
+def resolve(sweep: Sweep) -> tuple[list[Child], list[str]]:
+    """Parse and instantiate every child's config (no data, no training).
 
-    from intentlab.tracking import default_artifact_location, git_state, tracking_uri
+    Returns the children with their ``config_hash`` set, and one error line per invalid child.
+    """
+    import contextlib
+    import io
 
-    uri = tracking_uri()
-    client = MlflowClient(uri)
-    exp = client.get_experiment_by_name(sweep.name)
-    exp_id = exp.experiment_id if exp else client.create_experiment(sweep.name, default_artifact_location(uri, sweep.name))
-    run = client.create_run(exp_id, run_name=f"{sweep.name} (sweep)",
-                            tags={PARENT_TAG: sweep.name, SWEEP_TAG: sweep.name, **git_state()})
-    if sweep.path is not None:
-        client.log_artifact(run.info.run_id, str(sweep.path))
-    return run.info.run_id
+    from intentlab.cli import IntentlabCLI
 
-
-def find_child_runs(client, parent_run_id: str, child: Child):
-    """The MLflow runs of ``child`` under the parent (normally one)."""
-    run = client.get_run(parent_run_id)
-    query = (f"tags.`mlflow.parentRunId` = '{parent_run_id}' and tags.{VARIANT_TAG} = '{child.variant}' "
-             f"and tags.{SEED_TAG} = '{child.seed}'")
-    return client.search_runs([run.info.experiment_id], query)
-
-
-def record_wall_time(client, parent_run_id: str, child: Child, seconds: float) -> None:
-    """The child's process wall time (start-up, data and test included), as tag ``wall_time_s``."""
-    for found in find_child_runs(client, parent_run_id, child):
-        client.set_tag(found.info.run_id, WALL_TAG, f"{seconds:.1f}")
-
-
-def run(sweep: Sweep, log_dir: Path) -> tuple[str, list[tuple[Child, int, float]]]:
-    from mlflow import MlflowClient
-
-    from intentlab.tracking import tracking_uri
-
-    parent = start_parent(sweep)
-    client = MlflowClient(tracking_uri())
-    children = sweep.children()
-    results: list[tuple[Child, int, float]] = []
-    log_dir.mkdir(parents=True, exist_ok=True)
-    started = time.time()
-    status = "KILLED"  # until the loop completes
-    try:
-        for i, child in enumerate(children, 1):
-            log_path = log_dir / f"{child.name}.log"
-            print(f"[{i}/{len(children)}] {child.name}  (log: {log_path})", flush=True)
-            t0 = time.time()
-            with open(log_path, "w") as log:
-                code = subprocess.run(child_command(sweep, child, parent), stdout=log, stderr=subprocess.STDOUT).returncode
-            results.append((child, code, time.time() - t0))
-            record_wall_time(client, parent, child, time.time() - t0)
-            elapsed = time.time() - started
-            eta = elapsed / i * (len(children) - i)
-            print(f"    {'done' if code == 0 else f'FAILED (exit {code})'} in {time.time() - t0:.0f}s; "
-                  f"elapsed {elapsed / 60:.1f} min, about {eta / 60:.1f} min left", flush=True)
-        status = "FINISHED" if all(code == 0 for _, code, _ in results) else "FAILED"
-    finally:
-        client.set_terminated(parent, status)
-    return parent, results
+    children, errors = sweep.children(), []
+    parser = None
+    for child in children:
+        args = child.cli_args()
+        stderr = io.StringIO()
+        try:
+            with contextlib.redirect_stderr(stderr), contextlib.redirect_stdout(io.StringIO()):
+                if parser is None:
+                    parser = IntentlabCLI(args=args, run=False).parser
+                config = parser.parse_args(args)
+                parser.instantiate_classes(config)
+            resolved = parser.dump(config, skip_unset=False)
+            child.config_hash = hashlib.sha256(resolved.encode()).hexdigest()[:16]
+        except SystemExit:
+            lines = stderr.getvalue().strip().splitlines()
+            errors.append(f"{child.name}: {lines[-1] if lines else 'invalid config'}")
+        except Exception as err:  # constructor checks (e.g. alpha below 1/N)
+            errors.append(f"{child.name}: {type(err).__name__}: {err}")
+    return children, errors
 
 
 def main(argv: list[str] | None = None) -> None:
+    from intentlab.sweep_runner import SweepRunner, default_workers
+
     parser = argparse.ArgumentParser(prog="intentlab sweep", description=__doc__.split("\n\n")[0])
     parser.add_argument("file", help="sweep YAML")
-    parser.add_argument("--dry-run", action="store_true", help="print the children and their overrides, run nothing")
+    parser.add_argument("--dry-run", action="store_true", help="validate every child's config, print them, run nothing")
+    parser.add_argument("--workers", type=int, default=None,
+                        help=f"children in flight at once (default here: {default_workers()}, i.e. cores / 2)")
+    parser.add_argument("--executor", choices=["local", "slurm", "debug"], default="local",
+                        help="submitit executor: local processes, SLURM jobs, or in-process debugging")
+    parser.add_argument("--slurm", action="append", default=[], metavar="KEY=VALUE",
+                        help="SlurmExecutor parameter, e.g. --slurm partition=gpu --slurm time=120 (repeatable)")
     parser.add_argument("--log-dir", default=None, help="folder for the children's logs (default: logs/<sweep name>)")
+    parser.add_argument("--no-report", action="store_true", help="do not print the report at the end")
     args = parser.parse_args(argv)
     sweep = Sweep.load(args.file)
-    children = sweep.children()
+    print(f"validating {len(sweep.children())} child configs ...", flush=True)
+    children, errors = resolve(sweep)
+    if errors:
+        raise SystemExit("invalid sweep, nothing was run:\n  " + "\n  ".join(errors))
     if args.dry_run:
         for child in children:
-            print(child.name, " ".join(child.cli_args()))
-        print(f"{len(children)} children")
+            print(f"{child.name}  [{child.config_hash}]  {' '.join(child.cli_args())}")
+        print(f"{len(children)} children, all configs valid")
         return
-    parent, results = run(sweep, Path(args.log_dir or Path("logs") / sweep.name))
-    total = sum(t for _, _, t in results)
-    print(f"\nsweep {sweep.name}: {sum(c == 0 for _, c, _ in results)}/{len(results)} children finished, "
-          f"{total / 60:.1f} min of child wall time")
-    from intentlab.report import main as report_main
+    slurm = dict(kv.split("=", 1) for kv in args.slurm)
+    runner = SweepRunner(sweep, children, workers=args.workers, executor=args.executor, slurm=slurm,
+                         log_dir=Path(args.log_dir) if args.log_dir else None)
+    started = time.time()
+    counts = runner.run()
+    print(f"\nsweep {sweep.name}: {counts.done} run, {counts.skipped} already finished, {counts.failed} failed; "
+          f"{(time.time() - started) / 60:.1f} min wall with {runner.workers} worker(s)")
+    if not args.no_report:
+        from intentlab.report import main as report_main
 
-    report_main([sweep.name])
+        report_main([sweep.name])
+    if counts.failed:
+        raise SystemExit(1)

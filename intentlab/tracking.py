@@ -157,7 +157,7 @@ class LogConfigToMLflow(SaveConfigCallback):
         logger = mlflow_logger(trainer)
         if logger is None or trainer.global_rank != 0:
             return
-        text = self.parser.dump(self.config, skip_none=False)
+        text = self.parser.dump(self.config, skip_unset=False)
         logger.experiment.log_text(logger.run_id, text, f"config_{stage}.yaml" if stage != "fit" else "config.yaml")
         import yaml
 

@@ -177,7 +177,7 @@ class IntentionPolicy(pl.LightningModule):
         reduction = {"ids": "ids", "snn": "snn", "mc": "mean", "deterministic": "mean"}[self.objective]
         result = best_of_many(losses, reduction, self.hparams.alpha, temperature=self.hparams.likelihood_scale)
         if z is not None:
-            self.buffer.push(z[torch.arange(b, device=z.device), result.best_index])
+            self.push_best_intentions(z[torch.arange(b, device=z.device), result.best_index])
         steps = batch["action"].shape[1]
         self.log_dict(
             {
@@ -186,12 +186,19 @@ class IntentionPolicy(pl.LightningModule):
                 "train/mean_loss": losses.detach().mean() / steps,
                 "train/marginal_nll": self.marginal_nll(losses.detach()) / steps,
             },
-            prog_bar=False,
             on_step=True,
             on_epoch=True,
             batch_size=b,
+            sync_dist=True,
         )
         return result.loss
+
+    def push_best_intentions(self, best: torch.Tensor) -> None:
+        """Feed the optimistic buffer; under DDP every rank pushes the best z of all ranks, in rank
+        order, so the buffers stay identical across ranks."""
+        if self._trainer is not None and self._trainer.world_size > 1:
+            best = self.all_gather(best).flatten(0, 1)
+        self.buffer.push(best)
 
     def marginal_nll(self, losses: torch.Tensor) -> torch.Tensor:
         """-log (1/N sum_i exp(-L_i / b)): the MC estimate of Eq. (1), up to the likelihood's constant."""
@@ -216,6 +223,7 @@ class IntentionPolicy(pl.LightningModule):
             on_step=True,
             on_epoch=True,
             batch_size=actions.shape[0],
+            sync_dist=True,
         )
         return loss
 
@@ -230,7 +238,7 @@ class IntentionPolicy(pl.LightningModule):
             self.log(f"{stage}/min_dist", metrics["min_dist"], on_epoch=True, prog_bar=True)
             self.log(f"{stage}/coverage", metrics["coverage"], on_epoch=True, prog_bar=True)
         label_error = self.window_losses(predictions, batch["action"]).min(dim=1).values.mean()
-        self.log(f"{stage}/best_loss", label_error, on_epoch=True, batch_size=predictions.shape[0])
+        self.log(f"{stage}/best_loss", label_error, on_epoch=True, batch_size=predictions.shape[0], sync_dist=True)
         return predictions
 
     def validation_step(self, batch: dict, batch_idx: int) -> None:

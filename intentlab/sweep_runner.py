@@ -1,0 +1,285 @@
+"""Run a sweep's children through submitit, with MLflow as the record of what is done.
+
+One code path for every executor: ``local`` (submitit's LocalExecutor: each child a local
+process), ``slurm`` (submitit's SlurmExecutor: each child a SLURM job) and ``debug`` (in this
+process, for debugging). At most ``workers`` children are in flight at once.
+
+State lives in MLflow, so the runner is crash-safe and idempotent:
+
+* the parent run is keyed by a hash of the sweep file: running the same file again reuses it;
+* a child whose ``config_hash`` already has a FINISHED run under that parent is skipped;
+* a child left RUNNING by a runner that died is marked KILLED at the next start, and is then
+  rerun -- resuming from its ``last.ckpt`` into the same MLflow run when it got that far;
+* a child that exits non-zero is marked FAILED with the tail of its log as tag ``error``
+  (a run is created for it if it died before opening one); the others go on;
+* Ctrl-C cancels the children in flight and marks their runs KILLED before the runner exits.
+
+Only one runner per sweep file should run at a time.
+"""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+import time
+from collections import deque
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from tqdm.auto import tqdm
+
+from intentlab.sweep import (
+    HASH_TAG,
+    PARENT_TAG,
+    SEED_TAG,
+    SWEEP_HASH_TAG,
+    SWEEP_TAG,
+    VARIANT_TAG,
+    WALL_TAG,
+    Child,
+    Sweep,
+    content_hash,
+)
+
+ERROR_TAG = "error"
+LOG_TAIL_LINES = 40
+
+
+def default_workers(cpus: int | None = None) -> int:
+    """Two torch threads per child when there are cores to spare, else one child."""
+    cpus = cpus or os.cpu_count() or 1
+    return max(1, cpus // 2)
+
+
+def threads_per_child(workers: int, cpus: int | None = None) -> int:
+    return max(1, (cpus or os.cpu_count() or 1) // workers)
+
+
+def run_child_process(command: list[str], log_path: str, env_updates: dict[str, str]) -> int:
+    """The job every executor runs: one ``intentlab fit`` process, its output appended to a log."""
+    with open(log_path, "a") as log:
+        log.write(f"$ {' '.join(command)}\n")
+        log.flush()
+        proc = subprocess.Popen(command, stdout=log, stderr=subprocess.STDOUT, env={**os.environ, **env_updates})
+        try:
+            return proc.wait()
+        except BaseException:  # cancelled: stop the child too
+            proc.terminate()
+            try:
+                proc.wait(timeout=30)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+            raise
+
+
+def make_executor(kind: str, folder: Path, slurm: dict[str, Any] | None = None):
+    import submitit
+
+    if kind == "local":
+        return submitit.LocalExecutor(folder=folder)
+    if kind == "debug":
+        return submitit.DebugExecutor(folder=folder)
+    if kind == "slurm":
+        executor = submitit.SlurmExecutor(folder=folder)
+        executor.update_parameters(**(slurm or {}))
+        return executor
+    raise ValueError(f"--executor must be 'local', 'slurm' or 'debug', got {kind!r}")
+
+
+def log_tail(path: Path, lines: int = LOG_TAIL_LINES) -> str:
+    try:
+        return "\n".join(path.read_text(errors="replace").splitlines()[-lines:])[-5000:]
+    except OSError:
+        return ""
+
+
+@dataclass
+class Counts:
+    total: int
+    skipped: int = 0
+    done: int = 0
+    failed: int = 0
+    running: int = 0
+
+    @property
+    def left(self) -> int:
+        return self.total - self.skipped - self.done - self.failed - self.running
+
+
+class SweepRunner:
+    def __init__(
+        self,
+        sweep: Sweep,
+        children: list[Child],
+        workers: int | None = None,
+        executor: str = "local",
+        log_dir: Path | None = None,
+        slurm: dict[str, Any] | None = None,
+        poll_s: float = 0.5,
+    ) -> None:
+        from mlflow import MlflowClient
+
+        from intentlab.tracking import tracking_uri
+
+        self.sweep = sweep
+        self.children = children
+        self.sweep_hash = content_hash(sweep.name, children)
+        self.workers = workers or default_workers()
+        self.threads = threads_per_child(self.workers)
+        self.executor_kind = executor
+        self.slurm = slurm
+        self.log_dir = Path(log_dir or Path("logs") / sweep.name)
+        self.poll_s = poll_s
+        self.client = MlflowClient(tracking_uri())
+        self.parent_id: str | None = None
+
+    # ---- MLflow bookkeeping ------------------------------------------------------------------
+    def experiment_id(self) -> str:
+        from intentlab.tracking import default_artifact_location, tracking_uri
+
+        exp = self.client.get_experiment_by_name(self.sweep.name)
+        if exp is not None:
+            return exp.experiment_id
+        return self.client.create_experiment(self.sweep.name, default_artifact_location(tracking_uri(), self.sweep.name))
+
+    def open_parent(self) -> str:
+        """The parent run of this sweep file (same content hash), created on first use."""
+        from intentlab.tracking import git_state
+
+        exp_id = self.experiment_id()
+        found = self.client.search_runs(
+            [exp_id], f"tags.{PARENT_TAG} = '{self.sweep.name}' and tags.{SWEEP_HASH_TAG} = '{self.sweep_hash}'",
+            order_by=["start_time DESC"], max_results=1,
+        )
+        if found:
+            parent = found[0].info.run_id
+            self.client.update_run(parent, status="RUNNING")
+        else:
+            run = self.client.create_run(
+                exp_id, run_name=f"{self.sweep.name} (sweep)",
+                tags={PARENT_TAG: self.sweep.name, SWEEP_TAG: self.sweep.name,
+                      SWEEP_HASH_TAG: self.sweep_hash, **git_state()},
+            )
+            parent = run.info.run_id
+            if self.sweep.path is not None:
+                self.client.log_artifact(parent, str(self.sweep.path))
+        self.parent_id = parent
+        return parent
+
+    def child_runs(self, status: str | None = None, child: Child | None = None) -> list:
+        query = f"tags.`mlflow.parentRunId` = '{self.parent_id}'"
+        if child is not None:
+            query += f" and tags.{HASH_TAG} = '{child.config_hash}'"
+        if status is not None:
+            query += f" and attributes.status = '{status}'"
+        return self.client.search_runs([self.experiment_id()], query, max_results=10000)
+
+    def mark_running_children(self, status: str = "KILLED") -> int:
+        stale = self.child_runs("RUNNING")
+        for run in stale:
+            self.client.set_terminated(run.info.run_id, status)
+        return len(stale)
+
+    def record(self, child: Child, code: int, seconds: float, log_path: Path) -> None:
+        runs = self.child_runs(child=child)
+        if not runs and code != 0:  # died before it could open its own run
+            run = self.client.create_run(
+                self.experiment_id(), run_name=child.name,
+                tags={"mlflow.parentRunId": self.parent_id, **self.child_tags(child)},
+            )
+            runs = [self.client.get_run(run.info.run_id)]
+        for run in runs:
+            # this attempt's run: not yet recorded, and not an older attempt marked KILLED
+            if WALL_TAG in run.data.tags or run.info.status == "KILLED":
+                continue
+            run_id = run.info.run_id
+            self.client.set_tag(run_id, WALL_TAG, f"{seconds:.1f}")
+            if log_path.is_file():
+                self.client.log_artifact(run_id, str(log_path), "logs")
+            if code != 0:
+                self.client.set_tag(run_id, ERROR_TAG, f"exit code {code}\n{log_tail(log_path)}")
+                self.client.set_terminated(run_id, "FAILED")
+
+    def child_tags(self, child: Child) -> dict[str, str]:
+        return {SWEEP_TAG: self.sweep.name, VARIANT_TAG: child.variant, SEED_TAG: str(child.seed),
+                HASH_TAG: child.config_hash}
+
+    # ---- running -----------------------------------------------------------------------------
+    def checkpoint_dir(self, child: Child) -> Path:
+        return Path("checkpoints") / self.sweep.name / f"{child.name}-{child.config_hash[:8]}"
+
+    def command(self, child: Child) -> list[str]:
+        import json
+
+        ckpt_dir = self.checkpoint_dir(child)
+        cmd = [sys.executable, "-m", "intentlab", "fit", *child.cli_args(),
+               "--trainer.logger.init_args.experiment_name", self.sweep.name,
+               "--trainer.logger.init_args.run_name", child.name,
+               "--trainer.logger.init_args.tags", json.dumps(self.child_tags(child)),
+               "--trainer.logger.init_args.parent_run_id", self.parent_id,
+               "--checkpoint.dirpath", str(ckpt_dir),
+               "--trainer.enable_progress_bar", "false"]
+        if (ckpt_dir / "last.ckpt").is_file():
+            cmd += ["--ckpt_path", "last"]  # a killed attempt got this far: resume it, same MLflow run
+        return cmd
+
+    def run(self) -> Counts:
+        self.open_parent()
+        stale = self.mark_running_children("KILLED")
+        if stale:
+            print(f"marked {stale} child run(s) left RUNNING by an earlier runner as KILLED", flush=True)
+        children = self.children
+        finished = {r.data.tags.get(HASH_TAG) for r in self.child_runs("FINISHED")}
+        todo = deque(c for c in children if c.config_hash not in finished)
+        counts = Counts(total=len(children), skipped=len(children) - len(todo))
+        self.log_dir.mkdir(parents=True, exist_ok=True)
+        executor = make_executor(self.executor_kind, self.log_dir / ".submitit", self.slurm)
+        env = {"OMP_NUM_THREADS": str(self.threads), "MKL_NUM_THREADS": str(self.threads)}
+        running: dict[Any, tuple[Child, float, Path]] = {}
+        status = "KILLED"
+        bar = tqdm(total=counts.total, initial=counts.skipped, desc=self.sweep.name, unit="run", dynamic_ncols=True)
+        try:
+            while todo or running:
+                while todo and len(running) < self.workers:
+                    child = todo.popleft()
+                    log_path = (self.log_dir / f"{child.name}.log").resolve()
+                    job = executor.submit(run_child_process, self.command(child), str(log_path), env)
+                    running[job] = (child, time.time(), log_path)
+                for job in [j for j in running if j.done()]:
+                    child, started, log_path = running.pop(job)
+                    try:
+                        code = int(job.result())
+                    except Exception as err:  # the job itself broke (scheduler, pickling, ...)
+                        with open(log_path, "a") as log:
+                            log.write(f"\njob failed: {err}\n")
+                        code = -1
+                    self.record(child, code, time.time() - started, log_path)
+                    if code == 0:
+                        counts.done += 1
+                    else:
+                        counts.failed += 1
+                        bar.write(f"FAILED {child.name} (exit {code}); log: {log_path}")
+                    bar.update(1)
+                counts.running = len(running)
+                bar.set_postfix(done=counts.done, running=counts.running, failed=counts.failed,
+                                left=counts.left, skipped=counts.skipped, refresh=False)
+                bar.refresh()
+                if running:
+                    time.sleep(self.poll_s)
+            status = "FINISHED" if counts.failed == 0 else "FAILED"
+        except KeyboardInterrupt:
+            bar.write("interrupted: cancelling the children in flight")
+            for job in running:
+                job.cancel(check=False)
+            deadline = time.time() + 60
+            while any(not j.done() for j in running) and time.time() < deadline:
+                time.sleep(0.2)
+            raise
+        finally:
+            bar.close()
+            if status == "KILLED":
+                self.mark_running_children("KILLED")
+            self.client.set_terminated(self.parent_id, status)
+        return counts

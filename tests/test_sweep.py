@@ -1,0 +1,194 @@
+"""Sweeps through the real CLI: parallel children, kill and rerun, failures, report, dashboard."""
+
+import csv
+import json
+import os
+import signal
+import socket
+import statistics
+import subprocess
+import sys
+import time
+import urllib.request
+
+import pytest
+import yaml
+from conftest import GOAL, REPO, run_cli
+from mlflow import MlflowClient
+
+from intentlab.sweep import main as sweep_main
+
+TINY = {
+    "data.init_args.num_train": 96, "data.init_args.num_val": 32, "data.init_args.num_test": 32,
+    "data.init_args.image_size": 16, "data.init_args.batch_size": 32, "data.init_args.data_dir": "data",
+    "trainer.max_epochs": 1, "trainer.enable_model_summary": False,
+}
+
+
+def write_sweep(folder, name, variants, seeds=(0, 1)):
+    spec = {
+        "name": name,
+        "base": [str(GOAL / "base.yaml")],
+        "variants": variants,
+        "seeds": list(seeds),
+        "metrics": ["test/min_dist", "test/coverage"],
+        "overrides": TINY,
+    }
+    path = folder / f"{name}.yaml"
+    path.write_text(yaml.safe_dump(spec))
+    return path
+
+
+def children(client, name):
+    exp = client.get_experiment_by_name(name)
+    runs = client.search_runs([exp.experiment_id], max_results=1000)
+    return [r for r in runs if "sweep_parent" not in r.data.tags]
+
+
+def test_dry_run_lists_children_and_a_typo_fails_before_anything_runs(workdir, capsys):
+    path = write_sweep(workdir, "dry", {"nn": {"configs": [str(GOAL / "nn.yaml")]},
+                                        "ids": {"configs": [str(GOAL / "ids.yaml")]}})
+    sweep_main([str(path), "--dry-run"])
+    out = capsys.readouterr().out
+    assert "nn-seed0" in out and "ids-seed1" in out and "4 children, all configs valid" in out
+    bad = write_sweep(workdir, "typo", {"ids": {"configs": [str(GOAL / "ids.yaml")],
+                                                 "overrides": {"model.init_args.num_sampels": 3}}})
+    started = time.time()
+    with pytest.raises(SystemExit, match="num_sampels"):
+        sweep_main([str(bad)])
+    assert time.time() - started < 30
+    assert not (workdir / "mlruns" / "mlflow.db").exists() or not MlflowClient(
+        os.environ["MLFLOW_TRACKING_URI"]).get_experiment_by_name("typo")
+
+
+@pytest.fixture(scope="module")
+def killed_and_rerun_sweep(tmp_path_factory):
+    """A 2 variants x 2 seeds sweep with 2 workers, interrupted after its first child finished,
+    then run again to the end."""
+    folder = tmp_path_factory.mktemp("sweep")
+    uri = f"sqlite:///{folder}/mlruns/mlflow.db"
+    env = {**os.environ, "MLFLOW_TRACKING_URI": uri}
+    path = write_sweep(folder, "tiny", {"nn": {"configs": [str(GOAL / "nn.yaml")]},
+                                         "ids": {"configs": [str(GOAL / "ids.yaml")]}})
+    cmd = [sys.executable, "-m", "intentlab", "sweep", str(path), "--workers", "2"]
+    proc = subprocess.Popen(cmd, cwd=folder, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    client = MlflowClient(uri)
+    deadline = time.time() + 300
+    finished_before = []
+    while time.time() < deadline and proc.poll() is None:
+        time.sleep(1)
+        if client.get_experiment_by_name("tiny") is None:
+            continue
+        finished_before = [r for r in children(client, "tiny") if r.info.status == "FINISHED"
+                           and "wall_time_s" in r.data.tags]
+        if finished_before:
+            break
+    assert finished_before, "no child finished in time"
+    proc.send_signal(signal.SIGINT)  # Ctrl-C
+    first_out, _ = proc.communicate(timeout=180)
+    after_kill = children(client, "tiny")
+    rerun = subprocess.run(cmd, cwd=folder, env=env, capture_output=True, text=True, timeout=600)
+    assert rerun.returncode == 0, rerun.stdout[-3000:] + rerun.stderr[-3000:]
+    return {"folder": folder, "uri": uri, "client": client, "finished_before": finished_before,
+            "after_kill": after_kill, "first_out": first_out, "rerun_out": rerun.stdout + rerun.stderr}
+
+
+def test_interrupt_leaves_nothing_running_and_rerun_completes_only_the_missing(killed_and_rerun_sweep):
+    s = killed_and_rerun_sweep
+    assert all(r.info.status != "RUNNING" for r in s["after_kill"]), [(r.info.run_name, r.info.status) for r in s["after_kill"]]
+    runs = children(s["client"], "tiny")
+    finished = [r for r in runs if r.info.status == "FINISHED"]
+    keys = sorted((r.data.tags["variant"], r.data.tags["seed"]) for r in finished)
+    assert keys == [("ids", "0"), ("ids", "1"), ("nn", "0"), ("nn", "1")]  # all four, none twice
+    before = {r.info.run_id for r in s["finished_before"]}
+    assert before <= {r.info.run_id for r in finished}  # kept, not run again
+    assert f"{len(before)} already finished" in s["rerun_out"]
+    for r in finished:
+        assert r.data.tags["sweep"] == "tiny" and len(r.data.tags["config_hash"]) == 16
+        assert r.data.params["seed_everything"] == r.data.tags["seed"]
+        logs = [a.path for a in s["client"].list_artifacts(r.info.run_id, "logs")]
+        assert logs == [f"logs/{r.info.run_name}.log"]
+    parents = [p for p in s["client"].search_runs([finished[0].info.experiment_id]) if "sweep_parent" in p.data.tags]
+    assert len(parents) == 1 and parents[0].info.status == "FINISHED"
+    assert {r.data.tags["mlflow.parentRunId"] for r in runs} == {parents[0].info.run_id}
+
+
+def test_report_numbers_equal_the_mlflow_metrics(killed_and_rerun_sweep):
+    s = killed_and_rerun_sweep
+    finished = [r for r in children(s["client"], "tiny") if r.info.status == "FINISHED"]
+    with open(s["folder"] / "reports" / "tiny" / "report.csv") as f:
+        rows = list(csv.reader(f))
+    header, body = rows[0], {row[0]: row for row in rows[1:]}
+    assert header[:3] == ["variant", "test/min_dist", "test/coverage"]
+    for variant in ("nn", "ids"):
+        for col, metric in ((1, "test/min_dist"), (2, "test/coverage")):
+            values = [r.data.metrics[metric] for r in finished if r.data.tags["variant"] == variant]
+            mean, std = statistics.mean(values), statistics.stdev(values)
+            assert body[variant][col] == f"{mean:.3f} ± {std:.3f}"
+        assert body[variant][3].startswith("2 ")
+    parent = [p for p in s["client"].search_runs([finished[0].info.experiment_id]) if "sweep_parent" in p.data.tags][0]
+    assert {a.path for a in s["client"].list_artifacts(parent.info.run_id, "report")} == {
+        "report/report.md", "report/report.csv", "report/report.png"}
+
+
+def free_port():
+    with socket.socket() as sock:
+        sock.bind(("127.0.0.1", 0))
+        return sock.getsockname()[1]
+
+
+def test_mlflow_server_serves_the_sweep_over_rest(killed_and_rerun_sweep):
+    s = killed_and_rerun_sweep
+    port = free_port()
+    mlflow_bin = os.path.join(os.path.dirname(sys.executable), "mlflow")
+    server = subprocess.Popen([mlflow_bin, "server", "--backend-store-uri", s["uri"], "--host", "127.0.0.1",
+                               "--port", str(port), "--workers", "1"],
+                              cwd=s["folder"], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    base = f"http://127.0.0.1:{port}/api/2.0/mlflow"
+
+    def call(path, body=None):
+        data = None if body is None else json.dumps(body).encode()
+        req = urllib.request.Request(base + path, data=data, headers={"Content-Type": "application/json"})
+        with urllib.request.urlopen(req, timeout=10) as resp:
+            return json.loads(resp.read())
+
+    try:
+        for _ in range(120):
+            try:
+                exp = call("/experiments/get-by-name?experiment_name=tiny")["experiment"]
+                break
+            except Exception:
+                time.sleep(0.5)
+        else:
+            pytest.fail("mlflow server did not come up")
+        runs = call("/runs/search", {"experiment_ids": [exp["experiment_id"]], "max_results": 100})["runs"]
+        tags = [{t["key"]: t["value"] for t in r["data"].get("tags", [])} for r in runs]
+        parent = [r for r, t in zip(runs, tags) if "sweep_parent" in t]
+        kids = [(r, t) for r, t in zip(runs, tags) if t.get("mlflow.parentRunId") == parent[0]["info"]["run_id"]]
+        assert len(parent) == 1 and len([k for k, t in kids if k["info"]["status"] == "FINISHED"]) == 4
+        run, _ = next((k, t) for k, t in kids if k["info"]["status"] == "FINISHED")
+        params = {p["key"]: p["value"] for p in run["data"]["params"]}
+        metrics = {m["key"]: m["value"] for m in run["data"]["metrics"]}
+        assert params["model.objective"] in ("ids", "deterministic") and "test/min_dist" in metrics
+        files = call(f"/artifacts/list?run_id={run['info']['run_id']}")["files"]
+        assert {"config.yaml", "figures", "logs"} <= {f["path"] for f in files}
+        report = call(f"/artifacts/list?run_id={parent[0]['info']['run_id']}&path=report")["files"]
+        assert "report/report.md" in {f["path"] for f in report}
+    finally:
+        server.terminate()
+        server.wait(timeout=30)
+
+
+def test_failing_variant_is_failed_with_its_error_and_the_others_finish(workdir):
+    path = write_sweep(workdir, "failing", {
+        "ok": {"configs": [str(GOAL / "nn.yaml")]},
+        # valid config, but the data provides 2-D actions: fails in setup, after validation
+        "broken": {"configs": [str(GOAL / "nn.yaml")], "overrides": {"model.init_args.action_dim": 3}},
+    }, seeds=[0])
+    proc = run_cli(["sweep", str(path), "--workers", "2"], workdir, check=False)
+    assert proc.returncode == 1
+    client = MlflowClient(os.environ["MLFLOW_TRACKING_URI"])
+    status = {r.data.tags["variant"]: r for r in children(client, "failing")}
+    assert status["ok"].info.status == "FINISHED"
+    assert status["broken"].info.status == "FAILED"
+    assert "action_dim" in status["broken"].data.tags["error"]
