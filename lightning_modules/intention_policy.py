@@ -194,8 +194,9 @@ class IntentionPolicy(pl.LightningModule):
         return result.loss
 
     def push_best_intentions(self, best: torch.Tensor) -> None:
-        """Feed the optimistic buffer; under DDP every rank pushes the best z of all ranks, in rank
-        order, so the buffers stay identical across ranks."""
+        """Feed the optimistic buffer. Under DDP every rank pushes the best z of all ranks, in rank
+        order, so the buffers are identical and hold every rank's data; without the gather, DDP's
+        buffer broadcast would silently keep rank 0's z only."""
         if self._trainer is not None and self._trainer.world_size > 1:
             best = self.all_gather(best).flatten(0, 1)
         self.buffer.push(best)
