@@ -6,5 +6,5 @@ variants:
   cvae: {configs: [configs/isnn/goal/cvae.yaml]}
 grid:
   data.init_args.num_targets: [2, 3, 5]
-seeds: [0]
+seeds: [0, 1]
 metrics: [test/min_dist, test/coverage]
