@@ -37,12 +37,12 @@ def collect(sweep_name: str, metrics: list[str] | None = None):
     """The latest parent run of the sweep, its metric list and one Row per variant (FINISHED children)."""
     from mlflow import MlflowClient
 
-    from intentlab.tracking import tracking_uri
+    from intentlab.tracking import active_tracking_uri
 
-    client = MlflowClient(tracking_uri())
+    client = MlflowClient(active_tracking_uri())
     exp = client.get_experiment_by_name(sweep_name)
     if exp is None:
-        raise SystemExit(f"no MLflow experiment named {sweep_name!r} in {tracking_uri()}; run the sweep first")
+        raise SystemExit(f"no MLflow experiment named {sweep_name!r} in {active_tracking_uri()}; run the sweep first")
     parents = client.search_runs([exp.experiment_id], f"tags.{PARENT_TAG} = '{sweep_name}'", order_by=["start_time DESC"])
     if not parents:
         raise SystemExit(f"experiment {sweep_name!r} has no sweep parent run")
@@ -137,9 +137,9 @@ def main(argv: list[str] | None = None) -> None:
 
 
 def dashboard_command() -> str:
-    from intentlab.tracking import tracking_uri
+    from intentlab.tracking import active_tracking_uri
 
-    uri = tracking_uri()
+    uri = active_tracking_uri()
     if uri.startswith("sqlite:///"):
         return f".venv/bin/mlflow ui --backend-store-uri {uri} --host 127.0.0.1 --port 5000  (then http://127.0.0.1:5000)"
     return f"open {uri} in a browser"

@@ -126,11 +126,15 @@ def resolve(sweep: Sweep) -> tuple[list[Child], list[str]]:
     """
     import contextlib
     import io
+    import logging
 
     from intentlab.cli import IntentlabCLI
 
     children, errors = sweep.children(), []
     parser = None
+    lightning_log = logging.getLogger("lightning.pytorch")
+    level = lightning_log.level
+    lightning_log.setLevel(logging.WARNING)  # no "GPU available ..." banner per child
     for child in children:
         args = child.cli_args()
         stderr = io.StringIO()
@@ -147,6 +151,7 @@ def resolve(sweep: Sweep) -> tuple[list[Child], list[str]]:
             errors.append(f"{child.name}: {lines[-1] if lines else 'invalid config'}")
         except Exception as err:  # constructor checks (e.g. alpha below 1/N)
             errors.append(f"{child.name}: {type(err).__name__}: {err}")
+    lightning_log.setLevel(level)
     return children, errors
 
 

@@ -121,7 +121,7 @@ class SweepRunner:
     ) -> None:
         from mlflow import MlflowClient
 
-        from intentlab.tracking import tracking_uri
+        from intentlab.tracking import active_tracking_uri
 
         self.sweep = sweep
         self.children = children
@@ -132,17 +132,17 @@ class SweepRunner:
         self.slurm = slurm
         self.log_dir = Path(log_dir or Path("logs") / sweep.name)
         self.poll_s = poll_s
-        self.client = MlflowClient(tracking_uri())
+        self.client = MlflowClient(active_tracking_uri())
         self.parent_id: str | None = None
 
     # ---- MLflow bookkeeping ------------------------------------------------------------------
     def experiment_id(self) -> str:
-        from intentlab.tracking import default_artifact_location, tracking_uri
+        from intentlab.tracking import active_tracking_uri, default_artifact_location
 
         exp = self.client.get_experiment_by_name(self.sweep.name)
         if exp is not None:
             return exp.experiment_id
-        return self.client.create_experiment(self.sweep.name, default_artifact_location(tracking_uri(), self.sweep.name))
+        return self.client.create_experiment(self.sweep.name, default_artifact_location(active_tracking_uri(), self.sweep.name))
 
     def open_parent(self) -> str:
         """The parent run of this sweep file (same content hash), created on first use."""
@@ -240,6 +240,8 @@ class SweepRunner:
         running: dict[Any, tuple[Child, float, Path]] = {}
         status = "KILLED"
         bar = tqdm(total=counts.total, initial=counts.skipped, desc=self.sweep.name, unit="run", dynamic_ncols=True)
+        refresh_every = 1.0 if sys.stderr.isatty() else 30.0  # a log file gets a line every 30 s
+        last_refresh, last_counts = 0.0, None
         try:
             while todo or running:
                 while todo and len(running) < self.workers:
@@ -263,9 +265,12 @@ class SweepRunner:
                         bar.write(f"FAILED {child.name} (exit {code}); log: {log_path}")
                     bar.update(1)
                 counts.running = len(running)
-                bar.set_postfix(done=counts.done, running=counts.running, failed=counts.failed,
-                                left=counts.left, skipped=counts.skipped, refresh=False)
-                bar.refresh()
+                state = (counts.done, counts.running, counts.failed, counts.left)
+                if state != last_counts or time.time() - last_refresh > refresh_every:
+                    bar.set_postfix(done=counts.done, running=counts.running, failed=counts.failed,
+                                    left=counts.left, skipped=counts.skipped, refresh=False)
+                    bar.refresh()
+                    last_refresh, last_counts = time.time(), state
                 if running:
                     time.sleep(self.poll_s)
             status = "FINISHED" if counts.failed == 0 else "FAILED"

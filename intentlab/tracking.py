@@ -29,7 +29,8 @@ RUN_ID_KEY = "mlflow_run_id"
 MAX_PARAM_LENGTH = 6000  # MLflow 3's limit on a parameter value
 
 
-def tracking_uri() -> str:
+def active_tracking_uri() -> str:
+    """``$MLFLOW_TRACKING_URI`` if set, else the project store ``sqlite:///mlruns/mlflow.db``."""
     return os.environ.get("MLFLOW_TRACKING_URI") or DEFAULT_TRACKING_URI
 
 
@@ -64,7 +65,7 @@ class IntentlabMLFlowLogger(MLFlowLogger):
         run_id: str | None = None,
         parent_run_id: str | None = None,
     ) -> None:
-        uri = tracking_uri or globals()["tracking_uri"]()
+        uri = tracking_uri or active_tracking_uri()
         tags = dict(tags or {})
         if parent_run_id:
             tags["mlflow.parentRunId"] = parent_run_id
