@@ -36,7 +36,10 @@ def _get(ns: Any, key: str, default: Any = None) -> Any:
 
 def run_id_from_checkpoint(path: Path) -> str | None:
     """The MLflow run id stored in a checkpoint by :class:`RunRecorder`, if any."""
-    checkpoint = torch.load(path, map_location="cpu", weights_only=False)
+    try:
+        checkpoint = torch.load(path, map_location="cpu", weights_only=False)
+    except Exception as err:  # truncated file, not a torch file, ...
+        raise ValueError(f"ckpt_path={path} is not a readable checkpoint ({type(err).__name__}: {err})") from err
     if not isinstance(checkpoint, dict) or "state_dict" not in checkpoint:
         raise ValueError(f"ckpt_path={path} is not a Lightning checkpoint (no 'state_dict' in it)")
     return checkpoint.get(RUN_ID_KEY)

@@ -52,6 +52,9 @@ class IntentionPolicy(pl.LightningModule):
         buffer_size: K of the optimistic buffer.
         eval_samples: intention samples per example at validation/test (coverage uses them all).
         hit_radius: coverage radius in units of the image side (the data's target radius).
+        action_dim, pose_dim: sizes of u and of the optional pose input; must match the data.
+        trunk_*, attention_hidden, control_hidden, learnable_temperature: the network
+            (:class:`~lightning_modules.components.intention_policy_net.IntentionPolicyNet`).
         kl_weight, kl_anneal_steps, cvae_hidden: the CVAE's KL weight, its linear warm-up from 0
             over that many steps (0 = none), and the hidden sizes of q and p.
     """
@@ -72,9 +75,9 @@ class IntentionPolicy(pl.LightningModule):
         hit_radius: PositiveFloat = 0.07,
         action_dim: PositiveInt = 2,
         pose_dim: int = 0,
-        trunk_channels: Sequence[int] = (16,),
+        trunk_channels: Sequence[int] = (32,),
         trunk_kernel_sizes: Sequence[int] = (5,),
-        trunk_strides: Sequence[int] = (1,),
+        trunk_strides: Sequence[int] = (2,),
         attention_hidden: Sequence[int] = (64,),
         control_hidden: Sequence[int] = (64, 64),
         learnable_temperature: bool = True,

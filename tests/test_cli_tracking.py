@@ -21,7 +21,8 @@ def only_run(workdir, experiment="isnn-goal"):
 
 
 def test_fit_writes_an_mlflow_run_with_params_metrics_config_and_figure(workdir):
-    run_cli(["fit", *goal_configs("ids"), *TINY_GOAL, "--model.init_args.alpha", "0.4"], workdir)
+    run_cli(["fit", *goal_configs("ids"), *TINY_GOAL, "--model.init_args.alpha", "0.4",
+             "--trainer.logger.init_args.log_model", "true"], workdir)
     c, run = only_run(workdir)
     assert run.info.status == "FINISHED" and run.info.run_name == "goal-ids"
     params = run.data.params
@@ -39,6 +40,16 @@ def test_fit_writes_an_mlflow_run_with_params_metrics_config_and_figure(workdir)
     assert config["model"]["init_args"]["hit_radius"] == 0.07
     assert {a.path for a in c.list_artifacts(run.info.run_id, "figures")} == {"figures/predict_the_goal.png"}
     assert (workdir / "checkpoints" / "isnn-goal" / "goal-ids" / "last.ckpt").is_file()
+    logged = [a.path for a in c.list_artifacts(run.info.run_id) if a.is_dir and a.path.startswith("epoch=")]
+    assert logged, "log_model=true should log the best checkpoint"
+    assert any(f.path.endswith(".ckpt") for f in c.list_artifacts(run.info.run_id, logged[0]))
+
+
+def test_print_config_shows_the_resolved_config(workdir):
+    out = run_cli(["fit", *goal_configs("snn"), *TINY_GOAL, "--print_config"], workdir).stdout
+    config = yaml.safe_load(out)
+    assert config["model"]["init_args"]["objective"] == "snn"
+    assert config["model"]["init_args"]["hit_radius"] == 0.07
 
 
 def test_killed_fit_resumes_the_same_mlflow_run(workdir):

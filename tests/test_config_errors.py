@@ -38,3 +38,12 @@ def test_mismatched_action_dim_names_the_field(workdir):
     with pytest.raises(ValueError, match=r"model.init_args.action_dim=3"):
         IntentlabCLI(args=["fit", *goal_configs("ids"), *TINY_GOAL, "--model.init_args.action_dim", "3",
                            "--trainer.max_epochs", "1"])
+
+
+@pytest.mark.parametrize("content", [b"not a checkpoint", b""])
+def test_unreadable_checkpoint_fails_before_training_naming_ckpt_path(workdir, content):
+    bad = workdir / "broken.ckpt"
+    bad.write_bytes(content)
+    with pytest.raises(ValueError, match=r"ckpt_path=.*broken.ckpt is not a readable checkpoint"):
+        IntentlabCLI(args=["fit", *goal_configs("ids"), *TINY_GOAL, "--ckpt_path", str(bad)])
+    assert not (workdir / "data").exists()
