@@ -24,6 +24,7 @@ import argparse
 import hashlib
 import itertools
 import json
+import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -167,6 +168,8 @@ def main(argv: list[str] | None = None) -> None:
                         help="submitit executor: local processes, SLURM jobs, or in-process debugging")
     parser.add_argument("--slurm", action="append", default=[], metavar="KEY=VALUE",
                         help="SlurmExecutor parameter, e.g. --slurm partition=gpu --slurm time=120 (repeatable)")
+    parser.add_argument("--timeout-min", type=int, default=24 * 60,
+                        help="time limit of one child in minutes (default: one day)")
     parser.add_argument("--log-dir", default=None, help="folder for the children's logs (default: logs/<sweep name>)")
     parser.add_argument("--no-report", action="store_true", help="do not print the report at the end")
     args = parser.parse_args(argv)
@@ -182,9 +185,14 @@ def main(argv: list[str] | None = None) -> None:
         return
     slurm = dict(kv.split("=", 1) for kv in args.slurm)
     runner = SweepRunner(sweep, children, workers=args.workers, executor=args.executor, slurm=slurm,
-                         log_dir=Path(args.log_dir) if args.log_dir else None)
+                         timeout_min=args.timeout_min, log_dir=Path(args.log_dir) if args.log_dir else None)
     started = time.time()
-    counts = runner.run()
+    try:
+        counts = runner.run()
+    except KeyboardInterrupt:
+        print("\ninterrupted: the children in flight were stopped and marked KILLED; "
+              "run the same command again to finish the missing ones", file=sys.stderr)
+        raise SystemExit(130) from None
     print(f"\nsweep {sweep.name}: {counts.done} run, {counts.skipped} already finished, {counts.failed} failed; "
           f"{(time.time() - started) / 60:.1f} min wall with {runner.workers} worker(s)")
     if not args.no_report:

@@ -74,18 +74,18 @@ def run_child_process(command: list[str], log_path: str, env_updates: dict[str, 
             raise
 
 
-def make_executor(kind: str, folder: Path, slurm: dict[str, Any] | None = None):
+def make_executor(kind: str, folder: Path, timeout_min: int, slurm: dict[str, Any] | None = None):
+    """A submitit executor; ``timeout_min`` bounds each child (submitit's local default is 2 min).
+
+    ``slurm`` holds SlurmExecutor parameters without their prefix (``partition``, ``gpus_per_node``, ...).
+    """
     import submitit
 
-    if kind == "local":
-        return submitit.LocalExecutor(folder=folder)
-    if kind == "debug":
-        return submitit.DebugExecutor(folder=folder)
-    if kind == "slurm":
-        executor = submitit.SlurmExecutor(folder=folder)
-        executor.update_parameters(**(slurm or {}))
-        return executor
-    raise ValueError(f"--executor must be 'local', 'slurm' or 'debug', got {kind!r}")
+    if kind not in ("local", "slurm", "debug"):
+        raise ValueError(f"--executor must be 'local', 'slurm' or 'debug', got {kind!r}")
+    executor = submitit.AutoExecutor(folder=folder, cluster=kind)
+    executor.update_parameters(timeout_min=timeout_min, **{f"slurm_{k}": v for k, v in (slurm or {}).items()})
+    return executor
 
 
 def log_tail(path: Path, lines: int = LOG_TAIL_LINES) -> str:
@@ -117,6 +117,7 @@ class SweepRunner:
         executor: str = "local",
         log_dir: Path | None = None,
         slurm: dict[str, Any] | None = None,
+        timeout_min: int = 24 * 60,
         poll_s: float = 0.5,
     ) -> None:
         from mlflow import MlflowClient
@@ -130,6 +131,7 @@ class SweepRunner:
         self.threads = threads_per_child(self.workers)
         self.executor_kind = executor
         self.slurm = slurm
+        self.timeout_min = timeout_min
         self.log_dir = Path(log_dir or Path("logs") / sweep.name)
         self.poll_s = poll_s
         self.client = MlflowClient(active_tracking_uri())
@@ -235,7 +237,7 @@ class SweepRunner:
         todo = deque(c for c in children if c.config_hash not in finished)
         counts = Counts(total=len(children), skipped=len(children) - len(todo))
         self.log_dir.mkdir(parents=True, exist_ok=True)
-        executor = make_executor(self.executor_kind, self.log_dir / ".submitit", self.slurm)
+        executor = make_executor(self.executor_kind, self.log_dir / ".submitit", self.timeout_min, self.slurm)
         env = {"OMP_NUM_THREADS": str(self.threads), "MKL_NUM_THREADS": str(self.threads)}
         running: dict[Any, tuple[Child, float, Path]] = {}
         status = "KILLED"

@@ -192,3 +192,11 @@ def test_failing_variant_is_failed_with_its_error_and_the_others_finish(workdir)
     assert status["ok"].info.status == "FINISHED"
     assert status["broken"].info.status == "FAILED"
     assert "action_dim" in status["broken"].data.tags["error"]
+
+
+@pytest.mark.parametrize("kind", ["local", "debug"])
+def test_executors_get_the_requested_time_limit(tmp_path, kind):
+    from intentlab.sweep_runner import make_executor
+
+    executor = make_executor(kind, tmp_path, timeout_min=600)
+    assert executor._executor.parameters["timeout_min"] == 600  # submitit's local default would be 2
