@@ -7,8 +7,8 @@ run is tracked in MLflow (see :mod:`intentlab.tracking`), checkpoints go to
 state and the same MLflow run. ``fit`` ends with a test on the best checkpoint unless
 ``--test_after_fit false``.
 
-``intentlab sweep FILE`` and ``intentlab report SWEEP`` are documented in :mod:`intentlab.sweep`
-and :mod:`intentlab.report`.
+``intentlab sweep FILE``, ``intentlab report SWEEP`` and ``intentlab data NAME`` are documented in
+:mod:`intentlab.sweep`, :mod:`intentlab.report` and :mod:`intentlab.data`.
 """
 
 from __future__ import annotations
@@ -119,6 +119,10 @@ def main(argv: list[str] | None = None) -> None:
         from intentlab.sweep import main as sweep_main
 
         sweep_main(argv[1:])
+    elif argv and argv[0] == "data":
+        from intentlab.data import main as data_main
+
+        data_main(argv[1:])
     elif argv and argv[0] == "report":
         from intentlab.report import main as report_main
 

@@ -101,3 +101,15 @@ def test_batches_have_the_documented_shapes(tmp_path):
 def test_bad_settings_fail_at_construction_naming_the_field(tmp_path, overrides, field):
     with pytest.raises(ValueError, match=field):
         tiny(tmp_path, **overrides)
+
+
+def test_data_subcommand_generates_the_cache_and_names_bad_fields(tmp_path, capsys):
+    from intentlab.data import main
+
+    main(["goal", "--num_train", "12", "--num_val", "4", "--num_test", "4", "--data_dir", str(tmp_path)])
+    out = capsys.readouterr().out
+    folder = next(tmp_path.glob("predict_the_goal-*"))
+    assert str(folder) in out and (folder / "manifest.json").is_file()
+    with pytest.raises(SystemExit):
+        main(["goal", "--num_trian", "12"])
+    assert "num_trian" in capsys.readouterr().err

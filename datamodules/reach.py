@@ -1,0 +1,149 @@
+"""Reach demonstrations as windows of K consecutive steps from one trajectory (Algorithm 1 of the
+I-SNN paper: a minibatch element of K steps shares one z), split 90 / 10 by task configuration.
+
+Batches: ``image [B, K, 3, H, W]`` float in [0, 1], ``pose [B, K, 3]`` end-effector position in
+metres, ``action [B, K, 3]`` the displacement normalised by the training set's per-axis mean and
+std (:meth:`ReachDataModule.denormalize` maps predictions back to metres).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import lightning.pytorch as pl
+import numpy as np
+import torch
+from jsonargparse.typing import PositiveInt
+from torch.utils.data import DataLoader, Dataset
+
+from datamodules.batched_dataset import keep_batch
+from datamodules.formats.dataset_cache import DatasetCache
+from datamodules.sims.reach_dataset import generate_reach_dataset, generation_settings
+from datamodules.sims.reach_demonstrator import DemonstratorSettings
+from datamodules.sims.reach_scene import ReachSceneSettings
+
+
+class WindowDataset(Dataset):
+    """Windows ``[start, start + K)`` over flat per-step tensors; batches are gathered at once."""
+
+    def __init__(self, steps: dict[str, torch.Tensor], window_starts: torch.Tensor, window: int,
+                 action_mean: torch.Tensor, action_std: torch.Tensor) -> None:
+        self.steps, self.window_starts, self.window = steps, window_starts, window
+        self.action_mean, self.action_std = action_mean, action_std
+
+    def __len__(self) -> int:
+        return len(self.window_starts)
+
+    def __getitems__(self, indices: list[int]) -> dict[str, torch.Tensor]:
+        rows = self.window_starts[torch.as_tensor(indices)][:, None] + torch.arange(self.window)  # [B, K]
+        images = self.steps["images"][rows]  # [B, K, H, W, 3] uint8
+        return {
+            "image": images.permute(0, 1, 4, 2, 3).float().div_(255.0),
+            "pose": self.steps["poses"][rows],
+            "action": (self.steps["actions"][rows] - self.action_mean) / self.action_std,
+        }
+
+    def __getitem__(self, index: int) -> dict[str, torch.Tensor]:
+        return {k: v[0] for k, v in self.__getitems__([index]).items()}
+
+
+def split_configs(num_configs: int, val_fraction: float, seed: int) -> tuple[np.ndarray, np.ndarray]:
+    """Configuration ids for training and validation (never split inside a configuration)."""
+    order = np.random.default_rng(seed).permutation(num_configs)
+    num_val = max(1, round(val_fraction * num_configs))
+    return np.sort(order[num_val:]), np.sort(order[:num_val])
+
+
+def window_starts(arrays: dict[str, np.ndarray], configs: np.ndarray, window: int) -> np.ndarray:
+    """Global step index of every window of ``window`` steps inside the trajectories of ``configs``."""
+    keep = np.isin(arrays["traj_config"], configs)
+    starts = []
+    for start, length in zip(arrays["traj_start"][keep], arrays["traj_length"][keep]):
+        if length >= window:
+            starts.append(np.arange(start, start + length - window + 1))
+    return np.concatenate(starts) if starts else np.zeros(0, dtype=np.int64)
+
+
+class ReachDataModule(pl.LightningDataModule):
+    """Generates (once, cached) and serves the reach demonstrations.
+
+    Args:
+        num_configs: task configurations; three demonstrations each (paper: 468 -> 1,404).
+        window: K, steps per window (one z per window).
+        val_fraction: fraction of configurations held out for validation.
+        seed: data seed (placements, demonstrations, split).
+        image_size, max_step: scene settings; demo_*: the demonstrator's variation.
+    """
+
+    action_dim = 3
+    pose_dim = 3
+
+    def __init__(
+        self,
+        num_configs: PositiveInt = 468,
+        window: PositiveInt = 8,
+        val_fraction: float = 0.1,
+        batch_size: PositiveInt = 32,
+        seed: int = 0,
+        image_size: PositiveInt = 64,
+        max_step: float = 0.02,
+        demo_speed: tuple[float, float] = (0.010, 0.018),
+        demo_bend: tuple[float, float] = (-0.15, 0.15),
+        demo_lift: tuple[float, float] = (0.0, 0.1),
+        demo_noise: float = 0.0015,
+        tolerance: float = 0.015,
+        data_dir: str = "data",
+        num_workers: int = 0,
+    ) -> None:
+        super().__init__()
+        if not 0.0 < val_fraction < 1.0:
+            raise ValueError(f"data.val_fraction must be in (0, 1), got {val_fraction}")
+        self.save_hyperparameters(logger=False)
+        self.scene_settings = ReachSceneSettings(image_size=image_size, max_step=max_step)
+        self.demo_settings = DemonstratorSettings(
+            speed=tuple(demo_speed), bend=tuple(demo_bend), lift=tuple(demo_lift), noise=demo_noise, tolerance=tolerance
+        )
+        self.cache = DatasetCache(
+            Path(data_dir), "reach", generation_settings(self.scene_settings, self.demo_settings, num_configs, seed)
+        )
+        self.datasets: dict[str, WindowDataset] = {}
+        self.action_mean = self.action_std = None
+
+    @property
+    def fingerprint(self) -> str:
+        return self.cache.fingerprint
+
+    def prepare_data(self) -> None:
+        h = self.hparams
+        self.cache.ensure(lambda: generate_reach_dataset(self.scene_settings, self.demo_settings, h.num_configs, h.seed))
+
+    def setup(self, stage: str | None = None) -> None:
+        if self.datasets:
+            return
+        h = self.hparams
+        arrays = self.cache.load()
+        train_cfg, val_cfg = split_configs(h.num_configs, h.val_fraction, h.seed)
+        steps = {k: torch.from_numpy(arrays[k]) for k in ("images", "poses", "actions")}
+        in_train = np.isin(arrays["traj_config"], train_cfg)
+        train_steps = np.concatenate([np.arange(s, s + n) for s, n in zip(
+            arrays["traj_start"][in_train], arrays["traj_length"][in_train])])
+        train_actions = steps["actions"][torch.from_numpy(train_steps)]
+        self.action_mean = train_actions.mean(dim=0)
+        self.action_std = train_actions.std(dim=0).clamp(min=1e-6)
+        self.split_configs = {"train": train_cfg, "val": val_cfg}
+        for split, cfg in self.split_configs.items():
+            starts = torch.from_numpy(window_starts(arrays, cfg, h.window))
+            self.datasets[split] = WindowDataset(steps, starts, h.window, self.action_mean, self.action_std)
+
+    def denormalize(self, actions: torch.Tensor) -> torch.Tensor:
+        return actions * self.action_std.to(actions) + self.action_mean.to(actions)
+
+    def _loader(self, split: str, shuffle: bool) -> DataLoader:
+        return DataLoader(self.datasets[split], batch_size=self.hparams.batch_size, shuffle=shuffle,
+                          collate_fn=keep_batch, num_workers=self.hparams.num_workers)
+
+    def train_dataloader(self) -> DataLoader:
+        return self._loader("train", shuffle=True)
+
+    def val_dataloader(self) -> DataLoader:
+        return self._loader("val", shuffle=False)

@@ -1,0 +1,32 @@
+"""``intentlab data NAME [--field value ...]``: generate (or verify) a data set's cache explicitly.
+
+NAME is ``goal`` (Predict-the-Goal) or ``reach`` (MuJoCo reach demonstrations); the fields are
+the DataModule's constructor arguments, e.g. ``intentlab data reach --num_configs 468``.
+"""
+
+from __future__ import annotations
+
+import sys
+
+from jsonargparse import ArgumentParser
+
+DATASETS = {
+    "goal": "datamodules.predict_the_goal.PredictTheGoalDataModule",
+    "reach": "datamodules.reach.ReachDataModule",
+}
+
+
+def main(argv: list[str] | None = None) -> None:
+    import importlib
+
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if not argv or argv[0] not in DATASETS:
+        raise SystemExit(f"usage: intentlab data {{{','.join(DATASETS)}}} [--field value ...]")
+    module_name, class_name = DATASETS[argv[0]].rsplit(".", 1)
+    cls = getattr(importlib.import_module(module_name), class_name)
+    parser = ArgumentParser(prog=f"intentlab data {argv[0]}", description=cls.__doc__)
+    parser.add_class_arguments(cls, "data")
+    config = parser.parse_args([f"--data.{a[2:]}" if a.startswith("--") else a for a in argv[1:]])
+    datamodule = parser.instantiate_classes(config).data
+    datamodule.prepare_data()
+    print(f"{argv[0]}: {datamodule.cache.folder} (fingerprint {datamodule.fingerprint})")
