@@ -24,3 +24,18 @@ def log_figure(trainer: pl.Trainer, figure, artifact_file: str) -> None:
         figure.savefig(target, dpi=100)
     finally:
         plt.close(figure)
+
+
+def log_file(trainer: pl.Trainer, path: Path, artifact_dir: str) -> None:
+    """Log a file (a GIF, a CSV, ...) as an artifact, or copy it into the trainer's log directory."""
+    import shutil
+
+    if trainer.global_rank != 0:
+        return
+    for logger in trainer.loggers:
+        if isinstance(logger, MLFlowLogger):
+            logger.experiment.log_artifact(logger.run_id, str(path), artifact_dir)
+            return
+    target = Path(trainer.log_dir or trainer.default_root_dir) / artifact_dir / Path(path).name
+    target.parent.mkdir(parents=True, exist_ok=True)
+    shutil.copy(path, target)

@@ -143,6 +143,10 @@ class ReachScene:
     def end_effector(self) -> np.ndarray:
         return self.data.mocap_pos[self._mocap["end_effector"]]
 
+    def set_end_effector(self, position: np.ndarray) -> None:
+        """Move the end-effector to ``position`` (used to render many trials with one model)."""
+        self.data.mocap_pos[self._mocap["end_effector"]] = position
+
     def step(self, u: np.ndarray) -> np.ndarray:
         """Apply a displacement, clipped to ``max_step`` per axis and kept above the bench."""
         bound = self.settings.max_step
