@@ -147,3 +147,8 @@ class ReachDataModule(pl.LightningDataModule):
 
     def val_dataloader(self) -> DataLoader:
         return self._loader("val", shuffle=False)
+
+    def test_dataloader(self) -> DataLoader:
+        """Open-loop test on the held-out configurations; the closed-loop evaluation is the
+        :class:`~lightning_modules.reach_evaluation.ClosedLoopReachEvaluation` callback."""
+        return self._loader("val", shuffle=False)

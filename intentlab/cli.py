@@ -21,6 +21,7 @@ import lightning.pytorch as pl
 import torch
 from lightning.pytorch.callbacks import ModelCheckpoint
 from lightning.pytorch.cli import LightningArgumentParser, LightningCLI
+from lightning.pytorch.utilities.model_helpers import is_overridden
 
 from intentlab.progress import EpochSummary
 from intentlab.tracking import RUN_ID_KEY, IntentlabMLFlowLogger, LogConfigToMLflow, RunRecorder
@@ -107,7 +108,7 @@ class IntentlabCLI(LightningCLI):
     def after_fit(self) -> None:
         if not self.config[self.subcommand].get("test_after_fit", True) or self.trainer.interrupted:
             return
-        if not hasattr(self.datamodule, "test_dataloader"):
+        if not is_overridden("test_dataloader", self.datamodule, pl.LightningDataModule):
             return
         best = getattr(self.trainer.checkpoint_callback, "best_model_path", "")
         self.trainer.test(self.model, datamodule=self.datamodule, ckpt_path=best or None)

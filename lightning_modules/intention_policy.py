@@ -57,6 +57,8 @@ class IntentionPolicy(pl.LightningModule):
             (:class:`~lightning_modules.components.intention_policy_net.IntentionPolicyNet`).
         kl_weight, kl_anneal_steps, cvae_hidden: the CVAE's KL weight, its linear warm-up from 0
             over that many steps (0 = none), and the hidden sizes of q and p.
+        init_trunk_from: a checkpoint (e.g. of the deterministic network) whose conv trunk and
+            spatial softmax initialise this one at the start of fit, as the paper does (section 5.2).
     """
 
     def __init__(
@@ -85,6 +87,7 @@ class IntentionPolicy(pl.LightningModule):
         kl_anneal_steps: int = 0,
         cvae_hidden: Sequence[int] = (64, 64),
         lr: PositiveFloat = 1e-3,
+        init_trunk_from: str | None = None,
     ) -> None:
         super().__init__()
         if alpha is not None and alpha < 1.0 / num_samples - 1e-9:
@@ -128,6 +131,8 @@ class IntentionPolicy(pl.LightningModule):
         return self.hparams.objective
 
     def setup(self, stage: str) -> None:
+        if stage == "fit" and self.hparams.init_trunk_from:
+            self.load_trunk(self.hparams.init_trunk_from)  # a resumed fit restores its own weights afterwards
         dm = getattr(self.trainer, "datamodule", None)
         for field in ("action_dim", "pose_dim"):
             if dm is not None and hasattr(dm, field) and getattr(dm, field) != self.hparams[field]:
@@ -135,6 +140,24 @@ class IntentionPolicy(pl.LightningModule):
                     f"model.init_args.{field}={self.hparams[field]} but the data provides {field}={getattr(dm, field)}; "
                     f"set model.init_args.{field}: {getattr(dm, field)}"
                 )
+
+    def load_trunk(self, path: str) -> None:
+        """Copy ``net.trunk.*`` and ``net.keypoints.*`` from a Lightning checkpoint."""
+        field = "model.init_args.init_trunk_from"
+        try:
+            state = torch.load(path, map_location="cpu", weights_only=False)["state_dict"]
+        except Exception as err:
+            raise ValueError(f"{field}={path}: not a readable Lightning checkpoint ({err})") from err
+        prefixes = ("net.trunk.", "net.keypoints.")
+        trunk = {k[len("net."):]: v for k, v in state.items() if k.startswith(prefixes)}
+        if not trunk:
+            raise ValueError(f"{field}={path}: the checkpoint has no net.trunk weights")
+        own = {k: v for k, v in self.net.state_dict().items() if k.startswith(("trunk.", "keypoints."))}
+        mismatched = [k for k in own if k not in trunk or trunk[k].shape != own[k].shape]
+        if mismatched:
+            raise ValueError(f"{field}={path}: trunk does not match this network ({mismatched[:3]} ...); "
+                             "use the same trunk_channels, trunk_kernel_sizes and trunk_strides")
+        self.net.load_state_dict(trunk, strict=False)
 
     def window_losses(self, predictions: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
         """``predictions [B, N, T, D]``, ``actions [B, T, D]`` -> ``L [B, N]`` summed over steps and dims."""

@@ -1,0 +1,48 @@
+# Simulated multi-object reach (I-SNN paper, section 5): MuJoCo scene, 468 configurations x 3
+# scripted demonstrations, windows of K = 8 steps (one z per window), L1 loss, N = 5,
+# z in {0..4}^5, Adam. A method file goes on top:
+#   intentlab fit --config configs/isnn/reach/base.yaml --config configs/isnn/reach/ids.yaml
+# fit ends with a test: open-loop loss on held-out configurations, then the closed-loop
+# evaluation of Table 1 (10 new configurations x 20 trials) logged as eval/*.
+seed_everything: 0
+trainer:
+  max_epochs: 10
+  accelerator: cpu
+  devices: 1
+  log_every_n_steps: 50
+  logger:
+    class_path: intentlab.tracking.IntentlabMLFlowLogger
+    init_args:
+      experiment_name: isnn-reach
+  callbacks:
+    - class_path: lightning_modules.reach_evaluation.ClosedLoopReachEvaluation
+      init_args:
+        num_configs: 10
+        trials: 20
+        max_steps: 150
+data:
+  class_path: datamodules.reach.ReachDataModule
+  init_args:
+    num_configs: 468
+    window: 8
+    batch_size: 32
+    image_size: 64
+    seed: 0
+model:
+  class_path: lightning_modules.intention_policy.IntentionPolicy
+  init_args:
+    intention_prior: multinomial
+    intention_dim: 5
+    num_samples: 5
+    loss: l1
+    action_dim: 3
+    pose_dim: 3
+    trunk_channels: [32, 32, 32]
+    trunk_kernel_sizes: [7, 5, 5]
+    trunk_strides: [2, 1, 1]
+    control_hidden: [64, 64]
+    test_sampling: optimistic
+    lr: 0.001
+checkpoint:
+  monitor: val/best_loss
+  mode: min
