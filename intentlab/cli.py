@@ -69,6 +69,13 @@ class IntentlabCLI(LightningCLI):
             "--test_after_fit", type=bool, default=True, help="after fit, test the best checkpoint (fit only)"
         )
 
+    def parse_arguments(self, parser: LightningArgumentParser, args: Any) -> None:
+        super().parse_arguments(parser, args)
+        subcommand = self.config.get("subcommand")
+        ckpt_path = self.config[subcommand].get("ckpt_path") if subcommand else None
+        if ckpt_path and Path(str(ckpt_path)).is_file():
+            run_id_from_checkpoint(Path(str(ckpt_path)))  # a clear error before Lightning reads its hparams
+
     def instantiate_trainer(self, **kwargs: Any) -> pl.Trainer:
         trainer = super().instantiate_trainer(**kwargs)
         trainer.callbacks += [RunRecorder(), EpochSummary()]  # always on, whatever callbacks the config lists
