@@ -100,8 +100,11 @@ def test_interrupt_leaves_nothing_running_and_rerun_completes_only_the_missing(k
     finished = [r for r in runs if r.info.status == "FINISHED"]
     keys = sorted((r.data.tags["variant"], r.data.tags["seed"]) for r in finished)
     assert keys == [("ids", "0"), ("ids", "1"), ("nn", "0"), ("nn", "1")]  # all four, none twice
-    before = {r.info.run_id for r in s["finished_before"]}
-    assert before <= {r.info.run_id for r in finished}  # kept, not run again
+    # every child finished before the interrupt is kept, not run again (with 2 workers a second
+    # child may finish between the poll that saw the first one and the Ctrl-C)
+    before = {r.info.run_id for r in s["after_kill"] if r.info.status == "FINISHED"}
+    assert {r.info.run_id for r in s["finished_before"]} <= before <= {r.info.run_id for r in finished}
+    assert 1 <= len(before) < 4
     assert f"{len(before)} already finished" in s["rerun_out"]
     for r in finished:
         assert r.data.tags["sweep"] == "tiny" and len(r.data.tags["config_hash"]) == 16
