@@ -122,6 +122,7 @@ class IntentlabCLI(LightningCLI):
 
 
 def main(argv: list[str] | None = None) -> None:
+    from_command_line = argv is None
     argv = list(sys.argv[1:] if argv is None else argv)
     if argv and argv[0] == "sweep":
         from intentlab.sweep import main as sweep_main
@@ -136,7 +137,7 @@ def main(argv: list[str] | None = None) -> None:
 
         report_main(argv[1:])
     else:
-        IntentlabCLI(args=argv)
+        IntentlabCLI(args=None if from_command_line else argv)
 
 
 if __name__ == "__main__":

@@ -46,9 +46,11 @@ def test_fit_writes_an_mlflow_run_with_params_metrics_config_and_figure(workdir)
 
 
 def test_print_config_shows_the_resolved_config(workdir):
-    out = run_cli(["fit", *goal_configs("snn"), *TINY_GOAL, "--print_config"], workdir).stdout
+    out = run_cli(["fit", *goal_configs("snn"), *TINY_GOAL, "--data.num_targets", "3", "--print_config"],
+                  workdir).stdout
     config = yaml.safe_load(out)
     assert config["model"]["init_args"]["objective"] == "snn"
+    assert config["data"]["init_args"]["num_targets"] == 3  # the short form of --data.init_args.num_targets
     assert config["model"]["init_args"]["hit_radius"] == 0.07
 
 
