@@ -1,4 +1,5 @@
 import json
+import os
 
 import numpy as np
 import pytest
@@ -77,6 +78,9 @@ def test_corrupted_or_partial_cache_is_detected_and_regenerated(tmp_path):
 def test_manifest_records_settings_and_checksum(tmp_path):
     cache = DatasetCache(tmp_path, "x", {"a": 1})
     checksum = cache.write({"v": np.arange(4)})
+    umask = os.umask(0)
+    os.umask(umask)
+    assert cache.arrays_path.stat().st_mode & 0o777 == 0o666 & ~umask  # readable like any other file
     manifest = json.loads(cache.manifest_path.read_text())
     assert manifest["settings"] == {"a": 1} and manifest["checksum"] == checksum
     assert manifest["arrays"]["v"]["shape"] == [4]

@@ -45,6 +45,9 @@ def arrays_checksum(arrays: Mapping[str, np.ndarray]) -> str:
 
 def _atomic_write(path: Path, write: Callable[[Any], None], mode: str = "wb") -> None:
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    umask = os.umask(0)
+    os.umask(umask)
+    os.chmod(tmp, 0o666 & ~umask)  # mkstemp's 0600 would hide a shared cache from other users
     try:
         with os.fdopen(fd, mode) as handle:
             write(handle)
