@@ -9,7 +9,7 @@ from __future__ import annotations
 from collections.abc import Callable, Mapping
 
 import torch
-from torch.utils.data import Dataset
+from torch.utils.data import DataLoader, Dataset
 
 
 class BatchedTensorDataset(Dataset):
@@ -35,3 +35,9 @@ class BatchedTensorDataset(Dataset):
 def keep_batch(batch):
     """``collate_fn`` for :class:`BatchedTensorDataset`: the batch is already assembled."""
     return batch
+
+
+def batch_loader(dataset: Dataset, batch_size: int, shuffle: bool, num_workers: int = 0) -> DataLoader:
+    """A DataLoader over a dataset with ``__getitems__`` that assembles whole batches itself."""
+    return DataLoader(dataset, batch_size=batch_size, shuffle=shuffle, collate_fn=keep_batch,
+                      num_workers=num_workers, persistent_workers=num_workers > 0)

@@ -16,7 +16,7 @@ import torch
 from jsonargparse.typing import PositiveInt
 from torch.utils.data import DataLoader
 
-from datamodules.batched_dataset import BatchedTensorDataset, keep_batch
+from datamodules.batched_dataset import BatchedTensorDataset, batch_loader
 from datamodules.formats.dataset_cache import DatasetCache
 from datamodules.sims.goal_images import GoalImageSettings, generate
 
@@ -103,14 +103,7 @@ class PredictTheGoalDataModule(pl.LightningDataModule):
             )
 
     def _loader(self, split: str, shuffle: bool) -> DataLoader:
-        return DataLoader(
-            self.datasets[split],
-            batch_size=self.hparams.batch_size,
-            shuffle=shuffle,
-            collate_fn=keep_batch,
-            num_workers=self.hparams.num_workers,
-            persistent_workers=self.hparams.num_workers > 0,
-        )
+        return batch_loader(self.datasets[split], self.hparams.batch_size, shuffle, self.hparams.num_workers)
 
     def train_dataloader(self) -> DataLoader:
         return self._loader("train", shuffle=True)

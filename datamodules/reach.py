@@ -16,7 +16,7 @@ import torch
 from jsonargparse.typing import PositiveInt
 from torch.utils.data import DataLoader, Dataset
 
-from datamodules.batched_dataset import keep_batch
+from datamodules.batched_dataset import batch_loader
 from datamodules.formats.dataset_cache import DatasetCache
 from datamodules.sims.reach_dataset import generate_reach_dataset, generation_settings
 from datamodules.sims.reach_demonstrator import DemonstratorSettings
@@ -139,8 +139,7 @@ class ReachDataModule(pl.LightningDataModule):
         return actions * self.action_std.to(actions) + self.action_mean.to(actions)
 
     def _loader(self, split: str, shuffle: bool) -> DataLoader:
-        return DataLoader(self.datasets[split], batch_size=self.hparams.batch_size, shuffle=shuffle,
-                          collate_fn=keep_batch, num_workers=self.hparams.num_workers)
+        return batch_loader(self.datasets[split], self.hparams.batch_size, shuffle, self.hparams.num_workers)
 
     def train_dataloader(self) -> DataLoader:
         return self._loader("train", shuffle=True)
