@@ -74,7 +74,8 @@ class IntentlabCLI(LightningCLI):
         subcommand = self.config.get("subcommand")
         ckpt_path = self.config[subcommand].get("ckpt_path") if subcommand else None
         if ckpt_path and Path(str(ckpt_path)).is_file():
-            run_id_from_checkpoint(Path(str(ckpt_path)))  # a clear error before Lightning reads its hparams
+            # a clear error before Lightning reads its hparams; the run id is kept for the resume
+            self._checkpoint_run_id = (Path(str(ckpt_path)), run_id_from_checkpoint(Path(str(ckpt_path))))
 
     def instantiate_trainer(self, **kwargs: Any) -> pl.Trainer:
         trainer = super().instantiate_trainer(**kwargs)
@@ -108,7 +109,8 @@ class IntentlabCLI(LightningCLI):
             return  # Lightning resolves it (or says what is missing)
         if not path.is_file():
             raise FileNotFoundError(f"ckpt_path={ckpt_path}: no such checkpoint file")
-        run_id = run_id_from_checkpoint(path)
+        checked = getattr(self, "_checkpoint_run_id", None)
+        run_id = checked[1] if checked and checked[0] == path else run_id_from_checkpoint(path)
         if run_id:
             logger_args.run_id = run_id  # continue the same MLflow run
 
