@@ -136,15 +136,18 @@ class SweepRunner:
         self.poll_s = poll_s
         self.client = MlflowClient(active_tracking_uri())
         self.parent_id: str | None = None
+        self._experiment_id: str | None = None
 
     # ---- MLflow bookkeeping ------------------------------------------------------------------
     def experiment_id(self) -> str:
+        """The sweep's experiment, looked up (or created) once."""
         from intentlab.tracking import active_tracking_uri, default_artifact_location
 
-        exp = self.client.get_experiment_by_name(self.sweep.name)
-        if exp is not None:
-            return exp.experiment_id
-        return self.client.create_experiment(self.sweep.name, default_artifact_location(active_tracking_uri(), self.sweep.name))
+        if self._experiment_id is None:
+            exp = self.client.get_experiment_by_name(self.sweep.name)
+            self._experiment_id = exp.experiment_id if exp is not None else self.client.create_experiment(
+                self.sweep.name, default_artifact_location(active_tracking_uri(), self.sweep.name))
+        return self._experiment_id
 
     def open_parent(self) -> str:
         """The parent run of this sweep file (same content hash), created on first use."""
