@@ -48,10 +48,10 @@ def collect(sweep_name: str, metrics: list[str] | None = None):
         raise SystemExit(f"experiment {sweep_name!r} has no sweep parent run")
     parent = parents[0]
     if metrics is None:
-        try:
-            local = client.download_artifacts(parent.info.run_id, "")
-            sweep_files = list(Path(local).glob("*.yaml"))
-            metrics = Sweep.load(sweep_files[0]).metrics if sweep_files else None
+        try:  # the sweep file logged to the parent run names the metrics
+            sweep_files = [a.path for a in client.list_artifacts(parent.info.run_id) if a.path.endswith(".yaml")]
+            if sweep_files:
+                metrics = Sweep.load(client.download_artifacts(parent.info.run_id, sweep_files[0])).metrics
         except Exception:
             metrics = None
     children = client.search_runs([exp.experiment_id], f"tags.`mlflow.parentRunId` = '{parent.info.run_id}'",
