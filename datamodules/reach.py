@@ -87,10 +87,11 @@ class ReachDataModule(pl.LightningDataModule):
         seed: int = 0,
         image_size: PositiveInt = 64,
         max_step: float = 0.02,
-        demo_speed: tuple[float, float] = (0.010, 0.018),
-        demo_bend: tuple[float, float] = (-0.15, 0.15),
-        demo_lift: tuple[float, float] = (0.0, 0.1),
-        demo_noise: float = 0.0015,
+        demo_speed: tuple[float, float] = (0.014, 0.018),
+        demo_bend: tuple[float, float] = (-0.1, 0.1),
+        demo_lift: tuple[float, float] = (0.0, 0.05),
+        demo_approach_gain: float = 0.5,
+        demo_noise: float = 0.001,
         tolerance: float = 0.015,
         data_dir: str = "data",
         num_workers: int = 0,
@@ -101,7 +102,8 @@ class ReachDataModule(pl.LightningDataModule):
         self.save_hyperparameters(logger=False)
         self.scene_settings = ReachSceneSettings(image_size=image_size, max_step=max_step)
         self.demo_settings = DemonstratorSettings(
-            speed=tuple(demo_speed), bend=tuple(demo_bend), lift=tuple(demo_lift), noise=demo_noise, tolerance=tolerance
+            speed=tuple(demo_speed), bend=tuple(demo_bend), lift=tuple(demo_lift), approach_gain=demo_approach_gain,
+            noise=demo_noise, tolerance=tolerance,
         )
         self.cache = DatasetCache(
             Path(data_dir), "reach", generation_settings(self.scene_settings, self.demo_settings, num_configs, seed)

@@ -172,14 +172,16 @@ class IntentionPolicy(pl.LightningModule):
             feats = torch.cat([feats, pose], dim=-1)
         return feats.mean(dim=1)
 
-    def sample_test_intentions(self, keypoints: torch.Tensor, pose: torch.Tensor | None, count: int) -> torch.Tensor | None:
-        """Test-time z ``[B, count, M]``: optimistic buffer, prior, or the CVAE's p(z | x)."""
+    def sample_test_intentions(self, keypoints: torch.Tensor, pose: torch.Tensor | None, count: int,
+                               sampling: str | None = None) -> torch.Tensor | None:
+        """Test-time z ``[B, count, M]``: optimistic buffer, prior, or the CVAE's p(z | x).
+        ``sampling`` overrides ``test_sampling`` (``optimistic`` or ``prior``) for I-SNN objectives."""
         b = keypoints.shape[0]
         if self.objective == "deterministic":
             return None
         if self.objective == "cvae":
             return self.conditional_prior(self.conditioning(keypoints, pose)).sample((count,)).transpose(0, 1)
-        if self.hparams.test_sampling == "optimistic" and len(self.buffer) > 0:
+        if (sampling or self.hparams.test_sampling) == "optimistic" and len(self.buffer) > 0:
             return self.buffer.sample((b, count))
         return self.prior.sample((b, count), device=keypoints.device)
 

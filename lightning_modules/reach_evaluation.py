@@ -1,7 +1,7 @@
 """Closed-loop evaluation of a reach policy in the simulator (I-SNN paper, section 5.2, Table 1).
 
-New task configurations x trials: each trial samples z once (optimistic buffer or prior, as the
-policy's ``test_sampling`` says), holds it, and steps the policy until the end-effector is
+New task configurations x trials: each trial samples z once (optimistic buffer or prior: the
+policy's ``test_sampling``, or both for Table 1's comparison), holds it, and steps the policy until the end-effector is
 within tolerance of a point above an object (success, and which object) or the step limit
 passes (failure). The trials of one configuration run together: one batched policy call per
 step, one render per active trial.
@@ -31,7 +31,7 @@ class TrialRecording:
 
 @torch.no_grad()
 def rollout_config(policy, scene, task, trials: int, max_steps: int, tolerance: float, denormalize,
-                   record: int = 0) -> tuple[np.ndarray, np.ndarray, list[TrialRecording]]:
+                   record: int = 0, sampling: str | None = None) -> tuple[np.ndarray, np.ndarray, list[TrialRecording]]:
     """Run ``trials`` trials on one task; returns outcomes [T] (object index or -1), steps [T],
     and recordings of the first ``record`` trials."""
     device = policy.device
@@ -56,7 +56,7 @@ def rollout_config(policy, scene, task, trials: int, max_steps: int, tolerance: 
         pose = torch.from_numpy(positions[idx]).float().to(device)[:, None]
         keypoints = policy.net.encode(images)  # [A, 1, C, 2]
         if z is None:  # sampled once per trial, held for the whole episode
-            z = policy.sample_test_intentions(keypoints, pose, 1)  # [T, 1, M] or None
+            z = policy.sample_test_intentions(keypoints, pose, 1, sampling)  # [T, 1, M] or None
         actions, attention = policy.net.head(keypoints, None if z is None else z[torch.as_tensor(idx)], pose)
         u = denormalize(actions[:, 0, 0]).cpu().numpy().astype(np.float64)
         for j, i in enumerate(idx):
@@ -76,16 +76,18 @@ def rollout_config(policy, scene, task, trials: int, max_steps: int, tolerance: 
 
 
 def evaluate(policy, scene, num_configs: int, trials: int, max_steps: int, tolerance: float, denormalize,
-             seed: int, record: int = 0, progress: bool = True):
-    """Outcomes ``[C, T]``, steps ``[C, T]`` and the recordings of the first configuration."""
+             seed: int, record: int = 0, progress: bool = True, sampling: str | None = None):
+    """Outcomes ``[C, T]``, steps ``[C, T]`` and the recordings of the first configuration.
+    ``sampling`` (``optimistic`` / ``prior``) overrides the policy's ``test_sampling``."""
     from datamodules.sims.reach_scene import sample_task
 
     rng = np.random.default_rng(seed)
     outcomes, steps, recordings = [], [], []
-    for c in tqdm(range(num_configs), desc="closed-loop evaluation", unit="config", disable=not progress):
+    desc = "closed-loop evaluation" + (f" ({sampling})" if sampling else "")
+    for c in tqdm(range(num_configs), desc=desc, unit="config", disable=not progress):
         task = sample_task(rng, scene.settings)
         out, st, rec = rollout_config(policy, scene, task, trials, max_steps, tolerance, denormalize,
-                                      record=record if c == 0 else 0)
+                                      record=record if c == 0 else 0, sampling=sampling)
         outcomes.append(out)
         steps.append(st)
         recordings += rec
@@ -157,12 +159,25 @@ class ClosedLoopReachEvaluation(pl.Callback):
         max_steps: step limit of a trial.
         seed: seed of the evaluation configurations (distinct from the data seed).
         video_trials: trials of the first configuration recorded for the video and Figure 5.
+        compare_sampling: for I-SNN policies, also evaluate the other way of drawing z (optimistic
+            buffer vs prior; Table 1 compares them) on the same configurations. Each sampling's
+            metrics go to ``eval/<sampling>/...``; ``eval/...`` is always the policy's own
+            ``test_sampling``.
     """
 
     def __init__(self, num_configs: int = 10, trials: int = 20, max_steps: int = 150, seed: int = 10_000,
-                 video_trials: int = 3) -> None:
+                 video_trials: int = 3, compare_sampling: bool = True) -> None:
         self.num_configs, self.trials, self.max_steps = num_configs, trials, max_steps
-        self.seed, self.video_trials = seed, video_trials
+        self.seed, self.video_trials, self.compare_sampling = seed, video_trials, compare_sampling
+        self.outcomes: dict[str, np.ndarray] = {}
+
+    @staticmethod
+    def samplings(pl_module, compare: bool) -> list[str | None]:
+        """The policy's own sampling first; None for policies without a choice (NN, CVAE)."""
+        own = getattr(pl_module.hparams, "test_sampling", None)
+        if getattr(pl_module.hparams, "objective", None) not in ("ids", "snn", "mc") or own is None:
+            return [None]
+        return [own] + ([s for s in ("optimistic", "prior") if s != own] if compare else [])
 
     def on_test_end(self, trainer: pl.Trainer, pl_module: pl.LightningModule) -> None:
         from datamodules.sims.reach_scene import ReachScene
@@ -173,31 +188,41 @@ class ClosedLoopReachEvaluation(pl.Callback):
         scene = ReachScene(dm.scene_settings)
         was_training = pl_module.training
         pl_module.eval()
+        metrics, recordings = {}, []
         try:
-            outcomes, steps, recordings = evaluate(
-                pl_module, scene, self.num_configs, self.trials, self.max_steps, dm.demo_settings.tolerance,
-                dm.denormalize, self.seed, record=self.video_trials,
-            )
+            for i, sampling in enumerate(self.samplings(pl_module, self.compare_sampling)):
+                outcomes, steps, rec = evaluate(
+                    pl_module, scene, self.num_configs, self.trials, self.max_steps, dm.demo_settings.tolerance,
+                    dm.denormalize, self.seed, record=self.video_trials if i == 0 else 0, sampling=sampling,
+                )
+                self.outcomes[sampling or "policy"] = outcomes
+                stages = ["eval"] if sampling is None else ([f"eval/{sampling}"] + (["eval"] if i == 0 else []))
+                for stage in stages:
+                    metrics.update(reach_metrics(outcomes, stage))
+                    metrics[f"{stage}/mean_steps_to_success"] = (
+                        float(steps[outcomes >= 0].mean()) if (outcomes >= 0).any() else float("nan"))
+                self._log_histogram(trainer, pl_module, outcomes, sampling)
+                recordings = recordings or rec
         finally:
             scene.close()
             pl_module.train(was_training)
-        self.outcomes = outcomes
-        metrics = reach_metrics(outcomes)
-        metrics["eval/mean_steps_to_success"] = float(steps[outcomes >= 0].mean()) if (outcomes >= 0).any() else float("nan")
         for logger in trainer.loggers:
             logger.log_metrics(metrics, step=trainer.global_step)
-        self._log_artifacts(trainer, pl_module, outcomes, recordings)
+        self._log_rollouts(trainer, recordings)
 
-    def _log_artifacts(self, trainer, pl_module, outcomes, recordings) -> None:
+    def _log_histogram(self, trainer, pl_module, outcomes, sampling: str | None) -> None:
         from lightning_modules.logging_utils import log_figure
 
-        name = getattr(pl_module.hparams, "objective", "policy")
-        log_figure(trainer, histogram_figure(outcomes, f"{name}: objects reached"), "figures/reach_histogram.png")
+        name = getattr(pl_module.hparams, "objective", "policy") + (f", {sampling} z" if sampling else "")
+        suffix = f"_{sampling}" if sampling else ""
+        log_figure(trainer, histogram_figure(outcomes, f"{name}: objects reached"), f"figures/reach_histogram{suffix}.png")
+
+    def _log_rollouts(self, trainer, recordings) -> None:
+        from lightning_modules.logging_utils import log_figure, log_file
+
         if recordings and recordings[0].frames:
             log_figure(trainer, attention_strip(recordings[0]), "figures/reach_attention.png")
             with tempfile.TemporaryDirectory() as tmp:
                 path = Path(tmp) / "reach_rollouts.gif"
                 path.write_bytes(gif_bytes(recordings))
-                from lightning_modules.logging_utils import log_file
-
                 log_file(trainer, path, "figures")

@@ -38,7 +38,14 @@ def test_reach_fit_evaluates_in_closed_loop_and_trunk_init_works(workdir):
     assert sum(metrics[f"eval/configs_reaching_{k}"] for k in range(4)) == 2
     figures = {a.path for a in client.list_artifacts(nn_run.info.run_id, "figures")}
     assert {"figures/reach_histogram.png", "figures/reach_attention.png", "figures/reach_rollouts.gif"} <= figures
-    assert runs["reach-ids-pretrained"].info.status == "FINISHED"
+    ids_run = runs["reach-ids-pretrained"]
+    assert ids_run.info.status == "FINISHED"
+    # Table 1 compares optimistic and prior z of one I-SNN on the same configurations
+    ids_metrics = ids_run.data.metrics
+    assert ids_metrics["eval/success_rate"] == ids_metrics["eval/optimistic/success_rate"]
+    assert sum(ids_metrics[f"eval/prior/configs_reaching_{k}"] for k in range(4)) == 2
+    ids_figures = {a.path for a in client.list_artifacts(ids_run.info.run_id, "figures")}
+    assert {"figures/reach_histogram_optimistic.png", "figures/reach_histogram_prior.png"} <= ids_figures
     # the trunk initialisation itself: an I-SNN of the same trunk loads exactly the NN's weights
     from lightning_modules.intention_policy import IntentionPolicy
 

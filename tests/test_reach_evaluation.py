@@ -25,7 +25,7 @@ class OraclePolicy(torch.nn.Module):
     def encode(self, images):
         return torch.zeros(images.shape[0], 1, 4, 2)
 
-    def sample_test_intentions(self, keypoints, pose, count):
+    def sample_test_intentions(self, keypoints, pose, count, sampling=None):
         return (torch.arange(keypoints.shape[0]) % 3).float().reshape(-1, 1, 1)
 
     def head(self, keypoints, z, pose):

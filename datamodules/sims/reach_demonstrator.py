@@ -1,11 +1,14 @@
 """A scripted demonstrator for the reach scene that behaves like a person with a space-mouse
 (I-SNN paper, section 5.2): it picks one object, moves towards a point above it along a smooth
-but varied path, and stops within a tolerance.
+but varied path, slows down as it approaches, and stops within a tolerance.
 
-Variation between demonstrations: the cruise speed, the bend of the path (a quadratic Bezier
-curve through a via-point displaced sideways and upwards from the straight line), a
-minimum-jerk speed profile and small per-step noise. Settings with little unobservable variation
-(small ``bend``) make the intention easier to learn from images.
+Variation between demonstrations (none of it visible in the observation): the cruise speed, the
+bend of the path (a quadratic Bezier curve through a via-point displaced sideways and upwards
+from the straight line) and small per-step noise. The speed along the path is
+``min(cruise, approach_gain * remaining + min_speed)``: a function of the distance still to go,
+which the policy can see once it knows the intention. Keeping the unobservable part small
+(narrow ``speed``, small ``bend``) is what makes the intention learnable from ~1,400 demonstrations;
+widen it to make the task harder.
 """
 
 from __future__ import annotations
@@ -19,10 +22,12 @@ from datamodules.sims.reach_scene import ReachScene, TaskConfig
 
 @dataclass(frozen=True)
 class DemonstratorSettings:
-    speed: tuple[float, float] = (0.010, 0.018)  # mean speed along the path, metres per step
-    bend: tuple[float, float] = (-0.15, 0.15)  # sideways via-point offset, fraction of the distance
-    lift: tuple[float, float] = (0.0, 0.1)  # upward via-point offset, fraction of the distance
-    noise: float = 0.0015  # std of the per-step Gaussian jitter, metres
+    speed: tuple[float, float] = (0.014, 0.018)  # cruise speed along the path, metres per step
+    bend: tuple[float, float] = (-0.1, 0.1)  # sideways via-point offset, fraction of the distance
+    lift: tuple[float, float] = (0.0, 0.05)  # upward via-point offset, fraction of the distance
+    approach_gain: float = 0.5  # speed near the goal: approach_gain * remaining distance + min_speed
+    min_speed: float = 0.004
+    noise: float = 0.001  # std of the per-step Gaussian jitter, metres
     tolerance: float = 0.015  # success radius around the target point
     max_steps: int = 120
 
@@ -39,19 +44,28 @@ class Demonstration:
     success: bool
 
 
-def planned_path(start: np.ndarray, goal: np.ndarray, rng: np.random.Generator, settings: DemonstratorSettings):
-    """Waypoints along a bent path with a minimum-jerk timing, one per step."""
-    delta = goal - start
-    distance = float(np.linalg.norm(delta))
-    side = np.array([-delta[1], delta[0], 0.0])
-    side /= max(np.linalg.norm(side), 1e-9)
-    via = (start + goal) / 2 + side * rng.uniform(*settings.bend) * distance
-    via[2] += rng.uniform(*settings.lift) * distance
-    steps = max(2, int(np.ceil(distance / rng.uniform(*settings.speed))))
-    tau = np.arange(1, steps + 1) / steps
-    s = 10 * tau**3 - 15 * tau**4 + 6 * tau**5  # minimum-jerk progress in [0, 1]
-    s = s[:, None]
-    return (1 - s) ** 2 * start + 2 * (1 - s) * s * via + s**2 * goal
+class BentPath:
+    """A quadratic Bezier curve from ``start`` to ``goal`` through a randomly displaced via-point,
+    sampled densely and parameterised by arc length."""
+
+    def __init__(self, start: np.ndarray, goal: np.ndarray, rng: np.random.Generator, settings: DemonstratorSettings,
+                 samples: int = 200) -> None:
+        delta = goal - start
+        distance = float(np.linalg.norm(delta))
+        side = np.array([-delta[1], delta[0], 0.0])
+        side /= max(np.linalg.norm(side), 1e-9)
+        via = (start + goal) / 2 + side * rng.uniform(*settings.bend) * distance
+        via[2] += rng.uniform(*settings.lift) * distance
+        s = np.linspace(0.0, 1.0, samples)[:, None]
+        self.points = (1 - s) ** 2 * start + 2 * (1 - s) * s * via + s**2 * goal
+        self.arc = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(self.points, axis=0), axis=1))])
+
+    @property
+    def length(self) -> float:
+        return float(self.arc[-1])
+
+    def at(self, arc_length: float) -> np.ndarray:
+        return np.array([np.interp(arc_length, self.arc, self.points[:, i]) for i in range(3)])
 
 
 def demonstrate(
@@ -60,13 +74,16 @@ def demonstrate(
     """Record one demonstration towards object ``target_index`` of ``task``."""
     goal = task.targets(scene.settings)[target_index]
     position = scene.reset(task)
-    waypoints = planned_path(position, goal, rng, settings)
+    path = BentPath(position, goal, rng, settings)
+    cruise = rng.uniform(*settings.speed)
+    travelled = 0.0
     images, poses, actions = [], [], []
-    for step in range(settings.max_steps):
+    for _ in range(settings.max_steps):
         if np.linalg.norm(position - goal) <= settings.tolerance:
             break
-        aim = waypoints[min(step, len(waypoints) - 1)]
-        u = aim - position + rng.normal(0.0, settings.noise, size=3)
+        remaining = path.length - travelled
+        travelled = min(path.length, travelled + min(cruise, settings.approach_gain * remaining + settings.min_speed))
+        u = path.at(travelled) - position + rng.normal(0.0, settings.noise, size=3)
         u = np.clip(u, -scene.settings.max_step, scene.settings.max_step)
         images.append(scene.render())
         poses.append(position.copy())
