@@ -1,13 +1,16 @@
 """Reach demonstrations as windows of K consecutive steps from one trajectory (Algorithm 1 of the
 I-SNN paper: a minibatch element of K steps shares one z), split 90 / 10 by task configuration.
 
-Batches: ``image [B, K, 3, H, W]`` float in [0, 1], ``pose [B, K, 3]`` end-effector position in
-metres, ``action [B, K, 3]`` the displacement normalised by the training set's per-axis mean and
-std (:meth:`ReachDataModule.denormalize` maps predictions back to metres).
+Batches: ``image [B, K, 3, H, W]`` float in [0, 1]; ``pose [B, K, 3]`` the end-effector position
+and ``action [B, K, 3]`` the displacement, each standardised by the training set's per-axis mean
+and std (:meth:`ReachDataModule.normalize_pose` maps simulator positions in metres to network
+inputs, :meth:`ReachDataModule.denormalize` maps predicted actions back to metres). Unscaled
+positions (a few centimetres) would leave the control MLP almost blind to the pose.
 """
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from pathlib import Path
 
 import lightning.pytorch as pl
@@ -23,13 +26,31 @@ from datamodules.sims.reach_demonstrator import DemonstratorSettings
 from datamodules.sims.reach_scene import ReachSceneSettings
 
 
+@dataclass(frozen=True)
+class Standardizer:
+    """Per-axis ``(x - mean) / std`` and back."""
+
+    mean: torch.Tensor
+    std: torch.Tensor
+
+    @classmethod
+    def fit(cls, values: torch.Tensor) -> "Standardizer":
+        return cls(values.mean(dim=0), values.std(dim=0).clamp(min=1e-6))
+
+    def normalize(self, x: torch.Tensor) -> torch.Tensor:
+        return (x - self.mean.to(x)) / self.std.to(x)
+
+    def denormalize(self, x: torch.Tensor) -> torch.Tensor:
+        return x * self.std.to(x) + self.mean.to(x)
+
+
 class WindowDataset(Dataset):
     """Windows ``[start, start + K)`` over flat per-step tensors; batches are gathered at once."""
 
     def __init__(self, steps: dict[str, torch.Tensor], window_starts: torch.Tensor, window: int,
-                 action_mean: torch.Tensor, action_std: torch.Tensor) -> None:
+                 action_scale: "Standardizer", pose_scale: "Standardizer") -> None:
         self.steps, self.window_starts, self.window = steps, window_starts, window
-        self.action_mean, self.action_std = action_mean, action_std
+        self.action_scale, self.pose_scale = action_scale, pose_scale
 
     def __len__(self) -> int:
         return len(self.window_starts)
@@ -39,8 +60,8 @@ class WindowDataset(Dataset):
         images = self.steps["images"][rows]  # [B, K, H, W, 3] uint8
         return {
             "image": images.permute(0, 1, 4, 2, 3).float().div_(255.0),
-            "pose": self.steps["poses"][rows],
-            "action": (self.steps["actions"][rows] - self.action_mean) / self.action_std,
+            "pose": self.pose_scale.normalize(self.steps["poses"][rows]),
+            "action": self.action_scale.normalize(self.steps["actions"][rows]),
         }
 
     def __getitem__(self, index: int) -> dict[str, torch.Tensor]:
@@ -109,7 +130,7 @@ class ReachDataModule(pl.LightningDataModule):
             Path(data_dir), "reach", generation_settings(self.scene_settings, self.demo_settings, num_configs, seed)
         )
         self.datasets: dict[str, WindowDataset] = {}
-        self.action_mean = self.action_std = None
+        self.action_scale = self.pose_scale = None
 
     @property
     def fingerprint(self) -> str:
@@ -129,16 +150,21 @@ class ReachDataModule(pl.LightningDataModule):
         in_train = np.isin(arrays["traj_config"], train_cfg)
         train_steps = np.concatenate([np.arange(s, s + n) for s, n in zip(
             arrays["traj_start"][in_train], arrays["traj_length"][in_train])])
-        train_actions = steps["actions"][torch.from_numpy(train_steps)]
-        self.action_mean = train_actions.mean(dim=0)
-        self.action_std = train_actions.std(dim=0).clamp(min=1e-6)
+        train_steps = torch.from_numpy(train_steps)
+        self.action_scale = Standardizer.fit(steps["actions"][train_steps])
+        self.pose_scale = Standardizer.fit(steps["poses"][train_steps])
         self.split_configs = {"train": train_cfg, "val": val_cfg}
         for split, cfg in self.split_configs.items():
             starts = torch.from_numpy(window_starts(arrays, cfg, h.window))
-            self.datasets[split] = WindowDataset(steps, starts, h.window, self.action_mean, self.action_std)
+            self.datasets[split] = WindowDataset(steps, starts, h.window, self.action_scale, self.pose_scale)
 
     def denormalize(self, actions: torch.Tensor) -> torch.Tensor:
-        return actions * self.action_std.to(actions) + self.action_mean.to(actions)
+        """Network actions -> displacements in metres."""
+        return self.action_scale.denormalize(actions)
+
+    def normalize_pose(self, positions: torch.Tensor) -> torch.Tensor:
+        """End-effector positions in metres -> network inputs."""
+        return self.pose_scale.normalize(positions)
 
     def _loader(self, split: str, shuffle: bool) -> DataLoader:
         return batch_loader(self.datasets[split], self.hparams.batch_size, shuffle, self.hparams.num_workers)

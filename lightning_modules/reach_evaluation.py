@@ -31,7 +31,7 @@ class TrialRecording:
 
 @torch.no_grad()
 def rollout_config(policy, scene, task, trials: int, max_steps: int, tolerance: float, denormalize,
-                   record: int = 0, sampling: str | None = None) -> tuple[np.ndarray, np.ndarray, list[TrialRecording]]:
+                   record: int = 0, sampling: str | None = None, normalize_pose=None) -> tuple[np.ndarray, np.ndarray, list[TrialRecording]]:
     """Run ``trials`` trials on one task; returns outcomes [T] (object index or -1), steps [T],
     and recordings of the first ``record`` trials."""
     device = policy.device
@@ -54,6 +54,8 @@ def rollout_config(policy, scene, task, trials: int, max_steps: int, tolerance: 
             frames.append(scene.render())
         images = torch.from_numpy(np.stack(frames)).to(device).permute(0, 3, 1, 2).float().div_(255.0)[:, None]
         pose = torch.from_numpy(positions[idx]).float().to(device)[:, None]
+        if normalize_pose is not None:
+            pose = normalize_pose(pose)
         keypoints = policy.net.encode(images)  # [A, 1, C, 2]
         if z is None:  # sampled once per trial, held for the whole episode
             z = policy.sample_test_intentions(keypoints, pose, 1, sampling)  # [T, 1, M] or None
@@ -76,9 +78,10 @@ def rollout_config(policy, scene, task, trials: int, max_steps: int, tolerance: 
 
 
 def evaluate(policy, scene, num_configs: int, trials: int, max_steps: int, tolerance: float, denormalize,
-             seed: int, record: int = 0, progress: bool = True, sampling: str | None = None):
+             seed: int, record: int = 0, progress: bool = True, sampling: str | None = None, normalize_pose=None):
     """Outcomes ``[C, T]``, steps ``[C, T]`` and the recordings of the first configuration.
-    ``sampling`` (``optimistic`` / ``prior``) overrides the policy's ``test_sampling``."""
+    ``sampling`` (``optimistic`` / ``prior``) overrides the policy's ``test_sampling``;
+    ``denormalize`` maps the policy's actions to metres, ``normalize_pose`` metres to its pose input."""
     from datamodules.sims.reach_scene import sample_task
 
     rng = np.random.default_rng(seed)
@@ -87,7 +90,7 @@ def evaluate(policy, scene, num_configs: int, trials: int, max_steps: int, toler
     for c in tqdm(range(num_configs), desc=desc, unit="config", disable=not progress):
         task = sample_task(rng, scene.settings)
         out, st, rec = rollout_config(policy, scene, task, trials, max_steps, tolerance, denormalize,
-                                      record=record if c == 0 else 0, sampling=sampling)
+                                      record=record if c == 0 else 0, sampling=sampling, normalize_pose=normalize_pose)
         outcomes.append(out)
         steps.append(st)
         recordings += rec
@@ -194,6 +197,7 @@ class ClosedLoopReachEvaluation(pl.Callback):
                 outcomes, steps, rec = evaluate(
                     pl_module, scene, self.num_configs, self.trials, self.max_steps, dm.demo_settings.tolerance,
                     dm.denormalize, self.seed, record=self.video_trials if i == 0 else 0, sampling=sampling,
+                    normalize_pose=dm.normalize_pose,
                 )
                 self.outcomes[sampling or "policy"] = outcomes
                 stages = ["eval"] if sampling is None else ([f"eval/{sampling}"] + (["eval"] if i == 0 else []))

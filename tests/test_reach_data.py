@@ -37,14 +37,17 @@ def test_split_is_by_configuration(prepared):
     assert set(train).isdisjoint(val) and len(train) + len(val) == 6 and len(val) == 2
 
 
-def test_windows_stay_inside_one_trajectory_and_actions_are_normalised(prepared):
+def test_windows_stay_inside_one_trajectory_and_actions_and_poses_are_normalised(prepared):
     batch = next(iter(prepared.train_dataloader()))
     assert batch["image"].shape == (8, 4, 3, 64, 64) and batch["pose"].shape == (8, 4, 3)
     actions = prepared.denormalize(batch["action"])
+    poses = prepared.pose_scale.denormalize(batch["pose"])
+    torch.testing.assert_close(prepared.normalize_pose(poses), batch["pose"], atol=1e-5, rtol=0)
     # consecutive poses of a window differ by the recorded displacement: one trajectory
-    torch.testing.assert_close(batch["pose"][:, 1:], batch["pose"][:, :-1] + actions[:, :-1], atol=1e-5, rtol=0)
-    all_train = torch.cat([b["action"].flatten(0, 1) for b in prepared.train_dataloader()])
-    assert all_train.mean(0).abs().max() < 0.3 and (all_train.std(0) - 1).abs().max() < 0.3
+    torch.testing.assert_close(poses[:, 1:], poses[:, :-1] + actions[:, :-1], atol=1e-5, rtol=0)
+    for key in ("action", "pose"):
+        all_train = torch.cat([b[key].flatten(0, 1) for b in prepared.train_dataloader()])
+        assert all_train.mean(0).abs().max() < 0.3 and (all_train.std(0) - 1).abs().max() < 0.3, key
 
 
 def test_same_seed_same_bytes_and_a_changed_setting_gets_a_new_cache(prepared, tmp_path):
