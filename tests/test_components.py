@@ -79,3 +79,22 @@ def test_priors_have_the_documented_support():
     assert set(multinomial.unique().tolist()) == {0.0, 1.0, 2.0, 3.0, 4.0}
     normal = IntentionPrior("normal", 3).sample((4000,), generator=g)
     assert abs(normal.mean()) < 0.05 and abs(normal.std() - 1) < 0.05
+
+
+def test_replicate_padding_keeps_a_featureless_image_from_pulling_keypoints_to_the_border():
+    from lightning_modules.components.conv_trunk import ConvTrunk
+
+    torch.manual_seed(0)
+    blank = torch.full((1, 3, 16, 16), 0.5)
+    keypoints = {}
+    for mode in ("zeros", "replicate"):
+        trunk = ConvTrunk(3, (8, 8), (5, 3), (2, 1), padding_mode=mode)
+        with torch.no_grad():
+            trunk.layers[0].bias.fill_(0.3)  # a non-zero response everywhere, as after training
+            features = trunk(blank)
+        assert features.shape == (1, 8, 8, 8)
+        keypoints[mode] = SpatialSoftmax(temperature=0.05)(features)[0]
+    # a constant image gives constant maps with replicate padding: every keypoint at the centre
+    torch.testing.assert_close(keypoints["replicate"], torch.zeros(8, 2), atol=1e-5, rtol=0)
+    # zero padding makes the border a "feature": keypoints move off the centre
+    assert keypoints["zeros"].abs().max() > 0.2

@@ -13,6 +13,9 @@ class ConvTrunk(nn.Module):
 
     The output maps feed a spatial softmax, whose own softmax is the non-linearity of the last
     layer. ``padding='same'``-style padding keeps the spatial size divided only by the strides.
+    ``padding_mode="replicate"`` keeps the image border from looking like a feature: with zero
+    padding, maps that detect nothing yet peak at the border, and their keypoints stick to the
+    image corners, where the spatial softmax saturates and passes no gradient.
     """
 
     def __init__(
@@ -21,6 +24,7 @@ class ConvTrunk(nn.Module):
         channels: Sequence[int] = (32, 32, 32),
         kernel_sizes: Sequence[int] = (7, 5, 5),
         strides: Sequence[int] = (2, 1, 1),
+        padding_mode: str = "zeros",
     ) -> None:
         super().__init__()
         if not (len(channels) == len(kernel_sizes) == len(strides)) or not channels:
@@ -31,7 +35,7 @@ class ConvTrunk(nn.Module):
         layers: list[nn.Module] = []
         prev = in_channels
         for i, (c, k, s) in enumerate(zip(channels, kernel_sizes, strides)):
-            layers.append(nn.Conv2d(prev, c, kernel_size=k, stride=s, padding=k // 2))
+            layers.append(nn.Conv2d(prev, c, kernel_size=k, stride=s, padding=k // 2, padding_mode=padding_mode))
             if i < len(channels) - 1:
                 layers.append(nn.ReLU())
             prev = c

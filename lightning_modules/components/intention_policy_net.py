@@ -28,12 +28,13 @@ class IntentionPolicyNet(nn.Module):
         trunk_channels: Sequence[int] = (32, 32, 32),
         trunk_kernel_sizes: Sequence[int] = (7, 5, 5),
         trunk_strides: Sequence[int] = (2, 1, 1),
+        trunk_padding_mode: str = "zeros",
         attention_hidden: Sequence[int] = (64,),
         control_hidden: Sequence[int] = (64, 64),
         learnable_temperature: bool = True,
     ) -> None:
         super().__init__()
-        self.trunk = ConvTrunk(in_channels, trunk_channels, trunk_kernel_sizes, trunk_strides)
+        self.trunk = ConvTrunk(in_channels, trunk_channels, trunk_kernel_sizes, trunk_strides, trunk_padding_mode)
         self.keypoints = SpatialSoftmax(learnable_temperature=learnable_temperature)
         self.num_keypoints = self.trunk.out_channels
         self.pose_dim = pose_dim
