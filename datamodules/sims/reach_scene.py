@@ -35,8 +35,8 @@ class ReachSceneSettings:
     hover_height: float = 0.06  # the reach target is this far above an object's top
     start_height: tuple[float, float] = (0.15, 0.25)  # initial end-effector height range
     max_step: float = 0.02  # |u_t| bound per axis, metres per step
-    camera_distance: float = 0.9
-    camera_elevation: float = -50.0  # degrees
+    camera_distance: float = 0.75
+    camera_elevation: float = -65.0  # degrees
     camera_azimuth: float = 90.0
 
     def object_top(self, name: str) -> float:
@@ -92,7 +92,7 @@ def scene_xml(settings: ReachSceneSettings) -> str:
   </visual>
   <worldbody>
     <light pos="0 -0.3 1.2" dir="0 0.2 -1" diffuse="0.5 0.5 0.5" castshadow="false"/>
-    <geom name="bench" type="box" pos="0 0 -0.02" size="0.4 0.3 0.02" rgba="0.45 0.33 0.22 1"
+    <geom name="bench" type="box" pos="0 0 -0.02" size="0.7 0.6 0.02" rgba="0.33 0.33 0.35 1"
           contype="0" conaffinity="0"/>
     {''.join(objects)}
     <body name="end_effector" mocap="true" pos="0 0 0.2">
