@@ -59,6 +59,15 @@ def test_same_seed_same_bytes_and_a_changed_setting_gets_a_new_cache(prepared, t
     assert tiny(tmp_path, window=6).cache.folder == again.cache.folder  # windowing is not generation
 
 
+def test_a_scene_edit_that_no_setting_names_still_gets_a_new_cache(tmp_path, monkeypatch):
+    from datamodules.sims import reach_dataset
+
+    before = tiny(tmp_path).cache.folder
+    original = reach_dataset.scene_xml
+    monkeypatch.setattr(reach_dataset, "scene_xml", lambda settings: original(settings).replace("0.33 0.33 0.35", "0.5 0.5 0.5"))
+    assert tiny(tmp_path).cache.folder != before
+
+
 def test_corrupted_cache_is_detected_and_regenerated(tmp_path):
     dm = tiny(tmp_path, num_configs=2)
     dm.prepare_data()

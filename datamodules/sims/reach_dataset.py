@@ -10,18 +10,30 @@ Arrays (numpy, no torch):
 
 from __future__ import annotations
 
+import hashlib
 from dataclasses import asdict
 
 import numpy as np
 from tqdm.auto import tqdm
 
 from datamodules.sims.reach_demonstrator import DemonstratorSettings, demonstrate
-from datamodules.sims.reach_scene import ReachScene, ReachSceneSettings, sample_task
+from datamodules.sims.reach_scene import ReachScene, ReachSceneSettings, sample_task, scene_xml
+
+
+GENERATOR_VERSION = 2  # bump when the demonstrator's or the generator's code changes what they record
 
 
 def generation_settings(scene: ReachSceneSettings, demo: DemonstratorSettings, num_configs: int, seed: int) -> dict:
-    """Everything the arrays depend on: the cache key."""
-    return {"scene": asdict(scene), "demonstrator": asdict(demo), "num_configs": num_configs, "seed": seed}
+    """Everything the arrays depend on: the cache key. The MJCF's hash covers scene edits that no
+    setting names (colours, sizes, lights)."""
+    return {
+        "scene": asdict(scene),
+        "scene_xml_sha256": hashlib.sha256(scene_xml(scene).encode()).hexdigest()[:16],
+        "demonstrator": asdict(demo),
+        "generator_version": GENERATOR_VERSION,
+        "num_configs": num_configs,
+        "seed": seed,
+    }
 
 
 def generate_reach_dataset(
