@@ -53,7 +53,7 @@ class IntentionPolicy(pl.LightningModule):
         eval_samples: intention samples per example at validation/test (coverage uses them all).
         hit_radius: coverage radius in units of the image side (the data's target radius).
         action_dim, pose_dim: sizes of u and of the optional pose input; must match the data.
-        trunk_*, attention_hidden, control_hidden, learnable_temperature: the network
+        trunk_*, attention_hidden, attention_gain, control_hidden, learnable_temperature: the network
             (:class:`~lightning_modules.components.intention_policy_net.IntentionPolicyNet`).
         kl_weight, kl_anneal_steps, cvae_hidden: the CVAE's KL weight, its linear warm-up from 0
             over that many steps (0 = none), and the hidden sizes of q and p.
@@ -82,6 +82,7 @@ class IntentionPolicy(pl.LightningModule):
         trunk_strides: Sequence[int] = (2,),
         trunk_padding_mode: Literal["zeros", "replicate", "reflect"] = "zeros",
         attention_hidden: Sequence[int] = (64,),
+        attention_gain: Literal["one", "keypoints"] = "one",
         control_hidden: Sequence[int] = (64, 64),
         learnable_temperature: bool = True,
         kl_weight: float = 1.0,
@@ -110,6 +111,7 @@ class IntentionPolicy(pl.LightningModule):
             trunk_strides=trunk_strides,
             trunk_padding_mode=trunk_padding_mode,
             attention_hidden=attention_hidden,
+            attention_gain=attention_gain,
             control_hidden=control_hidden,
             learnable_temperature=learnable_temperature,
         )

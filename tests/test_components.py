@@ -46,6 +46,13 @@ def test_intention_attention_weights_are_a_softmax_that_scales_each_keypoint():
     modulated, weights = attention(keypoints, z)
     torch.testing.assert_close(weights.sum(-1), torch.ones(3))
     torch.testing.assert_close(modulated, keypoints * weights.unsqueeze(-1))
+    # gain="keypoints": C * softmax, so uniform attention (zero logits) passes keypoints unchanged
+    scaled = IntentionAttention(intention_dim=5, num_keypoints=4, gain="keypoints")
+    torch.nn.init.zeros_(scaled.logits[-1].weight)
+    torch.nn.init.zeros_(scaled.logits[-1].bias)
+    unchanged, uniform = scaled(keypoints, z)
+    torch.testing.assert_close(uniform, torch.full((3, 4), 0.25))
+    torch.testing.assert_close(unchanged, keypoints)
 
 
 def test_policy_head_is_batched_over_samples_and_equals_one_sample_at_a_time():

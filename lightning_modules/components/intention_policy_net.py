@@ -30,6 +30,7 @@ class IntentionPolicyNet(nn.Module):
         trunk_strides: Sequence[int] = (2, 1, 1),
         trunk_padding_mode: str = "zeros",
         attention_hidden: Sequence[int] = (64,),
+        attention_gain: str = "one",
         control_hidden: Sequence[int] = (64, 64),
         learnable_temperature: bool = True,
     ) -> None:
@@ -39,7 +40,7 @@ class IntentionPolicyNet(nn.Module):
         self.num_keypoints = self.trunk.out_channels
         self.pose_dim = pose_dim
         self.attention = (
-            IntentionAttention(intention_dim, self.num_keypoints, attention_hidden) if intention_dim else None
+            IntentionAttention(intention_dim, self.num_keypoints, attention_hidden, attention_gain) if intention_dim else None
         )
         self.control = mlp(2 * self.num_keypoints + pose_dim, control_hidden, action_dim)
 
