@@ -1,12 +1,17 @@
-# Simulated multi-object reach (I-SNN paper, section 5): MuJoCo scene, 468 configurations x 3
-# scripted demonstrations, windows of K = 8 steps (one z per window), L1 loss, N = 5,
-# z in {0..4}^5, Adam. A method file goes on top:
+# Simulated multi-object reach (I-SNN paper, section 5): MuJoCo scene, scripted demonstrations
+# (three per configuration, one per object), windows of K steps (one z per window), L1 loss,
+# N = 5, z in {0..4}^5, Adam. A method file goes on top:
 #   intentlab fit --config configs/isnn/reach/base.yaml --config configs/isnn/reach/ids.yaml
 # fit ends with a test: open-loop loss on held-out configurations, then the closed-loop
-# evaluation of Table 1 (10 new configurations x 20 trials) logged as eval/*.
+# evaluation of Table 1 (10 new configurations x 20 trials) logged as eval/*; I-SNN policies are
+# evaluated with optimistic and with prior z (eval/optimistic/*, eval/prior/*).
+#
+# CPU scale (2 cores): 1,404 configurations (3x the paper's 468, cheap to simulate and the
+# strongest lever against overfitting placements), K = 4, a light trunk (16/32/32 channels,
+# strides 2/2/1 -> 16 x 16 keypoint maps, replicate padding), attention gain C, 3 epochs.
 seed_everything: 0
 trainer:
-  max_epochs: 10
+  max_epochs: 3
   accelerator: cpu
   devices: 1
   log_every_n_steps: 50
@@ -23,8 +28,8 @@ trainer:
 data:
   class_path: datamodules.reach.ReachDataModule
   init_args:
-    num_configs: 468
-    window: 8
+    num_configs: 1404
+    window: 4
     batch_size: 32
     image_size: 64
     seed: 0
@@ -37,9 +42,11 @@ model:
     loss: l1
     action_dim: 3
     pose_dim: 3
-    trunk_channels: [32, 32, 32]
-    trunk_kernel_sizes: [7, 5, 5]
-    trunk_strides: [2, 1, 1]
+    trunk_channels: [16, 32, 32]
+    trunk_kernel_sizes: [5, 5, 3]
+    trunk_strides: [2, 2, 1]
+    trunk_padding_mode: replicate
+    attention_gain: keypoints
     control_hidden: [64, 64]
     test_sampling: optimistic
     lr: 0.001
