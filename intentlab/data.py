@@ -1,7 +1,8 @@
 """``intentlab data NAME [--field value ...]``: generate (or verify) a data set's cache explicitly.
 
-NAME is ``goal`` (Predict-the-Goal) or ``reach`` (MuJoCo reach demonstrations); the fields are
-the DataModule's constructor arguments, e.g. ``intentlab data reach --num_configs 468``.
+NAME is ``goal`` (Predict-the-Goal), ``reach`` (MuJoCo reach demonstrations) or ``traffic``
+(highway recordings in the HighD schema); the fields are the DataModule's constructor arguments,
+e.g. ``intentlab data reach --num_configs 468`` or ``intentlab data traffic --recordings 5``.
 """
 
 from __future__ import annotations
@@ -13,6 +14,7 @@ from jsonargparse import ArgumentParser
 DATASETS = {
     "goal": "datamodules.predict_the_goal.PredictTheGoalDataModule",
     "reach": "datamodules.reach.ReachDataModule",
+    "traffic": "datamodules.traffic.TrafficDataModule",
 }
 
 
@@ -29,4 +31,5 @@ def main(argv: list[str] | None = None) -> None:
     config = parser.parse_args([f"--data.{a[2:]}" if a.startswith("--") else a for a in argv[1:]])
     datamodule = parser.instantiate_classes(config).data
     datamodule.prepare_data()
-    print(f"{argv[0]}: {datamodule.cache.folder} (fingerprint {datamodule.fingerprint})")
+    folder = getattr(datamodule, "data_folder", None) or datamodule.cache.folder
+    print(f"{argv[0]}: {folder} (fingerprint {datamodule.fingerprint})")

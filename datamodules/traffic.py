@@ -1,0 +1,192 @@
+"""Highway traffic scenes for latent multi-agent AIRL (paper sections 3, 6.1, 6.2).
+
+By default the data are generated (highway-env, :mod:`datamodules.sims.highway_traffic`) and
+cached as HighD-style CSVs under ``<cache_dir>/traffic-<key>/``; with ``data_dir`` pointing at
+the ``data/`` folder of the real HighD release, the same reader and preprocessing load it unchanged.
+
+Batches (see :func:`collate_scenes`), B scenes padded to the batch's largest agent count N:
+``state [B, T, N, 4]`` (x, y, vx, vy; the null state where not alive), ``action [B, T-1, N, 4]``
+((dl, dv) = s_{t+1} - s_t where alive at both steps, the null action elsewhere), ``alive [B, T, N]``,
+``ontology [B, T, N]`` (0 prenatal, 1 alive, 2 dead; padding agents are prenatal throughout),
+``train [B, N]`` (trajectories in the loss), ``lane_change [B, N]``, ``size [B, N, 2]``,
+``style [B, N, S]`` (true driver style, NaN if unknown), ``context [B, L]`` (lane markings).
+Scenes are batched by agent count (:class:`SimilarSizeBatchSampler`) so padding stays small.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import lightning.pytorch as pl
+import numpy as np
+import torch
+from jsonargparse.typing import PositiveInt
+from torch.utils.data import DataLoader, Sampler
+
+from datamodules.formats.file_set_cache import FileSetCache
+from datamodules.formats.highd import STYLE_COLUMNS, list_recordings, read_recording
+from datamodules.sims.highway_traffic import TrafficSettings
+from datamodules.sims.traffic_dataset import generation_settings, write_traffic_recordings
+from datamodules.traffic_scenes import NULL_VALUE, PRENATAL, Scene, scenes_from_recording
+
+
+def collate_scenes(scenes: list[Scene], context: torch.Tensor) -> dict[str, torch.Tensor]:
+    """Pad B scenes to the largest agent count among them (padding agents are never alive)."""
+    b, t, n = len(scenes), scenes[0].states.shape[0], max(s.num_agents for s in scenes)
+    f, k = scenes[0].states.shape[2], scenes[0].style.shape[1]
+    state = torch.full((b, t, n, f), NULL_VALUE)
+    ontology = torch.full((b, t, n), PRENATAL, dtype=torch.int8)
+    train = torch.zeros(b, n, dtype=torch.bool)
+    lane_change = torch.zeros(b, n, dtype=torch.bool)
+    size = torch.zeros(b, n, 2)
+    style = torch.full((b, n, k), float("nan"))
+    for i, s in enumerate(scenes):
+        m = s.num_agents
+        state[i, :, :m] = torch.from_numpy(s.states)
+        ontology[i, :, :m] = torch.from_numpy(s.ontology)
+        train[i, :m] = torch.from_numpy(s.train)
+        lane_change[i, :m] = torch.from_numpy(s.lane_change)
+        size[i, :m] = torch.from_numpy(s.size)
+        style[i, :m] = torch.from_numpy(s.style)
+    alive = ontology == 1
+    both = alive[:, 1:] & alive[:, :-1]
+    action = torch.where(both[..., None], state[:, 1:] - state[:, :-1], torch.tensor(NULL_VALUE))
+    return {"state": state, "action": action, "alive": alive, "ontology": ontology, "train": train,
+            "lane_change": lane_change, "size": size, "style": style, "context": context.expand(b, -1).clone()}
+
+
+class SimilarSizeBatchSampler(Sampler[list[int]]):
+    """Batches of scenes with similar agent counts: sort by count (ties shuffled), cut into
+    batches, shuffle the batch order. Padding per batch is then the spread inside one batch."""
+
+    def __init__(self, sizes: list[int], batch_size: int, shuffle: bool, seed: int = 0) -> None:
+        self.sizes, self.batch_size, self.shuffle, self.seed, self.epoch = np.asarray(sizes), batch_size, shuffle, seed, 0
+
+    def __iter__(self):
+        rng = np.random.default_rng(self.seed + self.epoch)
+        self.epoch += 1
+        order = np.lexsort((rng.random(len(self.sizes)) if self.shuffle else np.arange(len(self.sizes)), self.sizes))
+        batches = [order[i:i + self.batch_size].tolist() for i in range(0, len(order), self.batch_size)]
+        if self.shuffle:
+            rng.shuffle(batches)
+        return iter(batches)
+
+    def __len__(self) -> int:
+        return (len(self.sizes) + self.batch_size - 1) // self.batch_size
+
+
+class _SceneList(torch.utils.data.Dataset):
+    def __init__(self, scenes: list[Scene]) -> None:
+        self.scenes = scenes
+
+    def __len__(self) -> int:
+        return len(self.scenes)
+
+    def __getitem__(self, i: int) -> Scene:
+        return self.scenes[i]
+
+
+class TrafficDataModule(pl.LightningDataModule):
+    """Highway scenes, generated or read from HighD.
+
+    Args:
+        data_dir: the ``data/`` folder of a HighD release (``NN_tracks.csv`` ...); None generates
+            traffic into ``cache_dir`` instead.
+        recordings, duration, flow, lanes, section_length, seed: the generator (see
+            :class:`~datamodules.sims.highway_traffic.TrafficSettings`).
+        steps: frames per scene after downsampling; frame_step: keep every k-th frame (25 Hz / k).
+        scene_stride: scenes start every that many downsampled frames.
+        lane_change_fraction: target share of lane-changing trajectories in the loss (paper: 30 %).
+        val_recordings: how many recordings (the last ones) are held out for validation and test.
+    """
+
+    def __init__(
+        self,
+        data_dir: str | None = None,
+        recordings: PositiveInt = 3,
+        duration: float = 60.0,
+        flow: float = 1.2,
+        lanes: PositiveInt = 3,
+        section_length: float = 400.0,
+        seed: int = 0,
+        steps: PositiveInt = 20,
+        frame_step: PositiveInt = 5,
+        scene_stride: PositiveInt = 4,
+        lane_change_fraction: float = 0.3,
+        val_recordings: PositiveInt = 1,
+        batch_size: PositiveInt = 8,
+        cache_dir: str = "data",
+    ) -> None:
+        super().__init__()
+        if not 0.0 <= lane_change_fraction < 1.0:
+            raise ValueError(f"data.lane_change_fraction must be in [0, 1), got {lane_change_fraction}")
+        if data_dir is None and val_recordings >= recordings:
+            raise ValueError(f"data.val_recordings={val_recordings} must be below data.recordings={recordings}")
+        self.save_hyperparameters(logger=False)
+        self.settings = TrafficSettings(lanes=lanes, section_length=section_length, flow=flow, duration=duration,
+                                        recordings=recordings)
+        self.cache = None if data_dir else FileSetCache(Path(cache_dir), "traffic", generation_settings(self.settings, seed))
+        self.scenes: dict[str, list[Scene]] = {}
+        self.context: torch.Tensor | None = None
+
+    @property
+    def data_folder(self) -> Path:
+        return Path(self.hparams.data_dir) if self.hparams.data_dir else self.cache.folder
+
+    @property
+    def fingerprint(self) -> str:
+        if self.cache is not None:
+            return self.cache.fingerprint
+        return f"highd:{self.data_folder.resolve()}"
+
+    def prepare_data(self) -> None:
+        if self.cache is not None:
+            self.cache.ensure(lambda folder: write_traffic_recordings(self.settings, self.hparams.seed, folder))
+        else:
+            for index in list_recordings(self.data_folder):  # fail early, naming the file and column
+                read_recording(self.data_folder, index)
+
+    def setup(self, stage: str | None = None) -> None:
+        if self.scenes:
+            return
+        h = self.hparams
+        if self.cache is not None:
+            self.cache.verify()
+        indices = list_recordings(self.data_folder)
+        if len(indices) <= h.val_recordings:
+            raise ValueError(f"{self.data_folder}: {len(indices)} recordings, need more than data.val_recordings={h.val_recordings}")
+        rng = np.random.default_rng(h.seed)
+        split = {"train": indices[:-h.val_recordings], "val": indices[-h.val_recordings:]}
+        markings = []
+        for name, chosen in split.items():
+            scenes = []
+            for index in chosen:
+                recording = read_recording(self.data_folder, index)
+                for side in ("upper", "lower"):
+                    m = recording.lane_markings(side)
+                    if len(m) == h.lanes + 1:
+                        markings.append(m[::-1] if side == "upper" else m)
+                scenes += scenes_from_recording(recording, h.steps, h.frame_step, h.scene_stride,
+                                                h.lane_change_fraction if name == "train" else 0.0, rng,
+                                                lanes=h.lanes, style_columns=tuple(STYLE_COLUMNS.values()))
+            if not scenes:
+                raise ValueError(f"{self.data_folder}: no {h.lanes}-lane scenes of {h.steps} steps in recordings {chosen}")
+            self.scenes[name] = scenes
+        # context: lane markings relative to the leftmost one, averaged over recordings (section 6.2)
+        self.context = torch.tensor(np.mean([np.abs(m - m[0]) for m in markings], axis=0), dtype=torch.float32)
+
+    def _loader(self, split: str, shuffle: bool) -> DataLoader:
+        scenes = self.scenes[split]
+        sampler = SimilarSizeBatchSampler([s.num_agents for s in scenes], self.hparams.batch_size, shuffle,
+                                          self.hparams.seed)
+        return DataLoader(_SceneList(scenes), batch_sampler=sampler,
+                          collate_fn=lambda batch: collate_scenes(batch, self.context))
+
+    def train_dataloader(self) -> DataLoader:
+        return self._loader("train", shuffle=True)
+
+    def val_dataloader(self) -> DataLoader:
+        return self._loader("val", shuffle=False)
+
+    def test_dataloader(self) -> DataLoader:
+        return self._loader("val", shuffle=False)
