@@ -128,6 +128,7 @@ class TrafficDataModule(pl.LightningDataModule):
         self.cache = None if data_dir else FileSetCache(Path(cache_dir), "traffic", generation_settings(self.settings, seed))
         self.scenes: dict[str, list[Scene]] = {}
         self.context: torch.Tensor | None = None
+        self.action_scale: torch.Tensor | None = None
 
     @property
     def data_folder(self) -> Path:
@@ -174,6 +175,17 @@ class TrafficDataModule(pl.LightningDataModule):
             self.scenes[name] = scenes
         # context: lane markings relative to the leftmost one, averaged over recordings (section 6.2)
         self.context = torch.tensor(np.mean([np.abs(m - m[0]) for m in markings], axis=0), dtype=torch.float32)
+        self.action_scale = self.action_std(self.scenes["train"])
+
+    @staticmethod
+    def action_std(scenes: list[Scene]) -> torch.Tensor:
+        """Per-axis std of (dl, dv) over consecutive alive steps of the training scenes: the
+        policy's unit of action (its Gaussian has unit variance in these units)."""
+        steps = []
+        for s in scenes:
+            both = s.alive[1:] & s.alive[:-1]
+            steps.append((s.states[1:] - s.states[:-1])[both])
+        return torch.from_numpy(np.concatenate(steps).std(axis=0)).float().clamp(min=1e-3)
 
     def _loader(self, split: str, shuffle: bool) -> DataLoader:
         scenes = self.scenes[split]

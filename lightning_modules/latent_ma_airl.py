@@ -1,0 +1,326 @@
+"""Latent multi-agent AIRL for birth-death Markov games (paper "Multi-agent Adversarial Inverse
+Reinforcement Learning with Latent Variables"), trained by its Algorithm 1.
+
+Per step of Algorithm 1, on a batch of expert scenes tau_E (agents in ``batch["train"]`` are the
+ones generated and scored; every other agent is held at its expert states):
+
+1. z ~ p(z) = N(0, I), z_E ~ q(z | tau_E);
+2. tau = rollout(pi, z), tau_hat_E = rollout(pi, z_E): autoregressive through the deterministic
+   transition s_t+1 = s_t + a_t (section 6.1), actions reparameterised, differentiable;
+3. D(s, a, z) = exp(r) / (exp(r) + pi(a | s, z))  (eq. 11), i.e. logit D = r(s_t, s_t+1 | z) - log pi;
+   L_D = -log D(tau_E, z_E) - log(1 - D(tau_hat_E, z_E)) - log(1 - D(tau, z))  (eqs. 12-14);
+4. L_G = -log D(tau, z) + reconstruction ||tau_hat_E - tau_E||_2  (Algorithm 1, eqs. 15-16);
+5. L_Q = KL(q(z | tau_E) || p(z)) (eq. 10 in closed form). The reconstruction term reaches q
+   through the reparameterised z_E, which makes q(z | tau) and pi(a | s, z) an encoder-decoder pair
+   as the paper describes (without it L_Q alone would collapse q onto the prior).
+
+Ablations (Table 1) are configuration: ``latent_dim=0`` ("w/o latent": no z, no q),
+``recurrent=False`` with ``latent_dim=0`` ("w/o lstm & latent").
+
+Deviation, stated: the policy's Gaussian has unit variance in *normalised* action units (the data
+module's per-axis action std) inside D, as in the paper; rollouts add reparameterised noise scaled
+by ``rollout_noise`` (unit variance would spread a 5 Hz step over the whole road).
+"""
+
+from __future__ import annotations
+
+import math
+
+import lightning.pytorch as pl
+import torch
+import torch.nn.functional as F
+from jsonargparse.typing import NonNegativeInt, PositiveFloat, PositiveInt
+
+from lightning_modules.components.airl_networks import InferenceNetwork, LatentPolicy, RewardNetwork
+from lightning_modules.metrics.traffic import collisions, headways, off_road
+
+
+class LatentMultiAgentAIRL(pl.LightningModule):
+    """Args:
+        latent_dim: size of z (0: no latent variable, no inference network).
+        recurrent: LSTM policy (False: feed-forward on the current encoding).
+        hidden: width of every encoder, LSTM and head.
+        lr, disc_lr: Adam learning rates of policy + inference and of the reward (discriminator).
+        rollout_noise: std of the reparameterised action noise in rollouts (normalised units).
+        reconstruction_weight: weight of ||tau_hat_E - tau_E|| (metres / 10) in L_G.
+        eval_samples: z samples per trajectory for the min-over-samples metrics (paper: 10).
+        val_samples: the same at validation (cheaper).
+        context_dim: length of the context vector (lane markings: lanes + 1).
+    """
+
+    def __init__(
+        self,
+        latent_dim: NonNegativeInt = 4,
+        recurrent: bool = True,
+        hidden: PositiveInt = 64,
+        lr: PositiveFloat = 1e-3,
+        disc_lr: PositiveFloat = 1e-3,
+        rollout_noise: float = 0.1,
+        reconstruction_weight: float = 1.0,
+        eval_samples: PositiveInt = 10,
+        val_samples: PositiveInt = 3,
+        context_dim: PositiveInt = 4,
+    ) -> None:
+        super().__init__()
+        self.save_hyperparameters(logger=False)
+        self.automatic_optimization = False
+        self.policy = LatentPolicy(context_dim, latent_dim, hidden=hidden, recurrent=recurrent)
+        self.reward = RewardNetwork(context_dim, latent_dim, hidden=hidden)
+        self.inference = InferenceNetwork(context_dim, latent_dim, hidden=hidden) if latent_dim else None
+        self.register_buffer("action_scale", torch.ones(4))
+        self._test = None
+
+    # ---- set-up -------------------------------------------------------------------------------
+    def setup(self, stage: str) -> None:
+        dm = getattr(self.trainer, "datamodule", None) if self._trainer is not None else None
+        if dm is None:
+            return
+        if stage == "fit" and getattr(dm, "action_scale", None) is not None:
+            self.action_scale.copy_(dm.action_scale)
+        context = getattr(dm, "context", None)
+        if context is not None and context.numel() != self.hparams.context_dim:
+            raise ValueError(f"model.init_args.context_dim={self.hparams.context_dim} but the data's context has "
+                             f"{context.numel()} entries (lane markings); set model.init_args.context_dim: {context.numel()}")
+
+    # ---- pieces -------------------------------------------------------------------------------
+    @property
+    def latent(self) -> bool:
+        return self.hparams.latent_dim > 0
+
+    def prior_sample(self, batch: dict) -> torch.Tensor | None:
+        if not self.latent:
+            return None
+        b, n = batch["train"].shape
+        return torch.randn(b, n, self.hparams.latent_dim, device=self.device)
+
+    def encodings(self, encoder, states: torch.Tensor, batch: dict) -> torch.Tensor:
+        """Encodings ``[B, T, N, E]`` of a trajectory in which the ego agents (``train``) follow
+        ``states`` and every other agent its expert states."""
+        ego_mask = batch["train"][:, None, :, None]
+        ego = torch.where(ego_mask, states, batch["state"])
+        size = batch["size"].unsqueeze(1).expand(-1, states.shape[1], -1, -1)
+        return encoder(ego, batch["state"], batch["alive"], size, size, batch["context"][:, None])
+
+    def rollout(self, batch: dict, z: torch.Tensor | None, noise: float) -> tuple[torch.Tensor, torch.Tensor]:
+        """Autoregressive rollout of the ego agents from their expert state at t = 0.
+        Returns ``states [B, T, N, 4]`` and normalised ``actions [B, T-1, N, 4]``."""
+        expert, alive, ego = batch["state"], batch["alive"], batch["train"]
+        size = batch["size"]
+        context = batch["context"]
+        current = expert[:, 0]
+        states, actions, memory = [current], [], None
+        for t in range(expert.shape[1] - 1):
+            ego_state = torch.where(ego[..., None], current, expert[:, t])
+            enc = self.policy.encoder(ego_state, expert[:, t], alive[:, t], size, size, context)
+            mean, memory = self.policy.step(enc, z, memory)
+            action = mean + noise * torch.randn_like(mean) if noise > 0 else mean
+            nxt = ego_state + action * self.action_scale
+            current = torch.where(ego[..., None], nxt, expert[:, t + 1])
+            states.append(current)
+            actions.append(action)
+        return torch.stack(states, 1), torch.stack(actions, 1)
+
+    def log_policy(self, states: torch.Tensor, actions: torch.Tensor, batch: dict, z) -> torch.Tensor:
+        """log pi(a_t | s_t, z) ``[B, T-1, N]`` under the unit-variance Gaussian (normalised units)."""
+        enc = self.encodings(self.policy.encoder, states, batch)
+        mean = self.policy.sequence(enc[:, :-1], z)
+        d = actions.shape[-1]
+        return -0.5 * (actions - mean).square().sum(-1) - 0.5 * d * math.log(2 * math.pi)
+
+    def discriminator_logits(self, states, actions, batch, z) -> torch.Tensor:
+        """logit D = r(s_t, s_t+1 | z) - log pi(a_t | s_t, z), ``[B, T-1, N]`` (eq. 11)."""
+        enc = self.encodings(self.reward.encoder, states, batch)
+        return self.reward(enc, z) - self.log_policy(states, actions, batch, z)
+
+    def expert_actions(self, batch: dict) -> torch.Tensor:
+        ego = batch["train"][:, None, :, None]
+        return torch.where(ego, batch["action"], torch.zeros_like(batch["action"])) / self.action_scale
+
+    def infer(self, batch: dict):
+        if not self.latent:
+            return None
+        return self.inference(self.encodings(self.inference.encoder, batch["state"], batch))
+
+    @staticmethod
+    def masked_mean(values: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+        """Mean of ``values [B, T, N]`` over the ego agents ``mask [B, N]``."""
+        m = mask[:, None, :].expand_as(values).to(values)
+        return (values * m).sum() / m.sum().clamp(min=1)
+
+    @staticmethod
+    def position_error(states: torch.Tensor, expert: torch.Tensor) -> torch.Tensor:
+        """Euclidean position error ``[B, T, N]`` in metres."""
+        return (states[..., :2] - expert[..., :2]).norm(dim=-1)
+
+    # ---- Algorithm 1 --------------------------------------------------------------------------
+    def generate(self, batch: dict) -> dict:
+        """Steps 1-2: z, z_E ~ q(z | tau_E), and the rollouts tau (from z) and tau_hat_E (from z_E)."""
+        q = self.infer(batch)
+        z_e = q.rsample() if q is not None else None
+        z = self.prior_sample(batch)
+        noise = self.hparams.rollout_noise
+        tau, tau_a = self.rollout(batch, z, noise)
+        tau_e_hat, tau_e_hat_a = self.rollout(batch, z_e, noise) if self.latent else (tau, tau_a)
+        return {"q": q, "z": z, "z_e": z_e, "tau": tau, "tau_a": tau_a, "tau_e_hat": tau_e_hat,
+                "tau_e_hat_a": tau_e_hat_a}
+
+    def bce(self, logits: torch.Tensor, target: float, ego: torch.Tensor) -> torch.Tensor:
+        loss = F.binary_cross_entropy_with_logits(logits, torch.full_like(logits, target), reduction="none")
+        return self.masked_mean(loss, ego)
+
+    def discriminator_loss(self, batch: dict, gen: dict) -> dict[str, torch.Tensor]:
+        """L_D (eqs. 12-14): expert vs the two generated sets; generated trajectories and z_E detached."""
+        ego = batch["train"]
+        zd = gen["z_e"].detach() if gen["z_e"] is not None else None
+        logit_e = self.discriminator_logits(batch["state"], self.expert_actions(batch), batch, zd)
+        logit_hat = self.discriminator_logits(gen["tau_e_hat"].detach(), gen["tau_e_hat_a"].detach(), batch, zd)
+        logit_gen = self.discriminator_logits(gen["tau"].detach(), gen["tau_a"].detach(), batch, gen["z"])
+        loss = self.bce(logit_e, 1.0, ego) + self.bce(logit_hat, 0.0, ego) + self.bce(logit_gen, 0.0, ego)
+        with torch.no_grad():
+            d_expert = self.masked_mean(torch.sigmoid(logit_e), ego)
+            d_generated = self.masked_mean(torch.sigmoid(logit_gen), ego)
+        return {"loss_d": loss, "d_expert": d_expert, "d_generated": d_generated}
+
+    def generator_loss(self, batch: dict, gen: dict) -> dict[str, torch.Tensor]:
+        """L_G = -log D(tau, z) + reconstruction (eqs. 15-16) and L_Q = KL(q || p) (eq. 10)."""
+        ego = batch["train"]
+        adversarial = self.bce(self.discriminator_logits(gen["tau"], gen["tau_a"], batch, gen["z"]), 1.0, ego)
+        reconstruction = self.masked_mean(self.position_error(gen["tau_e_hat"], batch["state"]), ego)
+        loss_g = adversarial + self.hparams.reconstruction_weight * reconstruction / 10.0
+        q = gen["q"]
+        if q is not None:
+            prior = torch.distributions.Normal(torch.zeros_like(q.loc), torch.ones_like(q.scale))
+            kl = torch.distributions.kl_divergence(q, prior).sum(-1)  # [B, N]
+            loss_q = (kl * ego).sum() / ego.sum().clamp(min=1)
+        else:
+            loss_q = torch.zeros((), device=self.device)
+        return {"loss_g": loss_g, "loss_q": loss_q, "adversarial": adversarial, "reconstruction_m": reconstruction}
+
+    def training_step(self, batch: dict, batch_idx: int) -> None:
+        if not batch["train"].any():
+            return
+        opt_g, opt_d, *opt_q = self.optimizers()
+        gen = self.generate(batch)
+        d_out = self.discriminator_loss(batch, gen)
+        opt_d.zero_grad()
+        self.manual_backward(d_out["loss_d"], inputs=list(self.reward.parameters()))
+        opt_d.step()
+        g_out = self.generator_loss(batch, gen)  # against the updated discriminator
+        generator_params = list(self.policy.parameters()) + (list(self.inference.parameters()) if self.latent else [])
+        opt_g.zero_grad()
+        for opt in opt_q:
+            opt.zero_grad()
+        self.manual_backward(g_out["loss_g"] + g_out["loss_q"], inputs=generator_params)
+        opt_g.step()
+        for opt in opt_q:
+            opt.step()
+        b = int(batch["train"].sum())
+        self.log_dict({f"train/{k}": v.detach() for k, v in {**d_out, **g_out}.items()}, on_step=True, on_epoch=True,
+                      batch_size=b)
+
+    def configure_optimizers(self):
+        optimizers = [torch.optim.Adam(self.policy.parameters(), lr=self.hparams.lr),
+                      torch.optim.Adam(self.reward.parameters(), lr=self.hparams.disc_lr)]
+        if self.latent:
+            optimizers.append(torch.optim.Adam(self.inference.parameters(), lr=self.hparams.lr))
+        return optimizers
+
+    # ---- evaluation (Table 1) -------------------------------------------------------------------
+    @torch.no_grad()
+    def sample_rollouts(self, batch: dict, samples: int) -> torch.Tensor:
+        """``[K, B, T, N, 4]``: mean-action rollouts for K samples of z from the prior."""
+        return torch.stack([self.rollout(batch, self.prior_sample(batch), noise=0.0)[0] for _ in range(samples)])
+
+    @torch.no_grad()
+    def rollout_statistics(self, rollouts: torch.Tensor, batch: dict) -> dict[str, torch.Tensor]:
+        """Per ego trajectory (flattened over K and the ego agents): ADE, FDE (min over K), speed
+        min / max, bad final state, and the DHW / TTC values where defined."""
+        ego = batch["train"]
+        error = self.position_error(rollouts, batch["state"].unsqueeze(0))  # [K, B, T, N]
+        ade = error.mean(2).min(0).values[ego]
+        fde = error[:, :, -1].min(0).values[ego]
+        return {"ade": ade, "fde": fde, **self.emergent(rollouts, batch)}
+
+    @torch.no_grad()
+    def emergent(self, states: torch.Tensor, batch: dict) -> dict[str, torch.Tensor]:
+        """Emergent statistics of ego trajectories ``states [K, B, T, N, 4]`` among the expert others."""
+        ego = batch["train"]
+        markings = batch["context"][0]
+        k = states.shape[0]
+        expert = batch["state"].unsqueeze(0).expand_as(states)
+        combined = torch.where(ego[None, :, None, :, None], states, expert)
+        alive = batch["alive"].unsqueeze(0).expand(k, -1, -1, -1)
+        size = batch["size"][None, :, None].expand(k, -1, states.shape[2], -1, -1)
+        speed = combined[..., 2:].norm(dim=-1)  # [K, B, T, N]
+        ego_k = ego.unsqueeze(0).expand(k, -1, -1)
+        final = combined[:, :, -1]
+        bad = off_road(final, markings) | collisions(final, alive[:, :, -1], size[:, :, -1])
+        dhw, ttc, _ = headways(combined, alive, size[..., 0], markings)
+        ego_t = ego[None, :, None, :].expand_as(dhw)
+        return {
+            "speed_min": speed.min(2).values[ego_k], "speed_max": speed.max(2).values[ego_k],
+            "bad_final": bad[ego_k].float(),
+            "dhw": dhw[ego_t & torch.isfinite(dhw)], "ttc": ttc[ego_t & torch.isfinite(ttc)],
+        }
+
+    def validation_step(self, batch: dict, batch_idx: int) -> None:
+        if not batch["train"].any():
+            return
+        with torch.no_grad():
+            gen = self.generate(batch)
+            out = {**self.discriminator_loss(batch, gen), **self.generator_loss(batch, gen)}
+            stats = self.rollout_statistics(self.sample_rollouts(batch, self.hparams.val_samples), batch)
+        b = int(batch["train"].sum())
+        self.log_dict({f"val/{k}": v for k, v in out.items()}, on_epoch=True, batch_size=b)
+        self.log("val/ade_min", stats["ade"].mean(), on_epoch=True, batch_size=b, prog_bar=True)
+        self.log("val/fde_min", stats["fde"].mean(), on_epoch=True, batch_size=b)
+
+    def on_test_epoch_start(self) -> None:
+        self._test = {"model": {}, "expert": {}, "z": [], "style": []}
+
+    def test_step(self, batch: dict, batch_idx: int) -> None:
+        if not batch["train"].any():
+            return
+        rollouts = self.sample_rollouts(batch, self.hparams.eval_samples)
+        for key, value in self.rollout_statistics(rollouts, batch).items():
+            self._test["model"].setdefault(key, []).append(value.cpu())
+        for key, value in self.emergent(batch["state"].unsqueeze(0), batch).items():
+            self._test["expert"].setdefault(key, []).append(value.cpu())
+        if self.latent:
+            q = self.infer(batch)
+            self._test["z"].append(q.loc[batch["train"]].cpu())
+            self._test["style"].append(batch["style"][batch["train"]].cpu())
+        if "figure_batch" not in self._test:
+            scene = int(torch.nonzero(batch["train"].any(-1))[0, 0])  # a scene with a generated agent
+            self._test["figure_batch"] = {k: v[scene:scene + 1] for k, v in batch.items()}
+
+    def on_test_epoch_end(self) -> None:
+        from lightning_modules.metrics.style_recovery import style_r2
+
+        metrics = {}
+        names = {"ade": "ade_min{k}", "fde": "fde_min{k}", "speed_min": "speed_min", "speed_max": "speed_max",
+                 "bad_final": "bad_final_rate", "dhw": "dhw_mean", "ttc": "ttc_mean"}
+        for source, prefix in (("model", "test/"), ("expert", "test/expert_")):
+            for key, values in self._test[source].items():
+                value = torch.cat(values)
+                name = names[key].format(k=self.hparams.eval_samples)
+                metrics[prefix + name] = float(value.mean()) if value.numel() else float("nan")
+        if self._test["z"]:
+            from datamodules.formats.highd import STYLE_COLUMNS
+
+            r2 = style_r2(torch.cat(self._test["z"]), torch.cat(self._test["style"]))
+            for name, value in zip(STYLE_COLUMNS, r2):
+                metrics[f"test/style_r2_{name}"] = float(value)
+        for logger in self.trainer.loggers:
+            logger.log_metrics(metrics, step=self.global_step)
+        self.test_metrics = metrics
+        if "figure_batch" in self._test:
+            self._log_figures(self._test["figure_batch"])
+
+    def _log_figures(self, batch: dict) -> None:
+        from lightning_modules.logging_utils import log_figure
+        from lightning_modules.plots.traffic import reward_heatmap, rollout_density
+
+        rollouts = self.sample_rollouts(batch, 30)
+        log_figure(self.trainer, rollout_density(rollouts, batch), "figures/traffic_rollouts.png")
+        log_figure(self.trainer, reward_heatmap(self, batch), "figures/traffic_reward.png")

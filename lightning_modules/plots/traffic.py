@@ -1,0 +1,78 @@
+"""Figures of the latent MA-AIRL paper on the traffic scenes: rollouts over many z against the
+expert trajectory (Figure 3) and the learned reward over a grid of next positions (Figure 5)."""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+
+
+def _plt():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def first_ego(batch: dict) -> int:
+    return int(torch.nonzero(batch["train"][0])[0, 0])
+
+
+def rollout_density(rollouts: torch.Tensor, batch: dict):
+    """Figure 3: ``rollouts [K, 1, T, N, 4]`` of the first ego agent of the scene, with the expert."""
+    plt = _plt()
+    i = first_ego(batch)
+    markings = batch["context"][0].cpu().numpy()
+    fig, ax = plt.subplots(figsize=(8, 2.6))
+    for m in markings:
+        ax.axhline(m, color="grey", lw=0.8, ls="-" if m in (markings[0], markings[-1]) else "--")
+    paths = rollouts[:, 0, :, i, :2].cpu().numpy()
+    for p in paths:
+        ax.plot(p[:, 0], p[:, 1], color="tab:blue", alpha=0.25, lw=1)
+    expert = batch["state"][0, :, i, :2].cpu().numpy()
+    ax.plot(expert[:, 0], expert[:, 1], color="black", lw=2, label="expert")
+    ax.set_xlabel("x (m)")
+    ax.set_ylabel("y (m)")
+    ax.invert_yaxis()
+    ax.set_title(f"{len(paths)} rollouts, z ~ p(z), other vehicles at their expert states", fontsize=9)
+    ax.legend(loc="upper right", fontsize=8)
+    fig.tight_layout()
+    return fig
+
+
+@torch.no_grad()
+def reward_heatmap(model, batch: dict, cells: int = 41):
+    """Figure 5: r(s_0, s_1) of the first ego agent for next positions on a grid around it
+    (velocity kept), z = the inferred q-mean (or none)."""
+    plt = _plt()
+    i = first_ego(batch)
+    state = batch["state"]
+    s0 = state[0, 0, i]
+    dt_dx = max(float(state[0, 1, i, 0] - s0[0]), 1.0)
+    xs = torch.linspace(0.0, 2.0 * dt_dx, cells)
+    markings = batch["context"][0]
+    ys = torch.linspace(float(markings[0]), float(markings[-1]), cells)
+    grid_x, grid_y = torch.meshgrid(xs, ys, indexing="xy")
+    g = cells * cells
+    expanded = {k: v.expand(g, *v.shape[1:]).clone() if torch.is_tensor(v) else v for k, v in batch.items()}
+    states = expanded["state"][:, :2].clone()
+    states[:, 1, i, 0] = s0[0] + grid_x.flatten()
+    states[:, 1, i, 1] = grid_y.flatten()
+    sub = {**expanded, "state": expanded["state"][:, :2], "alive": expanded["alive"][:, :2]}
+    q = model.infer({**expanded}) if model.latent else None
+    z = q.loc if q is not None else None
+    enc = model.encodings(model.reward.encoder, states, sub)
+    r = model.reward(enc, z)[:, 0, i].reshape(cells, cells).cpu().numpy()
+    fig, ax = plt.subplots(figsize=(5, 3))
+    image = ax.imshow(r, origin="upper", aspect="auto", extent=[0, float(xs[-1]), float(ys[-1]), float(ys[0])], cmap="viridis")
+    ax.scatter([float(state[0, 1, i, 0] - s0[0])], [float(state[0, 1, i, 1])], c="red", s=20, label="expert next")
+    for m in markings.cpu().numpy():
+        ax.axhline(m, color="white", lw=0.6, ls="--")
+    ax.set_xlabel("advance along the road (m)")
+    ax.set_ylabel("y (m)")
+    ax.legend(fontsize=7, loc="upper right")
+    fig.colorbar(image, ax=ax, label="r(s_t, s_t+1)")
+    fig.tight_layout()
+    return fig
