@@ -1,0 +1,132 @@
+"""Latent MA-AIRL pieces: the permutation-invariant encoder, the traffic statistics against hand
+computations, style recovery, and a tiny Algorithm 1 run."""
+
+import math
+
+import pytest
+import torch
+
+from lightning_modules.components.social_encoder import SocialEncoder
+from lightning_modules.latent_ma_airl import LatentMultiAgentAIRL
+from lightning_modules.metrics.style_recovery import style_r2
+from lightning_modules.metrics.traffic import collisions, headways, lane_index, off_road
+
+MARKINGS = torch.tensor([0.0, 4.0, 8.0, 12.0])
+
+
+def random_scene(n=6, t=3, seed=0):
+    g = torch.Generator().manual_seed(seed)
+    state = torch.stack([torch.rand(t, n, generator=g) * 300, torch.rand(t, n, generator=g) * 12,
+                         25 + torch.randn(t, n, generator=g), 0.3 * torch.randn(t, n, generator=g)], -1)
+    size = torch.stack([4 + torch.rand(n, generator=g), 1.8 + 0.2 * torch.rand(n, generator=g)], -1).expand(t, n, 2)
+    return state, size
+
+
+def test_encoder_is_permutation_equivariant_and_ignores_masked_agents():
+    torch.manual_seed(0)
+    encoder = SocialEncoder(context_dim=4, hidden=16)
+    state, size = random_scene()
+    alive = torch.ones(3, 6, dtype=torch.bool)
+    alive[:, 5] = False
+    context = MARKINGS.expand(3, 4)
+    out = encoder(state, state, alive, size, size, context)
+    perm = torch.tensor([3, 0, 5, 1, 4, 2])
+    permuted = encoder(state[:, perm], state[:, perm], alive[:, perm], size[:, perm], size[:, perm], context)
+    torch.testing.assert_close(permuted, out[:, perm], atol=1e-5, rtol=1e-5)  # each agent's encoding follows it
+    moved = state.clone()
+    moved[:, 5] = torch.tensor([1e4, 1e4, 1e4, 1e4])  # the masked agent's state is irrelevant
+    again = encoder(moved, moved, alive, size, size, context)
+    torch.testing.assert_close(again[:, :5], out[:, :5])
+    alone = torch.zeros(3, 6, dtype=torch.bool)
+    alone[:, 0] = True
+    solo = encoder(state, state, alone, size, size, context)
+    assert torch.isfinite(solo).all() and (solo[:, 0, :16] == 0).all()  # nobody else: empty social embedding
+
+
+def test_headways_ttc_collisions_and_off_road_match_hand_computed_values():
+    # three cars in lane 1 (y = 6) at x = 0, 30, 100 (length 4), one car in lane 0 at x = 10
+    state = torch.tensor([[0.0, 6.0, 30.0, 0.0], [30.0, 6.0, 25.0, 0.0], [100.0, 6.0, 35.0, 0.0], [10.0, 2.0, 20.0, 0.0]])
+    alive = torch.tensor([True, True, True, True])
+    length = torch.full((4,), 4.0)
+    dhw, ttc, preceding = headways(state, alive, length, MARKINGS)
+    assert preceding.tolist() == [1, 2, -1, -1]
+    torch.testing.assert_close(dhw[:2], torch.tensor([26.0, 66.0]))
+    assert math.isnan(dhw[2]) and math.isnan(dhw[3])
+    torch.testing.assert_close(ttc[0], torch.tensor(26.0 / 5.0))  # closing at 5 m/s
+    assert math.isnan(ttc[1])  # the car ahead is faster: never collides
+    alive[1] = False  # a dead preceding vehicle does not count
+    dhw, _, preceding = headways(state, alive, length, MARKINGS)
+    assert preceding[0] == 2 and dhw[0] == pytest.approx(96.0)
+    assert lane_index(torch.tensor([-1.0, 1.0, 5.0, 11.0, 13.0]), MARKINGS).tolist() == [-1, 0, 1, 2, 3]
+    boxes = torch.tensor([[0.0, 6.0, 0, 0], [3.0, 6.5, 0, 0], [20.0, 6.0, 0, 0]])
+    size = torch.tensor([[4.0, 2.0]] * 3)
+    assert collisions(boxes, torch.ones(3, dtype=torch.bool), size).tolist() == [True, True, False]
+    assert off_road(torch.tensor([[0.0, -0.5, 0, 0], [0.0, 6.0, 0, 0]]), MARKINGS).tolist() == [True, False]
+
+
+def test_style_r2_is_one_for_a_linear_code_and_near_zero_for_noise():
+    g = torch.Generator().manual_seed(0)
+    z = torch.randn(500, 3, generator=g)
+    style = torch.stack([2 * z[:, 0] - z[:, 2] + 1, torch.randn(500, generator=g)], -1)
+    r2 = style_r2(z, style)
+    assert r2[0] == pytest.approx(1.0, abs=1e-6) and abs(float(r2[1])) < 0.02
+
+
+@pytest.fixture(scope="module")
+def tiny_traffic(tmp_path_factory):
+    from datamodules.traffic import TrafficDataModule
+
+    dm = TrafficDataModule(recordings=2, duration=12.0, section_length=200.0, flow=1.0, steps=6, frame_step=5,
+                           scene_stride=2, batch_size=4, cache_dir=str(tmp_path_factory.mktemp("traffic")))
+    dm.prepare_data()
+    dm.setup()
+    return dm
+
+
+def test_rollout_moves_only_the_generated_agents_and_follows_the_transition(tiny_traffic):
+    torch.manual_seed(0)
+    model = LatentMultiAgentAIRL(latent_dim=2, hidden=16)
+    model.action_scale.copy_(tiny_traffic.action_scale)
+    batch = next(iter(tiny_traffic.train_dataloader()))
+    states, actions = model.rollout(batch, model.prior_sample(batch), noise=0.0)
+    ego = batch["train"]
+    others = ~ego[:, None, :].expand_as(batch["alive"]) & batch["alive"]
+    torch.testing.assert_close(states[others], batch["state"][others])  # held at their expert states
+    step = states[:, 1:] - states[:, :-1]
+    e = ego[:, None, :].expand(-1, step.shape[1], -1)
+    torch.testing.assert_close(step[e], (actions * model.action_scale)[e])  # s_t+1 = s_t + a_t (section 6.1)
+    assert states.requires_grad  # differentiable rollouts
+
+
+def test_a_tiny_algorithm_1_run_decreases_the_kl_and_moves_the_discriminator(tiny_traffic):
+    torch.manual_seed(0)
+    model = LatentMultiAgentAIRL(latent_dim=2, hidden=16, lr=3e-3, disc_lr=3e-3)
+    model.action_scale.copy_(tiny_traffic.action_scale)
+    batch = next(iter(b for b in tiny_traffic.train_dataloader() if b["train"].any()))
+    opt_g, opt_d, opt_q = (o for o in model.configure_optimizers())
+    history = []
+    for _ in range(25):
+        gen = model.generate(batch)
+        d = model.discriminator_loss(batch, gen)
+        opt_d.zero_grad()
+        d["loss_d"].backward(inputs=list(model.reward.parameters()))
+        opt_d.step()
+        g = model.generator_loss(batch, gen)
+        opt_g.zero_grad()
+        opt_q.zero_grad()
+        (g["loss_g"] + g["loss_q"]).backward(inputs=list(model.policy.parameters()) + list(model.inference.parameters()))
+        opt_g.step()
+        opt_q.step()
+        history.append((float(d["loss_d"]), float(g["loss_q"]), float(d["d_expert"]), float(d["d_generated"])))
+    first, last = history[0], history[-1]
+    assert last[0] < first[0]  # D learns to tell expert from generated
+    assert last[2] > last[3]  # and scores the expert higher
+    assert min(h[1] for h in history[-5:]) < history[0][1] or history[0][1] < 1e-3  # L_Q goes down
+
+
+def test_ablation_configs_build_the_paper_variants():
+    no_latent = LatentMultiAgentAIRL(latent_dim=0)
+    assert no_latent.inference is None and no_latent.policy.lstm is not None
+    flat = LatentMultiAgentAIRL(latent_dim=0, recurrent=False)
+    assert flat.policy.lstm is None and len(flat.configure_optimizers()) == 2
+    assert len(LatentMultiAgentAIRL(latent_dim=4).configure_optimizers()) == 3
