@@ -1,0 +1,21 @@
+# Table 1 of the latent MA-AIRL paper on generated highway traffic, CPU scale: the two ablations
+# and the full model, with the expert data's statistics logged beside each (test/expert_*).
+name: maairl-table1-cpu
+base: [configs/maairl/base.yaml]
+variants:
+  wo_lstm_latent: {configs: [configs/maairl/wo_lstm_latent.yaml]}
+  wo_latent: {configs: [configs/maairl/wo_latent.yaml]}
+  w_latent: {configs: [configs/maairl/w_latent.yaml]}
+seeds: [0]
+metrics:
+  - test/ade_min10
+  - test/fde_min10
+  - test/speed_min
+  - test/speed_max
+  - test/bad_final_rate
+  - test/dhw_mean
+  - test/ttc_mean
+  - test/expert_speed_min
+  - test/expert_speed_max
+  - test/expert_dhw_mean
+  - test/style_r2_desired_speed
