@@ -55,8 +55,9 @@ def main() -> None:
     print(f"ratio generation/raw render = {gen_fps / raw:.2f} (target >= 0.70)")
 
     torch.manual_seed(0)
-    policy = IntentionPolicy(objective="ids", action_dim=3, pose_dim=3, trunk_channels=(32, 32, 32),
-                             trunk_kernel_sizes=(7, 5, 5), trunk_strides=(2, 1, 1), test_sampling="prior").eval()
+    policy = IntentionPolicy(objective="ids", action_dim=3, pose_dim=3, trunk_channels=(16, 32, 32),
+                             trunk_kernel_sizes=(5, 5, 3), trunk_strides=(2, 2, 1), trunk_padding_mode="replicate",
+                             attention_gain="keypoints", test_sampling="prior").eval()  # configs/isnn/reach/base.yaml
     scene = ReachScene(settings)
     t0 = time.perf_counter()
     outcomes, steps, _ = evaluate(policy, scene, args.eval_configs, args.trials, args.max_steps, 0.015,
