@@ -113,6 +113,7 @@ class ReachDataModule(pl.LightningDataModule):
         demo_lift: tuple[float, float] = (0.0, 0.05),
         demo_approach_gain: float = 0.5,
         demo_noise: float = 0.001,
+        demo_hold_steps: int = 4,
         tolerance: float = 0.015,
         data_dir: str = "data",
         num_workers: int = 0,
@@ -124,7 +125,7 @@ class ReachDataModule(pl.LightningDataModule):
         self.scene_settings = ReachSceneSettings(image_size=image_size, max_step=max_step)
         self.demo_settings = DemonstratorSettings(
             speed=tuple(demo_speed), bend=tuple(demo_bend), lift=tuple(demo_lift), approach_gain=demo_approach_gain,
-            noise=demo_noise, tolerance=tolerance,
+            noise=demo_noise, tolerance=tolerance, hold_steps=demo_hold_steps,
         )
         self.cache = DatasetCache(
             Path(data_dir), "reach", generation_settings(self.scene_settings, self.demo_settings, num_configs, seed)

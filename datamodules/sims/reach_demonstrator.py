@@ -1,6 +1,9 @@
 """A scripted demonstrator for the reach scene that behaves like a person with a space-mouse
 (I-SNN paper, section 5.2): it picks one object, moves towards a point above it along a smooth
-but varied path, slows down as it approaches, and stops within a tolerance.
+but varied path, slows down as it approaches, stops within a tolerance and holds there for
+``hold_steps`` steps, servoing on the point against its own jitter. The held steps show a
+policy what to do once it has arrived (stay); without them no demonstration ever contains a
+state at the goal, and a cloned policy that reaches it keeps going.
 
 Variation between demonstrations (none of it visible in the observation): the cruise speed, the
 bend of the path (a quadratic Bezier curve through a via-point displaced sideways and upwards
@@ -30,6 +33,8 @@ class DemonstratorSettings:
     noise: float = 0.001  # std of the per-step Gaussian jitter, metres
     tolerance: float = 0.015  # success radius around the target point
     max_steps: int = 120
+    hold_steps: int = 4  # recorded steps at the goal after arriving
+    hold_gain: float = 0.5  # servo gain towards the goal while holding
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -78,12 +83,18 @@ def demonstrate(
     cruise = rng.uniform(*settings.speed)
     travelled = 0.0
     images, poses, actions = [], [], []
-    for _ in range(settings.max_steps):
-        if np.linalg.norm(position - goal) <= settings.tolerance:
+    held = 0
+    for _ in range(settings.max_steps + settings.hold_steps):
+        arrived = np.linalg.norm(position - goal) <= settings.tolerance
+        if held >= settings.hold_steps and (arrived or held):
             break
-        remaining = path.length - travelled
-        travelled = min(path.length, travelled + min(cruise, settings.approach_gain * remaining + settings.min_speed))
-        u = path.at(travelled) - position + rng.normal(0.0, settings.noise, size=3)
+        if arrived or held:  # holding: servo on the goal
+            u = settings.hold_gain * (goal - position) + rng.normal(0.0, settings.noise, size=3)
+            held += 1
+        else:
+            remaining = path.length - travelled
+            travelled = min(path.length, travelled + min(cruise, settings.approach_gain * remaining + settings.min_speed))
+            u = path.at(travelled) - position + rng.normal(0.0, settings.noise, size=3)
         u = np.clip(u, -scene.settings.max_step, scene.settings.max_step)
         images.append(scene.render())
         poses.append(position.copy())
