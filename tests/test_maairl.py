@@ -117,7 +117,7 @@ def test_a_tiny_algorithm_1_run_decreases_the_kl_and_moves_the_discriminator(tin
         (g["loss_g"] + g["loss_q"]).backward(inputs=list(model.policy.parameters()) + list(model.inference.parameters()))
         opt_g.step()
         opt_q.step()
-        history.append((float(d["loss_d"]), float(g["loss_q"]), float(d["d_expert"]), float(d["d_generated"])))
+        history.append(tuple(float(v.detach()) for v in (d["loss_d"], g["loss_q"], d["d_expert"], d["d_generated"])))
     first, last = history[0], history[-1]
     assert last[0] < first[0]  # D learns to tell expert from generated
     assert last[2] > last[3]  # and scores the expert higher

@@ -51,11 +51,11 @@ def test_reach_fit_evaluates_in_closed_loop_and_trunk_init_works(workdir):
 
     nn_state = torch.load(nn_ckpt, map_location="cpu", weights_only=False)["state_dict"]
     ids = IntentionPolicy(objective="ids", action_dim=3, pose_dim=3, trunk_channels=(4, 4, 4),
-                          trunk_kernel_sizes=(7, 5, 5), trunk_strides=(2, 1, 1))
+                          trunk_kernel_sizes=(5, 5, 3), trunk_strides=(2, 2, 1))  # base.yaml's trunk
     ids.load_trunk(str(nn_ckpt))
     for key, value in ids.net.trunk.state_dict().items():
         assert torch.equal(value, nn_state[f"net.trunk.{key}"])
     other = IntentionPolicy(objective="ids", action_dim=3, pose_dim=3, trunk_channels=(8, 8, 8),
-                            trunk_kernel_sizes=(7, 5, 5), trunk_strides=(2, 1, 1))
+                            trunk_kernel_sizes=(5, 5, 3), trunk_strides=(2, 2, 1))
     with pytest.raises(ValueError, match="init_trunk_from.*does not match"):
         other.load_trunk(str(nn_ckpt))
