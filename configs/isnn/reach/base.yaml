@@ -8,10 +8,10 @@
 #
 # CPU scale (2 cores): 1,404 configurations (3x the paper's 468, cheap to simulate and the
 # strongest lever against overfitting placements), K = 4, a light trunk (16/32/32 channels,
-# strides 2/2/1 -> 16 x 16 keypoint maps, replicate padding), attention gain C, 3 epochs.
+# strides 2/2/1 -> 16 x 16 keypoint maps, replicate padding), attention gain C, 4 epochs.
 seed_everything: 0
 trainer:
-  max_epochs: 3
+  max_epochs: 4
   accelerator: cpu
   devices: 1
   log_every_n_steps: 50
