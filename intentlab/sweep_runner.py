@@ -207,6 +207,18 @@ class SweepRunner:
                 self.client.set_tag(run_id, ERROR_TAG, f"exit code {code}\n{log_tail(log_path)}")
                 self.client.set_terminated(run_id, "FAILED")
 
+    def record_interrupted_finishers(self, children: list[Child]) -> None:
+        """A child can finish in the instant between its end and the runner's bookkeeping (a
+        Ctrl-C there): its FINISHED run then lacks the wall-time tag and the log. Add both now,
+        from the run's own times and the log file the child wrote."""
+        by_hash = {c.config_hash: c for c in children}
+        for run in self.child_runs("FINISHED"):
+            child = by_hash.get(run.data.tags.get(HASH_TAG))
+            if child is None or WALL_TAG in run.data.tags:
+                continue
+            seconds = max(0.0, ((run.info.end_time or run.info.start_time) - run.info.start_time) / 1000)
+            self.record(child, 0, seconds, (self.log_dir / f"{child.name}.log").resolve())
+
     def child_tags(self, child: Child) -> dict[str, str]:
         return {SWEEP_TAG: self.sweep.name, VARIANT_TAG: child.variant, SEED_TAG: str(child.seed),
                 HASH_TAG: child.config_hash}
@@ -236,6 +248,7 @@ class SweepRunner:
         if stale:
             print(f"marked {stale} child run(s) left RUNNING by an earlier runner as KILLED", flush=True)
         children = self.children
+        self.record_interrupted_finishers(children)
         finished = {r.data.tags.get(HASH_TAG) for r in self.child_runs("FINISHED")}
         todo = deque(c for c in children if c.config_hash not in finished)
         counts = Counts(total=len(children), skipped=len(children) - len(todo))
