@@ -196,27 +196,32 @@ class LatentMultiAgentAIRL(pl.LightningModule):
             loss_q = torch.zeros((), device=self.device)
         return {"loss_g": loss_g, "loss_q": loss_q, "adversarial": adversarial, "reconstruction_m": reconstruction}
 
-    def training_step(self, batch: dict, batch_idx: int) -> None:
-        if not batch["train"].any():
-            return
-        opt_g, opt_d, *opt_q = self.optimizers()
+    def update(self, batch: dict, optimizers, backward=None) -> dict[str, torch.Tensor]:
+        """One iteration of Algorithm 1: generate, step D on L_D, then step pi and q on L_G + L_Q
+        against the updated D. ``optimizers`` as from :meth:`configure_optimizers`; ``backward``
+        defaults to ``Tensor.backward`` (``training_step`` passes Lightning's ``manual_backward``)."""
+        backward = backward or (lambda loss, **kw: loss.backward(**kw))
+        opt_g, opt_d, *opt_q = optimizers
         gen = self.generate(batch)
         d_out = self.discriminator_loss(batch, gen)
         opt_d.zero_grad()
-        self.manual_backward(d_out["loss_d"], inputs=list(self.reward.parameters()))
+        backward(d_out["loss_d"], inputs=list(self.reward.parameters()))
         opt_d.step()
         g_out = self.generator_loss(batch, gen)  # against the updated discriminator
         generator_params = list(self.policy.parameters()) + (list(self.inference.parameters()) if self.latent else [])
-        opt_g.zero_grad()
-        for opt in opt_q:
+        for opt in (opt_g, *opt_q):
             opt.zero_grad()
-        self.manual_backward(g_out["loss_g"] + g_out["loss_q"], inputs=generator_params)
-        opt_g.step()
-        for opt in opt_q:
+        backward(g_out["loss_g"] + g_out["loss_q"], inputs=generator_params)
+        for opt in (opt_g, *opt_q):
             opt.step()
+        return {**d_out, **g_out}
+
+    def training_step(self, batch: dict, batch_idx: int) -> None:
+        if not batch["train"].any():
+            return
+        out = self.update(batch, self.optimizers(), backward=self.manual_backward)
         b = int(batch["train"].sum())
-        self.log_dict({f"train/{k}": v.detach() for k, v in {**d_out, **g_out}.items()}, on_step=True, on_epoch=True,
-                      batch_size=b)
+        self.log_dict({f"train/{k}": v.detach() for k, v in out.items()}, on_step=True, on_epoch=True, batch_size=b)
 
     def configure_optimizers(self):
         optimizers = [torch.optim.Adam(self.policy.parameters(), lr=self.hparams.lr),

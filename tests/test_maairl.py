@@ -103,21 +103,11 @@ def test_a_tiny_algorithm_1_run_decreases_the_kl_and_moves_the_discriminator(tin
     model = LatentMultiAgentAIRL(latent_dim=2, hidden=16, lr=3e-3, disc_lr=3e-3)
     model.action_scale.copy_(tiny_traffic.action_scale)
     batch = next(iter(b for b in tiny_traffic.train_dataloader() if b["train"].any()))
-    opt_g, opt_d, opt_q = (o for o in model.configure_optimizers())
+    optimizers = model.configure_optimizers()
     history = []
     for _ in range(25):
-        gen = model.generate(batch)
-        d = model.discriminator_loss(batch, gen)
-        opt_d.zero_grad()
-        d["loss_d"].backward(inputs=list(model.reward.parameters()))
-        opt_d.step()
-        g = model.generator_loss(batch, gen)
-        opt_g.zero_grad()
-        opt_q.zero_grad()
-        (g["loss_g"] + g["loss_q"]).backward(inputs=list(model.policy.parameters()) + list(model.inference.parameters()))
-        opt_g.step()
-        opt_q.step()
-        history.append(tuple(float(v.detach()) for v in (d["loss_d"], g["loss_q"], d["d_expert"], d["d_generated"])))
+        out = model.update(batch, optimizers)
+        history.append(tuple(float(out[k].detach()) for k in ("loss_d", "loss_q", "d_expert", "d_generated")))
     first, last = history[0], history[-1]
     assert last[0] < first[0]  # D learns to tell expert from generated
     assert last[2] > last[3]  # and scores the expert higher

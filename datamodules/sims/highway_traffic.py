@@ -20,8 +20,6 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 from tqdm.auto import tqdm
 
-STYLE_FIELDS = ("desired_speed", "time_headway", "politeness", "lane_change_gain")
-
 
 @dataclass(frozen=True)
 class DriverStyleRanges:
