@@ -144,8 +144,7 @@ class TrafficDataModule(pl.LightningDataModule):
         if self.cache is not None:
             self.cache.ensure(lambda folder: write_traffic_recordings(self.settings, self.hparams.seed, folder))
         else:
-            for index in list_recordings(self.data_folder):  # fail early, naming the file and column
-                read_recording(self.data_folder, index)
+            list_recordings(self.data_folder)  # a wrong folder fails here; setup checks every file and column
 
     def setup(self, stage: str | None = None) -> None:
         if self.scenes:

@@ -34,6 +34,13 @@ def settings_key(settings: Mapping[str, Any]) -> str:
     return hashlib.sha256(blob.encode()).hexdigest()[:16]
 
 
+def read_manifest(path: Path) -> dict[str, Any]:
+    try:
+        return json.loads(path.read_text())
+    except (OSError, json.JSONDecodeError) as err:
+        raise CorruptCacheError(f"{path}: missing or unreadable manifest ({err})") from err
+
+
 def arrays_checksum(arrays: Mapping[str, np.ndarray]) -> str:
     digest = hashlib.sha256()
     for name in sorted(arrays):
@@ -74,10 +81,7 @@ class DatasetCache:
         return self.folder / ARRAYS
 
     def manifest(self) -> dict[str, Any]:
-        try:
-            return json.loads(self.manifest_path.read_text())
-        except (OSError, json.JSONDecodeError) as err:
-            raise CorruptCacheError(f"{self.manifest_path}: missing or unreadable manifest ({err})") from err
+        return read_manifest(self.manifest_path)
 
     def write(self, arrays: Mapping[str, np.ndarray]) -> str:
         self.folder.mkdir(parents=True, exist_ok=True)

@@ -18,7 +18,7 @@ from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import Any
 
-from datamodules.formats.dataset_cache import FORMAT_VERSION, MANIFEST, CorruptCacheError, settings_key
+from datamodules.formats.dataset_cache import FORMAT_VERSION, MANIFEST, CorruptCacheError, read_manifest, settings_key
 
 
 def file_sha256(path: Path) -> str:
@@ -37,10 +37,7 @@ class FileSetCache:
         self.folder = self.root / f"{name}-{self.key}"
 
     def manifest(self) -> dict[str, Any]:
-        try:
-            return json.loads((self.folder / MANIFEST).read_text())
-        except (OSError, json.JSONDecodeError) as err:
-            raise CorruptCacheError(f"{self.folder / MANIFEST}: missing or unreadable manifest ({err})") from err
+        return read_manifest(self.folder / MANIFEST)
 
     def verify(self) -> dict[str, Any]:
         """The manifest, after checking every listed file; raises :class:`CorruptCacheError`."""
