@@ -7,7 +7,7 @@
 # statistics (speed, bad final states, DHW, TTC) beside test/expert_*, and test/style_r2_*.
 seed_everything: 0
 trainer:
-  max_epochs: 6
+  max_epochs: 15
   accelerator: cpu
   devices: 1
   log_every_n_steps: 20
