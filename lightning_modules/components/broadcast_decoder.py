@@ -1,0 +1,54 @@
+"""Spatial broadcast decoder (Watters et al. 2019; world-model paper, appendix A table "Spatial
+Broadcast Decoder"): a slot latent is tiled over a grid with two coordinate channels and decoded by
+5 x 5 convolutions into RGB means and one mask logit per pixel.
+
+As in the authors' code the grid is broadcast a few pixels larger than the image, so no zero
+padding reaches the image border (border artefacts would otherwise be a free feature). The first
+layer is a valid convolution, and since the latent is constant over the grid it is computed
+exactly as ``Linear(z) + conv(coordinates)``: the coordinate part is the same for every slot, so
+the layer costs one matrix product per slot instead of a 34-channel convolution (the decoder's
+most expensive layer, forward and backward). Later layers use padding 1 (each 5 x 5 layer trims 2
+pixels).
+"""
+
+from __future__ import annotations
+
+import torch
+from torch import nn
+
+
+def coordinate_grid(height: int, width: int, device=None, dtype=None) -> torch.Tensor:
+    """[2, H, W]: x then y, each in [-1, 1]."""
+    y = torch.linspace(-1.0, 1.0, height, device=device, dtype=dtype)
+    x = torch.linspace(-1.0, 1.0, width, device=device, dtype=dtype)
+    yy, xx = torch.meshgrid(y, x, indexing="ij")
+    return torch.stack([xx, yy])
+
+
+class SpatialBroadcastDecoder(nn.Module):
+    """``[N, latent_dim] -> (rgb [N, 3, H, W] in (0, 1), mask_logits [N, 1, H, W])``."""
+
+    def __init__(self, latent_dim: int, image_size: int, channels: int = 32, layers: int = 4,
+                 kernel_size: int = 5, out_channels: int = 4) -> None:
+        super().__init__()
+        if kernel_size % 2 == 0 or kernel_size < 3:
+            raise ValueError(f"kernel_size must be odd and >= 3, got {kernel_size}")
+        if layers < 1:
+            raise ValueError(f"layers must be >= 1, got {layers}")
+        self.image_size = image_size
+        # first layer valid (trims k - 1), the others padding 1 (trim k - 3 each)
+        self.grid_size = image_size + (kernel_size - 1) + (layers - 1) * (kernel_size - 3)
+        self.latent_part = nn.Linear(latent_dim, channels, bias=False)  # sum of the kernel over space
+        self.coordinate_part = nn.Conv2d(2, channels, kernel_size)
+        convs: list[nn.Module] = [nn.ELU()]
+        for _ in range(layers - 1):
+            convs += [nn.Conv2d(channels, channels, kernel_size, padding=1), nn.ELU()]
+        convs.append(nn.Conv2d(channels, out_channels, 1))
+        self.net = nn.Sequential(*convs)
+
+    def forward(self, z: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        size = self.grid_size
+        grid = coordinate_grid(size, size, z.device, z.dtype).unsqueeze(0)
+        first = self.coordinate_part(grid) + self.latent_part(z)[:, :, None, None]
+        out = self.net(first)
+        return torch.sigmoid(out[:, :-1]), out[:, -1:]

@@ -1,0 +1,246 @@
+"""The object-centric state space model of "A Symmetric and Object-Centric World Model for
+Stochastic Environments" (section 3, appendix A), trained with best-of-many-rollouts (BMR, eq. 3)
+and GECO (appendix B.1); its OP3-style baseline is configuration.
+
+Per clip of T context and H rollout frames, K slots of D dims:
+
+* Discovery (t < T), iterative amortized inference: an initial guess lambda^(1) -- (mu_0,
+  sigma_O^2) at t = 0, (mu_t,O, sigma_O^2) later, mu_t,O from the interaction network on s_t-1,
+  a_t-1 -- refined I times by the refinement network; each step's loss L^(i)_t,o.d. (eq. 2) =
+  NLL(o_t | s^(i)) + KL(N(lambda^(i)) || p_O), weighted by i / I (eq. 3). The discovery prior is
+  N(0, 1) at t = 0 and p_O = N(mu_t,O, sigma_O^2) after, sigma_O^2 one static learned variance
+  shared by slots and steps (Table 2).
+* Dynamics (t >= T): p_D = N(mu_t,O, sigma_t,D^2), the same interaction network's mean plus its
+  variance head. J rollouts share the context sample and run batched; BMR keeps the rollout with
+  the best summed future log-likelihood (eq. 3), the gradient flowing through it alone
+  (:func:`~lightning_modules.objectives.best_of_many.best_of_many`, reduction ``ids`` with alpha
+  = 1/J, the same reducer as I-SNN's IDS).
+* GECO replaces every NLL by softplus(zeta) (NLL - C) (appendix B.1); the rollout term sums the
+  per-frame constraint over the H future frames as the appendix's equation writes it.
+
+Variants (``discovery_prior``, ``rollout_objective``):
+
+* ours: ``static`` + ``best``.
+* OP3-style: ``dynamics`` + ``mean``: the dynamics prior N(mu_t,O, sigma_t,D^2) in the KL of eq. 2
+  and as the initial guess (one shared variance for discovery and dynamics) and the mean
+  reconstruction over the rollouts instead of BMR. OP3's deterministic RSSM path is not modelled.
+
+Variances are parameterised as in the authors' code: std = sqrt(softplus(raw) + 1e-5).
+Actions: the data set stores the commanded actions and executed noisy ones, so the model is given
+a_t-1 as commanded (the paper adds N(0, 0.05^2) noise to BAIR's actions; same effect).
+"""
+
+from __future__ import annotations
+
+from typing import Literal
+
+import torch
+import torch.nn.functional as F
+from jsonargparse.typing import PositiveInt
+from torch import nn
+from torch.distributions import Normal, kl_divergence
+
+from lightning_modules.components.broadcast_decoder import SpatialBroadcastDecoder
+from lightning_modules.components.interaction_network import InteractionNetwork
+from lightning_modules.components.refinement_network import RefinementNetwork, refinement_inputs
+from lightning_modules.objectives.best_of_many import best_of_many
+from lightning_modules.objectives.image_likelihood import gaussian_mixture_nll, slot_log_sigmas
+from lightning_modules.objectives.schedule import check_schedule, schedule_value
+from lightning_modules.video_world_model import VideoWorldModel
+
+
+def softplus_std(raw: torch.Tensor) -> torch.Tensor:
+    return torch.sqrt(F.softplus(raw) + 1e-5)
+
+
+class ObjectCentricSSM(VideoWorldModel):
+    """Args (besides :class:`VideoWorldModel`'s):
+        slots: K (paper: 6); latent_dim: D (paper: 64); image_size: frame side (64 at paper scale).
+        refinement_steps: [I at t = 0, I at 0 < t < T] (authors' code: [4, 2]).
+        decoder_channels, refinement_channels: conv widths (paper: 32 both); refinement_kernel:
+            the refinement convolutions' size (appendix table: 3; authors' code: 5).
+        hidden: refinement LSTM and interaction-network width (paper: 128).
+        slot_sigmas: (sigma for slot 1, for the rest) of the mixture likelihood (0.09, 0.11).
+        discovery_prior: ``static`` (ours, sigma_O^2) or ``dynamics`` (OP3-style, sigma_D^2).
+        rollout_objective: ``best`` (BMR) or ``mean`` (OP3-style).
+        train_rollouts: J as a schedule [[step, J], ...] (paper: 5, then 10 for the last 25k steps).
+        eval_chunk: futures decoded at once at test time (memory).
+    """
+
+    def __init__(
+        self,
+        slots: PositiveInt = 6,
+        latent_dim: PositiveInt = 64,
+        image_size: PositiveInt = 64,
+        action_dim: PositiveInt = 4,
+        refinement_steps: tuple[int, int] = (4, 2),
+        decoder_channels: PositiveInt = 32,
+        refinement_channels: PositiveInt = 32,
+        refinement_kernel: PositiveInt = 3,
+        hidden: PositiveInt = 128,
+        slot_sigmas: tuple[float, float] = (0.09, 0.11),
+        discovery_prior: Literal["static", "dynamics"] = "static",
+        rollout_objective: Literal["best", "mean"] = "best",
+        train_rollouts: list[list[int]] | None = None,
+        eval_chunk: PositiveInt = 25,
+        **shared,
+    ) -> None:
+        super().__init__(**shared)
+        self.save_all_hyperparameters()
+        if len(refinement_steps) != 2 or min(refinement_steps) < 1:
+            raise ValueError(f"model.refinement_steps must be [I_0, I_t] with both >= 1, got {refinement_steps}")
+        if discovery_prior not in ("static", "dynamics"):
+            raise ValueError(f"model.discovery_prior must be 'static' or 'dynamics', got {discovery_prior!r}")
+        if rollout_objective not in ("best", "mean"):
+            raise ValueError(f"model.rollout_objective must be 'best' or 'mean', got {rollout_objective!r}")
+        self.rollout_schedule = check_schedule(train_rollouts or [[0, 5]], "model.train_rollouts")
+        self.decoder = SpatialBroadcastDecoder(latent_dim, image_size, decoder_channels)
+        self.refinement = RefinementNetwork(latent_dim, image_size, refinement_channels, hidden, refinement_kernel)
+        self.dynamics = InteractionNetwork(latent_dim, action_dim, hidden)
+        # lambda_0 = (mu_0, raw sigma_O^2): the t = 0 guess; its variance is the static sigma_O^2
+        self.initial_mean = nn.Parameter(torch.zeros(latent_dim))
+        self.discovery_raw_variance = nn.Parameter(torch.ones(latent_dim))
+        self.register_buffer("log_sigmas", slot_log_sigmas(slots, *slot_sigmas), persistent=False)
+
+    # -- decoding ---------------------------------------------------------------------------------
+    def decode(self, z: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """z [N, K, D] -> (rgb [N, K, 3, H, W], mask log-probabilities [N, K, 1, H, W])."""
+        n, k, d = z.shape
+        rgb, logits = self.decoder(z.reshape(n * k, d))
+        size = rgb.shape[-1]
+        return rgb.view(n, k, 3, size, size), F.log_softmax(logits.view(n, k, 1, size, size), dim=1)
+
+    @staticmethod
+    def compose(rgb: torch.Tensor, mask_logprobs: torch.Tensor) -> torch.Tensor:
+        """The mixture's mean image [N, 3, H, W]."""
+        return (mask_logprobs.exp() * rgb).sum(dim=1)
+
+    # -- discovery ----------------------------------------------------------------------------------
+    def discover(self, image: torch.Tensor, prior: Normal, guess: torch.Tensor, steps: int, step: int) -> dict:
+        """Iterative amortized inference for one frame (eq. 2 refined ``steps`` times).
+
+        image [B, 3, H, W]; prior over [B, K, D]; guess lambda^(1) [B, K, 2D]."""
+        b, k, two_d = guess.shape
+        lam = guess
+        state = self.refinement.initial_state(b * k, image.device, image.dtype)
+        weighted = image.new_zeros(())
+        for i in range(steps):
+            mean, raw = lam.chunk(2, dim=-1)
+            posterior = Normal(mean, softplus_std(raw))
+            z = posterior.rsample()
+            rgb, mask_logprobs = self.decode(z)
+            nll = gaussian_mixture_nll(image, rgb, mask_logprobs, self.log_sigmas)
+            kl = kl_divergence(posterior, prior).sum(dim=(1, 2))
+            loss = kl.mean() + self.geco.reconstruction_term(nll.mean(), step)
+            weighted = weighted + (i + 1) / steps * loss
+            if i < steps - 1:
+                image_in, vector_in = refinement_inputs(
+                    image, rgb, mask_logprobs.exp(), lam, loss, mask_logprobs, create_graph=self.training
+                )
+                delta, state = self.refinement(image_in, vector_in, state)
+                lam = lam + delta.view(b, k, two_d)
+        return {"z": z, "lam": lam, "loss": weighted, "nll": nll, "kl": kl, "rgb": rgb, "mask_logprobs": mask_logprobs}
+
+    def infer_context(self, images: torch.Tensor, actions: torch.Tensor, step: int) -> tuple[list[dict], torch.Tensor]:
+        """Discovery over the T context frames; returns the per-frame results and the interaction
+        network's state after the last one."""
+        b = images.shape[0]
+        k, d = self.hparams.slots, self.hparams.latent_dim
+        static_raw = self.discovery_raw_variance.expand(b, k, d)
+        state = self.dynamics.initial_state(b, k, images.device, images.dtype)
+        frames = []
+        for t in range(self.hparams.context):
+            if t == 0:
+                prior = Normal(torch.zeros_like(static_raw), torch.ones_like(static_raw))
+                guess = torch.cat([self.initial_mean.expand(b, k, d), static_raw], dim=-1)
+                steps = self.hparams.refinement_steps[0]
+            else:
+                mean, dyn_raw, state = self.dynamics(frames[-1]["z"], actions[:, t - 1], state)
+                raw = static_raw if self.hparams.discovery_prior == "static" else dyn_raw
+                prior = Normal(mean, softplus_std(raw))
+                guess = torch.cat([mean, raw], dim=-1)
+                steps = self.hparams.refinement_steps[1]
+            frames.append(self.discover(images[:, t], prior, guess, steps, step))
+        return frames, state
+
+    # -- dynamics -----------------------------------------------------------------------------------
+    def roll_out(self, z: torch.Tensor, state: torch.Tensor, actions: torch.Tensor, start: int, horizon: int,
+                 samples: int, targets: torch.Tensor | None = None) -> dict:
+        """``samples`` futures per clip from p_D, sharing the context sample z [B, K, D].
+
+        Returns ``images`` [B, samples, horizon, 3, H, W] and, with targets [B, horizon, 3, H, W],
+        ``nll`` [B, samples, horizon]."""
+        b, k, d = z.shape
+        z = z.repeat_interleave(samples, dim=0)
+        state = state.repeat_interleave(samples, dim=0)
+        acts = actions.repeat_interleave(samples, dim=0)
+        images, nlls = [], []
+        for h in range(horizon):
+            t = start + h
+            mean, raw, state = self.dynamics(z, acts[:, t - 1], state)
+            z = mean + softplus_std(raw) * torch.randn_like(mean)
+            rgb, mask_logprobs = self.decode(z)
+            if targets is not None:
+                target = targets[:, h].repeat_interleave(samples, dim=0)
+                nlls.append(gaussian_mixture_nll(target, rgb, mask_logprobs, self.log_sigmas).view(b, samples))
+            else:
+                images.append(self.compose(rgb, mask_logprobs).view(b, samples, *rgb.shape[2:]))
+        out = {}
+        if nlls:
+            out["nll"] = torch.stack(nlls, dim=2)
+        if images:
+            out["images"] = torch.stack(images, dim=2)
+        return out
+
+    # -- the objective (eq. 3 with GECO) ----------------------------------------------------------
+    def loss(self, images: torch.Tensor, actions: torch.Tensor, horizon: int, step: int) -> dict:
+        context = self.hparams.context
+        frames, state = self.infer_context(images, actions, step)
+        samples = int(schedule_value(self.rollout_schedule, step))
+        future = self.roll_out(frames[-1]["z"], state, actions, context, horizon, samples,
+                               targets=images[:, context : context + horizon])
+        summed = future["nll"].sum(dim=2)  # [B, J]
+        reduction = "ids" if self.hparams.rollout_objective == "best" else "mean"
+        chosen = best_of_many(summed, reduction, alpha=1.0 / samples)
+        rollout_nll = chosen.loss  # mean over the batch of the best (or mean) summed future NLL
+        discovery = sum(f["loss"] for f in frames)
+        rollout = horizon * self.geco.reconstruction_term(rollout_nll / horizon, step)
+        context_nll = sum(f["nll"].mean() for f in frames)
+        return {
+            "loss": discovery + rollout,
+            "nll_per_frame": (context_nll + rollout_nll) / (context + horizon),
+            "context_nll": context_nll / context,
+            "rollout_nll": rollout_nll / horizon,
+            "kl": sum(f["kl"].mean() for f in frames),
+            "rollout_spread": (summed.max(dim=1).values - summed.min(dim=1).values).mean() / horizon,
+        }
+
+    # -- sampling and figures ------------------------------------------------------------------------
+    @torch.no_grad()
+    def sample_rollouts(self, images: torch.Tensor, actions: torch.Tensor, horizon: int, samples: int) -> torch.Tensor:
+        with torch.enable_grad():  # the refinement network reads gradients
+            frames, state = self.infer_context(images, actions, self.global_step)
+        z, state = frames[-1]["z"].detach(), state.detach()
+        chunks = []
+        for start in range(0, samples, self.hparams.eval_chunk):
+            n = min(self.hparams.eval_chunk, samples - start)
+            chunks.append(self.roll_out(z, state, actions, self.hparams.context, horizon, n)["images"])
+        return torch.cat(chunks, dim=1).clamp(0.0, 1.0)
+
+    @torch.no_grad()
+    def decompose(self, images: torch.Tensor, actions: torch.Tensor):
+        """Slots of one clip over time: context frames from discovery, the rest from one rollout."""
+        with torch.enable_grad():
+            frames, state = self.infer_context(images, actions, self.global_step)
+        rgb = [f["rgb"].detach() for f in frames]
+        masks = [f["mask_logprobs"].detach().exp() for f in frames]
+        z, state = frames[-1]["z"].detach(), state.detach()
+        for t in range(self.hparams.context, images.shape[1]):
+            mean, raw, state = self.dynamics(z, actions[:, t - 1], state)
+            z = mean + softplus_std(raw) * torch.randn_like(mean)
+            r, m = self.decode(z)
+            rgb.append(r)
+            masks.append(m.exp())
+        rgb = torch.cat(rgb)  # [T, K, 3, H, W]
+        masks = torch.cat(masks)
+        return (masks * rgb).sum(dim=1), masks, rgb

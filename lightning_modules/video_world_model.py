@@ -1,0 +1,184 @@
+"""Training and evaluation shared by the video world models (world-model paper, Table 1): the
+object-centric SSM with its OP3-style variant (:mod:`lightning_modules.object_centric_ssm`) and the
+conditional VRNN baseline (:mod:`lightning_modules.conditional_vrnn`).
+
+A subclass implements
+
+* ``loss(images, actions, horizon, step) -> dict`` with ``loss`` (to minimise), ``nll_per_frame``
+  (the reconstruction NLL per frame that drives GECO) and any scalars to log;
+* ``sample_rollouts(images, actions, horizon, samples) -> [B, samples, horizon, 3, H, W]``: infer
+  from the ``context`` frames, then roll out ``samples`` futures under the model's prior;
+* optionally ``decompose(images, actions)`` for the slot figures.
+
+Shared here: Adam (3e-4, betas 0.9 / 0.999, no weight decay; clip the gradient norm at 5 with the
+trainer's ``gradient_clip_val``), GECO (appendix B.1) with its target schedule, the rollout-length
+curriculum read from the data module (appendix B.2), the Table 1 metrics on the test set
+(``test/ssim_best``, ``test/psnr_best``, ``test/diversity_ssim``, ``test/fvd``) and the figures.
+"""
+
+from __future__ import annotations
+
+import tempfile
+from pathlib import Path
+
+import lightning.pytorch as pl
+import torch
+from jsonargparse.typing import PositiveFloat, PositiveInt
+
+from lightning_modules.logging_utils import log_figure, log_file
+from lightning_modules.objectives.geco import GECO
+from lightning_modules.objectives.schedule import check_schedule, schedule_value
+
+
+class VideoWorldModel(pl.LightningModule):
+    """Subclasses pass these through ``**shared`` and call :meth:`save_all_hyperparameters`.
+
+    Args shared by the video world models:
+        context: T, frames given before the rollout (paper: 2).
+        lr: Adam learning rate (paper: 3e-4).
+        geco_target: GECO's C per frame as a schedule [[step, C], ...] (paper at 64 x 64:
+            [[0, -25500], [200000, -26000]]); scale it with the number of pixels.
+        geco_ema, geco_step_size, geco_warm_start: appendix B.1 (0.99, 1e-6) and the plain-ELBO
+            steps before GECO takes over.
+        eval_rollouts: K futures per test clip for the best-of-K metrics (paper: 100).
+        i3d_path: TorchScript I3D (Kinetics-400) for FVD; without it FVD is not computed.
+        figure_clips: clips drawn in the test figures.
+    """
+
+    def __init__(
+        self,
+        context: PositiveInt = 2,
+        lr: PositiveFloat = 3e-4,
+        geco_target: list[list[float]] | None = None,
+        geco_ema: float = 0.99,
+        geco_step_size: float = 1e-6,
+        geco_warm_start: int = 0,
+        eval_rollouts: PositiveInt = 100,
+        i3d_path: str | None = None,
+        figure_clips: PositiveInt = 2,
+    ) -> None:
+        super().__init__()
+        self.base_hparams = {k: v for k, v in locals().items() if k not in ("self", "__class__")}
+        if i3d_path and not Path(i3d_path).is_file():
+            raise FileNotFoundError(
+                f"model.i3d_path: {i3d_path} is not a file; give the TorchScript I3D (Kinetics-400) used for "
+                "FVD, e.g. i3d_torchscript.pt, or leave i3d_path unset (FVD is then not computed)"
+            )
+        self.geco_schedule = check_schedule(geco_target or [[0, -26000.0]], "model.geco_target")
+        self.geco = GECO(self.geco_schedule[0][1], ema=geco_ema, step_size=geco_step_size, warm_start=geco_warm_start)
+        self._test_metrics = None
+        self._fvd = None
+
+    def save_all_hyperparameters(self) -> None:
+        """Save the subclass's arguments and these shared ones (checkpoints rebuild both)."""
+        self.save_hyperparameters(ignore=["shared"])
+        self.hparams.update(self.base_hparams)
+
+    # -- the rollout length of the curriculum --------------------------------------------------
+    def horizon(self, total_frames: int) -> int:
+        """Rollout steps this training step: the data module's curriculum if it has one."""
+        horizon = total_frames - self.hparams.context
+        datamodule = getattr(self.trainer, "datamodule", None) if self._trainer is not None else None
+        curriculum = getattr(datamodule, "curriculum_rollout", None)
+        if curriculum is not None:
+            horizon = min(horizon, int(curriculum(self.global_step)))
+        if horizon < 1:
+            raise ValueError(f"clips of {total_frames} frames leave no rollout after {self.hparams.context} context frames")
+        return horizon
+
+    # -- training ---------------------------------------------------------------------------------
+    def setup(self, stage: str) -> None:
+        if self.trainer.test_loop.inference_mode or self.trainer.validate_loop.inference_mode:
+            raise ValueError(
+                "trainer.inference_mode must be false for this model: iterative inference takes gradients "
+                "at validation and test time (set `trainer: {inference_mode: false}` in the config)"
+            )
+
+    def training_step(self, batch: dict, batch_idx: int) -> torch.Tensor:
+        self.geco.target = float(schedule_value(self.geco_schedule, self.global_step))
+        images, actions = batch["images"], batch["actions"]
+        horizon = self.horizon(images.shape[1])
+        out = self.loss(images, actions, horizon, self.global_step)
+        self._last_nll = out["nll_per_frame"].detach()
+        self.log_dict({f"train/{k}": v.detach() for k, v in out.items() if v.ndim == 0},
+                      prog_bar=False, on_step=True, on_epoch=False)
+        self.log_dict({"train/geco_weight": self.geco.weight, "train/geco_c_ema": self.geco.c_ema,
+                       "train/horizon": float(horizon)}, on_step=True, on_epoch=False)
+        return out["loss"]
+
+    def on_train_batch_end(self, outputs, batch, batch_idx: int) -> None:
+        self.geco.update(self._last_nll, self.global_step - 1)  # global_step counts the step just taken
+
+    def validation_step(self, batch: dict, batch_idx: int) -> None:
+        images, actions = batch["images"], batch["actions"]
+        with torch.enable_grad():
+            out = self.loss(images, actions, images.shape[1] - self.hparams.context, self.global_step)
+        self.log("val/nll_per_frame", out["nll_per_frame"].detach(), prog_bar=True, batch_size=images.shape[0])
+        self.log("val/loss", out["loss"].detach(), batch_size=images.shape[0])
+
+    def configure_optimizers(self):
+        return torch.optim.Adam(self.parameters(), lr=self.hparams.lr, betas=(0.9, 0.999), weight_decay=0.0)
+
+    # -- test: Table 1 ---------------------------------------------------------------------------
+    def on_test_start(self) -> None:
+        from lightning_modules.metrics.video import BestOfKVideoMetrics, fvd_metric_or_none
+
+        self._test_metrics = BestOfKVideoMetrics().to(self.device)
+        self._fvd = fvd_metric_or_none(self.hparams.i3d_path)
+        if self._fvd is not None:
+            self._fvd = self._fvd.to(self.device)
+        self._figure_batch = None
+
+    def test_step(self, batch: dict, batch_idx: int) -> None:
+        from lightning_modules.metrics.video import rollout_scores
+
+        images, actions = batch["images"], batch["actions"]
+        context = self.hparams.context
+        horizon = images.shape[1] - context
+        rollouts = self.sample_rollouts(images, actions, horizon, self.hparams.eval_rollouts)
+        target = images[:, context:]
+        ssim, psnr = rollout_scores(rollouts, target)
+        self._test_metrics.update(ssim=ssim, psnr=psnr)
+        if self._fvd is not None:
+            # realism of one sampled future per clip, context frames included (as the FVD protocol)
+            self._fvd.update(images, torch.cat([images[:, :context], rollouts[:, 0]], dim=1))
+        if self._figure_batch is None:
+            n = min(self.hparams.figure_clips, images.shape[0])
+            self._figure_batch = (images[:n], actions[:n], rollouts[:n, :8], ssim[:n])
+
+    def on_test_epoch_end(self) -> None:
+        results = self._test_metrics.compute()
+        self.log_dict({f"test/{k}": float(v) for k, v in results.items() if k != "num_sequences"})
+        if self._fvd is not None:
+            self.log("test/fvd", float(self._fvd.compute()))
+        if self._figure_batch is not None and self.trainer.is_global_zero:
+            self.log_test_figures(*self._figure_batch)
+
+    def log_test_figures(self, images, actions, rollouts, ssim) -> None:
+        from lightning_modules.plots.video import rollout_gif, rollout_strip, slot_decomposition_strip
+
+        context = self.hparams.context
+        scores = ssim.mean(dim=2)  # [clips, rollouts], time-averaged SSIM
+        for i in range(images.shape[0]):
+            ranked = rollouts[i, scores[i].argsort(descending=True)]  # best first
+            log_figure(self.trainer, rollout_strip(images[i, :context], images[i, context:], rollouts[i],
+                                                   scores=scores[i]), f"figures/rollouts_clip{i}.png")
+            with tempfile.TemporaryDirectory() as tmp:
+                path = Path(tmp) / f"rollouts_clip{i}.gif"
+                rollout_gif(images[i, :context], images[i, context:], ranked, path)
+                log_file(self.trainer, path, "figures")
+            decomposition = self.decompose(images[i : i + 1], actions[i : i + 1])
+            if decomposition is not None:
+                log_figure(self.trainer, slot_decomposition_strip(images[i], *decomposition),
+                           f"figures/slots_clip{i}.png")
+
+    def decompose(self, images: torch.Tensor, actions: torch.Tensor):
+        """(recon [T, 3, H, W], masks [T, K, 1, H, W], slot_images [T, K, 3, H, W]) or None."""
+        return None
+
+    # -- to implement ----------------------------------------------------------------------------
+    def loss(self, images: torch.Tensor, actions: torch.Tensor, horizon: int, step: int) -> dict:
+        raise NotImplementedError
+
+    def sample_rollouts(self, images: torch.Tensor, actions: torch.Tensor, horizon: int, samples: int) -> torch.Tensor:
+        raise NotImplementedError

@@ -1,0 +1,208 @@
+"""Components and objectives of the video world models: shapes, slot equivariance, GECO steps,
+the asymmetric mixture likelihood, and BMR's gradient through the best rollout only."""
+
+import math
+
+import pytest
+import torch
+
+from lightning_modules.components.broadcast_decoder import SpatialBroadcastDecoder
+from lightning_modules.components.interaction_network import InteractionNetwork
+from lightning_modules.components.refinement_network import RefinementNetwork, refinement_inputs
+from lightning_modules.conditional_vrnn import ConditionalVRNN
+from lightning_modules.object_centric_ssm import ObjectCentricSSM
+from lightning_modules.objectives.geco import GECO
+from lightning_modules.objectives.image_likelihood import gaussian_mixture_nll, gaussian_nll, slot_log_sigmas
+from lightning_modules.objectives.schedule import check_schedule, schedule_value
+
+TINY = dict(slots=3, latent_dim=8, image_size=16, decoder_channels=8, refinement_channels=8, hidden=16,
+            refinement_steps=(2, 2), geco_target=[[0, -500.0]], eval_rollouts=3)
+
+
+def test_broadcast_decoder_shapes_ranges_and_first_layer_identity():
+    torch.manual_seed(0)
+    decoder = SpatialBroadcastDecoder(latent_dim=6, image_size=16, channels=8, kernel_size=5)
+    z = torch.randn(4, 6)
+    rgb, logits = decoder(z)
+    assert rgb.shape == (4, 3, 16, 16) and logits.shape == (4, 1, 16, 16)
+    assert rgb.min() > 0 and rgb.max() < 1
+    # the factorised first layer equals a valid convolution of the tiled latent + coordinates
+    from lightning_modules.components.broadcast_decoder import coordinate_grid
+
+    size = decoder.grid_size
+    weight = torch.cat([decoder.latent_part.weight[:, :, None, None].expand(-1, -1, 5, 5) / 25,
+                        decoder.coordinate_part.weight], dim=1)
+    tiled = torch.cat([z[:, :, None, None].expand(4, 6, size, size), coordinate_grid(size, size).expand(4, 2, size, size)], 1)
+    direct = torch.nn.functional.conv2d(tiled, weight, decoder.coordinate_part.bias)
+    grid = coordinate_grid(size, size).unsqueeze(0)
+    factorised = decoder.coordinate_part(grid) + decoder.latent_part(z)[:, :, None, None]
+    assert torch.allclose(direct, factorised, atol=1e-5)
+
+
+def test_interaction_network_is_slot_equivariant():
+    torch.manual_seed(0)
+    net = InteractionNetwork(latent_dim=8, action_dim=4, hidden=16, action_hidden=8, pair_hidden=16, combine_hidden=16)
+    z, a = torch.randn(2, 5, 8), torch.randn(2, 4)
+    state = torch.randn(2, 5, 16)
+    perm = torch.tensor([3, 0, 4, 1, 2])
+    mean, raw, new_state = net(z, a, state)
+    mean_p, raw_p, state_p = net(z[:, perm], a, state[:, perm])
+    assert mean.shape == (2, 5, 8) and new_state.shape == (2, 5, 16)
+    assert torch.allclose(mean[:, perm], mean_p, atol=1e-5)
+    assert torch.allclose(raw[:, perm], raw_p, atol=1e-5)
+    assert torch.allclose(new_state[:, perm], state_p, atol=1e-5)
+    # the pairwise term matters: moving another slot changes slot 0's prediction
+    z2 = z.clone()
+    z2[:, 1] += 1.0
+    assert not torch.allclose(net(z2, a, state)[0][:, 0], mean[:, 0])
+
+
+def test_refinement_inputs_have_13_channels_stopped_gradients_and_layer_norm():
+    torch.manual_seed(0)
+    b, k, d, h = 2, 3, 4, 8
+    lam = torch.randn(b, k, 2 * d, requires_grad=True)
+    means = torch.sigmoid(torch.randn(b, k, 3, h, h) + lam[..., :1, None, None])
+    logp = torch.log_softmax(torch.randn(b, k, 1, h, h) + lam[..., 1:2, None, None], dim=1)
+    images = torch.rand(b, 3, h, h)
+    loss = gaussian_mixture_nll(images, means, logp, slot_log_sigmas(k)).mean() + lam.pow(2).sum()
+    image_in, vector_in = refinement_inputs(images, means, logp.exp(), lam, loss, logp, create_graph=True)
+    assert image_in.shape == (b * k, 13, h, h) and vector_in.shape == (b * k, 4 * d)
+    grads = image_in[:, 7:11]  # d means (3) and d mask (1): stopped and layer-normed per slot
+    (through_grads,) = torch.autograd.grad(grads.sum() + vector_in[:, 2 * d :].sum(), lam, allow_unused=True,
+                                           retain_graph=True)
+    assert through_grads is None or through_grads.abs().max() == 0
+    (through_means,) = torch.autograd.grad(image_in[:, 3:6].sum(), lam, retain_graph=True)
+    assert through_means.abs().max() > 0  # the means themselves are not stopped
+    d_means = image_in[:, 7:10]
+    assert torch.allclose(d_means.mean(dim=(1, 2, 3)), torch.zeros(b * k), atol=1e-5)
+    assert torch.allclose(d_means.var(dim=(1, 2, 3), unbiased=False), torch.ones(b * k), atol=1e-3)
+    net = RefinementNetwork(latent_dim=d, image_size=h, channels=8, hidden=16)
+    delta, (hh, cc) = net(image_in, vector_in, net.initial_state(b * k))
+    assert delta.shape == (b * k, 2 * d) and hh.shape == (b * k, 16)
+
+
+def test_asymmetric_mixture_likelihood_against_hand_computation():
+    sig = slot_log_sigmas(2, 0.09, 0.11)
+    assert torch.allclose(sig.exp(), torch.tensor([0.09, 0.11]))
+    image = torch.full((1, 3, 1, 1), 0.5)
+    means = torch.stack([torch.full((3, 1, 1), 0.45), torch.full((3, 1, 1), 0.7)]).unsqueeze(0)  # [1, 2, 3, 1, 1]
+    pi = torch.tensor([0.3, 0.7])
+    logp = pi.log().view(1, 2, 1, 1, 1)
+    expected = 0.0
+    for _ in range(3):
+        p = sum(pi[k] / s * math.exp(-0.5 * (0.5 - m) ** 2 / s**2) for k, (s, m) in enumerate([(0.09, 0.45), (0.11, 0.7)]))
+        expected -= math.log(p)
+    assert gaussian_mixture_nll(image, means, logp, sig).item() == pytest.approx(expected, rel=1e-5)
+    # swapping the slots changes the likelihood (the sigmas are per slot), symmetric sigmas do not
+    swapped = gaussian_mixture_nll(image, means.flip(1), logp.flip(1), sig).item()
+    assert swapped != pytest.approx(expected, rel=1e-3)
+    same = slot_log_sigmas(2, 0.1, 0.1)
+    assert gaussian_mixture_nll(image, means.flip(1), logp.flip(1), same).item() == pytest.approx(
+        gaussian_mixture_nll(image, means, logp, same).item(), rel=1e-6)
+    assert gaussian_nll(image[0:1], torch.zeros(1, 3, 1, 1), 0.3).item() == pytest.approx(
+        3 * (math.log(0.3) + 0.5 * 0.25 / 0.09), rel=1e-6)
+
+
+def test_geco_update_matches_hand_computed_steps():
+    geco = GECO(target=-100.0, ema=0.99, step_size=0.01, warm_start=2)
+    nll = torch.tensor(-50.0, requires_grad=True)
+    assert geco.reconstruction_term(nll, step=1) is nll  # warm start: plain NLL
+    geco.update(-50.0, step=1)
+    assert float(geco.zeta) == pytest.approx(0.55) and float(geco.c_ema) == 0.0
+    geco.update(-50.0, step=2)  # initialises C_EMA = C - NLL = -50
+    assert float(geco.c_ema) == pytest.approx(-50.0)
+    assert float(geco.zeta) == pytest.approx(0.55 + 0.5)
+    geco.update(-80.0, step=3)  # C_EMA = 0.99 * -50 + 0.01 * -20 = -49.7
+    assert float(geco.c_ema) == pytest.approx(-49.7)
+    assert float(geco.zeta) == pytest.approx(1.05 + 0.497)
+    term = geco.reconstruction_term(nll, step=3)
+    weight = math.log1p(math.exp(1.547))
+    assert term.item() == pytest.approx(weight * 49.7, rel=1e-5)  # value from C_EMA
+    term.backward()
+    assert nll.grad.item() == pytest.approx(weight, rel=1e-5)  # gradient of softplus(zeta) * NLL
+    for _ in range(2000):  # reconstruction better than C: zeta falls to the floor, weight 1
+        geco.update(-200.0, step=4)
+    assert float(geco.zeta) == pytest.approx(0.55) and float(geco.weight) == pytest.approx(math.log1p(math.exp(0.55)))
+    assert float(geco.weight) >= 1.0
+
+
+def test_schedules_validate_and_step():
+    sched = check_schedule([[0, 5], [10, 10]], "model.train_rollouts")
+    assert [schedule_value(sched, s) for s in (0, 9, 10, 99)] == [5, 5, 10, 10]
+    with pytest.raises(ValueError, match="model.train_rollouts"):
+        check_schedule([[5, 1]], "model.train_rollouts")
+    with pytest.raises(ValueError, match="model.geco_target"):
+        ObjectCentricSSM(**{**TINY, "geco_target": [[0, 1.0], [0, 2.0]]})
+
+
+@pytest.mark.parametrize("objective", ["best", "mean"])
+def test_bmr_gradient_flows_through_the_best_rollout_only(objective, monkeypatch):
+    torch.manual_seed(0)
+    model = ObjectCentricSSM(**{**TINY, "rollout_objective": objective, "train_rollouts": [[0, 4]], "geco_warm_start": 10})
+    model.train()
+    captured = {}
+    original = model.roll_out
+
+    def spy(*args, **kwargs):
+        out = original(*args, **kwargs)
+        out["nll"].retain_grad()
+        captured["nll"] = out["nll"]
+        return out
+
+    monkeypatch.setattr(model, "roll_out", spy)
+    images, actions = torch.rand(2, 5, 3, 16, 16), torch.randn(2, 5, 4)
+    out = model.loss(images, actions, horizon=3, step=0)
+    out["loss"].backward()
+    nll, grad = captured["nll"], captured["nll"].grad  # [B, J, H]
+    assert nll.shape == (2, 4, 3)
+    best = nll.sum(dim=2).argmin(dim=1)
+    for b in range(2):
+        for j in range(4):
+            expected = (1.0 if j == best[b] else 0.0) if objective == "best" else 0.25
+            assert torch.allclose(grad[b, j], torch.full((3,), expected / 2)), (b, j, grad[b, j])
+
+
+def test_ssm_variants_losses_rollouts_and_decomposition():
+    torch.manual_seed(0)
+    images, actions = torch.rand(2, 5, 3, 16, 16), torch.randn(2, 5, 4)
+    for prior in ("static", "dynamics"):
+        model = ObjectCentricSSM(**{**TINY, "discovery_prior": prior})
+        out = model.loss(images, actions, horizon=3, step=0)
+        out["loss"].backward()
+        assert torch.isfinite(out["loss"])
+        assert model.dynamics.raw_variance.weight.grad.abs().sum() > 0
+
+        def frame1_kl():
+            torch.manual_seed(1)
+            frames, _ = model.infer_context(images, actions, step=0)
+            return frames[1]["kl"].detach()
+
+        before = frame1_kl()
+        with torch.no_grad():
+            model.dynamics.raw_variance.bias += 1.0
+        # the dynamics variance enters discovery (prior and guess at t > 0) only in the OP3 style
+        assert torch.allclose(before, frame1_kl()) == (prior == "static")
+    model.eval()
+    rollouts = model.sample_rollouts(images, actions, horizon=3, samples=4)
+    assert rollouts.shape == (2, 4, 3, 3, 16, 16)
+    assert not torch.allclose(rollouts[:, 0], rollouts[:, 1])  # stochastic futures
+    recon, masks, slots = model.decompose(images[:1], actions[:1])
+    assert recon.shape == (5, 3, 16, 16) and masks.shape == (5, 3, 1, 16, 16) and slots.shape == (5, 3, 3, 16, 16)
+    assert torch.allclose(masks.sum(dim=1), torch.ones(5, 1, 16, 16), atol=1e-5)
+
+
+def test_vrnn_loss_and_rollouts():
+    torch.manual_seed(0)
+    model = ConditionalVRNN(latent_dim=8, hidden=16, image_size=16, decoder_channels=8, geco_target=[[0, -100.0]])
+    images, actions = torch.rand(2, 5, 3, 16, 16), torch.randn(2, 5, 4)
+    out = model.loss(images, actions, horizon=3, step=0)
+    out["loss"].backward()
+    assert model.prior_net[0].weight.grad.abs().sum() > 0  # the prior learns through the KL
+    rollouts = model.sample_rollouts(images, actions, horizon=3, samples=4)
+    assert rollouts.shape == (2, 4, 3, 3, 16, 16)
+    assert not torch.allclose(rollouts[:, 0], rollouts[:, 1])
+
+
+def test_missing_i3d_weights_fail_at_construction(tmp_path):
+    with pytest.raises(FileNotFoundError, match="model.i3d_path"):
+        ObjectCentricSSM(**{**TINY, "i3d_path": str(tmp_path / "i3d_torchscript.pt")})
