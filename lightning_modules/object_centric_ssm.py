@@ -57,7 +57,8 @@ class ObjectCentricSSM(VideoWorldModel):
     """Args (besides :class:`VideoWorldModel`'s):
         slots: K (paper: 6); latent_dim: D (paper: 64); image_size: frame side (64 at paper scale).
         refinement_steps: [I at t = 0, I at 0 < t < T] (authors' code: [4, 2]).
-        decoder_channels, refinement_channels: conv widths (paper: 32 both); refinement_kernel:
+        decoder_channels, refinement_channels: conv widths (paper: 32 both); decoder_kernel: the
+            decoder's convolution size (paper: 5); refinement_kernel:
             the refinement convolutions' size (appendix table: 3; authors' code: 5).
         hidden: refinement LSTM and interaction-network width (paper: 128).
         slot_sigmas: (sigma for slot 1, for the rest) of the mixture likelihood (0.09, 0.11).
@@ -75,6 +76,7 @@ class ObjectCentricSSM(VideoWorldModel):
         action_dim: PositiveInt = 4,
         refinement_steps: tuple[int, int] = (4, 2),
         decoder_channels: PositiveInt = 32,
+        decoder_kernel: PositiveInt = 5,
         refinement_channels: PositiveInt = 32,
         refinement_kernel: PositiveInt = 3,
         hidden: PositiveInt = 128,
@@ -94,7 +96,7 @@ class ObjectCentricSSM(VideoWorldModel):
         if rollout_objective not in ("best", "mean"):
             raise ValueError(f"model.rollout_objective must be 'best' or 'mean', got {rollout_objective!r}")
         self.rollout_schedule = check_schedule(train_rollouts or [[0, 5]], "model.train_rollouts")
-        self.decoder = SpatialBroadcastDecoder(latent_dim, image_size, decoder_channels)
+        self.decoder = SpatialBroadcastDecoder(latent_dim, image_size, decoder_channels, kernel_size=decoder_kernel)
         self.refinement = RefinementNetwork(latent_dim, image_size, refinement_channels, hidden, refinement_kernel)
         self.dynamics = InteractionNetwork(latent_dim, action_dim, hidden)
         # lambda_0 = (mu_0, raw sigma_O^2): the t = 0 guess; its variance is the static sigma_O^2
@@ -135,7 +137,7 @@ class ObjectCentricSSM(VideoWorldModel):
             weighted = weighted + (i + 1) / steps * loss
             if i < steps - 1:
                 image_in, vector_in = refinement_inputs(
-                    image, rgb, mask_logprobs.exp(), lam, loss, mask_logprobs, create_graph=self.training
+                    image, rgb, mask_logprobs.exp(), lam, loss, mask_logprobs, create_graph=False
                 )
                 delta, state = self.refinement(image_in, vector_in, state)
                 lam = lam + delta.view(b, k, two_d)

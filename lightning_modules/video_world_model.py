@@ -30,6 +30,19 @@ from lightning_modules.objectives.geco import GECO
 from lightning_modules.objectives.schedule import check_schedule, schedule_value
 
 
+def _plain(value):
+    """Builtin types only (jsonargparse's PositiveFloat & co. would not load with weights_only)."""
+    if isinstance(value, bool) or value is None or isinstance(value, str):
+        return value
+    if isinstance(value, int):
+        return int(value)
+    if isinstance(value, float):
+        return float(value)
+    if isinstance(value, (list, tuple)):
+        return type(value)(_plain(v) for v in value) if type(value) in (list, tuple) else [_plain(v) for v in value]
+    return value
+
+
 class VideoWorldModel(pl.LightningModule):
     """Subclasses pass these through ``**shared`` and call :meth:`save_all_hyperparameters`.
 
@@ -73,13 +86,15 @@ class VideoWorldModel(pl.LightningModule):
         """Save the subclass's arguments and these shared ones (checkpoints rebuild both)."""
         self.save_hyperparameters(ignore=["shared"])
         self.hparams.update(self.base_hparams)
+        for key, value in self.hparams.items():
+            self.hparams[key] = _plain(value)
 
     # -- the rollout length of the curriculum --------------------------------------------------
     def horizon(self, total_frames: int) -> int:
         """Rollout steps this training step: the data module's curriculum if it has one."""
         horizon = total_frames - self.hparams.context
         datamodule = getattr(self.trainer, "datamodule", None) if self._trainer is not None else None
-        curriculum = getattr(datamodule, "curriculum_rollout", None)
+        curriculum = getattr(datamodule, "rollout_length", None)
         if curriculum is not None:
             horizon = min(horizon, int(curriculum(self.global_step)))
         if horizon < 1:
@@ -144,7 +159,7 @@ class VideoWorldModel(pl.LightningModule):
             self._fvd.update(images, torch.cat([images[:, :context], rollouts[:, 0]], dim=1))
         if self._figure_batch is None:
             n = min(self.hparams.figure_clips, images.shape[0])
-            self._figure_batch = (images[:n], actions[:n], rollouts[:n, :8], ssim[:n])
+            self._figure_batch = (images[:n], actions[:n], rollouts[:n], ssim[:n])
 
     def on_test_epoch_end(self) -> None:
         results = self._test_metrics.compute()

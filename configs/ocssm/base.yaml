@@ -1,0 +1,60 @@
+# Object-centric world model on BAIR-style pushing video (world-model paper, Table 1), CPU scale.
+# A model file goes on top:
+#   intentlab fit --config configs/ocssm/base.yaml --config configs/ocssm/ours.yaml
+# Data: generated with MuJoCo in the towel_pick HDF5 layout (data/video-<key>/video.h5); point
+# --data.init_args.h5_path at towel_pick_30k_64x64.h5 (with configs/ocssm/paper_scale.yaml) to
+# train on BAIR. fit ends with a test: test/ssim_best, test/psnr_best, test/diversity_ssim (best
+# of model.eval_rollouts futures) and test/fvd when --model.init_args.i3d_path is given.
+#
+# CPU scale (2 cores; the paper's scale is paper_scale.yaml): the simple scene (two objects, plain
+# table) at 32 x 32, K = 4 slots of 32 dims, 16-channel networks with 3 x 3 decoder kernels,
+# I = 3 / 2 refinement steps, 2 context frames and a rollout curriculum 1 -> 2 -> 4 frames,
+# J = 5 rollouts, batches of 4 clips, 600 steps; 20 futures per test clip.
+seed_everything: 0
+trainer:
+  max_epochs: 3
+  max_steps: 600
+  val_check_interval: 200
+  limit_val_batches: 10
+  accelerator: cpu
+  devices: 1
+  inference_mode: false        # iterative inference takes gradients at validation and test time
+  gradient_clip_val: 5.0       # appendix B.2
+  log_every_n_steps: 10
+  logger:
+    class_path: intentlab.tracking.IntentlabMLFlowLogger
+    init_args:
+      experiment_name: ocssm-video
+data:
+  class_path: datamodules.video.VideoDataModule
+  init_args:
+    episodes: 192
+    test_episodes: 16
+    frames: 30
+    image_size: 32
+    simple: true
+    action_noise: 0.05
+    context: 2
+    rollout: 4
+    curriculum: [[0, 1], [200, 2], [400, 4]]
+    clip_stride: 6
+    batch_size: 4
+model:
+  class_path: lightning_modules.object_centric_ssm.ObjectCentricSSM
+  init_args:
+    slots: 4
+    latent_dim: 32
+    image_size: 32
+    refinement_steps: [3, 2]
+    decoder_channels: 16
+    decoder_kernel: 3
+    refinement_channels: 16
+    refinement_kernel: 3
+    hidden: 64
+    train_rollouts: [[0, 5]]
+    geco_target: [[0, -6500.0]]   # the paper's -26,000 per 64 x 64 frame, per 32 x 32 frame
+    geco_warm_start: 100
+    eval_rollouts: 20
+checkpoint:
+  monitor: val/nll_per_frame
+  mode: min

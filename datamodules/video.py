@@ -1,0 +1,302 @@
+"""Action-conditioned video clips in the BAIR towel_pick layout, generated or read from a real file.
+
+A clip is ``context + rollout`` consecutive frames of one episode (T context frames, then H frames
+to roll out); every such window, every ``clip_stride`` frames, is a sample. Batches:
+
+    images  [B, T + H, 3, H_img, W_img] float32 in [0, 1]
+    actions [B, T + H, 4] float32, as stored (generated data: commanded actions in [-1, 1])
+
+Rollout curriculum (the world-model paper's appendix B.2: roll out 1 frame first, then 3, 5, 8):
+training batches always carry the longest clip; the model asks :meth:`VideoDataModule.rollout_length`
+for the current length and cuts the batch with :meth:`VideoDataModule.truncate_to_curriculum`.
+This keeps the data loaders (and their worker processes) unaware of the training step.
+Validation and test always use the full rollout.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import lightning.pytorch as pl
+import numpy as np
+import torch
+from torch.utils.data import DataLoader, Dataset
+
+from datamodules.batched_dataset import batch_loader
+from datamodules.formats.dataset_cache import CorruptCacheError
+from datamodules.formats.file_set_cache import FileSetCache
+from datamodules.formats.towel_pick_h5 import TowelPickFile, write_towel_pick
+from datamodules.sims.push_policy import PushPolicySettings
+from datamodules.sims.push_scene import PushSceneSettings
+from datamodules.sims.video_dataset import generate_video_episodes, generation_settings
+
+VIDEO_FILE = "video.h5"
+IN_MEMORY_LIMIT = 4 << 30  # bytes of images up to which in_memory=None loads a split whole
+
+
+class InMemoryClips:
+    """A whole split as tensors (time-major), gathered per batch by fancy indexing."""
+
+    def __init__(self, imgs: np.ndarray, actions: np.ndarray) -> None:
+        self.imgs, self.actions = torch.from_numpy(imgs), torch.from_numpy(actions)
+
+    def gather(self, episodes: torch.Tensor, starts: torch.Tensor, length: int) -> tuple[torch.Tensor, torch.Tensor]:
+        frames = starts[:, None] + torch.arange(length)  # [B, L]
+        return self.imgs[frames, episodes[:, None]], self.actions[frames, episodes[:, None]]
+
+
+class FileClips:
+    """A split read clip by clip from its HDF5 file; each process opens its own handle."""
+
+    def __init__(self, path: Path, split: str) -> None:
+        self.path, self.split = path, split
+        self._opened: tuple[int, object] | None = None
+
+    def _reader(self):
+        if self._opened is None or self._opened[0] != os.getpid():
+            self._opened = (os.getpid(), TowelPickFile(self.path, required=(self.split,)).split(self.split))
+        return self._opened[1]
+
+    def __getstate__(self) -> dict:
+        return {**self.__dict__, "_opened": None}  # an h5py handle must not cross processes
+
+    def gather(self, episodes: torch.Tensor, starts: torch.Tensor, length: int) -> tuple[torch.Tensor, torch.Tensor]:
+        reader = self._reader()
+        clips = [reader.clip(int(e), int(s), length) for e, s in zip(episodes, starts)]
+        return (torch.from_numpy(np.stack([c[0] for c in clips])), torch.from_numpy(np.stack([c[1] for c in clips])))
+
+
+class ClipDataset(Dataset):
+    """Clips ``(episode, start)`` of ``length`` frames; whole batches are assembled at once."""
+
+    def __init__(self, source: InMemoryClips | FileClips, clips: np.ndarray, length: int) -> None:
+        self.source, self.length = source, length
+        self.episodes = torch.as_tensor(clips[:, 0], dtype=torch.long)
+        self.starts = torch.as_tensor(clips[:, 1], dtype=torch.long)
+
+    def __len__(self) -> int:
+        return len(self.episodes)
+
+    def __getitems__(self, indices: list[int]) -> dict[str, torch.Tensor]:
+        idx = torch.as_tensor(indices, dtype=torch.long)
+        imgs, actions = self.source.gather(self.episodes[idx], self.starts[idx], self.length)  # [B, L, H, W, 3]
+        return {"images": imgs.permute(0, 1, 4, 2, 3).float().div_(255.0), "actions": actions.float()}
+
+    def __getitem__(self, index: int) -> dict[str, torch.Tensor]:
+        return {k: v[0] for k, v in self.__getitems__([index]).items()}
+
+
+def clip_index(episodes: np.ndarray, frames: int, length: int, stride: int) -> np.ndarray:
+    """``[M, 2]`` (episode, start) of every window of ``length`` frames, starting every ``stride``."""
+    starts = np.arange(0, frames - length + 1, stride)
+    return np.stack(np.meshgrid(episodes, starts, indexing="ij"), axis=-1).reshape(-1, 2).astype(np.int64)
+
+
+def split_episodes(num_episodes: int, val_fraction: float, seed: int) -> tuple[np.ndarray, np.ndarray]:
+    """Training and validation episode ids of the file's ``train`` group."""
+    order = np.random.default_rng(seed).permutation(num_episodes)
+    num_val = max(1, round(val_fraction * num_episodes))
+    return np.sort(order[num_val:]), np.sort(order[:num_val])
+
+
+def check_curriculum(curriculum: list[list[int]] | None, rollout: int) -> list[tuple[int, int]] | None:
+    """``[[start_step, rollout_length], ...]``: steps from 0, strictly increasing; lengths in
+    [1, rollout], never decreasing. Raises ValueError naming ``data.curriculum``."""
+    if curriculum is None:
+        return None
+    pairs = []
+    for entry in curriculum:
+        if len(entry) != 2:
+            raise ValueError(f"data.curriculum entries must be [start_step, rollout_length], got {entry}")
+        pairs.append((int(entry[0]), int(entry[1])))
+    if not pairs or pairs[0][0] != 0:
+        raise ValueError(f"data.curriculum must start at step 0, got {curriculum}")
+    for (step_a, len_a), (step_b, len_b) in zip(pairs, pairs[1:]):
+        if step_b <= step_a:
+            raise ValueError(f"data.curriculum start steps must increase, got {step_a} then {step_b}")
+        if len_b < len_a:
+            raise ValueError(f"data.curriculum rollout lengths must not decrease, got {len_a} then {len_b}")
+    for _, length in pairs:
+        if not 1 <= length <= rollout:
+            raise ValueError(f"data.curriculum rollout length {length} outside [1, data.rollout={rollout}]")
+    return pairs
+
+
+class VideoDataModule(pl.LightningDataModule):
+    """BAIR-style pushing videos: clips of ``context + rollout`` frames with their actions.
+
+    Args:
+        h5_path: a real file in the towel_pick layout (groups ``train`` / ``test`` with ``imgs``
+            [T, N, H, W, 3] uint8 and ``actions`` [T, N, 4]); when given nothing is generated and
+            ``episodes``, ``test_episodes``, ``frames``, ``image_size``, ``simple`` and
+            ``action_noise`` are unused.
+        episodes: training episodes to generate (the ``train`` group; validation is carved from it).
+        test_episodes: episodes of the generated ``test`` group.
+        frames: frames per generated episode.
+        image_size: generated frames are image_size x image_size RGB.
+        simple: the simple scene (two large plain-coloured objects, plain table), for 32 x 32 or 16 x 16.
+        action_noise: std of the noise added to the executed action (normalised units); the data set
+            stores the commanded action.
+        context: T, context frames per clip.
+        rollout: H, frames to roll out (the longest; see ``curriculum``).
+        curriculum: ``[[start_step, rollout_length], ...]`` (e.g. ``[[0, 1], [200000, 3],
+            [250000, 5], [300000, 8]]``): the rollout length from each global step on. None: always
+            ``rollout``. Training batches still carry ``rollout`` frames; the model cuts them with
+            :meth:`truncate_to_curriculum`.
+        clip_stride: a clip starts every that many frames of an episode.
+        batch_size: clips per batch.
+        val_fraction: fraction of the ``train`` group's episodes held out for validation.
+        seed: generation seed (the ``test`` group uses another stream of it) and the split's seed.
+        data_dir: generated data goes to ``data_dir/video-<key>/video.h5`` (with a manifest).
+        num_workers: DataLoader worker processes.
+        in_memory: load the splits into memory (True), read clips from the file on demand (False),
+            or decide by size (None: in memory up to 4 GiB of images per split).
+    """
+
+    action_dim = 4
+
+    def __init__(
+        self,
+        h5_path: str | None = None,
+        episodes: int = 512,
+        test_episodes: int = 64,
+        frames: int = 30,
+        image_size: int = 64,
+        simple: bool = False,
+        action_noise: float = 0.05,
+        context: int = 2,
+        rollout: int = 8,
+        curriculum: list[list[int]] | None = None,
+        clip_stride: int = 1,
+        batch_size: int = 32,
+        val_fraction: float = 0.1,
+        seed: int = 0,
+        data_dir: str = "data",
+        num_workers: int = 0,
+        in_memory: bool | None = None,
+    ) -> None:
+        super().__init__()
+        for name, value, least in (("context", context, 1), ("rollout", rollout, 1), ("clip_stride", clip_stride, 1),
+                                   ("batch_size", batch_size, 1), ("num_workers", num_workers, 0), ("seed", seed, 0)):
+            if value < least:
+                raise ValueError(f"data.{name} must be >= {least}, got {value}")
+        if not 0.0 < val_fraction < 1.0:
+            raise ValueError(f"data.val_fraction must be in (0, 1), got {val_fraction}")
+        if h5_path is None:
+            for name, value, least in (("episodes", episodes, 2), ("test_episodes", test_episodes, 1),
+                                       ("frames", frames, 1), ("image_size", image_size, 1)):
+                if value < least:
+                    raise ValueError(f"data.{name} must be >= {least}, got {value}")
+            if context + rollout > frames:
+                raise ValueError(f"data.context + data.rollout = {context} + {rollout} exceeds data.frames = {frames}")
+            if max(1, round(val_fraction * episodes)) >= episodes:
+                raise ValueError(f"data.val_fraction={val_fraction} of data.episodes={episodes} leaves no training episode")
+            if action_noise < 0:
+                raise ValueError(f"data.action_noise must be >= 0, got {action_noise}")
+        self.curriculum = check_curriculum(curriculum, rollout)
+        self.save_hyperparameters(logger=False)
+        self.clip_length = context + rollout
+        if h5_path is None:
+            self.scene_settings = PushSceneSettings(image_size=image_size, simple=simple, action_noise=action_noise)
+            self.policy_settings = PushPolicySettings()
+            self.cache = FileSetCache(Path(data_dir), "video", generation_settings(
+                self.scene_settings, self.policy_settings, episodes, test_episodes, frames, seed))
+        else:
+            self.cache = None
+        self.datasets: dict[str, ClipDataset] = {}
+        self.split_episodes: dict[str, np.ndarray] = {}
+
+    # -- where the data lives ----------------------------------------------------------------------
+    @property
+    def h5_file(self) -> Path:
+        return Path(self.hparams.h5_path) if self.cache is None else self.cache.folder / VIDEO_FILE
+
+    @property
+    def data_folder(self) -> Path:
+        return self.h5_file.parent if self.cache is None else self.cache.folder
+
+    @property
+    def fingerprint(self) -> str:
+        if self.cache is not None:
+            return self.cache.fingerprint
+        return f"towel_pick:{self.h5_file.resolve()}"
+
+    # -- curriculum --------------------------------------------------------------------------------
+    def rollout_length(self, global_step: int) -> int:
+        """Frames to roll out at ``global_step`` under the curriculum (``rollout`` without one)."""
+        if self.curriculum is None:
+            return self.hparams.rollout
+        return [length for start, length in self.curriculum if start <= global_step][-1]
+
+    def truncate_to_curriculum(self, batch: dict[str, torch.Tensor], global_step: int) -> dict[str, torch.Tensor]:
+        """The batch cut to ``context + rollout_length(global_step)`` frames."""
+        keep = self.hparams.context + self.rollout_length(global_step)
+        return {k: v[:, :keep] for k, v in batch.items()}
+
+    # -- preparation -------------------------------------------------------------------------------
+    def _generate(self, folder: Path) -> None:
+        h = self.hparams
+        splits = {
+            split: generate_video_episodes(self.scene_settings, self.policy_settings, count, h.frames,
+                                           seed=(h.seed, stream), desc=f"{split} videos")
+            for split, count, stream in (("train", h.episodes, 0), ("test", h.test_episodes, 1))
+        }
+        write_towel_pick(folder / VIDEO_FILE, splits)
+
+    def _open(self) -> TowelPickFile:
+        """Open (and so check) the file; its clips must fit ``context + rollout``."""
+        opened = TowelPickFile(self.h5_file)
+        for split in ("train", "test"):
+            frames = opened.split(split).frames
+            if frames < self.clip_length:
+                opened.close()
+                raise ValueError(f"{self.h5_file}:/{split} has {frames} frames per episode, fewer than "
+                                 f"data.context + data.rollout = {self.clip_length}")
+        return opened
+
+    def prepare_data(self) -> None:
+        if self.cache is not None:
+            self.cache.ensure(self._generate)
+        self._open().close()
+
+    def setup(self, stage: str | None = None) -> None:
+        if self.datasets:
+            return
+        h = self.hparams
+        if self.cache is not None:
+            try:
+                self.cache.verify()
+            except CorruptCacheError as err:
+                raise CorruptCacheError(f"{err}; run prepare_data() (or `intentlab data video ...`) first") from err
+        with self._open() as opened:
+            train, test = opened.split("train"), opened.split("test")
+            sources = {name: self._source(split) for name, split in (("train", train), ("test", test))}
+            train_eps, val_eps = split_episodes(train.num_episodes, h.val_fraction, h.seed)
+            if len(train_eps) == 0:
+                raise ValueError(f"{self.h5_file}: {train.num_episodes} training episodes leave none for training "
+                                 f"after data.val_fraction={h.val_fraction}")
+            frames = {"train": train.frames, "test": test.frames}
+            self.split_episodes = {"train": train_eps, "val": val_eps, "test": np.arange(test.num_episodes)}
+        for name, group in (("train", "train"), ("val", "train"), ("test", "test")):
+            clips = clip_index(self.split_episodes[name], frames[group], self.clip_length, h.clip_stride)
+            self.datasets[name] = ClipDataset(sources[group], clips, self.clip_length)
+
+    def _source(self, split) -> InMemoryClips | FileClips:
+        in_memory = self.hparams.in_memory
+        if in_memory is None:
+            in_memory = int(np.prod(split.imgs.shape)) <= IN_MEMORY_LIMIT
+        return InMemoryClips(*split.load()) if in_memory else FileClips(self.h5_file, split.name)
+
+    # -- loaders -----------------------------------------------------------------------------------
+    def _loader(self, split: str, shuffle: bool) -> DataLoader:
+        return batch_loader(self.datasets[split], self.hparams.batch_size, shuffle, self.hparams.num_workers)
+
+    def train_dataloader(self) -> DataLoader:
+        return self._loader("train", shuffle=True)
+
+    def val_dataloader(self) -> DataLoader:
+        return self._loader("val", shuffle=False)
+
+    def test_dataloader(self) -> DataLoader:
+        return self._loader("test", shuffle=False)

@@ -1,0 +1,74 @@
+"""The video world-model configs through the real CLI at a tiny size: generated towel_pick-style
+data, training with GECO and the rollout curriculum, the Table 1 test metrics and figures in
+MLflow; a malformed HDF5 file and a trainer in inference mode fail before training."""
+
+import h5py
+import numpy as np
+import pytest
+import yaml
+from conftest import REPO, run_cli
+from mlflow import MlflowClient
+
+OCSSM = REPO / "configs" / "ocssm"
+TINY = {
+    "trainer": {"max_epochs": 1, "max_steps": 3, "limit_val_batches": 1, "limit_test_batches": 2,
+                "val_check_interval": None, "log_every_n_steps": 1, "enable_progress_bar": False, "enable_model_summary": False},
+    "data": {"init_args": {"episodes": 6, "test_episodes": 2, "frames": 6, "image_size": 16, "rollout": 3,
+                           "curriculum": [[0, 1], [2, 3]], "clip_stride": 3, "batch_size": 2}},
+    "model": {"init_args": {"image_size": 16, "latent_dim": 8, "eval_rollouts": 3, "geco_warm_start": 1}},
+}
+
+
+def tiny_config(workdir, model_extra=None):
+    tiny = yaml.safe_load(yaml.safe_dump(TINY))
+    tiny["model"]["init_args"].update(model_extra or {})
+    path = workdir / "tiny.yaml"
+    path.write_text(yaml.safe_dump(tiny))
+    return path
+
+
+def latest_run(workdir):
+    client = MlflowClient(f"sqlite:///{workdir}/mlruns/mlflow.db")
+    run = client.search_runs([client.get_experiment_by_name("ocssm-video").experiment_id])[0]
+    return client, run
+
+
+@pytest.mark.parametrize("variant,extra", [("ours", {"slots": 3, "hidden": 16}), ("vrnn", {"hidden": 16})])
+def test_fit_logs_table1_metrics_and_figures(workdir, variant, extra):
+    tiny = tiny_config(workdir, extra)
+    proc = run_cli(["fit", "--config", str(OCSSM / "base.yaml"), "--config", str(OCSSM / f"{variant}.yaml"),
+                    "--config", str(tiny)], workdir)
+    assert "FVD is NOT computed" in proc.stderr
+    client, run = latest_run(workdir)
+    assert run.info.status == "FINISHED"
+    m = run.data.metrics
+    for key in ("test/ssim_best", "test/psnr_best", "test/diversity_ssim", "val/nll_per_frame", "train/geco_weight"):
+        assert key in m, key
+    assert "test/fvd" not in m  # never a number without I3D weights
+    assert 0.0 <= m["test/diversity_ssim"] <= 1.0 and m["test/ssim_best"] >= m["test/ssim_worst"]
+    horizons = [p.value for p in client.get_metric_history(run.info.run_id, "train/horizon")]
+    assert horizons and horizons[0] == 1.0  # the curriculum starts with one rollout frame
+    figures = {a.path for a in client.list_artifacts(run.info.run_id, "figures")}
+    assert {"figures/rollouts_clip0.png", "figures/rollouts_clip0.gif"} <= figures
+    assert ("figures/slots_clip0.png" in figures) == (variant == "ours")
+
+
+def test_a_malformed_h5_file_fails_before_training(workdir):
+    bad = workdir / "towel_pick_bad.h5"
+    with h5py.File(bad, "w") as f:
+        for split in ("train", "test"):
+            f.create_dataset(f"{split}/imgs", data=np.zeros((6, 3, 16, 16, 3), np.uint8))
+            f.create_dataset(f"{split}/actions", data=np.zeros((6, 3, 5), np.float32))  # 5 != 4
+    tiny = tiny_config(workdir, {"slots": 3, "hidden": 16})
+    proc = run_cli(["fit", "--config", str(OCSSM / "base.yaml"), "--config", str(OCSSM / "ours.yaml"),
+                    "--config", str(tiny), "--data.init_args.h5_path", str(bad)], workdir, check=False)
+    assert proc.returncode != 0
+    assert "actions" in proc.stderr and "towel_pick_bad.h5" in proc.stderr
+    assert not (workdir / "checkpoints" / "ocssm-video").exists()
+
+
+def test_inference_mode_is_refused_with_the_fix(workdir):
+    tiny = tiny_config(workdir, {"slots": 3, "hidden": 16})
+    proc = run_cli(["fit", "--config", str(OCSSM / "base.yaml"), "--config", str(OCSSM / "ours.yaml"),
+                    "--config", str(tiny), "--trainer.inference_mode", "true"], workdir, check=False)
+    assert proc.returncode != 0 and "inference_mode: false" in proc.stderr
