@@ -43,8 +43,8 @@ def check_split(path, split: str, imgs_shape: tuple, imgs_dtype, actions_shape: 
         raise _fail(path, imgs, f"has dtype {np.dtype(imgs_dtype)}, expected uint8",
                     "store pixel values 0..255 as uint8 (e.g. (x * 255).round().astype(np.uint8))")
     if imgs_shape[-1] != 3:
-        raise _fail(path, imgs, f"has {imgs_shape[-1]} channels (shape {tuple(imgs_shape)}), expected 3 (RGB, channels last)",
-                    "drop the alpha channel or move channels last")
+        raise _fail(path, imgs, f"has {imgs_shape[-1]} channels (shape {tuple(imgs_shape)}), expected 3 "
+                    "(RGB, channels last)", "drop the alpha channel or move channels last")
     if len(actions_shape) != 3:
         raise _fail(path, actions, f"has {len(actions_shape)} dimensions {tuple(actions_shape)}, expected 3 [T, N, 4]",
                     "store actions time-major as [T, N, 4]")
@@ -52,7 +52,8 @@ def check_split(path, split: str, imgs_shape: tuple, imgs_dtype, actions_shape: 
         raise _fail(path, actions, f"has last dimension {actions_shape[-1]} (shape {tuple(actions_shape)}), expected 4",
                     "store (dx, dy, dz, grip) per frame")
     if np.dtype(actions_dtype).kind != "f":
-        raise _fail(path, actions, f"has dtype {np.dtype(actions_dtype)}, expected a float type", "store actions as float32")
+        raise _fail(path, actions, f"has dtype {np.dtype(actions_dtype)}, expected a float type",
+                    "store actions as float32")
     for axis, name in ((0, "T (frames)"), (1, "N (episodes)")):
         if imgs_shape[axis] != actions_shape[axis]:
             raise _fail(path, f"/{split}", f"{name} differs: imgs {tuple(imgs_shape)} vs actions {tuple(actions_shape)}",
@@ -71,7 +72,8 @@ def write_towel_pick(path: str | Path, splits: Mapping[str, Mapping[str, np.ndar
         missing = {"imgs", "actions"} - set(arrays)
         if missing:
             raise _fail(path, f"/{split}", f"no {sorted(missing)} given", "pass both 'imgs' and 'actions'")
-        check_split(path, split, arrays["imgs"].shape, arrays["imgs"].dtype, arrays["actions"].shape, arrays["actions"].dtype)
+        imgs, actions = arrays["imgs"], arrays["actions"]
+        check_split(path, split, imgs.shape, imgs.dtype, actions.shape, actions.dtype)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
     os.close(fd)

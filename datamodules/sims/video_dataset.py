@@ -46,10 +46,10 @@ def generate_video_episodes(
 ) -> dict[str, np.ndarray]:
     """``imgs`` [T, N, H, W, 3] uint8 and ``actions`` [T, N, 4] float32 (commanded).
 
-    ``record_states`` adds what the videos do not show: ``executed_actions`` [T, N, 4] (with the
-    noise), ``tip`` [T, N, 3] the commanded fingertip position (the pusher's target) and ``object_positions`` [T, N, K, 3] the
-    object centres (NaN for missing objects, K the most objects an episode may have), each at the
-    time of frame t.
+    ``record_states`` adds what the videos do not show, each at the time of frame t:
+    ``executed_actions`` [T, N, 4] (with the noise), ``tip`` [T, N, 3] the commanded fingertip
+    position (the pusher's target) and ``object_positions`` [T, N, K, 3] the object centres (NaN
+    for missing objects, K the most objects an episode may have).
     """
     if episodes < 1 or frames < 1:
         raise ValueError(f"need at least one episode and one frame, got episodes={episodes}, frames={frames}")
