@@ -97,7 +97,9 @@ class TrafficDataModule(pl.LightningDataModule):
         steps: frames per scene after downsampling; frame_step: keep every k-th frame (25 Hz / k).
         scene_stride: scenes start every that many downsampled frames.
         lane_change_fraction: target share of lane-changing trajectories in the loss (paper: 30 %).
-        val_recordings: how many recordings (the last ones) are held out for validation and test.
+        val_recordings, test_recordings: recordings held out for validation (checkpoint selection)
+            and for the test, taken from the end: the last ``test_recordings`` are the test set,
+            the ``val_recordings`` before them the validation set.
     """
 
     def __init__(
@@ -114,14 +116,16 @@ class TrafficDataModule(pl.LightningDataModule):
         scene_stride: PositiveInt = 4,
         lane_change_fraction: float = 0.3,
         val_recordings: PositiveInt = 1,
+        test_recordings: PositiveInt = 1,
         batch_size: PositiveInt = 8,
         cache_dir: str = "data",
     ) -> None:
         super().__init__()
         if not 0.0 <= lane_change_fraction < 1.0:
             raise ValueError(f"data.lane_change_fraction must be in [0, 1), got {lane_change_fraction}")
-        if data_dir is None and val_recordings >= recordings:
-            raise ValueError(f"data.val_recordings={val_recordings} must be below data.recordings={recordings}")
+        if data_dir is None and val_recordings + test_recordings >= recordings:
+            raise ValueError(f"data.val_recordings + data.test_recordings = {val_recordings} + {test_recordings} "
+                             f"must be below data.recordings={recordings} (some must remain for training)")
         self.save_hyperparameters(logger=False)
         self.settings = TrafficSettings(lanes=lanes, section_length=section_length, flow=flow, duration=duration,
                                         recordings=recordings)
@@ -153,10 +157,13 @@ class TrafficDataModule(pl.LightningDataModule):
         if self.cache is not None:
             self.cache.verify()
         indices = list_recordings(self.data_folder)
-        if len(indices) <= h.val_recordings:
-            raise ValueError(f"{self.data_folder}: {len(indices)} recordings, need more than data.val_recordings={h.val_recordings}")
+        held_out = h.val_recordings + h.test_recordings
+        if len(indices) <= held_out:
+            raise ValueError(f"{self.data_folder}: {len(indices)} recordings, need more than data.val_recordings + "
+                             f"data.test_recordings = {held_out}")
         rng = np.random.default_rng(h.seed)
-        split = {"train": indices[:-h.val_recordings], "val": indices[-h.val_recordings:]}
+        split = {"train": indices[:-held_out], "val": indices[-held_out:-h.test_recordings],
+                 "test": indices[-h.test_recordings:]}
         markings = []
         for name, chosen in split.items():
             scenes = []
@@ -200,4 +207,4 @@ class TrafficDataModule(pl.LightningDataModule):
         return self._loader("val", shuffle=False)
 
     def test_dataloader(self) -> DataLoader:
-        return self._loader("val", shuffle=False)
+        return self._loader("test", shuffle=False)

@@ -76,7 +76,7 @@ def test_style_r2_is_one_for_a_linear_code_and_near_zero_for_noise():
 def tiny_traffic(tmp_path_factory):
     from datamodules.traffic import TrafficDataModule
 
-    dm = TrafficDataModule(recordings=2, duration=12.0, section_length=200.0, flow=1.0, steps=6, frame_step=5,
+    dm = TrafficDataModule(recordings=3, duration=12.0, section_length=200.0, flow=1.0, steps=6, frame_step=5,
                            scene_stride=2, batch_size=4, cache_dir=str(tmp_path_factory.mktemp("traffic")))
     dm.prepare_data()
     dm.setup()

@@ -11,7 +11,7 @@ MAAIRL = REPO / "configs" / "maairl"
 TINY = {
     "trainer": {"max_epochs": 1, "limit_train_batches": 3, "limit_val_batches": 2, "limit_test_batches": 2,
                 "enable_progress_bar": False, "enable_model_summary": False},
-    "data": {"init_args": {"recordings": 2, "duration": 12.0, "section_length": 200.0, "flow": 1.0, "steps": 6,
+    "data": {"init_args": {"recordings": 3, "duration": 12.0, "section_length": 200.0, "flow": 1.0, "steps": 6,
                            "scene_stride": 3, "batch_size": 4}},
     "model": {"init_args": {"hidden": 16, "eval_samples": 3}},
 }
@@ -38,7 +38,7 @@ def test_maairl_fit_logs_table1_metrics_and_figures(workdir):
 def test_a_broken_highd_folder_fails_before_training(workdir):
     tiny = workdir / "tiny.yaml"
     tiny.write_text(yaml.safe_dump(TINY))
-    run_cli(["data", "traffic", "--recordings", "2", "--duration", "12", "--section_length", "200"], workdir)
+    run_cli(["data", "traffic", "--recordings", "3", "--duration", "12", "--section_length", "200"], workdir)
     generated = next((workdir / "data").glob("traffic-*"))
     highd = workdir / "highd"
     highd.mkdir()

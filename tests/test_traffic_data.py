@@ -145,11 +145,16 @@ def test_file_cache_detects_corruption_regenerates_and_keys_on_settings(tmp_path
 
 
 def test_datamodule_batches_scenes_with_masks_actions_and_little_padding(tmp_path):
-    dm = TrafficDataModule(recordings=2, duration=12.0, section_length=200.0, flow=1.0, steps=8, frame_step=5,
+    dm = TrafficDataModule(recordings=3, duration=12.0, section_length=200.0, flow=1.0, steps=8, frame_step=5,
                            scene_stride=1, batch_size=4, cache_dir=str(tmp_path))
     dm.prepare_data()
     dm.setup()
-    assert {"train", "val"} <= set(dm.scenes)
+    assert set(dm.scenes) == {"train", "val", "test"}
+    # one recording each: validation (checkpoint selection) and test never share a scene
+    recordings = {name: {sc.recording for sc in scenes} for name, scenes in dm.scenes.items()}
+    assert recordings == {"train": {1}, "val": {2}, "test": {3}}
+    with pytest.raises(ValueError, match="data.val_recordings \+ data.test_recordings"):
+        TrafficDataModule(recordings=2)
     np.testing.assert_allclose(dm.context.numpy(), [0.0, 4.0, 8.0, 12.0])
     padded, used = 0, 0
     for batch in dm.train_dataloader():

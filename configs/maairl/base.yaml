@@ -18,7 +18,7 @@ trainer:
 data:
   class_path: datamodules.traffic.TrafficDataModule
   init_args:
-    recordings: 4          # 3 for training, the last for validation and test
+    recordings: 5          # 3 for training, 1 for validation (checkpoint selection), the last for the test
     duration: 60.0         # seconds recorded per recording (25 Hz)
     flow: 1.2              # vehicles per second entering the three lanes
     steps: 16              # scene length after downsampling (3.2 s at 5 Hz)
