@@ -9,11 +9,11 @@
 # CPU scale (2 cores; the paper's scale is paper_scale.yaml): the simple scene (two objects, plain
 # table) at 32 x 32, K = 4 slots of 32 dims, 16-channel networks with 3 x 3 decoder kernels,
 # I = 3 / 2 refinement steps, 2 context frames and a rollout curriculum 1 -> 2 -> 4 frames,
-# J = 5 rollouts, batches of 4 clips, 450 steps; 20 futures per test clip.
+# J = 5 rollouts, batches of 4 clips, 900 steps; 20 futures per test clip.
 seed_everything: 0
 trainer:
-  max_epochs: 3
-  max_steps: 450
+  max_epochs: 10
+  max_steps: 900
   val_check_interval: 150
   limit_val_batches: 10
   accelerator: cpu
@@ -36,7 +36,7 @@ data:
     action_noise: 0.05
     context: 2
     rollout: 4
-    curriculum: [[0, 1], [150, 2], [300, 4]]
+    curriculum: [[0, 1], [300, 2], [600, 4]]
     clip_stride: 6
     batch_size: 4
 model:

@@ -83,10 +83,18 @@ class PushSceneSettings:
     tip_height: tuple[float, float] = (0.004, 0.15)  # fingertip height range above the table
     start_height: tuple[float, float] = (0.08, 0.12)  # initial fingertip height (above any object)
     settle_time: float = 0.1  # seconds of physics before the first frame (objects come to rest)
-    camera_lookat: tuple[float, float, float] = (0.0, 0.05, 0.0)
-    camera_distance: float = 0.6
-    camera_elevation: float = -55.0  # degrees
+    camera_lookat: tuple[float, float, float] | None = None  # full: (0, 0.05, 0); simple: (0, 0, 0)
+    camera_distance: float | None = None  # full: 0.6; simple: 0.5 (closer, steeper: larger objects)
+    camera_elevation: float | None = None  # degrees; full: -55 (BAIR-like oblique view); simple: -75
     camera_azimuth: float = 90.0
+
+    @property
+    def camera(self) -> tuple[tuple[float, float, float], float, float]:
+        """(lookat, distance, elevation) with the variant's defaults where unset."""
+        lookat, distance, elevation = ((0.0, 0.0, 0.0), 0.5, -75.0) if self.simple else ((0.0, 0.05, 0.0), 0.6, -55.0)
+        return (tuple(self.camera_lookat) if self.camera_lookat is not None else lookat,
+                self.camera_distance if self.camera_distance is not None else distance,
+                self.camera_elevation if self.camera_elevation is not None else elevation)
 
     @property
     def object_count_range(self) -> tuple[int, int]:
@@ -242,9 +250,10 @@ class PushScene:
         self.renderer = offscreen_renderer(self.model, size, size)
         self.camera = mujoco.MjvCamera()
         self.camera.type = mujoco.mjtCamera.mjCAMERA_FREE
-        self.camera.lookat[:] = self.settings.camera_lookat
-        self.camera.distance = self.settings.camera_distance
-        self.camera.elevation = self.settings.camera_elevation
+        lookat, distance, elevation = self.settings.camera
+        self.camera.lookat[:] = lookat
+        self.camera.distance = distance
+        self.camera.elevation = elevation
         self.camera.azimuth = self.settings.camera_azimuth
         body = lambda name: mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_BODY, name)  # noqa: E731
         self._pusher_mocap = self.model.body_mocapid[body("pusher_target")]

@@ -21,7 +21,7 @@ from tqdm.auto import tqdm
 from datamodules.sims.push_policy import PushPolicy, PushPolicySettings
 from datamodules.sims.push_scene import PushScene, PushSceneSettings, executed_action, scene_xml
 
-GENERATOR_VERSION = 1  # bump when the scene's, policy's or generator's code changes what they record
+GENERATOR_VERSION = 2  # bump when the scene's, policy's or generator's code changes what they record
 
 
 def generation_settings(scene: PushSceneSettings, policy: PushPolicySettings, episodes: int, test_episodes: int,
