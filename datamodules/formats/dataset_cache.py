@@ -50,7 +50,9 @@ def arrays_checksum(arrays: Mapping[str, np.ndarray]) -> str:
     return digest.hexdigest()
 
 
-def _atomic_write(path: Path, write: Callable[[Any], None], mode: str = "wb") -> None:
+def atomic_write(path: Path, write: Callable[[Any], None], mode: str = "wb") -> None:
+    """Write ``path`` through ``write(handle)`` into a temporary file in the same folder, fsync, then
+    ``os.replace``: readers see the old file or the whole new one, never a partial write."""
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
     umask = os.umask(0)
     os.umask(umask)
@@ -87,14 +89,14 @@ class DatasetCache:
         self.folder.mkdir(parents=True, exist_ok=True)
         self.manifest_path.unlink(missing_ok=True)  # invalid until the new manifest lands
         checksum = arrays_checksum(arrays)
-        _atomic_write(self.arrays_path, lambda f: np.savez(f, **arrays))
+        atomic_write(self.arrays_path, lambda f: np.savez(f, **arrays))
         manifest = {
             "format": FORMAT_VERSION,
             "settings": self.settings,
             "checksum": checksum,
             "arrays": {k: {"dtype": v.dtype.str, "shape": list(v.shape)} for k, v in arrays.items()},
         }
-        _atomic_write(self.manifest_path, lambda f: json.dump(manifest, f, indent=2, default=str), mode="w")
+        atomic_write(self.manifest_path, lambda f: json.dump(manifest, f, indent=2, default=str), mode="w")
         return checksum
 
     def load(self) -> dict[str, np.ndarray]:

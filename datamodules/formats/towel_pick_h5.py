@@ -13,12 +13,12 @@ demand, so a 30k-episode file is never loaded whole; :func:`read_towel_pick` loa
 
 from __future__ import annotations
 
-import os
-import tempfile
 from collections.abc import Iterable, Mapping
 from pathlib import Path
 
 import numpy as np
+
+from datamodules.formats.dataset_cache import atomic_write
 
 SPLITS = ("train", "test")
 LAYOUT = ("groups 'train' and 'test', each with 'imgs' [T, N, H, W, 3] uint8 and 'actions' [T, N, 4] float "
@@ -75,25 +75,17 @@ def write_towel_pick(path: str | Path, splits: Mapping[str, Mapping[str, np.ndar
         imgs, actions = arrays["imgs"], arrays["actions"]
         check_split(path, split, imgs.shape, imgs.dtype, actions.shape, actions.dtype)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    os.close(fd)
-    umask = os.umask(0)
-    os.umask(umask)
-    os.chmod(tmp, 0o666 & ~umask)
-    try:
-        with h5py.File(tmp, "w") as f:
+
+    def write_layout(handle) -> None:
+        with h5py.File(handle, "w") as f:
             for split, arrays in splits.items():
                 imgs, actions = np.ascontiguousarray(arrays["imgs"]), np.asarray(arrays["actions"], dtype=np.float32)
                 group = f.create_group(split)
                 t, n = imgs.shape[:2]
                 group.create_dataset("imgs", data=imgs, chunks=(t, 1, *imgs.shape[2:]))
                 group.create_dataset("actions", data=actions, chunks=(t, min(n, 1024), 4))
-        with open(tmp, "rb+") as handle:
-            os.fsync(handle.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+
+    atomic_write(path, write_layout, mode="w+b")
 
 
 class TowelPickSplit:
