@@ -93,7 +93,8 @@ class ReachDataModule(pl.LightningDataModule):
         window: K, steps per window (one z per window).
         val_fraction: fraction of configurations held out for validation.
         seed: data seed (placements, demonstrations, split).
-        image_size, max_step: scene settings; demo_*: the demonstrator's variation.
+        image_size, max_step: scene settings; demo_*: the demonstrator's variation
+            (:class:`~datamodules.sims.reach_demonstrator.DemonstratorSettings`).
     """
 
     action_dim = 3
@@ -108,12 +109,13 @@ class ReachDataModule(pl.LightningDataModule):
         seed: int = 0,
         image_size: PositiveInt = 64,
         max_step: float = 0.02,
-        demo_speed: tuple[float, float] = (0.014, 0.018),
-        demo_bend: tuple[float, float] = (-0.1, 0.1),
-        demo_lift: tuple[float, float] = (0.0, 0.05),
+        demo_speed: tuple[float, float] = (0.015, 0.017),
+        demo_bend: tuple[float, float] = (-0.05, 0.05),
+        demo_lift: tuple[float, float] = (0.0, 0.03),
         demo_approach_gain: float = 0.5,
-        demo_noise: float = 0.001,
-        demo_hold_steps: int = 4,
+        demo_noise: float = 0.0005,
+        demo_execution_noise: float = 0.003,
+        demo_hold_steps: int = 8,
         tolerance: float = 0.015,
         data_dir: str = "data",
         num_workers: int = 0,
@@ -125,7 +127,7 @@ class ReachDataModule(pl.LightningDataModule):
         self.scene_settings = ReachSceneSettings(image_size=image_size, max_step=max_step)
         self.demo_settings = DemonstratorSettings(
             speed=tuple(demo_speed), bend=tuple(demo_bend), lift=tuple(demo_lift), approach_gain=demo_approach_gain,
-            noise=demo_noise, tolerance=tolerance, hold_steps=demo_hold_steps,
+            noise=demo_noise, execution_noise=demo_execution_noise, tolerance=tolerance, hold_steps=demo_hold_steps,
         )
         self.cache = DatasetCache(
             Path(data_dir), "reach", generation_settings(self.scene_settings, self.demo_settings, num_configs, seed)

@@ -57,6 +57,8 @@ class IntentionPolicy(pl.LightningModule):
             (:class:`~lightning_modules.components.intention_policy_net.IntentionPolicyNet`).
         kl_weight, kl_anneal_steps, cvae_hidden: the CVAE's KL weight, its linear warm-up from 0
             over that many steps (0 = none), and the hidden sizes of q and p.
+        lr, lr_schedule, lr_final_fraction: Adam's rate, ``constant`` or ``cosine`` decay to
+            ``lr_final_fraction * lr`` at the last step (see :meth:`configure_optimizers`).
         init_trunk_from: a checkpoint (e.g. of the deterministic network) whose conv trunk and
             spatial softmax initialise this one at the start of fit, as the paper does (section 5.2).
     """
@@ -89,6 +91,8 @@ class IntentionPolicy(pl.LightningModule):
         kl_anneal_steps: int = 0,
         cvae_hidden: Sequence[int] = (64, 64),
         lr: PositiveFloat = 1e-3,
+        lr_schedule: Literal["constant", "cosine"] = "constant",
+        lr_final_fraction: float = 0.1,
         init_trunk_from: str | None = None,
     ) -> None:
         super().__init__()
@@ -97,6 +101,8 @@ class IntentionPolicy(pl.LightningModule):
                 f"model.alpha={alpha} is below 1/N = 1/{num_samples}: IDS keeps floor(alpha * N) >= 1 samples; "
                 f"use alpha in [{1.0 / num_samples:.4g}, 1]"
             )
+        if not 0.0 <= lr_final_fraction <= 1.0:
+            raise ValueError(f"model.lr_final_fraction must be in [0, 1] (the last step's lr / lr), got {lr_final_fraction}")
         if objective == "deterministic" and num_samples != 1:
             num_samples = 1  # a deterministic network has one prediction per input
         if objective == "cvae" and test_sampling != "prior":
@@ -302,4 +308,13 @@ class IntentionPolicy(pl.LightningModule):
         return self.predict_actions(batch, self.hparams.eval_samples)
 
     def configure_optimizers(self):
-        return torch.optim.Adam(self.parameters(), lr=self.hparams.lr)
+        """Adam (paper, section 5.1); with ``lr_schedule="cosine"`` the rate decays by a half cosine
+        from ``lr`` to ``lr_final_fraction * lr`` over the whole fit, stepped every batch: a
+        closed-loop policy needs the precise late solution that a constant rate keeps shaking."""
+        optimizer = torch.optim.Adam(self.parameters(), lr=self.hparams.lr)
+        if self.hparams.lr_schedule == "constant":
+            return optimizer
+        total = max(1, int(self.trainer.estimated_stepping_batches))
+        scheduler = torch.optim.lr_scheduler.CosineAnnealingLR(
+            optimizer, T_max=total, eta_min=self.hparams.lr * self.hparams.lr_final_fraction)
+        return {"optimizer": optimizer, "lr_scheduler": {"scheduler": scheduler, "interval": "step"}}

@@ -90,3 +90,35 @@ def test_optimistic_buffer_survives_a_checkpoint_round_trip(tmp_path):
     drawn = reloaded.sample_test_intentions(keypoints, None, 50).reshape(-1, 5)
     stored = m.buffer.values[:10]
     assert all((row == stored).all(dim=1).any() for row in drawn)  # every test z comes from the buffer
+
+
+class _Windows(torch.utils.data.Dataset):
+    def __len__(self):
+        return 8
+
+    def __getitem__(self, i):
+        return {k: v[i % 6] for k, v in batch().items()}
+
+
+def test_cosine_schedule_ends_at_the_final_fraction_and_constant_stays():
+    """Lightning steps the scheduler every batch: after the last of 4 x 2 steps the rate is
+    lr_final_fraction * lr; half-way it is the cosine's midpoint."""
+    rates = {}
+    for schedule in ("constant", "cosine"):
+        m = IntentionPolicy(objective="deterministic", lr=0.01, lr_schedule=schedule, lr_final_fraction=0.2, **TINY_NET)
+        seen = []
+        m.on_train_batch_start = lambda *a, m=m, seen=seen: seen.append(m.optimizers().param_groups[0]["lr"])
+        trainer = pl.Trainer(logger=False, enable_checkpointing=False, enable_progress_bar=False, max_epochs=4,
+                             limit_val_batches=0, enable_model_summary=False)
+        trainer.fit(m, torch.utils.data.DataLoader(_Windows(), batch_size=4))
+        rates[schedule] = seen + [m.optimizers().param_groups[0]["lr"]]
+    assert rates["constant"] == [0.01] * 9
+    cosine = rates["cosine"]
+    assert cosine[0] == pytest.approx(0.01) and cosine[-1] == pytest.approx(0.002)
+    assert cosine[4] == pytest.approx(0.002 + 0.008 * 0.5)  # step 4 of 8: cos(pi / 2) = 0
+    assert all(b < a for a, b in zip(cosine, cosine[1:]))
+
+
+def test_lr_final_fraction_is_checked():
+    with pytest.raises(ValueError, match="lr_final_fraction"):
+        IntentionPolicy(lr_schedule="cosine", lr_final_fraction=1.5)

@@ -5,8 +5,8 @@
 name: reach-table1-cpu
 base: [configs/isnn/reach/base.yaml]
 variants:
-  nn: {configs: [configs/isnn/reach/nn.yaml]}
   ids: {configs: [configs/isnn/reach/ids.yaml]}
+  nn: {configs: [configs/isnn/reach/nn.yaml]}
   snn: {configs: [configs/isnn/reach/snn.yaml]}
 seeds: [0]
 metrics:

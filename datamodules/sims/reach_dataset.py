@@ -20,7 +20,7 @@ from datamodules.sims.reach_demonstrator import DemonstratorSettings, demonstrat
 from datamodules.sims.reach_scene import ReachScene, ReachSceneSettings, sample_task, scene_xml
 
 
-GENERATOR_VERSION = 3  # bump when the demonstrator's or the generator's code changes what they record
+GENERATOR_VERSION = 4  # bump when the demonstrator's or the generator's code changes what they record
 
 
 def generation_settings(scene: ReachSceneSettings, demo: DemonstratorSettings, num_configs: int, seed: int) -> dict:

@@ -7,7 +7,14 @@ state at the goal, and a cloned policy that reaches it keeps going.
 
 Variation between demonstrations (none of it visible in the observation): the cruise speed, the
 bend of the path (a quadratic Bezier curve through a via-point displaced sideways and upwards
-from the straight line) and small per-step noise. The speed along the path is
+from the straight line) and small per-step noise in the command.
+
+The hand is not exact: the executed displacement is the command plus ``execution_noise``
+(a person's tremor, the arm's tracking error). The demonstrator sees where it really is and
+corrects on the next step, so the recorded data contain states off the ideal path, and at the
+goal, each labelled with the command that leads back (the disturbance-injection idea of DART,
+Laskey et al. 2017). Without it a cloned policy that drifts a centimetre off the demonstrated
+states is somewhere no demonstration has been, and overshoots the goal. The speed along the path is
 ``min(cruise, approach_gain * remaining + min_speed)``: a function of the distance still to go,
 which the policy can see once it knows the intention. Keeping the unobservable part small
 (narrow ``speed``, small ``bend``) is what makes the intention learnable from ~1,400 demonstrations;
@@ -25,15 +32,16 @@ from datamodules.sims.reach_scene import ReachScene, TaskConfig
 
 @dataclass(frozen=True)
 class DemonstratorSettings:
-    speed: tuple[float, float] = (0.014, 0.018)  # cruise speed along the path, metres per step
-    bend: tuple[float, float] = (-0.1, 0.1)  # sideways via-point offset, fraction of the distance
-    lift: tuple[float, float] = (0.0, 0.05)  # upward via-point offset, fraction of the distance
+    speed: tuple[float, float] = (0.015, 0.017)  # cruise speed along the path, metres per step
+    bend: tuple[float, float] = (-0.05, 0.05)  # sideways via-point offset, fraction of the distance
+    lift: tuple[float, float] = (0.0, 0.03)  # upward via-point offset, fraction of the distance
     approach_gain: float = 0.5  # speed near the goal: approach_gain * remaining distance + min_speed
     min_speed: float = 0.004
-    noise: float = 0.001  # std of the per-step Gaussian jitter, metres
+    noise: float = 0.0005  # std of the per-step Gaussian jitter of the command, metres
+    execution_noise: float = 0.003  # std of the per-axis error between command and executed step, metres
     tolerance: float = 0.015  # success radius around the target point
     max_steps: int = 120
-    hold_steps: int = 4  # recorded steps at the goal after arriving
+    hold_steps: int = 8  # recorded steps at the goal after arriving
     hold_gain: float = 0.5  # servo gain towards the goal while holding
 
     def to_dict(self) -> dict:
@@ -44,7 +52,8 @@ class DemonstratorSettings:
 class Demonstration:
     images: np.ndarray  # [T, H, W, 3] uint8, the observation before each action
     poses: np.ndarray  # [T, 3] end-effector position before each action
-    actions: np.ndarray  # [T, 3] the commanded displacement
+    actions: np.ndarray  # [T, 3] the commanded displacement (the label)
+    final_position: np.ndarray  # [3] where the last executed step ended
     target_index: int
     success: bool
 
@@ -86,7 +95,7 @@ def demonstrate(
     held = 0
     for _ in range(settings.max_steps + settings.hold_steps):
         arrived = np.linalg.norm(position - goal) <= settings.tolerance
-        if held >= settings.hold_steps and (arrived or held):
+        if held >= settings.hold_steps and arrived:  # held long enough, and ends inside the tolerance
             break
         if arrived or held:  # holding: servo on the goal
             u = settings.hold_gain * (goal - position) + rng.normal(0.0, settings.noise, size=3)
@@ -99,12 +108,13 @@ def demonstrate(
         images.append(scene.render())
         poses.append(position.copy())
         actions.append(u)
-        position = scene.step(u)
+        position = scene.step(u + rng.normal(0.0, settings.execution_noise, size=3))
     success = bool(np.linalg.norm(position - goal) <= settings.tolerance)
     return Demonstration(
         images=np.stack(images),
         poses=np.asarray(poses, dtype=np.float32),
         actions=np.asarray(actions, dtype=np.float32),
+        final_position=position.astype(np.float32),
         target_index=target_index,
         success=success,
     )
