@@ -17,6 +17,13 @@ ones generated and scored; every other agent is held at its expert states):
 Ablations (Table 1) are configuration: ``latent_dim=0`` ("w/o latent": no z, no q),
 ``recurrent=False`` with ``latent_dim=0`` ("w/o lstm & latent").
 
+Stabilisers (off by default, i.e. the paper's Algorithm 1; each a standard GAN remedy):
+``label_smoothing`` (one-sided: the expert's target in L_D is 1 - eps, Salimans et al. 2016),
+``gradient_penalty`` (R1: gamma / 2 * E ||d r / d s_E||^2 on the expert states, Mescheder et al.
+2018), both against a discriminator that saturates in a few epochs, and ``kl_free_bits``
+(lambda nats per latent dimension below which L_Q does not push q towards the prior, Kingma et al.
+2016) against an inference network that collapses onto the prior.
+
 Deviation, stated: the policy's Gaussian has unit variance in *normalised* action units (the data
 module's per-axis action std) inside D, as in the paper; rollouts add reparameterised noise scaled
 by ``rollout_noise`` (unit variance would spread a 5 Hz step over the whole road).
@@ -46,6 +53,8 @@ class LatentMultiAgentAIRL(pl.LightningModule):
         eval_samples: z samples per trajectory for the min-over-samples metrics (paper: 10).
         val_samples: the same at validation (cheaper).
         context_dim: length of the context vector (lane markings: lanes + 1).
+        label_smoothing, gradient_penalty, kl_free_bits: the stabilisers of the module docstring
+            (0 = off).
     """
 
     def __init__(
@@ -60,8 +69,16 @@ class LatentMultiAgentAIRL(pl.LightningModule):
         eval_samples: PositiveInt = 10,
         val_samples: PositiveInt = 3,
         context_dim: PositiveInt = 4,
+        label_smoothing: float = 0.0,
+        gradient_penalty: float = 0.0,
+        kl_free_bits: float = 0.0,
     ) -> None:
         super().__init__()
+        if not 0.0 <= label_smoothing < 0.5:
+            raise ValueError(f"model.label_smoothing must be in [0, 0.5) (the expert target is 1 - eps), got {label_smoothing}")
+        for name, value in (("gradient_penalty", gradient_penalty), ("kl_free_bits", kl_free_bits)):
+            if value < 0:
+                raise ValueError(f"model.{name} must be >= 0 (0 turns it off), got {value}")
         self.save_hyperparameters(logger=False)
         self.automatic_optimization = False
         self.policy = LatentPolicy(context_dim, latent_dim, hidden=hidden, recurrent=recurrent)
@@ -172,14 +189,32 @@ class LatentMultiAgentAIRL(pl.LightningModule):
         """L_D (eqs. 12-14): expert vs the two generated sets; generated trajectories and z_E detached."""
         ego = batch["train"]
         zd = gen["z_e"].detach() if gen["z_e"] is not None else None
-        logit_e = self.discriminator_logits(batch["state"], self.expert_actions(batch), batch, zd)
+        expert_states = batch["state"]
+        penalise = self.hparams.gradient_penalty > 0 and torch.is_grad_enabled()
+        if penalise:
+            expert_states = expert_states.detach().requires_grad_(True)
+        logit_e = self.discriminator_logits(expert_states, self.expert_actions(batch), batch, zd)
         logit_hat = self.discriminator_logits(gen["tau_e_hat"].detach(), gen["tau_e_hat_a"].detach(), batch, zd)
         logit_gen = self.discriminator_logits(gen["tau"].detach(), gen["tau_a"].detach(), batch, gen["z"])
-        loss = self.bce(logit_e, 1.0, ego) + self.bce(logit_hat, 0.0, ego) + self.bce(logit_gen, 0.0, ego)
+        target = 1.0 - self.hparams.label_smoothing
+        loss = self.bce(logit_e, target, ego) + self.bce(logit_hat, 0.0, ego) + self.bce(logit_gen, 0.0, ego)
+        out = {}
+        if penalise:
+            out["gradient_penalty"] = self.reward_gradient_penalty(expert_states, batch, zd)
+            loss = loss + 0.5 * self.hparams.gradient_penalty * out["gradient_penalty"]
         with torch.no_grad():
             d_expert = self.masked_mean(torch.sigmoid(logit_e), ego)
             d_generated = self.masked_mean(torch.sigmoid(logit_gen), ego)
-        return {"loss_d": loss, "d_expert": d_expert, "d_generated": d_generated}
+        return {"loss_d": loss, "d_expert": d_expert, "d_generated": d_generated, **out}
+
+    def reward_gradient_penalty(self, expert_states: torch.Tensor, batch: dict, z) -> torch.Tensor:
+        """R1: E ||d r(s_t, s_t+1 | z) / d s_E||^2 over the ego agents' expert states, with the
+        graph kept so that L_D's gradient includes it. ``expert_states`` must require grad."""
+        reward = self.reward(self.encodings(self.reward.encoder, expert_states, batch), z)  # [B, T-1, N]
+        ego = batch["train"][:, None, :].expand_as(reward)
+        (grad,) = torch.autograd.grad(reward[ego].sum(), expert_states, create_graph=True)
+        per_agent = grad.square().sum(-1)  # [B, T, N]
+        return self.masked_mean(per_agent, batch["train"])
 
     def generator_loss(self, batch: dict, gen: dict) -> dict[str, torch.Tensor]:
         """L_G = -log D(tau, z) + reconstruction (eqs. 15-16) and L_Q = KL(q || p) (eq. 10)."""
@@ -190,11 +225,15 @@ class LatentMultiAgentAIRL(pl.LightningModule):
         q = gen["q"]
         if q is not None:
             prior = torch.distributions.Normal(torch.zeros_like(q.loc), torch.ones_like(q.scale))
-            kl = torch.distributions.kl_divergence(q, prior).sum(-1)  # [B, N]
-            loss_q = (kl * ego).sum() / ego.sum().clamp(min=1)
+            kl = torch.distributions.kl_divergence(q, prior)  # [B, N, latent]
+            weights = ego[..., None].to(kl)
+            kl_per_dim = (kl * weights).sum((0, 1)) / weights.sum().clamp(min=1)  # mean over ego agents
+            loss_q = kl_per_dim.clamp(min=self.hparams.kl_free_bits).sum()
+            kl_total = kl_per_dim.sum().detach()
         else:
-            loss_q = torch.zeros((), device=self.device)
-        return {"loss_g": loss_g, "loss_q": loss_q, "adversarial": adversarial, "reconstruction_m": reconstruction}
+            loss_q = kl_total = torch.zeros((), device=self.device)
+        return {"loss_g": loss_g, "loss_q": loss_q, "kl": kl_total, "adversarial": adversarial,
+                "reconstruction_m": reconstruction}
 
     def update(self, batch: dict, optimizers, backward=None) -> dict[str, torch.Tensor]:
         """One iteration of Algorithm 1: generate, step D on L_D, then step pi and q on L_G + L_Q

@@ -120,3 +120,59 @@ def test_ablation_configs_build_the_paper_variants():
     flat = LatentMultiAgentAIRL(latent_dim=0, recurrent=False)
     assert flat.policy.lstm is None and len(flat.configure_optimizers()) == 2
     assert len(LatentMultiAgentAIRL(latent_dim=4).configure_optimizers()) == 3
+
+
+def test_label_smoothing_lowers_the_expert_target_by_eps(tiny_traffic):
+    """With logits l the expert term of L_D is BCE(l, 1 - eps): the difference between eps and 0
+    is eps * mean(l) over the ego agents (BCE(l, y) = softplus(l) - y * l)."""
+    torch.manual_seed(0)
+    batch = next(iter(b for b in tiny_traffic.train_dataloader() if b["train"].any()))
+    plain = LatentMultiAgentAIRL(latent_dim=2, hidden=16)
+    plain.action_scale.copy_(tiny_traffic.action_scale)
+    smooth = LatentMultiAgentAIRL(latent_dim=2, hidden=16, label_smoothing=0.2)
+    smooth.load_state_dict(plain.state_dict())
+    with torch.no_grad():
+        gen = plain.generate(batch)
+        logits = plain.discriminator_logits(batch["state"], plain.expert_actions(batch), batch, gen["z_e"])
+        difference = smooth.discriminator_loss(batch, gen)["loss_d"] - plain.discriminator_loss(batch, gen)["loss_d"]
+    assert float(difference) == pytest.approx(0.2 * float(plain.masked_mean(logits, batch["train"])), rel=1e-4, abs=1e-6)
+
+
+def test_r1_penalty_is_the_squared_reward_gradient_and_trains_the_reward(tiny_traffic):
+    torch.manual_seed(0)
+    batch = next(iter(b for b in tiny_traffic.train_dataloader() if b["train"].any()))
+    model = LatentMultiAgentAIRL(latent_dim=0, hidden=16, gradient_penalty=10.0)
+    model.action_scale.copy_(tiny_traffic.action_scale)
+    gen = model.generate(batch)
+    out = model.discriminator_loss(batch, gen)
+    states = batch["state"].detach().requires_grad_(True)
+    reward = model.reward(model.encodings(model.reward.encoder, states, batch), None)
+    ego = batch["train"][:, None, :].expand_as(reward)
+    (grad,) = torch.autograd.grad(reward[ego].sum(), states)
+    by_hand = model.masked_mean(grad.square().sum(-1), batch["train"])
+    assert float(out["gradient_penalty"].detach()) == pytest.approx(float(by_hand), rel=1e-5) and float(by_hand) > 0
+    penalty_grads = torch.autograd.grad(out["gradient_penalty"], list(model.reward.head.parameters()), allow_unused=True)
+    assert any(g is not None and g.abs().sum() > 0 for g in penalty_grads)  # the penalty reaches the reward
+    with torch.no_grad():
+        assert "gradient_penalty" not in model.discriminator_loss(batch, gen)  # validation: no double backward
+
+
+def test_free_bits_stop_the_kl_pushing_q_below_lambda(tiny_traffic):
+    """Below lambda nats per dimension L_Q is constant (no gradient to q); above, it is the KL."""
+    torch.manual_seed(0)
+    batch = next(iter(b for b in tiny_traffic.train_dataloader() if b["train"].any()))
+    for free_bits, expect_gradient in ((0.0, True), (50.0, False)):
+        model = LatentMultiAgentAIRL(latent_dim=2, hidden=16, kl_free_bits=free_bits)
+        model.action_scale.copy_(tiny_traffic.action_scale)
+        out = model.generator_loss(batch, model.generate(batch))
+        assert float(out["loss_q"]) == pytest.approx(max(float(out["kl"]), 2 * free_bits) if free_bits else float(out["kl"]), rel=1e-5)
+        grads = torch.autograd.grad(out["loss_q"], list(model.inference.parameters()), allow_unused=True)
+        moved = any(g is not None and g.abs().sum() > 0 for g in grads)
+        assert moved == expect_gradient
+
+
+def test_stabiliser_settings_are_checked():
+    with pytest.raises(ValueError, match="label_smoothing"):
+        LatentMultiAgentAIRL(label_smoothing=0.7)
+    with pytest.raises(ValueError, match="kl_free_bits"):
+        LatentMultiAgentAIRL(kl_free_bits=-1.0)
