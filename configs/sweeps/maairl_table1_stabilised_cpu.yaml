@@ -1,0 +1,22 @@
+# Table 1 of the latent MA-AIRL paper at CPU scale with the stabilised Algorithm 1
+# (configs/maairl/stabilised.yaml: label smoothing, R1 penalty, free bits); otherwise the same
+# runs as maairl_table1_cpu.yaml.
+name: maairl-table1-stabilised-cpu
+base: [configs/maairl/base.yaml, configs/maairl/stabilised.yaml]
+variants:
+  wo_lstm_latent: {configs: [configs/maairl/wo_lstm_latent.yaml]}
+  wo_latent: {configs: [configs/maairl/wo_latent.yaml]}
+  w_latent: {configs: [configs/maairl/w_latent.yaml]}
+seeds: [0]
+metrics:
+  - test/ade_min10
+  - test/fde_min10
+  - test/speed_min
+  - test/speed_max
+  - test/bad_final_rate
+  - test/dhw_mean
+  - test/ttc_mean
+  - test/expert_speed_min
+  - test/expert_speed_max
+  - test/expert_dhw_mean
+  - test/style_r2_desired_speed
