@@ -8,12 +8,12 @@
 #
 # CPU scale (2 cores): 1,404 configurations (3x the paper's 468, cheap to simulate and the
 # strongest lever against overfitting placements), K = 4, a light trunk (16/32/32 channels,
-# strides 2/2/1 -> 16 x 16 keypoint maps, replicate padding), attention gain C, 6 epochs with
+# strides 2/2/1 -> 16 x 16 keypoint maps, replicate padding), attention gain C, 3 epochs with
 # the learning rate decayed by a cosine to 0.1x; demonstrations with execution noise (the
 # demonstrator's defaults, datamodules/sims/reach_demonstrator.py).
 seed_everything: 0
 trainer:
-  max_epochs: 6
+  max_epochs: 3
   accelerator: cpu
   devices: 1
   log_every_n_steps: 50
