@@ -7,13 +7,15 @@
 # evaluated with optimistic and with prior z (eval/optimistic/*, eval/prior/*).
 #
 # CPU scale (2 cores): 1,404 configurations (3x the paper's 468, cheap to simulate and the
-# strongest lever against overfitting placements), K = 4, a light trunk (16/32/32 channels,
-# strides 2/2/1 -> 16 x 16 keypoint maps, replicate padding), attention gain C, 3 epochs with
-# the learning rate decayed by a cosine to 0.1x; demonstrations with execution noise (the
-# demonstrator's defaults, datamodules/sims/reach_demonstrator.py).
+# strongest lever against overfitting placements), windows of K = 10 steps (about half a
+# demonstration; with K = 4 one z could stand for a direction of travel instead of an object),
+# 13 windows per batch (130 frames), a light trunk (16/32/32 channels, strides 2/2/1 -> 16 x 16
+# keypoint maps, replicate padding), attention gain C, 2 epochs (7.5k steps) with the learning
+# rate decayed by a cosine to 0.1x; demonstrations with execution noise (the demonstrator's
+# defaults, datamodules/sims/reach_demonstrator.py).
 seed_everything: 0
 trainer:
-  max_epochs: 3
+  max_epochs: 2
   accelerator: cpu
   devices: 1
   log_every_n_steps: 50
@@ -31,8 +33,8 @@ data:
   class_path: datamodules.reach.ReachDataModule
   init_args:
     num_configs: 1404
-    window: 4
-    batch_size: 32
+    window: 10
+    batch_size: 13
     image_size: 64
     seed: 0
 model:
