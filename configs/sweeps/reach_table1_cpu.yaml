@@ -2,6 +2,9 @@
 # I-SNN trained by IDS and by SNN. Every I-SNN run is evaluated in closed loop with optimistic and
 # with prior z on the same 10 configurations x 20 trials (eval/optimistic/*, eval/prior/*);
 # eval/* is each method's own choice (IDS: optimistic, SNN: prior, as in the paper).
+# The paper's recipe initialises the I-SNN trunk from the trained NN (section 5.2): after this
+# sweep, run configs/isnn/reach/ids_pretrained.yaml and snn_pretrained.yaml with
+# --model.init_args.init_trunk_from pointing at this sweep's nn checkpoint (README, "MuJoCo reach").
 name: reach-table1-cpu
 base: [configs/isnn/reach/base.yaml]
 variants:
