@@ -10,12 +10,16 @@ A sweep file::
       ids-alpha0.4: {configs: [configs/isnn/goal/ids.yaml], overrides: {model.init_args.alpha: 0.4}}
     grid:                                # optional: every variant is crossed with every combination
       data.init_args.num_targets: [2, 3, 5]
+      ids-pretrained:                    # a variant can start from another variant's checkpoint:
+        configs: [configs/isnn/goal/ids.yaml]
+        checkpoints: {model.init_args.init_trunk_from: nn}  # key <- last.ckpt of nn, same seed
     seeds: [0, 1]                        # each sets seed_everything (the data set stays the same)
     metrics: [test/min_dist, test/coverage]   # report columns, in this order
     overrides: {trainer.max_epochs: 10}  # optional: applied to every child
 
 Each child is one ``intentlab fit`` process, tagged with the sweep name, variant, seed and a hash
-of its resolved settings.
+of its resolved settings. A variant with ``checkpoints`` runs only after the child it names (same
+seed, same grid point) has finished; the named variant must come earlier in the file.
 """
 
 from __future__ import annotations
@@ -46,6 +50,7 @@ class Child:
     configs: tuple[str, ...]
     overrides: dict[str, Any] = field(default_factory=dict)
     config_hash: str = ""
+    needs: dict[str, str] = field(default_factory=dict)  # override key -> name of the child whose checkpoint it gets
 
     @property
     def name(self) -> str:
@@ -85,11 +90,18 @@ class Sweep:
             if not raw.get(key):
                 raise ValueError(f"{path}: '{key}' is required")
         base = raw.get("base") or []
+        earlier: list[str] = []
         for variant, spec in raw["variants"].items():
             spec = spec or {}
-            bad = set(spec) - {"configs", "overrides"}
+            bad = set(spec) - {"configs", "overrides", "checkpoints"}
             if bad:
-                raise ValueError(f"{path}: variant '{variant}' has unknown key(s) {sorted(bad)}; use 'configs' and 'overrides'")
+                raise ValueError(f"{path}: variant '{variant}' has unknown key(s) {sorted(bad)}; "
+                                 "use 'configs', 'overrides' and 'checkpoints'")
+            for key, upstream in (spec.get("checkpoints") or {}).items():
+                if upstream not in earlier:
+                    raise ValueError(f"{path}: variant '{variant}' takes {key} from variant '{upstream}', which is not "
+                                     f"declared before it; variants declared before it: {earlier or 'none'}")
+            earlier.append(variant)
             for c in [*base, *spec.get("configs", [])]:
                 if not Path(c).is_file():
                     raise FileNotFoundError(f"{path}: variant '{variant}' names config {c}, which does not exist")
@@ -110,8 +122,15 @@ class Sweep:
                 for seed in self.seeds:
                     overrides = {**self.overrides, **dict(zip(grid_keys, values)), **spec.get("overrides", {})}
                     overrides["seed_everything"] = seed
-                    out.append(Child(name, seed, tuple([*self.base, *spec.get("configs", [])]), overrides))
+                    needs = {key: (f"{up}@{suffix}" if suffix else up) + f"-seed{seed}"
+                             for key, up in (spec.get("checkpoints") or {}).items()}
+                    out.append(Child(name, seed, tuple([*self.base, *spec.get("configs", [])]), overrides, needs=needs))
         return out
+
+
+def child_checkpoint_dir(sweep_name: str, child: Child) -> Path:
+    """Where a child's checkpoints go (its hash in the name: a changed config never resumes an old run)."""
+    return Path("checkpoints") / sweep_name / f"{child.name}-{child.config_hash[:8]}"
 
 
 def content_hash(name: str, children: list[Child]) -> str:
@@ -136,7 +155,10 @@ def resolve(sweep: Sweep) -> tuple[list[Child], list[str]]:
     lightning_log = logging.getLogger("lightning.pytorch")
     level = lightning_log.level
     lightning_log.setLevel(logging.WARNING)  # no "GPU available ..." banner per child
+    by_name = {c.name: c for c in children}
     for child in children:
+        for key, upstream in child.needs.items():  # resolved earlier, so its hash (and folder) is known
+            child.overrides[key] = str(child_checkpoint_dir(sweep.name, by_name[upstream]) / "last.ckpt")
         args = child.cli_args()
         stderr = io.StringIO()
         try:

@@ -40,6 +40,7 @@ from intentlab.sweep import (
     WALL_TAG,
     Child,
     Sweep,
+    child_checkpoint_dir,
     content_hash,
 )
 
@@ -225,7 +226,7 @@ class SweepRunner:
 
     # ---- running -----------------------------------------------------------------------------
     def checkpoint_dir(self, child: Child) -> Path:
-        return Path("checkpoints") / self.sweep.name / f"{child.name}-{child.config_hash[:8]}"
+        return child_checkpoint_dir(self.sweep.name, child)
 
     def command(self, child: Child) -> list[str]:
         import json
@@ -242,6 +243,24 @@ class SweepRunner:
             cmd += ["--ckpt_path", "last"]  # a killed attempt got this far: resume it, same MLflow run
         return cmd
 
+    def next_ready(self, todo: deque, finished: set[str], failed: set[str], counts: "Counts", bar) -> Child | None:
+        """Take the first child of ``todo`` whose checkpoint sources have finished (None if none is
+        ready yet); a child whose source failed is dropped as failed."""
+        by_name = {c.name: c for c in self.children}
+        for child in list(todo):
+            sources = [by_name[name] for name in child.needs.values()]
+            if any(s.name in failed for s in sources):
+                todo.remove(child)
+                counts.failed += 1
+                failed.add(child.name)
+                bar.write(f"FAILED {child.name}: not run, because {', '.join(s.name for s in sources if s.name in failed)} failed")
+                bar.update(1)
+                continue
+            if all(s.config_hash in finished for s in sources):
+                todo.remove(child)
+                return child
+        return None
+
     def run(self) -> Counts:
         self.open_parent()
         stale = self.mark_running_children("KILLED")
@@ -256,6 +275,7 @@ class SweepRunner:
         executor = make_executor(self.executor_kind, self.log_dir / ".submitit", self.timeout_min, self.slurm)
         env = {"OMP_NUM_THREADS": str(self.threads), "MKL_NUM_THREADS": str(self.threads)}
         running: dict[Any, tuple[Child, float, Path]] = {}
+        failed: set[str] = set()
         status = "KILLED"
         bar = tqdm(total=counts.total, initial=counts.skipped, desc=self.sweep.name, unit="run", dynamic_ncols=True)
         refresh_every = 1.0 if sys.stderr.isatty() else 30.0  # a log file gets a line every 30 s
@@ -263,10 +283,14 @@ class SweepRunner:
         try:
             while todo or running:
                 while todo and len(running) < self.workers:
-                    child = todo.popleft()
+                    child = self.next_ready(todo, finished, failed, counts, bar)
+                    if child is None:
+                        break
                     log_path = (self.log_dir / f"{child.name}.log").resolve()
                     job = executor.submit(run_child_process, self.command(child), str(log_path), env)
                     running[job] = (child, time.time(), log_path)
+                if todo and not running:  # cannot happen when sources come first; never spin
+                    raise RuntimeError(f"{[c.name for c in todo]} wait for checkpoints that no run will produce")
                 for job in [j for j in running if j.done()]:
                     child, started, log_path = running.pop(job)
                     try:
@@ -278,8 +302,10 @@ class SweepRunner:
                     self.record(child, code, time.time() - started, log_path)
                     if code == 0:
                         counts.done += 1
+                        finished.add(child.config_hash)
                     else:
                         counts.failed += 1
+                        failed.add(child.name)
                         bar.write(f"FAILED {child.name} (exit {code}); log: {log_path}")
                     bar.update(1)
                 counts.running = len(running)

@@ -25,7 +25,7 @@ TINY = {
 }
 
 
-def write_sweep(folder, name, variants, seeds=(0, 1)):
+def write_sweep(folder, name, variants, seeds=(0, 1), keep_order=False):
     spec = {
         "name": name,
         "base": [str(GOAL / "base.yaml")],
@@ -35,7 +35,7 @@ def write_sweep(folder, name, variants, seeds=(0, 1)):
         "overrides": TINY,
     }
     path = folder / f"{name}.yaml"
-    path.write_text(yaml.safe_dump(spec))
+    path.write_text(yaml.safe_dump(spec, sort_keys=not keep_order))
     return path
 
 
@@ -203,3 +203,34 @@ def test_executors_get_the_requested_time_limit(tmp_path, kind):
 
     executor = make_executor(kind, tmp_path, timeout_min=600)
     assert executor._executor.parameters["timeout_min"] == 600  # submitit's local default would be 2
+
+
+def test_a_variant_starts_from_the_checkpoint_of_an_earlier_one(workdir):
+    """``checkpoints`` passes the named variant's last.ckpt (same seed) and runs after it."""
+    path = write_sweep(workdir, "chained", {
+        "nn": {"configs": [str(GOAL / "nn.yaml")]},
+        "ids-from-nn": {"configs": [str(GOAL / "ids.yaml")],
+                        "checkpoints": {"model.init_args.init_trunk_from": "nn"}},
+    }, seeds=[0], keep_order=True)
+    proc = run_cli(["sweep", str(path), "--workers", "2"], workdir, check=False)
+    assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
+    client = MlflowClient(os.environ["MLFLOW_TRACKING_URI"])
+    runs = {r.data.tags["variant"]: r for r in children(client, "chained")}
+    assert runs["nn"].info.status == runs["ids-from-nn"].info.status == "FINISHED"
+    assert runs["nn"].info.end_time <= runs["ids-from-nn"].info.start_time  # waited for its source
+    import torch
+
+    nn_dir = next((workdir / "checkpoints" / "chained").glob("nn-seed0-*"))
+    ids_dir = next((workdir / "checkpoints" / "chained").glob("ids-from-nn-seed0-*"))
+    hparams = torch.load(ids_dir / "last.ckpt", map_location="cpu", weights_only=False)["hyper_parameters"]
+    assert hparams["init_trunk_from"] == str(nn_dir.relative_to(workdir) / "last.ckpt")
+
+
+def test_checkpoints_must_name_an_earlier_variant(workdir):
+    path = write_sweep(workdir, "backwards", {
+        "ids-from-nn": {"configs": [str(GOAL / "ids.yaml")], "checkpoints": {"model.init_args.init_trunk_from": "nn"}},
+        "nn": {"configs": [str(GOAL / "nn.yaml")]},
+    }, seeds=[0], keep_order=True)
+    with pytest.raises(ValueError, match="not declared before it"):
+        from intentlab.sweep import Sweep
+        Sweep.load(path)

@@ -2,15 +2,20 @@
 # I-SNN trained by IDS and by SNN. Every I-SNN run is evaluated in closed loop with optimistic and
 # with prior z on the same 10 configurations x 20 trials (eval/optimistic/*, eval/prior/*);
 # eval/* is each method's own choice (IDS: optimistic, SNN: prior, as in the paper).
-# The paper's recipe initialises the I-SNN trunk from the trained NN (section 5.2): after this
-# sweep, run configs/isnn/reach/ids_pretrained.yaml and snn_pretrained.yaml with
-# --model.init_args.init_trunk_from pointing at this sweep's nn checkpoint (README, "MuJoCo reach").
+# The *_pretrained variants follow the paper's recipe (section 5.2): their conv trunk starts from
+# the nn child's last checkpoint (same seed), so they run after it.
 name: reach-table1-cpu
 base: [configs/isnn/reach/base.yaml]
 variants:
   ids: {configs: [configs/isnn/reach/ids.yaml]}
   nn: {configs: [configs/isnn/reach/nn.yaml]}
   snn: {configs: [configs/isnn/reach/snn.yaml]}
+  ids_pretrained:
+    configs: [configs/isnn/reach/ids_pretrained.yaml]
+    checkpoints: {model.init_args.init_trunk_from: nn}
+  snn_pretrained:
+    configs: [configs/isnn/reach/snn_pretrained.yaml]
+    checkpoints: {model.init_args.init_trunk_from: nn}
 seeds: [0]
 metrics:
   - eval/success_rate
