@@ -107,7 +107,9 @@ def histogram_figure(outcomes: np.ndarray, title: str):
     from datamodules.sims.reach_scene import OBJECT_NAMES
 
     fig, ax = plt.subplots(figsize=(4.5, 3))
-    ax.bar([*OBJECT_NAMES, "failure"], outcome_histogram(outcomes), color=["#e6d37a", "#2f4fd8", "#d8321f", "grey"])
+    labels = [name.replace("_", "\n") for name in OBJECT_NAMES] + ["failure"]  # two lines: no overlap
+    ax.bar(labels, outcome_histogram(outcomes), color=["#e6d37a", "#2f4fd8", "#d8321f", "grey"])
+    ax.tick_params(axis="x", labelsize=8)
     ax.set_ylabel("trials")
     ax.set_title(title, fontsize=9)
     fig.tight_layout()
