@@ -8,11 +8,11 @@ A sweep file::
     variants:                            # name -> extra config files and/or dotted overrides
       ids: {configs: [configs/isnn/goal/ids.yaml]}
       ids-alpha0.4: {configs: [configs/isnn/goal/ids.yaml], overrides: {model.init_args.alpha: 0.4}}
-    grid:                                # optional: every variant is crossed with every combination
-      data.init_args.num_targets: [2, 3, 5]
       ids-pretrained:                    # a variant can start from another variant's checkpoint:
         configs: [configs/isnn/goal/ids.yaml]
         checkpoints: {model.init_args.init_trunk_from: nn}  # key <- last.ckpt of nn, same seed
+    grid:                                # optional: every variant is crossed with every combination
+      data.init_args.num_targets: [2, 3, 5]
     seeds: [0, 1]                        # each sets seed_everything (the data set stays the same)
     metrics: [test/min_dist, test/coverage]   # report columns, in this order
     overrides: {trainer.max_epochs: 10}  # optional: applied to every child

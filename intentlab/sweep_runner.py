@@ -127,6 +127,7 @@ class SweepRunner:
 
         self.sweep = sweep
         self.children = children
+        self.children_by_name = {c.name: c for c in children}
         self.sweep_hash = content_hash(sweep.name, children)
         self.workers = workers or default_workers()
         self.threads = threads_per_child(self.workers)
@@ -246,9 +247,8 @@ class SweepRunner:
     def next_ready(self, todo: deque, finished: set[str], failed: set[str], counts: "Counts", bar) -> Child | None:
         """Take the first child of ``todo`` whose checkpoint sources have finished (None if none is
         ready yet); a child whose source failed is dropped as failed."""
-        by_name = {c.name: c for c in self.children}
         for child in list(todo):
-            sources = [by_name[name] for name in child.needs.values()]
+            sources = [self.children_by_name[name] for name in child.needs.values()]
             if any(s.name in failed for s in sources):
                 todo.remove(child)
                 counts.failed += 1

@@ -144,10 +144,13 @@ class LatentMultiAgentAIRL(pl.LightningModule):
         d = actions.shape[-1]
         return -0.5 * (actions - mean).square().sum(-1) - 0.5 * d * math.log(2 * math.pi)
 
+    def reward_of(self, states, batch, z) -> torch.Tensor:
+        """r(s_t, s_t+1 | z) ``[B, T-1, N]`` with the non-ego agents at their expert states."""
+        return self.reward(self.encodings(self.reward.encoder, states, batch), z)
+
     def discriminator_logits(self, states, actions, batch, z) -> torch.Tensor:
         """logit D = r(s_t, s_t+1 | z) - log pi(a_t | s_t, z), ``[B, T-1, N]`` (eq. 11)."""
-        enc = self.encodings(self.reward.encoder, states, batch)
-        return self.reward(enc, z) - self.log_policy(states, actions, batch, z)
+        return self.reward_of(states, batch, z) - self.log_policy(states, actions, batch, z)
 
     def expert_actions(self, batch: dict) -> torch.Tensor:
         ego = batch["train"][:, None, :, None]
@@ -193,24 +196,25 @@ class LatentMultiAgentAIRL(pl.LightningModule):
         penalise = self.hparams.gradient_penalty > 0 and torch.is_grad_enabled()
         if penalise:
             expert_states = expert_states.detach().requires_grad_(True)
-        logit_e = self.discriminator_logits(expert_states, self.expert_actions(batch), batch, zd)
+        reward_e = self.reward_of(expert_states, batch, zd)  # kept: the R1 penalty differentiates it
+        logit_e = reward_e - self.log_policy(expert_states, self.expert_actions(batch), batch, zd)
         logit_hat = self.discriminator_logits(gen["tau_e_hat"].detach(), gen["tau_e_hat_a"].detach(), batch, zd)
         logit_gen = self.discriminator_logits(gen["tau"].detach(), gen["tau_a"].detach(), batch, gen["z"])
         target = 1.0 - self.hparams.label_smoothing
         loss = self.bce(logit_e, target, ego) + self.bce(logit_hat, 0.0, ego) + self.bce(logit_gen, 0.0, ego)
         out = {}
         if penalise:
-            out["gradient_penalty"] = self.reward_gradient_penalty(expert_states, batch, zd)
+            out["gradient_penalty"] = self.reward_gradient_penalty(reward_e, expert_states, batch)
             loss = loss + 0.5 * self.hparams.gradient_penalty * out["gradient_penalty"]
         with torch.no_grad():
             d_expert = self.masked_mean(torch.sigmoid(logit_e), ego)
             d_generated = self.masked_mean(torch.sigmoid(logit_gen), ego)
         return {"loss_d": loss, "d_expert": d_expert, "d_generated": d_generated, **out}
 
-    def reward_gradient_penalty(self, expert_states: torch.Tensor, batch: dict, z) -> torch.Tensor:
+    def reward_gradient_penalty(self, reward: torch.Tensor, expert_states: torch.Tensor, batch: dict) -> torch.Tensor:
         """R1: E ||d r(s_t, s_t+1 | z) / d s_E||^2 over the ego agents' expert states, with the
-        graph kept so that L_D's gradient includes it. ``expert_states`` must require grad."""
-        reward = self.reward(self.encodings(self.reward.encoder, expert_states, batch), z)  # [B, T-1, N]
+        graph kept so that L_D's gradient includes it. ``reward [B, T-1, N]`` was computed from
+        ``expert_states``, which must require grad."""
         ego = batch["train"][:, None, :].expand_as(reward)
         (grad,) = torch.autograd.grad(reward[ego].sum(), expert_states, create_graph=True)
         per_agent = grad.square().sum(-1)  # [B, T, N]

@@ -9,15 +9,15 @@ from datamodules.reach import ReachDataModule
 
 
 def tiny(tmp_path, **kw):
+    # exact execution, so that consecutive poses differ by exactly the recorded command (the
+    # execution noise itself is tested with the demonstrator)
     return ReachDataModule(**{"num_configs": 6, "window": 4, "val_fraction": 0.34, "batch_size": 8,
-                              "data_dir": str(tmp_path), **kw})
+                              "demo_execution_noise": 0.0, "data_dir": str(tmp_path), **kw})
 
 
 @pytest.fixture(scope="module")
 def prepared(tmp_path_factory):
-    # exact execution, so that consecutive poses differ by exactly the recorded command (the
-    # execution noise itself is tested with the demonstrator)
-    dm = tiny(tmp_path_factory.mktemp("reach"), demo_execution_noise=0.0)
+    dm = tiny(tmp_path_factory.mktemp("reach"))
     dm.prepare_data()
     dm.setup("fit")
     return dm
@@ -53,12 +53,12 @@ def test_windows_stay_inside_one_trajectory_and_actions_and_poses_are_normalised
 
 
 def test_same_seed_same_bytes_and_a_changed_setting_gets_a_new_cache(prepared, tmp_path):
-    again = tiny(tmp_path, demo_execution_noise=0.0)
+    again = tiny(tmp_path)
     again.prepare_data()
     a, b = prepared.cache.load(), again.cache.load()
     assert all(a[k].tobytes() == b[k].tobytes() for k in a)
-    assert tiny(tmp_path, demo_execution_noise=0.0, demo_noise=0.002).cache.folder != again.cache.folder
-    assert tiny(tmp_path, demo_execution_noise=0.0, window=6).cache.folder == again.cache.folder  # windowing is not generation
+    assert tiny(tmp_path, demo_noise=0.002).cache.folder != again.cache.folder
+    assert tiny(tmp_path, window=6).cache.folder == again.cache.folder  # windowing is not generation
 
 
 def test_a_scene_edit_that_no_setting_names_still_gets_a_new_cache(tmp_path, monkeypatch):

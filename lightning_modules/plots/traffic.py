@@ -63,8 +63,7 @@ def reward_heatmap(model, batch: dict, cells: int = 41):
     sub = {**expanded, "state": expanded["state"][:, :2], "alive": expanded["alive"][:, :2]}
     q = model.infer({**expanded}) if model.latent else None
     z = q.loc if q is not None else None
-    enc = model.encodings(model.reward.encoder, states, sub)
-    r = model.reward(enc, z)[:, 0, i].reshape(cells, cells).cpu().numpy()
+    r = model.reward_of(states, sub, z)[:, 0, i].reshape(cells, cells).cpu().numpy()
     fig, ax = plt.subplots(figsize=(5, 3))
     image = ax.imshow(r, origin="upper", aspect="auto", extent=[0, float(xs[-1]), float(ys[-1]), float(ys[0])], cmap="viridis")
     ax.scatter([float(state[0, 1, i, 0] - s0[0])], [float(state[0, 1, i, 1])], c="red", s=20, label="expert next")
