@@ -22,7 +22,11 @@ Stabilisers (off by default, i.e. the paper's Algorithm 1; each a standard GAN r
 ``gradient_penalty`` (R1: gamma / 2 * E ||d r / d s_E||^2 on the expert states, Mescheder et al.
 2018), both against a discriminator that saturates in a few epochs, and ``kl_free_bits``
 (lambda nats per latent dimension below which L_Q does not push q towards the prior, Kingma et al.
-2016) against an inference network that collapses onto the prior.
+2016) against an inference network that collapses onto the prior. With R1 alone the reward is
+flat at the expert states and free to fall without limit elsewhere: ``reward_bound`` b makes it
+r = b tanh(r_raw / b), so -log D(tau) of a generator that has left the road is bounded by about
+b (an unbounded r drove L_G to 5 * 10^4 at CPU scale), and ``discriminator_every`` n steps D on
+every n-th iteration only (the generator gets n updates per discriminator update).
 
 Deviation, stated: the policy's Gaussian has unit variance in *normalised* action units (the data
 module's per-axis action std) inside D, as in the paper; rollouts add reparameterised noise scaled
@@ -53,8 +57,9 @@ class LatentMultiAgentAIRL(pl.LightningModule):
         eval_samples: z samples per trajectory for the min-over-samples metrics (paper: 10).
         val_samples: the same at validation (cheaper).
         context_dim: length of the context vector (lane markings: lanes + 1).
-        label_smoothing, gradient_penalty, kl_free_bits: the stabilisers of the module docstring
-            (0 = off).
+        label_smoothing, gradient_penalty, kl_free_bits, reward_bound: the stabilisers of the
+            module docstring (0 = off).
+        discriminator_every: step D on every n-th iteration of Algorithm 1 (1: every iteration).
     """
 
     def __init__(
@@ -72,11 +77,14 @@ class LatentMultiAgentAIRL(pl.LightningModule):
         label_smoothing: float = 0.0,
         gradient_penalty: float = 0.0,
         kl_free_bits: float = 0.0,
+        reward_bound: float = 0.0,
+        discriminator_every: PositiveInt = 1,
     ) -> None:
         super().__init__()
         if not 0.0 <= label_smoothing < 0.5:
             raise ValueError(f"model.label_smoothing must be in [0, 0.5) (the expert target is 1 - eps), got {label_smoothing}")
-        for name, value in (("gradient_penalty", gradient_penalty), ("kl_free_bits", kl_free_bits)):
+        for name, value in (("gradient_penalty", gradient_penalty), ("kl_free_bits", kl_free_bits),
+                            ("reward_bound", reward_bound)):
             if value < 0:
                 raise ValueError(f"model.{name} must be >= 0 (0 turns it off), got {value}")
         self.save_hyperparameters(logger=False)
@@ -86,6 +94,7 @@ class LatentMultiAgentAIRL(pl.LightningModule):
         self.inference = InferenceNetwork(context_dim, latent_dim, hidden=hidden) if latent_dim else None
         self.register_buffer("action_scale", torch.ones(4))
         self._test = None
+        self._iterations = 0  # of Algorithm 1, for discriminator_every
 
     # ---- set-up -------------------------------------------------------------------------------
     def setup(self, stage: str) -> None:
@@ -145,8 +154,11 @@ class LatentMultiAgentAIRL(pl.LightningModule):
         return -0.5 * (actions - mean).square().sum(-1) - 0.5 * d * math.log(2 * math.pi)
 
     def reward_of(self, states, batch, z) -> torch.Tensor:
-        """r(s_t, s_t+1 | z) ``[B, T-1, N]`` with the non-ego agents at their expert states."""
-        return self.reward(self.encodings(self.reward.encoder, states, batch), z)
+        """r(s_t, s_t+1 | z) ``[B, T-1, N]`` with the non-ego agents at their expert states,
+        squashed to (-b, b) by ``reward_bound`` b when it is set."""
+        reward = self.reward(self.encodings(self.reward.encoder, states, batch), z)
+        bound = self.hparams.reward_bound
+        return bound * torch.tanh(reward / bound) if bound > 0 else reward
 
     def discriminator_logits(self, states, actions, batch, z) -> torch.Tensor:
         """logit D = r(s_t, s_t+1 | z) - log pi(a_t | s_t, z), ``[B, T-1, N]`` (eq. 11)."""
@@ -240,16 +252,18 @@ class LatentMultiAgentAIRL(pl.LightningModule):
                 "reconstruction_m": reconstruction}
 
     def update(self, batch: dict, optimizers, backward=None) -> dict[str, torch.Tensor]:
-        """One iteration of Algorithm 1: generate, step D on L_D, then step pi and q on L_G + L_Q
-        against the updated D. ``optimizers`` as from :meth:`configure_optimizers`; ``backward``
+        """One iteration of Algorithm 1: generate, step D on L_D (on every ``discriminator_every``-th
+        iteration), then step pi and q on L_G + L_Q against the updated D. ``optimizers`` as from :meth:`configure_optimizers`; ``backward``
         defaults to ``Tensor.backward`` (``training_step`` passes Lightning's ``manual_backward``)."""
         backward = backward or (lambda loss, **kw: loss.backward(**kw))
         opt_g, opt_d, *opt_q = optimizers
         gen = self.generate(batch)
         d_out = self.discriminator_loss(batch, gen)
-        opt_d.zero_grad()
-        backward(d_out["loss_d"], inputs=list(self.reward.parameters()))
-        opt_d.step()
+        if self._iterations % self.hparams.discriminator_every == 0:
+            opt_d.zero_grad()
+            backward(d_out["loss_d"], inputs=list(self.reward.parameters()))
+            opt_d.step()
+        self._iterations += 1
         g_out = self.generator_loss(batch, gen)  # against the updated discriminator
         generator_params = list(self.policy.parameters()) + (list(self.inference.parameters()) if self.latent else [])
         for opt in (opt_g, *opt_q):

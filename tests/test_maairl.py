@@ -171,8 +171,39 @@ def test_free_bits_stop_the_kl_pushing_q_below_lambda(tiny_traffic):
         assert moved == expect_gradient
 
 
+def test_reward_bound_squashes_the_reward_to_b_tanh_of_the_raw_reward(tiny_traffic):
+    torch.manual_seed(0)
+    batch = next(iter(b for b in tiny_traffic.train_dataloader() if b["train"].any()))
+    model = LatentMultiAgentAIRL(latent_dim=0, hidden=16, reward_bound=2.0)
+    model.action_scale.copy_(tiny_traffic.action_scale)
+    with torch.no_grad():
+        model.reward.head[-1].bias.fill_(5.0)  # raw rewards far above the bound
+        raw = model.reward(model.encodings(model.reward.encoder, batch["state"], batch), None)
+        bounded = model.reward_of(batch["state"], batch, None)
+    torch.testing.assert_close(bounded, 2.0 * torch.tanh(raw / 2.0))
+    assert float(raw.max()) > 2.0 and float(bounded.abs().max()) < 2.0
+
+
+def test_discriminator_every_n_steps_the_reward_on_every_nth_iteration_only(tiny_traffic):
+    torch.manual_seed(0)
+    batch = next(iter(b for b in tiny_traffic.train_dataloader() if b["train"].any()))
+    model = LatentMultiAgentAIRL(latent_dim=0, hidden=16, discriminator_every=2)
+    model.action_scale.copy_(tiny_traffic.action_scale)
+    optimizers = model.configure_optimizers()
+    moved = []
+    for _ in range(4):
+        reward_before = [p.detach().clone() for p in model.reward.parameters()]
+        policy_before = [p.detach().clone() for p in model.policy.parameters()]
+        model.update(batch, optimizers)
+        moved.append(any(not torch.equal(a, p) for a, p in zip(reward_before, model.reward.parameters())))
+        assert any(not torch.equal(a, p) for a, p in zip(policy_before, model.policy.parameters()))  # G: every time
+    assert moved == [True, False, True, False]
+
+
 def test_stabiliser_settings_are_checked():
     with pytest.raises(ValueError, match="label_smoothing"):
         LatentMultiAgentAIRL(label_smoothing=0.7)
     with pytest.raises(ValueError, match="kl_free_bits"):
         LatentMultiAgentAIRL(kl_free_bits=-1.0)
+    with pytest.raises(ValueError, match="reward_bound"):
+        LatentMultiAgentAIRL(reward_bound=-1.0)

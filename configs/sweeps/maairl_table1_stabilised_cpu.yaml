@@ -1,5 +1,6 @@
 # Table 1 of the latent MA-AIRL paper at CPU scale with the stabilised Algorithm 1
-# (configs/maairl/stabilised.yaml: label smoothing, R1 penalty, free bits); otherwise the same
+# (configs/maairl/stabilised.yaml: label smoothing, R1, free bits, bounded reward, D every 2nd
+# iteration); otherwise the same
 # runs as maairl_table1_cpu.yaml.
 name: maairl-table1-stabilised-cpu
 base: [configs/maairl/base.yaml, configs/maairl/stabilised.yaml]
