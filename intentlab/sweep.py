@@ -113,13 +113,15 @@ class Sweep:
         )
 
     def children(self) -> list[Child]:
+        """Seed-major: every (variant, grid point) of the first seed, then of the next, so that a
+        sweep stopped early leaves whole comparisons rather than all seeds of one variant."""
         out = []
         grid_keys = list(self.grid)
-        for variant, spec in self.variants.items():
-            for values in itertools.product(*(self.grid[k] for k in grid_keys)) if grid_keys else [()]:
-                suffix = ",".join(f"{k.split('.')[-1]}={v}" for k, v in zip(grid_keys, values))
-                name = f"{variant}@{suffix}" if suffix else variant
-                for seed in self.seeds:
+        for seed in self.seeds:
+            for variant, spec in self.variants.items():
+                for values in itertools.product(*(self.grid[k] for k in grid_keys)) if grid_keys else [()]:
+                    suffix = ",".join(f"{k.split('.')[-1]}={v}" for k, v in zip(grid_keys, values))
+                    name = f"{variant}@{suffix}" if suffix else variant
                     overrides = {**self.overrides, **dict(zip(grid_keys, values)), **spec.get("overrides", {})}
                     overrides["seed_everything"] = seed
                     needs = {key: (f"{up}@{suffix}" if suffix else up) + f"-seed{seed}"

@@ -45,6 +45,15 @@ def children(client, name):
     return [r for r in runs if "sweep_parent" not in r.data.tags]
 
 
+def test_children_come_seed_major_so_a_stopped_sweep_leaves_whole_seeds(workdir):
+    from intentlab.sweep import Sweep
+
+    path = write_sweep(workdir, "order", {"nn": {"configs": [str(GOAL / "nn.yaml")]},
+                                          "ids": {"configs": [str(GOAL / "ids.yaml")]}}, seeds=(0, 1), keep_order=True)
+    order = [(c.name, c.seed) for c in Sweep.load(path).children()]
+    assert order == [("nn-seed0", 0), ("ids-seed0", 0), ("nn-seed1", 1), ("ids-seed1", 1)]
+
+
 def test_dry_run_lists_children_and_a_typo_fails_before_anything_runs(workdir, capsys):
     path = write_sweep(workdir, "dry", {"nn": {"configs": [str(GOAL / "nn.yaml")]},
                                         "ids": {"configs": [str(GOAL / "ids.yaml")]}})
