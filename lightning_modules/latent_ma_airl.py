@@ -20,12 +20,13 @@ Ablations (Table 1) are configuration: ``latent_dim=0`` ("w/o latent": no z, no 
 Stabilisers (off by default, i.e. the paper's Algorithm 1; each a standard GAN remedy):
 ``label_smoothing`` (one-sided: the expert's target in L_D is 1 - eps, Salimans et al. 2016),
 ``gradient_penalty`` (R1: gamma / 2 * E ||d r / d s_E||^2 on the expert states, Mescheder et al.
-2018), both against a discriminator that saturates in a few epochs, and ``kl_free_bits``
+2018; ``gradient_penalty_generated``: the same on the generated trajectories tau, i.e. R2), all against a discriminator that saturates in a few epochs, and ``kl_free_bits``
 (lambda nats per latent dimension below which L_Q does not push q towards the prior, Kingma et al.
 2016) against an inference network that collapses onto the prior. With R1 alone the reward is
 flat at the expert states and free to fall without limit elsewhere: ``reward_bound`` b makes it
 r = b tanh(r_raw / b), so -log D(tau) of a generator that has left the road is bounded by about
-b (an unbounded r drove L_G to 5 * 10^4 at CPU scale), and ``discriminator_every`` n steps D on
+b (an unbounded r drove L_G to 5 * 10^4 at CPU scale; R2 keeps r sloped there instead of flat
+at the bound), and ``discriminator_every`` n steps D on
 every n-th iteration only (the generator gets n updates per discriminator update).
 
 Deviation, stated: the policy's Gaussian has unit variance in *normalised* action units (the data
@@ -57,8 +58,8 @@ class LatentMultiAgentAIRL(pl.LightningModule):
         eval_samples: z samples per trajectory for the min-over-samples metrics (paper: 10).
         val_samples: the same at validation (cheaper).
         context_dim: length of the context vector (lane markings: lanes + 1).
-        label_smoothing, gradient_penalty, kl_free_bits, reward_bound: the stabilisers of the
-            module docstring (0 = off).
+        label_smoothing, gradient_penalty, gradient_penalty_generated, kl_free_bits, reward_bound:
+            the stabilisers of the module docstring (0 = off).
         discriminator_every: step D on every n-th iteration of Algorithm 1 (1: every iteration).
     """
 
@@ -76,6 +77,7 @@ class LatentMultiAgentAIRL(pl.LightningModule):
         context_dim: PositiveInt = 4,
         label_smoothing: float = 0.0,
         gradient_penalty: float = 0.0,
+        gradient_penalty_generated: float = 0.0,
         kl_free_bits: float = 0.0,
         reward_bound: float = 0.0,
         discriminator_every: PositiveInt = 1,
@@ -84,6 +86,7 @@ class LatentMultiAgentAIRL(pl.LightningModule):
         if not 0.0 <= label_smoothing < 0.5:
             raise ValueError(f"model.label_smoothing must be in [0, 0.5) (the expert target is 1 - eps), got {label_smoothing}")
         for name, value in (("gradient_penalty", gradient_penalty), ("kl_free_bits", kl_free_bits),
+                            ("gradient_penalty_generated", gradient_penalty_generated),
                             ("reward_bound", reward_bound)):
             if value < 0:
                 raise ValueError(f"model.{name} must be >= 0 (0 turns it off), got {value}")
@@ -204,31 +207,37 @@ class LatentMultiAgentAIRL(pl.LightningModule):
         """L_D (eqs. 12-14): expert vs the two generated sets; generated trajectories and z_E detached."""
         ego = batch["train"]
         zd = gen["z_e"].detach() if gen["z_e"] is not None else None
-        expert_states = batch["state"]
-        penalise = self.hparams.gradient_penalty > 0 and torch.is_grad_enabled()
-        if penalise:
-            expert_states = expert_states.detach().requires_grad_(True)
-        reward_e = self.reward_of(expert_states, batch, zd)  # kept: the R1 penalty differentiates it
+        grad_on = torch.is_grad_enabled()  # no penalties (no double backward) at validation
+        r1 = self.hparams.gradient_penalty > 0 and grad_on
+        r2 = self.hparams.gradient_penalty_generated > 0 and grad_on
+        expert_states = batch["state"].detach().requires_grad_(r1)
+        generated_states = gen["tau"].detach().requires_grad_(r2)
+        # rewards kept apart from the logits: the penalties differentiate them
+        reward_e = self.reward_of(expert_states, batch, zd)
         logit_e = reward_e - self.log_policy(expert_states, self.expert_actions(batch), batch, zd)
         logit_hat = self.discriminator_logits(gen["tau_e_hat"].detach(), gen["tau_e_hat_a"].detach(), batch, zd)
-        logit_gen = self.discriminator_logits(gen["tau"].detach(), gen["tau_a"].detach(), batch, gen["z"])
+        reward_gen = self.reward_of(generated_states, batch, gen["z"])
+        logit_gen = reward_gen - self.log_policy(generated_states, gen["tau_a"].detach(), batch, gen["z"])
         target = 1.0 - self.hparams.label_smoothing
         loss = self.bce(logit_e, target, ego) + self.bce(logit_hat, 0.0, ego) + self.bce(logit_gen, 0.0, ego)
         out = {}
-        if penalise:
-            out["gradient_penalty"] = self.reward_gradient_penalty(reward_e, expert_states, batch)
-            loss = loss + 0.5 * self.hparams.gradient_penalty * out["gradient_penalty"]
+        for on, name, reward, states, weight in (
+                (r1, "gradient_penalty", reward_e, expert_states, self.hparams.gradient_penalty),
+                (r2, "gradient_penalty_generated", reward_gen, generated_states, self.hparams.gradient_penalty_generated)):
+            if on:
+                out[name] = self.reward_gradient_penalty(reward, states, batch)
+                loss = loss + 0.5 * weight * out[name]
         with torch.no_grad():
             d_expert = self.masked_mean(torch.sigmoid(logit_e), ego)
             d_generated = self.masked_mean(torch.sigmoid(logit_gen), ego)
         return {"loss_d": loss, "d_expert": d_expert, "d_generated": d_generated, **out}
 
-    def reward_gradient_penalty(self, reward: torch.Tensor, expert_states: torch.Tensor, batch: dict) -> torch.Tensor:
-        """R1: E ||d r(s_t, s_t+1 | z) / d s_E||^2 over the ego agents' expert states, with the
-        graph kept so that L_D's gradient includes it. ``reward [B, T-1, N]`` was computed from
-        ``expert_states``, which must require grad."""
+    def reward_gradient_penalty(self, reward: torch.Tensor, states: torch.Tensor, batch: dict) -> torch.Tensor:
+        """E ||d r(s_t, s_t+1 | z) / d s||^2 over the ego agents' states s (expert: R1, generated:
+        R2), with the graph kept so that L_D's gradient includes it. ``reward [B, T-1, N]`` was
+        computed from ``states``, which must require grad."""
         ego = batch["train"][:, None, :].expand_as(reward)
-        (grad,) = torch.autograd.grad(reward[ego].sum(), expert_states, create_graph=True)
+        (grad,) = torch.autograd.grad(reward[ego].sum(), states, create_graph=True)
         per_agent = grad.square().sum(-1)  # [B, T, N]
         return self.masked_mean(per_agent, batch["train"])
 

@@ -138,23 +138,27 @@ def test_label_smoothing_lowers_the_expert_target_by_eps(tiny_traffic):
     assert float(difference) == pytest.approx(0.2 * float(plain.masked_mean(logits, batch["train"])), rel=1e-4, abs=1e-6)
 
 
-def test_r1_penalty_is_the_squared_reward_gradient_and_trains_the_reward(tiny_traffic):
+@pytest.mark.parametrize("where", ["expert", "generated"])
+def test_r1_and_r2_penalties_are_the_squared_reward_gradient_and_train_the_reward(tiny_traffic, where):
     torch.manual_seed(0)
     batch = next(iter(b for b in tiny_traffic.train_dataloader() if b["train"].any()))
-    model = LatentMultiAgentAIRL(latent_dim=0, hidden=16, gradient_penalty=10.0)
+    key = "gradient_penalty" if where == "expert" else "gradient_penalty_generated"
+    other = "gradient_penalty_generated" if where == "expert" else "gradient_penalty"
+    model = LatentMultiAgentAIRL(latent_dim=0, hidden=16, **{key: 10.0})
     model.action_scale.copy_(tiny_traffic.action_scale)
     gen = model.generate(batch)
     out = model.discriminator_loss(batch, gen)
-    states = batch["state"].detach().requires_grad_(True)
+    assert other not in out  # each penalty only where it is turned on
+    states = (batch["state"] if where == "expert" else gen["tau"]).detach().requires_grad_(True)
     reward = model.reward(model.encodings(model.reward.encoder, states, batch), None)
     ego = batch["train"][:, None, :].expand_as(reward)
     (grad,) = torch.autograd.grad(reward[ego].sum(), states)
     by_hand = model.masked_mean(grad.square().sum(-1), batch["train"])
-    assert float(out["gradient_penalty"].detach()) == pytest.approx(float(by_hand), rel=1e-5) and float(by_hand) > 0
-    penalty_grads = torch.autograd.grad(out["gradient_penalty"], list(model.reward.head.parameters()), allow_unused=True)
+    assert float(out[key].detach()) == pytest.approx(float(by_hand), rel=1e-5) and float(by_hand) > 0
+    penalty_grads = torch.autograd.grad(out[key], list(model.reward.head.parameters()), allow_unused=True)
     assert any(g is not None and g.abs().sum() > 0 for g in penalty_grads)  # the penalty reaches the reward
     with torch.no_grad():
-        assert "gradient_penalty" not in model.discriminator_loss(batch, gen)  # validation: no double backward
+        assert key not in model.discriminator_loss(batch, gen)  # validation: no double backward
 
 
 def test_free_bits_stop_the_kl_pushing_q_below_lambda(tiny_traffic):
@@ -205,5 +209,7 @@ def test_stabiliser_settings_are_checked():
         LatentMultiAgentAIRL(label_smoothing=0.7)
     with pytest.raises(ValueError, match="kl_free_bits"):
         LatentMultiAgentAIRL(kl_free_bits=-1.0)
+    with pytest.raises(ValueError, match="gradient_penalty_generated"):
+        LatentMultiAgentAIRL(gradient_penalty_generated=-1.0)
     with pytest.raises(ValueError, match="reward_bound"):
         LatentMultiAgentAIRL(reward_bound=-1.0)
