@@ -20,14 +20,15 @@ Ablations (Table 1) are configuration: ``latent_dim=0`` ("w/o latent": no z, no 
 Stabilisers (off by default, i.e. the paper's Algorithm 1; each a standard GAN remedy):
 ``label_smoothing`` (one-sided: the expert's target in L_D is 1 - eps, Salimans et al. 2016),
 ``gradient_penalty`` (R1: gamma / 2 * E ||d r / d s_E||^2 on the expert states, Mescheder et al.
-2018; ``gradient_penalty_generated``: the same on the generated trajectories tau, i.e. R2), all against a discriminator that saturates in a few epochs, and ``kl_free_bits``
-(lambda nats per latent dimension below which L_Q does not push q towards the prior, Kingma et al.
-2016) against an inference network that collapses onto the prior. With R1 alone the reward is
-flat at the expert states and free to fall without limit elsewhere: ``reward_bound`` b makes it
+2018) and ``gradient_penalty_generated`` (the same on the generated trajectories tau, i.e. R2),
+all against a discriminator that saturates in a few epochs; ``kl_free_bits`` (lambda nats per
+latent dimension below which L_Q does not push q towards the prior, Kingma et al. 2016) against
+an inference network that collapses onto the prior. With R1 alone the reward is flat at the
+expert states and free to fall without limit elsewhere: ``reward_bound`` b makes it
 r = b tanh(r_raw / b), so -log D(tau) of a generator that has left the road is bounded by about
-b (an unbounded r drove L_G to 5 * 10^4 at CPU scale; R2 keeps r sloped there instead of flat
-at the bound), and ``discriminator_every`` n steps D on
-every n-th iteration only (the generator gets n updates per discriminator update).
+b (an unbounded r drove L_G to 5 * 10^4 at CPU scale; a reward pinned at the bound is flat, so
+R2 vanishes there: combine R2 with no bound). ``discriminator_every`` n steps D on every n-th
+iteration only (the generator gets n updates per discriminator update).
 
 Deviation, stated: the policy's Gaussian has unit variance in *normalised* action units (the data
 module's per-axis action std) inside D, as in the paper; rollouts add reparameterised noise scaled
@@ -262,13 +263,16 @@ class LatentMultiAgentAIRL(pl.LightningModule):
 
     def update(self, batch: dict, optimizers, backward=None) -> dict[str, torch.Tensor]:
         """One iteration of Algorithm 1: generate, step D on L_D (on every ``discriminator_every``-th
-        iteration), then step pi and q on L_G + L_Q against the updated D. ``optimizers`` as from :meth:`configure_optimizers`; ``backward``
-        defaults to ``Tensor.backward`` (``training_step`` passes Lightning's ``manual_backward``)."""
+        iteration only; L_D and its metrics are computed and returned only then), then step pi and
+        q on L_G + L_Q against the updated D. ``optimizers`` as from :meth:`configure_optimizers`;
+        ``backward`` defaults to ``Tensor.backward`` (``training_step`` passes Lightning's
+        ``manual_backward``)."""
         backward = backward or (lambda loss, **kw: loss.backward(**kw))
         opt_g, opt_d, *opt_q = optimizers
         gen = self.generate(batch)
-        d_out = self.discriminator_loss(batch, gen)
+        d_out = {}
         if self._iterations % self.hparams.discriminator_every == 0:
+            d_out = self.discriminator_loss(batch, gen)
             opt_d.zero_grad()
             backward(d_out["loss_d"], inputs=list(self.reward.parameters()))
             opt_d.step()

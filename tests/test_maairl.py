@@ -198,9 +198,10 @@ def test_discriminator_every_n_steps_the_reward_on_every_nth_iteration_only(tiny
     for _ in range(4):
         reward_before = [p.detach().clone() for p in model.reward.parameters()]
         policy_before = [p.detach().clone() for p in model.policy.parameters()]
-        model.update(batch, optimizers)
+        out = model.update(batch, optimizers)
         moved.append(any(not torch.equal(a, p) for a, p in zip(reward_before, model.reward.parameters())))
         assert any(not torch.equal(a, p) for a, p in zip(policy_before, model.policy.parameters()))  # G: every time
+        assert ("loss_d" in out) == moved[-1]  # L_D is computed (and logged) only when D steps
     assert moved == [True, False, True, False]
 
 
