@@ -1,11 +1,18 @@
-"""Cost of the video world models, measured in one run.
+"""Cost of the video world models, each configuration measured in a fresh process.
 
 * decoder: forward + backward milliseconds per slot-frame of the spatial broadcast decoder, the
   project's factorised first layer (Linear(z) + conv(coordinates)) against the plain layer that
   convolves the tiled latent, at the given image size / width / kernel;
-* training step: seconds per step of ours, OP3-style and the VRNN at the CPU scale of
-  ``configs/ocssm/base.yaml`` (batch, K, D, I, J, rollout length given below), and per test clip
-  of sampling ``--futures`` rollouts.
+* training step (forward + backward of the whole loss) of ours with J = 5 and J = 1 rollouts,
+  OP3-style and the VRNN at the CPU scale of ``configs/ocssm/base.yaml``, for rollout lengths 1
+  (the first curriculum stage) and ``--rollout``, with the process's peak resident memory;
+* the J rollouts batched (one ``roll_out`` over B x J) against a loop of J single rollouts;
+* sampling ``--futures`` test rollouts per clip.
+
+The J rollouts are batched, so J = 5 should cost at most 1.5x J = 1 where the hardware runs the
+bigger batch in parallel (a GPU); on a CPU whose cores are already busy with one rollout the
+extra rollouts' convolutions cost their FLOPs, and the ratio approaches the ratio of decoded
+slot-frames, printed beside it.
 
     .venv/bin/python benchmarks/world_model_step.py [--image-size 32] [--channels 16] [--kernel 3]
 """
@@ -13,14 +20,15 @@
 from __future__ import annotations
 
 import argparse
+import multiprocessing as mp
+import resource
+import statistics
 import time
 
 import torch
 from torch import nn
 
 from lightning_modules.components.broadcast_decoder import SpatialBroadcastDecoder, coordinate_grid
-from lightning_modules.conditional_vrnn import ConditionalVRNN
-from lightning_modules.object_centric_ssm import ObjectCentricSSM
 
 
 class TiledDecoder(nn.Module):
@@ -38,12 +46,98 @@ class TiledDecoder(nn.Module):
         return self.rest(self.first(torch.cat([z.view(n, d, 1, 1).expand(n, d, self.size, self.size), grid], 1)))
 
 
-def timed(fn, repeats: int = 3) -> float:
-    fn()
-    start = time.perf_counter()
+def median_seconds(fn, repeats: int) -> float:
+    fn()  # warm-up
+    times = []
     for _ in range(repeats):
+        start = time.perf_counter()
         fn()
-    return (time.perf_counter() - start) / repeats
+        times.append(time.perf_counter() - start)
+    return statistics.median(times)
+
+
+def peak_rss_mib() -> float:
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+
+
+def build(name: str, args):
+    from lightning_modules.conditional_vrnn import ConditionalVRNN
+    from lightning_modules.object_centric_ssm import ObjectCentricSSM
+
+    common = dict(image_size=args.image_size, decoder_channels=args.channels, decoder_kernel=args.kernel,
+                  eval_rollouts=args.futures)
+    ssm = dict(slots=args.slots, latent_dim=32, refinement_steps=(3, 2), refinement_channels=16, hidden=64,
+               geco_target=[[0, -6500.0]], **common)
+    if name == "ours J=5":
+        return ObjectCentricSSM(**ssm, train_rollouts=[[0, 5]])
+    if name == "ours J=1":
+        return ObjectCentricSSM(**ssm, train_rollouts=[[0, 1]])
+    if name == "op3":
+        return ObjectCentricSSM(**ssm, discovery_prior="dynamics", rollout_objective="mean", train_rollouts=[[0, 1]])
+    if name == "vrnn":
+        return ConditionalVRNN(latent_dim=32, hidden=128, geco_target=[[0, -3500.0]], **common)
+    raise ValueError(name)
+
+
+def step_worker(name: str, rollout: int, args, queue) -> None:
+    """Median training-step seconds, peak RSS (MiB) before and after stepping, sampling seconds per clip."""
+    torch.manual_seed(0)
+    model = build(name, args)
+    images = torch.rand(args.batch, 2 + rollout, 3, args.image_size, args.image_size)
+    actions = torch.randn(args.batch, 2 + rollout, 4)
+    model.train()
+    before = peak_rss_mib()
+
+    def step():
+        model.zero_grad()
+        model.loss(images, actions, rollout, step=0)["loss"].backward()
+
+    seconds = median_seconds(step, args.repeats)
+    peak = peak_rss_mib()
+    sample = None
+    if rollout == args.rollout:
+        model.eval()
+        sample = median_seconds(lambda: model.sample_rollouts(images, actions, rollout, args.futures), 1) / args.batch
+    queue.put((seconds, before, peak, sample))
+
+
+def rollout_worker(args, queue) -> None:
+    """Forward + backward of J = 5 rollouts of ``--rollout`` frames: batched against a loop."""
+    torch.manual_seed(0)
+    model = build("ours J=5", args)
+    b, k, d, h = args.batch, args.slots, 32, args.rollout
+    images = torch.rand(b, 2 + h, 3, args.image_size, args.image_size)
+    actions = torch.randn(b, 2 + h, 4)
+    z = torch.randn(b, k, d, requires_grad=True)
+    state = model.dynamics.initial_state(b, k, z.device, z.dtype)
+    targets = images[:, 2:]
+
+    def batched():
+        model.zero_grad()
+        model.roll_out(z, state, actions, 2, h, 5, targets=targets)["nll"].sum().backward()
+
+    def looped():
+        model.zero_grad()
+        nll = [model.roll_out(z, state, actions, 2, h, 1, targets=targets)["nll"] for _ in range(5)]
+        torch.cat(nll, dim=1).sum().backward()
+
+    queue.put((median_seconds(batched, args.repeats), median_seconds(looped, args.repeats)))
+
+
+def in_fresh_process(target, *args):
+    ctx = mp.get_context("spawn")
+    queue = ctx.Queue()
+    worker = ctx.Process(target=target, args=(*args, queue))
+    worker.start()
+    result = queue.get()
+    worker.join()
+    return result
+
+
+def decoded_slot_frames(name: str, rollout: int, args) -> int | None:
+    """Slot-frames one SSM training step decodes: B x K x (refinement steps + J x rollout)."""
+    j = {"ours J=5": 5, "ours J=1": 1, "op3": 1}.get(name)
+    return None if j is None else args.batch * args.slots * (3 + 2 + j * rollout)
 
 
 def main() -> None:
@@ -55,6 +149,7 @@ def main() -> None:
     parser.add_argument("--batch", type=int, default=4)
     parser.add_argument("--rollout", type=int, default=4)
     parser.add_argument("--futures", type=int, default=20)
+    parser.add_argument("--repeats", type=int, default=5)
     args = parser.parse_args()
     torch.manual_seed(0)
     print(f"torch threads: {torch.get_num_threads()}")
@@ -63,34 +158,31 @@ def main() -> None:
     decoder = SpatialBroadcastDecoder(latent, args.image_size, args.channels, kernel_size=args.kernel)
     tiled = TiledDecoder(decoder, latent, args.channels, args.kernel)
     z = torch.randn(n, latent, requires_grad=True)
-    factorised_ms = timed(lambda: sum(o.sum() for o in decoder(z)).backward()) / n * 1e3
-    tiled_ms = timed(lambda: tiled(z).sum().backward()) / n * 1e3
+    factorised_ms = median_seconds(lambda: sum(o.sum() for o in decoder(z)).backward(), 3) / n * 1e3
+    tiled_ms = median_seconds(lambda: tiled(z).sum().backward(), 3) / n * 1e3
     print(f"decoder {args.image_size}x{args.image_size}, {args.channels} ch, {args.kernel}x{args.kernel}: "
           f"factorised {factorised_ms:.2f} ms / slot-frame, tiled {tiled_ms:.2f} ms, ratio {tiled_ms / factorised_ms:.2f}")
 
-    common = dict(image_size=args.image_size, decoder_channels=args.channels, decoder_kernel=args.kernel, eval_rollouts=args.futures)
-    ssm = dict(slots=args.slots, latent_dim=32, refinement_steps=(3, 2), refinement_channels=16, hidden=64,
-               geco_target=[[0, -6500.0]], **common)
-    models = {
-        "ours": ObjectCentricSSM(**ssm),
-        "op3": ObjectCentricSSM(**ssm, discovery_prior="dynamics", rollout_objective="mean", train_rollouts=[[0, 1]]),
-        "vrnn": ConditionalVRNN(latent_dim=32, hidden=128, geco_target=[[0, -3500.0]], **common),
-    }
-    frames = 2 + args.rollout
-    images = torch.rand(args.batch, frames, 3, args.image_size, args.image_size)
-    actions = torch.randn(args.batch, frames, 4)
-    for name, model in models.items():
-        model.train()
-
-        def step():
-            model.zero_grad()
-            model.loss(images, actions, args.rollout, step=0)["loss"].backward()
-
-        seconds = timed(step, repeats=2)
-        model.eval()
-        sample = timed(lambda: model.sample_rollouts(images, actions, args.rollout, args.futures), repeats=1)
-        print(f"{name:5s} training step (batch {args.batch}, rollout {args.rollout}): {seconds:.2f} s; "
-              f"{args.futures} futures: {sample / args.batch:.2f} s per clip")
+    print(f"training step, batch {args.batch}, K = {args.slots} (median of {args.repeats}); peak RSS of a fresh process")
+    steps = {}
+    for rollout in sorted({1, args.rollout}):
+        for name in ("ours J=5", "ours J=1", "op3", "vrnn"):
+            seconds, before, peak, sample = in_fresh_process(step_worker, name, rollout, args)
+            steps[name, rollout] = seconds
+            frames = decoded_slot_frames(name, rollout, args)
+            line = (f"  {name:8s} rollout {rollout}: {seconds:5.2f} s/step, peak RSS {peak:5.0f} MiB "
+                    f"({peak - before:+.0f} MiB over the built model)")
+            if frames:
+                line += f", {frames} slot-frames decoded"
+            if sample is not None:
+                line += f"; {args.futures} test futures {sample:.2f} s per clip"
+            print(line)
+        ratio = steps["ours J=5", rollout] / steps["ours J=1", rollout]
+        work = decoded_slot_frames("ours J=5", rollout, args) / decoded_slot_frames("ours J=1", rollout, args)
+        print(f"  rollout {rollout}: J = 5 / J = 1 step time {ratio:.2f}x (target <= 1.5x; decoded slot-frames {work:.2f}x)")
+    batched, looped = in_fresh_process(rollout_worker, args)
+    print(f"J = 5 rollouts of {args.rollout} frames, forward + backward: batched {batched:.3f} s, "
+          f"loop of 5 single rollouts {looped:.3f} s (batched / loop {batched / looped:.2f})")
 
 
 if __name__ == "__main__":

@@ -191,6 +191,35 @@ def test_ssm_variants_losses_rollouts_and_decomposition():
     assert torch.allclose(masks.sum(dim=1), torch.ones(5, 1, 16, 16), atol=1e-5)
 
 
+def test_ssm_decoding_and_rollouts_are_slot_equivariant(monkeypatch):
+    """Permuting the slots permutes every slot's decoding and the dynamics' outputs; the mixture's
+    image and likelihood are unchanged unless slot 1 (the one with sigma 0.09) moves."""
+    torch.manual_seed(0)
+    model = ObjectCentricSSM(**{**TINY, "slots": 4})
+    b, k, d = 2, 4, TINY["latent_dim"]
+    z = torch.randn(b, k, d)
+    perm = torch.tensor([0, 3, 1, 2])  # keeps slot 1 in place
+    rgb, logp = model.decode(z)
+    rgb_p, logp_p = model.decode(z[:, perm])
+    assert torch.allclose(rgb[:, perm], rgb_p, atol=1e-6) and torch.allclose(logp[:, perm], logp_p, atol=1e-5)
+    monkeypatch.setattr(torch, "randn_like", torch.zeros_like)  # rollouts at the dynamics' means
+    state = torch.randn(b, k, TINY["hidden"])
+    actions, targets = torch.randn(b, 4, 4), torch.rand(b, 2, 3, 16, 16)
+
+    def roll(order):
+        with torch.no_grad():
+            return model.roll_out(z[:, order], state[:, order], actions, 2, 2, 3, targets=targets)["nll"]
+
+    nll = roll(torch.arange(k))
+    assert nll.shape == (b, 3, 2)
+    assert torch.allclose(roll(perm), nll, rtol=0, atol=1e-3)
+    assert (roll(torch.tensor([1, 0, 2, 3])) - nll).abs().max() > 1e-2  # the asymmetric slot moved
+    with torch.no_grad():
+        images = model.roll_out(z, state, actions, 2, 2, 1)["images"]
+        images_p = model.roll_out(z[:, perm], state[:, perm], actions, 2, 2, 1)["images"]
+    assert torch.allclose(images, images_p, atol=1e-5)
+
+
 def test_vrnn_loss_and_rollouts():
     torch.manual_seed(0)
     model = ConditionalVRNN(latent_dim=8, hidden=16, image_size=16, decoder_channels=8, geco_target=[[0, -100.0]])
