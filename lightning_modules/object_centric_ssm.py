@@ -43,6 +43,7 @@ from torch.distributions import Normal, kl_divergence
 from lightning_modules.components.broadcast_decoder import SpatialBroadcastDecoder
 from lightning_modules.components.interaction_network import InteractionNetwork
 from lightning_modules.components.refinement_network import RefinementNetwork, refinement_inputs
+from lightning_modules.components.weight_init import xavier_normal_small
 from lightning_modules.objectives.best_of_many import best_of_many
 from lightning_modules.objectives.image_likelihood import gaussian_mixture_nll, slot_log_sigmas
 from lightning_modules.objectives.schedule import check_schedule, schedule_value
@@ -66,6 +67,9 @@ class ObjectCentricSSM(VideoWorldModel):
         rollout_objective: ``best`` (BMR) or ``mean`` (OP3-style).
         train_rollouts: J as a schedule [[step, J], ...] (paper: 5, then 10 for the last 25k steps).
         eval_chunk: futures decoded at once at test time (memory).
+        weight_init: ``pytorch`` (each layer's default) or ``xavier_small`` (normal Xavier with
+            gain 0.02 and zero biases on the decoder, refinement and dynamics layers, as the
+            authors' code initialises them; :mod:`lightning_modules.components.weight_init`).
     """
 
     def __init__(
@@ -85,6 +89,7 @@ class ObjectCentricSSM(VideoWorldModel):
         rollout_objective: Literal["best", "mean"] = "best",
         train_rollouts: list[list[int]] | None = None,
         eval_chunk: PositiveInt = 25,
+        weight_init: Literal["pytorch", "xavier_small"] = "pytorch",
         **shared,
     ) -> None:
         super().__init__(**shared)
@@ -95,10 +100,15 @@ class ObjectCentricSSM(VideoWorldModel):
             raise ValueError(f"model.discovery_prior must be 'static' or 'dynamics', got {discovery_prior!r}")
         if rollout_objective not in ("best", "mean"):
             raise ValueError(f"model.rollout_objective must be 'best' or 'mean', got {rollout_objective!r}")
+        if weight_init not in ("pytorch", "xavier_small"):
+            raise ValueError(f"model.weight_init must be 'pytorch' or 'xavier_small', got {weight_init!r}")
         self.rollout_schedule = check_schedule(train_rollouts or [[0, 5]], "model.train_rollouts")
         self.decoder = SpatialBroadcastDecoder(latent_dim, image_size, decoder_channels, kernel_size=decoder_kernel)
         self.refinement = RefinementNetwork(latent_dim, image_size, refinement_channels, hidden, refinement_kernel)
         self.dynamics = InteractionNetwork(latent_dim, action_dim, hidden)
+        if weight_init == "xavier_small":
+            for net in (self.decoder, self.refinement, self.dynamics):
+                xavier_normal_small(net)
         # lambda_0 = (mu_0, raw sigma_O^2): the t = 0 guess; its variance is the static sigma_O^2
         self.initial_mean = nn.Parameter(torch.zeros(latent_dim))
         self.discovery_raw_variance = nn.Parameter(torch.ones(latent_dim))

@@ -235,3 +235,26 @@ def test_vrnn_loss_and_rollouts():
 def test_missing_i3d_weights_fail_at_construction(tmp_path):
     with pytest.raises(FileNotFoundError, match="model.i3d_path"):
         ObjectCentricSSM(**{**TINY, "i3d_path": str(tmp_path / "i3d_torchscript.pt")})
+
+
+def test_small_xavier_init_matches_the_reference_scale_and_starts_from_grey_uniform_slots():
+    from lightning_modules.components.weight_init import xavier_normal_small
+
+    torch.manual_seed(0)
+    model = ObjectCentricSSM(**{**TINY, "decoder_channels": 32, "weight_init": "xavier_small"})
+    decoder = model.decoder
+    linear = model.refinement.delta  # Linear(hidden 16 -> 2 x 8)
+    assert linear.bias.abs().max() == 0
+    assert linear.weight.std().item() == pytest.approx(0.02 * math.sqrt(2 / (16 + 16)), rel=0.25)
+    conv_std = 0.02 * math.sqrt(2 / ((8 + 2) * 25 + 32 * 25))  # the 5 x 5 convolution it stands for
+    assert decoder.coordinate_part.weight.std().item() == pytest.approx(conv_std, rel=0.15)
+    assert decoder.latent_part.weight.std().item() == pytest.approx(5 * conv_std, rel=0.25)
+    rgb, logp = model.decode(torch.randn(2, 3, 8))
+    assert (rgb - 0.5).abs().max() < 1e-3  # grey
+    assert (logp.exp() - 1 / 3).abs().max() < 1e-3  # uniform masks
+    with pytest.raises(ValueError, match="model.weight_init"):
+        ObjectCentricSSM(**{**TINY, "weight_init": "glorot"})
+    default = ObjectCentricSSM(**TINY)
+    assert default.refinement.delta.weight.std() > 5 * model.refinement.delta.weight.std()
+    xavier_normal_small(default.refinement, gain=1.0)
+    assert default.refinement.delta.weight.std().item() == pytest.approx(math.sqrt(2 / 32), rel=0.25)

@@ -6,7 +6,7 @@ variants:
   vrnn: {configs: [configs/ocssm/vrnn.yaml]}
   op3: {configs: [configs/ocssm/op3.yaml]}
   ours: {configs: [configs/ocssm/ours.yaml]}
-seeds: [0]
+seeds: [0, 1, 2]
 metrics:
   - test/ssim_best
   - test/psnr_best
