@@ -9,7 +9,9 @@ State lives in MLflow, so the runner is crash-safe and idempotent:
 * the parent run is keyed by a hash of the sweep file: running the same file again reuses it;
 * a child whose ``config_hash`` already has a FINISHED run under that parent is skipped;
 * a child left RUNNING by a runner that died is marked KILLED at the next start, and is then
-  rerun -- resuming from its ``last.ckpt`` into the same MLflow run when it got that far;
+  rerun -- resuming from its ``last.ckpt`` into the same MLflow run when it got that far; a
+  ``last.ckpt`` of a child of another parent run (an earlier version of the sweep file) is set
+  aside as ``<dir>.superseded-<time>`` and the child starts afresh;
 * a child that exits non-zero is marked FAILED with the tail of its log as tag ``error``
   (a run is created for it if it died before opening one); the others go on;
 * Ctrl-C cancels the children in flight and marks their runs KILLED before the runner exits.
@@ -241,8 +243,28 @@ class SweepRunner:
                "--checkpoint.dirpath", str(ckpt_dir),
                "--trainer.enable_progress_bar", "false"]
         if (ckpt_dir / "last.ckpt").is_file():
-            cmd += ["--ckpt_path", "last"]  # a killed attempt got this far: resume it, same MLflow run
+            if self.resumable(ckpt_dir / "last.ckpt"):
+                cmd += ["--ckpt_path", "last"]  # a killed attempt got this far: resume it, same MLflow run
+            else:
+                superseded = ckpt_dir.with_name(f"{ckpt_dir.name}.superseded-{time.strftime('%Y%m%d-%H%M%S')}")
+                ckpt_dir.rename(superseded)
+                print(f"{child.name}: {ckpt_dir}/last.ckpt belongs to a run outside this sweep run (or one that "
+                      f"finished); it is kept as {superseded} and {child.name} starts afresh", file=sys.stderr)
         return cmd
+
+    def resumable(self, last: Path) -> bool:
+        """Whether ``last`` is the checkpoint of an unfinished child of this parent run. A child of
+        an earlier parent (the sweep file has changed since, e.g. more seeds) is not resumed: that
+        would train nothing more and log into the old parent's run."""
+        from intentlab.cli import run_id_from_checkpoint
+
+        try:
+            run_id = run_id_from_checkpoint(last)
+            run = self.client.get_run(run_id) if run_id else None
+        except Exception:  # unreadable checkpoint, or its run was deleted from the store
+            return False
+        return (run is not None and run.info.lifecycle_stage == "active" and run.info.status != "FINISHED"
+                and run.data.tags.get("mlflow.parentRunId") == self.parent_id)
 
     def next_ready(self, todo: deque, finished: set[str], failed: set[str], counts: "Counts", bar) -> Child | None:
         """Take the first child of ``todo`` whose checkpoint sources have finished (None if none is

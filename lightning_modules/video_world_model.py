@@ -13,7 +13,9 @@ A subclass implements
 Shared here: Adam (3e-4, betas 0.9 / 0.999, no weight decay; clip the gradient norm at 5 with the
 trainer's ``gradient_clip_val``), GECO (appendix B.1) with its target schedule, the rollout-length
 curriculum read from the data module (appendix B.2), the Table 1 metrics on the test set
-(``test/ssim_best``, ``test/psnr_best``, ``test/diversity_ssim``, ``test/fvd``) and the figures.
+(``test/ssim_best``, ``test/psnr_best``, ``test/diversity_ssim``, ``test/fvd``, and the floor
+``test/copy_last_ssim`` / ``test/copy_last_psnr`` of holding the last context frame still) and the
+figures.
 """
 
 from __future__ import annotations
@@ -141,6 +143,7 @@ class VideoWorldModel(pl.LightningModule):
         from lightning_modules.metrics.video import BestOfKVideoMetrics, fvd_metric_or_none
 
         self._test_metrics = BestOfKVideoMetrics().to(self.device)
+        self._copy_last = BestOfKVideoMetrics().to(self.device)
         self._fvd = fvd_metric_or_none(self.hparams.i3d_path)
         if self._fvd is not None:
             self._fvd = self._fvd.to(self.device)
@@ -156,6 +159,9 @@ class VideoWorldModel(pl.LightningModule):
         target = images[:, context:]
         ssim, psnr = rollout_scores(rollouts, target)
         self._test_metrics.update(ssim=ssim, psnr=psnr)
+        # the floor every model should clear: the last context frame held still over the future
+        still = images[:, context - 1 : context, None].expand(-1, 1, horizon, -1, -1, -1)
+        self._copy_last.update(still, target)
         if self._fvd is not None:
             # realism of one sampled future per clip, context frames included (as the FVD protocol)
             self._fvd.update(images, torch.cat([images[:, :context], rollouts[:, 0]], dim=1))
@@ -166,6 +172,8 @@ class VideoWorldModel(pl.LightningModule):
     def on_test_epoch_end(self) -> None:
         results = self._test_metrics.compute()
         self.log_dict({f"test/{k}": float(v) for k, v in results.items() if k != "num_sequences"})
+        still = self._copy_last.compute()
+        self.log_dict({"test/copy_last_ssim": float(still["ssim_best"]), "test/copy_last_psnr": float(still["psnr_best"])})
         if self._fvd is not None:
             self.log("test/fvd", float(self._fvd.compute()))
         if self._figure_batch is not None and self.trainer.is_global_zero:

@@ -243,3 +243,30 @@ def test_checkpoints_must_name_an_earlier_variant(workdir):
     with pytest.raises(ValueError, match="not declared before it"):
         from intentlab.sweep import Sweep
         Sweep.load(path)
+
+
+def test_a_changed_sweep_file_reruns_its_children_afresh_under_the_new_parent(workdir):
+    """Adding a seed makes a new parent run; the child whose config is unchanged (seed 0) must train
+    again under it, not resume the earlier parent's finished checkpoint into the earlier run."""
+    variants = {"nn": {"configs": [str(GOAL / "nn.yaml")]}}
+    path = write_sweep(workdir, "grown", variants, seeds=[0])
+    assert run_cli(["sweep", str(path)], workdir, check=False).returncode == 0
+    client = MlflowClient(os.environ["MLFLOW_TRACKING_URI"])
+    (first,) = children(client, "grown")
+    write_sweep(workdir, "grown", variants, seeds=[0, 1])
+    proc = run_cli(["sweep", str(path)], workdir, check=False)
+    assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
+    runs = children(client, "grown")
+    assert len(runs) == 3 and all(r.info.status == "FINISHED" for r in runs)
+    parents = {r.data.tags["mlflow.parentRunId"] for r in runs}
+    assert len(parents) == 2
+    seed0 = [r for r in runs if r.data.tags["seed"] == "0"]
+    assert len(seed0) == 2 and seed0[0].data.tags["mlflow.parentRunId"] != seed0[1].data.tags["mlflow.parentRunId"]
+    unchanged = client.get_run(first.info.run_id)
+    assert unchanged.info.end_time == first.info.end_time  # nothing was logged into the earlier run
+    new = next(r for r in seed0 if r.info.run_id != first.info.run_id)
+    steps = [m.step for m in client.get_metric_history(new.info.run_id, "epoch")]
+    assert steps == [m.step for m in client.get_metric_history(first.info.run_id, "epoch")]  # trained from 0
+    superseded = list((workdir / "checkpoints" / "grown").glob("nn-seed0-*.superseded-*"))
+    assert len(superseded) == 1 and (superseded[0] / "last.ckpt").is_file()
+    assert "starts afresh" in proc.stdout + proc.stderr
