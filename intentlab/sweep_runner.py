@@ -243,14 +243,20 @@ class SweepRunner:
                "--checkpoint.dirpath", str(ckpt_dir),
                "--trainer.enable_progress_bar", "false"]
         if (ckpt_dir / "last.ckpt").is_file():
-            if self.resumable(ckpt_dir / "last.ckpt"):
-                cmd += ["--ckpt_path", "last"]  # a killed attempt got this far: resume it, same MLflow run
-            else:
-                superseded = ckpt_dir.with_name(f"{ckpt_dir.name}.superseded-{time.strftime('%Y%m%d-%H%M%S')}")
-                ckpt_dir.rename(superseded)
-                print(f"{child.name}: {ckpt_dir}/last.ckpt belongs to a run outside this sweep run (or one that "
-                      f"finished); it is kept as {superseded} and {child.name} starts afresh", file=sys.stderr)
+            cmd += ["--ckpt_path", "last"]  # a killed attempt got this far: resume it, same MLflow run
         return cmd
+
+    def set_aside_foreign_checkpoint(self, child: Child) -> None:
+        """Before launching ``child``: move its checkpoint folder to ``<dir>.superseded-<time>``
+        when its ``last.ckpt`` is not resumable under this parent, so the child starts afresh."""
+        ckpt_dir = self.checkpoint_dir(child)
+        last = ckpt_dir / "last.ckpt"
+        if not last.is_file() or self.resumable(last):
+            return
+        superseded = ckpt_dir.with_name(f"{ckpt_dir.name}.superseded-{time.strftime('%Y%m%d-%H%M%S')}")
+        ckpt_dir.rename(superseded)
+        print(f"{child.name}: {last} belongs to a run outside this sweep run (or one that finished); "
+              f"it is kept as {superseded} and {child.name} starts afresh", file=sys.stderr)
 
     def resumable(self, last: Path) -> bool:
         """Whether ``last`` is the checkpoint of an unfinished child of this parent run. A child of
@@ -309,6 +315,7 @@ class SweepRunner:
                     if child is None:
                         break
                     log_path = (self.log_dir / f"{child.name}.log").resolve()
+                    self.set_aside_foreign_checkpoint(child)
                     job = executor.submit(run_child_process, self.command(child), str(log_path), env)
                     running[job] = (child, time.time(), log_path)
                 if todo and not running:  # cannot happen when sources come first; never spin
