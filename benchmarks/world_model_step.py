@@ -60,23 +60,23 @@ def peak_rss_mib() -> float:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
 
 
+REFINEMENT_STEPS = (3, 2)  # I at t = 0, I at 0 < t < T (configs/ocssm/base.yaml)
+SSM_ROLLOUTS = {"ours J=5": 5, "ours J=1": 1, "op3": 1}  # J of each SSM configuration
+
+
 def build(name: str, args):
     from lightning_modules.conditional_vrnn import ConditionalVRNN
     from lightning_modules.object_centric_ssm import ObjectCentricSSM
 
     common = dict(image_size=args.image_size, decoder_channels=args.channels, decoder_kernel=args.kernel,
                   eval_rollouts=args.futures)
-    ssm = dict(slots=args.slots, latent_dim=32, refinement_steps=(3, 2), refinement_channels=16, hidden=64,
-               geco_target=[[0, -6500.0]], **common)
-    if name == "ours J=5":
-        return ObjectCentricSSM(**ssm, train_rollouts=[[0, 5]])
-    if name == "ours J=1":
-        return ObjectCentricSSM(**ssm, train_rollouts=[[0, 1]])
-    if name == "op3":
-        return ObjectCentricSSM(**ssm, discovery_prior="dynamics", rollout_objective="mean", train_rollouts=[[0, 1]])
     if name == "vrnn":
         return ConditionalVRNN(latent_dim=32, hidden=128, geco_target=[[0, -3500.0]], **common)
-    raise ValueError(name)
+    ssm = dict(slots=args.slots, latent_dim=32, refinement_steps=REFINEMENT_STEPS, refinement_channels=16, hidden=64,
+               geco_target=[[0, -6500.0]], train_rollouts=[[0, SSM_ROLLOUTS[name]]], **common)
+    if name == "op3":
+        return ObjectCentricSSM(**ssm, discovery_prior="dynamics", rollout_objective="mean")
+    return ObjectCentricSSM(**ssm)
 
 
 def step_worker(name: str, rollout: int, args, queue) -> None:
@@ -136,8 +136,8 @@ def in_fresh_process(target, *args):
 
 def decoded_slot_frames(name: str, rollout: int, args) -> int | None:
     """Slot-frames one SSM training step decodes: B x K x (refinement steps + J x rollout)."""
-    j = {"ours J=5": 5, "ours J=1": 1, "op3": 1}.get(name)
-    return None if j is None else args.batch * args.slots * (3 + 2 + j * rollout)
+    j = SSM_ROLLOUTS.get(name)
+    return None if j is None else args.batch * args.slots * (sum(REFINEMENT_STEPS) + j * rollout)
 
 
 def main() -> None:
