@@ -1,7 +1,7 @@
 """``intentlab report SWEEP``: the paper-style table of a sweep, read back from MLflow.
 
-Rows are variants, columns the sweep file's metrics as ``mean ± std`` over seeds (sample std),
-plus the number of seeds and the mean wall time of a child. The table is printed, written as
+Rows are variants, columns the sweep file's metrics as ``mean ± std`` over seeds (sample std;
+a variant with one seed shows its value alone, since one run has no spread), plus the number of seeds and the mean wall time of a child. The table is printed, written as
 Markdown and CSV with a bar plot to ``reports/<sweep>/`` and logged to the parent run.
 """
 
@@ -25,11 +25,12 @@ class Row:
 
 
 def mean_std(values: list[float]) -> tuple[float, float]:
+    """Mean and sample standard deviation; the std is NaN for fewer than two values."""
     n = len(values)
     if n == 0:
         return math.nan, math.nan
     mean = sum(values) / n
-    std = math.sqrt(sum((v - mean) ** 2 for v in values) / (n - 1)) if n > 1 else 0.0
+    std = math.sqrt(sum((v - mean) ** 2 for v in values) / (n - 1)) if n > 1 else math.nan
     return mean, std
 
 
@@ -82,7 +83,7 @@ def table(metrics: list[str], rows: list[Row]) -> tuple[str, list[list[str]]]:
         cells = [row.variant]
         for m in metrics:
             mean, std = mean_std(row.values.get(m, []))
-            cells.append("n/a" if math.isnan(mean) else f"{mean:.3f} ± {std:.3f}")
+            cells.append("n/a" if math.isnan(mean) else f"{mean:.3f}" if math.isnan(std) else f"{mean:.3f} ± {std:.3f}")
         wall = mean_std(row.wall_s)[0]
         cells += [f"{len(row.seeds)} ({','.join(row.seeds)})", "n/a" if math.isnan(wall) else f"{wall:.0f} s"]
         body.append(cells)
@@ -101,7 +102,7 @@ def bar_plot(metrics: list[str], rows: list[Row], path: Path) -> None:
     names = [r.variant for r in rows]
     for ax, metric in zip(axes[0], metrics):
         stats = [mean_std(r.values.get(metric, [])) for r in rows]
-        ax.bar(range(len(rows)), [s[0] for s in stats], yerr=[s[1] for s in stats], capsize=3, color="tab:blue")
+        ax.bar(range(len(rows)), [s[0] for s in stats], yerr=[0.0 if math.isnan(s[1]) else s[1] for s in stats], capsize=3, color="tab:blue")
         ax.set_xticks(range(len(rows)), names, rotation=45, ha="right", fontsize=8)
         ax.set_title(metric, fontsize=9)
     fig.tight_layout()
