@@ -1,8 +1,9 @@
 """``intentlab report SWEEP``: the paper-style table of a sweep, read back from MLflow.
 
 Rows are variants, columns the sweep file's metrics as ``mean ± std`` over seeds (sample std;
-a variant with one seed shows its value alone, since one run has no spread), plus the number of seeds and the mean wall time of a child. The table is printed, written as
-Markdown and CSV with a bar plot to ``reports/<sweep>/`` and logged to the parent run.
+a variant with one seed shows its value alone, since one run has no spread), plus the number of
+seeds and the mean wall time of a child. The table is printed, written as Markdown and CSV with a
+bar plot to ``reports/<sweep>/`` and logged to the parent run.
 """
 
 from __future__ import annotations
@@ -32,6 +33,14 @@ def mean_std(values: list[float]) -> tuple[float, float]:
     mean = sum(values) / n
     std = math.sqrt(sum((v - mean) ** 2 for v in values) / (n - 1)) if n > 1 else math.nan
     return mean, std
+
+
+def metric_cell(values: list[float]) -> str:
+    """``mean ± std``, the mean alone for one value, ``n/a`` for none."""
+    mean, std = mean_std(values)
+    if math.isnan(mean):
+        return "n/a"
+    return f"{mean:.3f}" if math.isnan(std) else f"{mean:.3f} ± {std:.3f}"
 
 
 def collect(sweep_name: str, metrics: list[str] | None = None):
@@ -81,9 +90,7 @@ def table(metrics: list[str], rows: list[Row]) -> tuple[str, list[list[str]]]:
     body = []
     for row in rows:
         cells = [row.variant]
-        for m in metrics:
-            mean, std = mean_std(row.values.get(m, []))
-            cells.append("n/a" if math.isnan(mean) else f"{mean:.3f}" if math.isnan(std) else f"{mean:.3f} ± {std:.3f}")
+        cells += [metric_cell(row.values.get(m, [])) for m in metrics]
         wall = mean_std(row.wall_s)[0]
         cells += [f"{len(row.seeds)} ({','.join(row.seeds)})", "n/a" if math.isnan(wall) else f"{wall:.0f} s"]
         body.append(cells)

@@ -13,9 +13,9 @@ stamp=.venv/.intentlab-installed
 want=$(cat pyproject.toml scripts/setup_env.sh | sha256sum | cut -d' ' -f1)
 if [ "$(cat "$stamp" 2>/dev/null)" != "$want" ]; then
   # torch's wheel unpacks to about 6.5 GiB in .venv/; say so before pip fails half-way.
-  free_kib=$(df -Pk . | awk 'NR == 2 {print $4}')
+  read -r free_kib mount < <(df -Pk . | awk 'NR == 2 {print $4, $6}')
   if ! compgen -G ".venv/lib/python3*/site-packages/torch" >/dev/null && [ "${free_kib:-0}" -lt $((7 * 1024 * 1024)) ]; then
-    echo "setup_env.sh: only $((free_kib / 1024)) MiB free on $(df -P . | awk 'NR == 2 {print $6}');" \
+    echo "setup_env.sh: only $((free_kib / 1024)) MiB free on $mount;" \
          "the environment needs about 7 GiB (torch alone is 5.5 GiB). Free some space first." >&2
     exit 1
   fi
