@@ -24,7 +24,8 @@ from lightning.pytorch.cli import LightningArgumentParser, LightningCLI
 from lightning.pytorch.utilities.model_helpers import is_overridden
 
 from intentlab.progress import EpochSummary
-from intentlab.tracking import RUN_ID_KEY, IntentlabMLFlowLogger, LogConfigToMLflow, RunRecorder
+from intentlab.tracking import RUN_ID_KEY, IntentlabMLFlowLogger, LogConfigToMLflow, RunRecorder, active_tracking_uri
+from lightning_modules.checkpoint_file import checkpoint_classes, read_checkpoint
 
 LOGGER_CLASS = f"{IntentlabMLFlowLogger.__module__}.{IntentlabMLFlowLogger.__name__}"
 CHECKPOINT_ROOT = Path("checkpoints")
@@ -36,14 +37,44 @@ def _get(ns: Any, key: str, default: Any = None) -> Any:
 
 
 def run_id_from_checkpoint(path: Path) -> str | None:
-    """The MLflow run id stored in a checkpoint by :class:`RunRecorder`, if any."""
-    try:
-        checkpoint = torch.load(path, map_location="cpu", weights_only=False)
-    except Exception as err:  # truncated file, not a torch file, ...
-        raise ValueError(f"ckpt_path={path} is not a readable checkpoint ({type(err).__name__}: {err})") from err
-    if not isinstance(checkpoint, dict) or "state_dict" not in checkpoint:
-        raise ValueError(f"ckpt_path={path} is not a Lightning checkpoint (no 'state_dict' in it)")
+    """The MLflow run id stored in a checkpoint by :class:`RunRecorder`, if any (read safely)."""
+    return read_checkpoint(path).get(RUN_ID_KEY)
+
+
+def _config_class(cfg: Any, key: str) -> str | None:
+    entry = _get(cfg, key)
+    value = _get(entry, "class_path") if entry is not None else None
+    return str(value) if value else None
+
+
+def check_checkpoint_matches(path: Path, cfg: Any) -> str | None:
+    """Read ``path`` safely and refuse it when its model or data class differs from the config's.
+
+    Returns the MLflow run id stored in it. Runs before any MLflow run is opened, so a checkpoint
+    of another method family never reopens (and fails) that family's run.
+    """
+    checkpoint = read_checkpoint(path)
+    for what, recorded, configured in zip(("model", "data"), checkpoint_classes(checkpoint),
+                                          (_config_class(cfg, "model"), _config_class(cfg, "data"))):
+        if recorded and configured and recorded != configured:
+            raise ValueError(
+                f"ckpt_path={path} was written by {what} class {recorded}, but the config's {what} is "
+                f"{configured}; resume it with the config it was trained with (its run's config.yaml in MLflow), "
+                f"or drop --ckpt_path to start afresh"
+            )
     return checkpoint.get(RUN_ID_KEY)
+
+
+def run_in_store(run_id: str, tracking_uri: str) -> bool:
+    """Whether the store at ``tracking_uri`` holds an active run ``run_id``."""
+    from mlflow import MlflowClient
+    from mlflow.exceptions import MlflowException
+
+    try:
+        run = MlflowClient(tracking_uri).get_run(run_id)
+    except MlflowException:
+        return False
+    return run.info.lifecycle_stage == "active"
 
 
 class IntentlabCLI(LightningCLI):
@@ -72,10 +103,14 @@ class IntentlabCLI(LightningCLI):
     def parse_arguments(self, parser: LightningArgumentParser, args: Any) -> None:
         super().parse_arguments(parser, args)
         subcommand = self.config.get("subcommand")
+        if subcommand and "weights_only" in self.config[subcommand] and self.config[subcommand].weights_only is None:
+            self.config[subcommand].weights_only = True  # Lightning restores --ckpt_path without running code
         ckpt_path = self.config[subcommand].get("ckpt_path") if subcommand else None
         if ckpt_path and Path(str(ckpt_path)).is_file():
-            # a clear error before Lightning reads its hparams; the run id is kept for the resume
-            self._checkpoint_run_id = (Path(str(ckpt_path)), run_id_from_checkpoint(Path(str(ckpt_path))))
+            # checked (safely) before Lightning reads its hparams and before any run is opened; the
+            # run id is kept for the resume
+            path = Path(str(ckpt_path))
+            self._checkpoint_run_id = (path, check_checkpoint_matches(path, self.config[subcommand]))
 
     def instantiate_trainer(self, **kwargs: Any) -> pl.Trainer:
         trainer = super().instantiate_trainer(**kwargs)
@@ -110,9 +145,17 @@ class IntentlabCLI(LightningCLI):
         if not path.is_file():
             raise FileNotFoundError(f"ckpt_path={ckpt_path}: no such checkpoint file")
         checked = getattr(self, "_checkpoint_run_id", None)
-        run_id = checked[1] if checked and checked[0] == path else run_id_from_checkpoint(path)
-        if run_id:
+        run_id = checked[1] if checked and checked[0] == path else check_checkpoint_matches(path, cfg)
+        if not run_id:
+            return
+        uri = _get(logger_args, "tracking_uri") or active_tracking_uri()
+        if run_in_store(run_id, uri):
             logger_args.run_id = run_id  # continue the same MLflow run
+            return
+        print(f"note: ckpt_path={path} belongs to MLflow run {run_id}, which is not in the store {uri} "
+              "(a checkpoint copied from another machine or store?); the training state is resumed into a new "
+              "run, tagged resumed_from_run_id", file=sys.stderr)
+        logger_args.tags = {**(_get(logger_args, "tags") or {}), "resumed_from_run_id": run_id}
 
     def after_fit(self) -> None:
         if not self.config[self.subcommand].get("test_after_fit", True) or self.trainer.interrupted:
@@ -120,7 +163,7 @@ class IntentlabCLI(LightningCLI):
         if not is_overridden("test_dataloader", self.datamodule, pl.LightningDataModule):
             return
         best = getattr(self.trainer.checkpoint_callback, "best_model_path", "")
-        self.trainer.test(self.model, datamodule=self.datamodule, ckpt_path=best or None)
+        self.trainer.test(self.model, datamodule=self.datamodule, ckpt_path=best or None, weights_only=True)
 
 
 def main(argv: list[str] | None = None) -> None:

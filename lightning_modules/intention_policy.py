@@ -24,6 +24,7 @@ import torch
 from jsonargparse.typing import PositiveFloat, PositiveInt, restricted_number_type
 from torch import nn
 
+from lightning_modules.checkpoint_file import read_checkpoint
 from lightning_modules.components.gaussian_encoder import GaussianEncoder
 from lightning_modules.components.intention_policy_net import IntentionPolicyNet
 from lightning_modules.components.intention_prior import IntentionPrior
@@ -154,10 +155,7 @@ class IntentionPolicy(pl.LightningModule):
     def load_trunk(self, path: str) -> None:
         """Copy ``net.trunk.*`` and ``net.keypoints.*`` from a Lightning checkpoint."""
         field = "model.init_args.init_trunk_from"
-        try:
-            state = torch.load(path, map_location="cpu", weights_only=False)["state_dict"]
-        except Exception as err:
-            raise ValueError(f"{field}={path}: not a readable Lightning checkpoint ({err})") from err
+        state = read_checkpoint(path, field)["state_dict"]  # weights only: the file cannot run code
         prefixes = ("net.trunk.", "net.keypoints.")
         trunk = {k[len("net."):]: v for k, v in state.items() if k.startswith(prefixes)}
         if not trunk:

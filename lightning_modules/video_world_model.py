@@ -58,7 +58,8 @@ class VideoWorldModel(pl.LightningModule):
         geco_ema, geco_step_size, geco_warm_start: appendix B.1 (0.99, 1e-6) and the plain-ELBO
             steps before GECO takes over.
         eval_rollouts: K futures per test clip for the best-of-K metrics (paper: 100).
-        i3d_path: TorchScript I3D (Kinetics-400) for FVD; without it FVD is not computed.
+        i3d_path: TorchScript I3D (Kinetics-400) for FVD; without it FVD is not computed. A trusted
+            input: ``torch.jit.load`` runs the file's code, so give only a file from a source you trust.
         figure_clips: clips drawn in the test figures.
     """
 

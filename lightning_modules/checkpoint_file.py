@@ -1,0 +1,75 @@
+"""Reading a checkpoint a user hands in, without running code from it.
+
+A Lightning ``.ckpt`` is a pickle; ``torch.load(..., weights_only=False)`` would execute any
+callable the file names (``os.system`` among them) before anything else is checked. Every
+checkpoint the project opens -- ``--ckpt_path``, ``init_trunk_from``, a sweep child's
+``last.ckpt`` -- goes through :func:`read_checkpoint`, which uses PyTorch's restricted unpickler
+(``weights_only=True``: tensors, containers and plain values only) and turns its refusal into an
+error naming the file, the option and the object that was refused.
+
+:func:`checkpoint_classes` reads the model and data classes that LightningCLI stores in a
+checkpoint's hyperparameters (``_class_path``), so a checkpoint of another method family can be
+refused before any run is touched.
+"""
+
+from __future__ import annotations
+
+import pickle
+import re
+from pathlib import Path
+from typing import Any
+
+
+class UnsafeCheckpointError(ValueError):
+    """The checkpoint holds Python objects that a weights-only load refuses to build."""
+
+
+def read_checkpoint(path: str | Path, field: str = "ckpt_path") -> dict[str, Any]:
+    """The checkpoint at ``path`` as a dict, loaded with ``torch.load(weights_only=True)``.
+
+    Args:
+        path: the ``.ckpt`` file.
+        field: the option the user gave it with, for the error messages (``ckpt_path``,
+            ``model.init_args.init_trunk_from``).
+
+    Raises:
+        FileNotFoundError: ``path`` is not a file.
+        UnsafeCheckpointError: the pickle names a global outside PyTorch's safe list (nothing
+            of it has run).
+        ValueError: the file is not a readable torch file, or not a Lightning checkpoint.
+    """
+    import torch
+
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"{field}={path}: no such checkpoint file")
+    try:
+        checkpoint = torch.load(path, map_location="cpu", weights_only=True)
+    except pickle.UnpicklingError as err:
+        text = str(err)
+        found = re.search(r"GLOBAL\s+([\w.]+)", text) or re.search(r"[Uu]nsupported global:?\s*([\w.]+)", text)
+        if found:
+            raise UnsafeCheckpointError(
+                f"{field}={path}: refused to load: the file asks to build {found.group(1)}, which a weights-only "
+                "load does not allow (a checkpoint holds tensors and plain values; a pickle naming other callables "
+                "can run code). Nothing from the file was executed. If the file is a checkpoint written by "
+                "this project, it is damaged or was edited; do not load it with weights_only=False unless you "
+                "trust whoever made it."
+            ) from err
+        detail = next((line for line in text.splitlines()[3:] if line.strip()), text.splitlines()[0])
+        raise ValueError(f"{field}={path} is not a readable checkpoint (UnpicklingError: {detail.strip()})") from err
+    except Exception as err:  # truncated file, not a torch file, ...
+        raise ValueError(f"{field}={path} is not a readable checkpoint ({type(err).__name__}: {err})") from err
+    if not isinstance(checkpoint, dict) or "state_dict" not in checkpoint:
+        raise ValueError(f"{field}={path} is not a Lightning checkpoint (no 'state_dict' in it)")
+    return checkpoint
+
+
+def checkpoint_classes(checkpoint: dict[str, Any]) -> tuple[str | None, str | None]:
+    """``(model class path, data class path)`` recorded in a checkpoint, None where absent."""
+    def class_path(key: str) -> str | None:
+        hparams = checkpoint.get(key)
+        value = hparams.get("_class_path") if isinstance(hparams, dict) else None
+        return value if isinstance(value, str) else None
+
+    return class_path("hyper_parameters"), class_path("datamodule_hyper_parameters")
