@@ -43,6 +43,25 @@ def metric_cell(values: list[float]) -> str:
     return f"{mean:.3f}" if math.isnan(std) else f"{mean:.3f} ± {std:.3f}"
 
 
+def newest_per_variant_and_seed(children: list) -> list:
+    """The FINISHED child runs, one per (variant, seed): the newest where the store holds several
+    (two runners at once, a rerun by hand), with a note, so n and the spread count each seed once."""
+    chosen: dict[tuple[str, str], object] = {}
+    repeats: dict[tuple[str, str], int] = {}
+    for child in children:
+        if child.info.status != "FINISHED":
+            continue
+        key = (child.data.tags.get(VARIANT_TAG, child.info.run_name), child.data.tags.get(SEED_TAG, "?"))
+        repeats[key] = repeats.get(key, 0) + 1
+        if key not in chosen or (child.info.end_time or 0) > (chosen[key].info.end_time or 0):
+            chosen[key] = child
+    for (variant, seed), count in repeats.items():
+        if count > 1:
+            print(f"note: {count} finished runs of {variant} seed {seed} under this parent; the newest is counted")
+    order = {id(c): i for i, c in enumerate(children)}
+    return sorted(chosen.values(), key=lambda c: order[id(c)])
+
+
 def collect(sweep_name: str, metrics: list[str] | None = None):
     """The latest parent run of the sweep, its metric list and one Row per variant (FINISHED children)."""
     from mlflow import MlflowClient
@@ -67,9 +86,7 @@ def collect(sweep_name: str, metrics: list[str] | None = None):
     children = client.search_runs([exp.experiment_id], f"tags.`mlflow.parentRunId` = '{parent.info.run_id}'",
                                   order_by=["start_time ASC"], max_results=10000)
     rows: dict[str, Row] = {}
-    for child in children:
-        if child.info.status != "FINISHED":
-            continue
+    for child in newest_per_variant_and_seed(children):
         variant = child.data.tags.get(VARIANT_TAG, child.info.run_name)
         row = rows.setdefault(variant, Row(variant, {}, [], []))
         row.seeds.append(child.data.tags.get(SEED_TAG, "?"))

@@ -211,8 +211,12 @@ def main(argv: list[str] | None = None) -> None:
     runner = SweepRunner(sweep, children, workers=args.workers, executor=args.executor, slurm=slurm,
                          timeout_min=args.timeout_min, log_dir=Path(args.log_dir) if args.log_dir else None)
     started = time.time()
+    from intentlab.sweep_lock import SweepAlreadyRunning
+
     try:
         counts = runner.run()
+    except SweepAlreadyRunning as err:
+        raise SystemExit(f"intentlab sweep: {err}") from None
     except KeyboardInterrupt:
         print("\ninterrupted: the children in flight were stopped and marked KILLED; "
               "run the same command again to finish the missing ones", file=sys.stderr)

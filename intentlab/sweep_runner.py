@@ -16,7 +16,8 @@ State lives in MLflow, so the runner is crash-safe and idempotent:
   (a run is created for it if it died before opening one); the others go on;
 * Ctrl-C cancels the children in flight and marks their runs KILLED before the runner exits.
 
-Only one runner per sweep file should run at a time.
+* one runner per sweep at a time: a second one is refused, naming the first
+  (:mod:`intentlab.sweep_lock`).
 """
 
 from __future__ import annotations
@@ -123,8 +124,6 @@ class SweepRunner:
         timeout_min: int = 24 * 60,
         poll_s: float = 0.5,
     ) -> None:
-        from mlflow import MlflowClient
-
         from intentlab.tracking import active_tracking_uri
 
         self.sweep = sweep
@@ -138,9 +137,19 @@ class SweepRunner:
         self.timeout_min = timeout_min
         self.log_dir = Path(log_dir or Path("logs") / sweep.name)
         self.poll_s = poll_s
-        self.client = MlflowClient(active_tracking_uri())
+        self.tracking_uri = active_tracking_uri()
+        self._client = None
         self.parent_id: str | None = None
         self._experiment_id: str | None = None
+
+    @property
+    def client(self):
+        """The MLflow client, created on first use (after the sweep's lock is held)."""
+        if self._client is None:
+            from mlflow import MlflowClient
+
+            self._client = MlflowClient(self.tracking_uri)
+        return self._client
 
     # ---- MLflow bookkeeping ------------------------------------------------------------------
     def experiment_id(self) -> str:
@@ -290,6 +299,13 @@ class SweepRunner:
         return None
 
     def run(self) -> Counts:
+        """Run the children not yet finished, holding the sweep's lock (a second runner is refused)."""
+        from intentlab.sweep_lock import SweepLock, lock_path
+
+        with SweepLock(lock_path(self.sweep.name, self.tracking_uri), self.sweep.name):
+            return self._run()
+
+    def _run(self) -> Counts:
         self.open_parent()
         stale = self.mark_running_children("KILLED")
         if stale:
