@@ -3,7 +3,10 @@
 * Store: ``$MLFLOW_TRACKING_URI`` if set, else ``sqlite:///mlruns/mlflow.db`` with artifacts under
   ``mlruns/artifacts/`` (MLflow 3 no longer accepts a plain ``./mlruns`` file store).
 * :class:`IntentlabMLFlowLogger` -- Lightning's MLFlowLogger with those defaults; when given a
-  ``run_id`` (a resumed fit) it marks that run RUNNING again and keeps logging into it.
+  ``run_id`` (a resumed fit) it marks that run RUNNING again and keeps logging into it, one value
+  per step: the steps replayed between the checkpoint and the crash are not logged twice. Its
+  writes wait out a busy or unreachable store (:mod:`intentlab.store_retry`) instead of ending
+  training; a run stopped by Ctrl-C or SIGTERM ends KILLED, one that raised ends FAILED.
 * :class:`RunRecorder` -- tags every run with the git commit, dirty flag and the data set
   fingerprint, and stores the MLflow run id inside every checkpoint so ``--ckpt_path last``
   continues the same run.
@@ -15,7 +18,9 @@
 from __future__ import annotations
 
 import os
+import re
 import subprocess
+import time
 import warnings
 from pathlib import Path
 from typing import Any
@@ -23,6 +28,10 @@ from typing import Any
 import lightning.pytorch as pl
 from lightning.pytorch.cli import SaveConfigCallback
 from lightning.pytorch.loggers import MLFlowLogger
+from lightning.pytorch.utilities import rank_zero_only
+from lightning.pytorch.utilities.exceptions import SIGTERMException
+
+from intentlab.store_retry import PendingMetrics, RetryingClient, TrackingStoreUnavailable
 
 DEFAULT_TRACKING_URI = "sqlite:///mlruns/mlflow.db"
 RUN_ID_KEY = "mlflow_run_id"
@@ -79,6 +88,12 @@ class IntentlabMLFlowLogger(MLFlowLogger):
             run_id=run_id,
         )
         self._resumed = run_id is not None
+        self._store = uri
+        self._raw_client = self._mlflow_client
+        self._mlflow_client = RetryingClient(self._raw_client, uri)
+        self._pending = PendingMetrics(uri)
+        self._logged_up_to: dict[str, int] | None = None  # a resumed run: last step already in the store, per key
+        self.interrupted = False  # set by RunRecorder on Ctrl-C / SIGTERM: the run ends KILLED
 
     @property
     def experiment(self):
@@ -86,7 +101,50 @@ class IntentlabMLFlowLogger(MLFlowLogger):
         client = super().experiment
         if first_access and self._resumed:
             client.update_run(self._run_id, status="RUNNING")
+            self._logged_up_to = self._steps_in_store(client)
         return client
+
+    def _steps_in_store(self, client) -> dict[str, int]:
+        """The last step of every metric the resumed run already holds."""
+        keys = client.get_run(self._run_id).data.metrics
+        return {key: max((m.step for m in client.get_metric_history(self._run_id, key)), default=-1) for key in keys}
+
+    @rank_zero_only
+    def log_metrics(self, metrics, step: int | None = None) -> None:
+        """Queue the values and write what the store takes now; a busy store never stops training.
+        On a resumed run, a (key, step) the store already holds is not written again."""
+        from mlflow.entities import Metric
+
+        _ = self.experiment
+        timestamp_ms, step = int(time.time() * 1000), step or 0
+        for key, value in metrics.items():
+            if isinstance(value, str):
+                continue
+            key = re.sub("[^a-zA-Z0-9_/. -]+", "", key)
+            if self._logged_up_to is not None and step <= self._logged_up_to.get(key, -1):
+                continue  # replayed after a resume: the first value of this step stays
+            self._pending.values.append(Metric(key=key, value=float(value), timestamp=timestamp_ms, step=step))
+        self._pending.flush(self._write_metrics, patient=False)
+
+    def _write_metrics(self, values: list) -> None:
+        self._raw_client.log_batch(self.run_id, metrics=values)
+
+    @rank_zero_only
+    def finalize(self, status: str = "success") -> None:
+        """Write what is still queued (waiting for the store), then close the run: FINISHED,
+        FAILED, or KILLED when Ctrl-C or SIGTERM stopped it. If the store never returns, the queued
+        values go to ``unwritten_metrics-<run id>.jsonl`` and the error names the store."""
+        if not self._initialized:
+            return
+        try:
+            self._pending.flush(self._write_metrics, patient=True)
+        except TrackingStoreUnavailable as err:
+            saved = self._pending.save(Path(f"unwritten_metrics-{self.run_id}.jsonl"))
+            raise TrackingStoreUnavailable(f"{err}; the {len(self._pending.values)} metric value(s) not written "
+                                           f"are kept in {saved.resolve()}") from err
+        if status == "failed" and self.interrupted:
+            status = "KILLED"
+        super().finalize(status)
 
     def log_text(self, text: str, artifact_file: str) -> None:
         self.experiment.log_text(self.run_id, text, artifact_file)
@@ -166,7 +224,8 @@ class LogConfigToMLflow(SaveConfigCallback):
 
 
 class RunRecorder(pl.Callback):
-    """Tag the run (git state, data fingerprint) and put the run id into every checkpoint."""
+    """Tag the run (git state, data fingerprint), put the run id into every checkpoint, and mark a
+    run stopped by Ctrl-C or SIGTERM as interrupted (it ends KILLED, not FAILED)."""
 
     def setup(self, trainer: pl.Trainer, pl_module: pl.LightningModule, stage: str) -> None:
         logger = mlflow_logger(trainer)
@@ -183,3 +242,9 @@ class RunRecorder(pl.Callback):
         logger = mlflow_logger(trainer)
         if logger is not None:
             checkpoint[RUN_ID_KEY] = logger.run_id
+
+    def on_exception(self, trainer: pl.Trainer, pl_module: pl.LightningModule, exception: BaseException) -> None:
+        """Ctrl-C and SIGTERM (a cancelled sweep child, a scheduler's stop) end the run KILLED."""
+        logger = mlflow_logger(trainer)
+        if isinstance(logger, IntentlabMLFlowLogger) and isinstance(exception, (KeyboardInterrupt, SIGTERMException)):
+            logger.interrupted = True

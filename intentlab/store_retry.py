@@ -1,0 +1,156 @@
+"""Tracking writes that wait out a busy store instead of killing training.
+
+A ``sqlite:///`` store is locked while another process writes (a dashboard, a second run, a
+sweep runner); a tracking server can be briefly unreachable. MLflow raises at once (after
+sqlite's 5 s busy timeout), and inside Lightning's loop that would end the fit.
+
+* :class:`RetryingClient` wraps an ``MlflowClient``: a call that meets an unavailable store is
+  retried with growing pauses for up to ``INTENTLAB_STORE_WAIT_S`` seconds (default 300),
+  saying so once on stderr; after that it raises :class:`TrackingStoreUnavailable` naming the
+  store. Any other error (a bad metric name, a missing run) is raised at once, unchanged.
+* :class:`PendingMetrics` keeps the metric values that could not be written yet; the logger
+  tries them again at its next write and, patiently, when the run ends. If the store never
+  returns they are written to ``unwritten_metrics-<run id>.jsonl`` before the run fails, so no
+  value is lost.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import sys
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+WAIT_ENV = "INTENTLAB_STORE_WAIT_S"
+DEFAULT_WAIT_S = 300.0
+UNAVAILABLE_MARKERS = ("database is locked", "database is busy", "unable to open database", "disk i/o error",
+                       "api request to", "connection refused", "max retries exceeded", "temporarily unavailable")
+
+
+class TrackingStoreUnavailable(RuntimeError):
+    """The MLflow store stayed unavailable for longer than the wait allows."""
+
+
+def store_wait_s() -> float:
+    """Seconds a tracking write waits for an unavailable store (``$INTENTLAB_STORE_WAIT_S``)."""
+    raw = os.environ.get(WAIT_ENV)
+    if raw is None:
+        return DEFAULT_WAIT_S
+    try:
+        value = float(raw)
+    except ValueError:
+        raise ValueError(f"${WAIT_ENV}={raw!r} is not a number of seconds") from None
+    if value < 0:
+        raise ValueError(f"${WAIT_ENV}={raw!r} must be >= 0 seconds")
+    return value
+
+
+def store_unavailable(err: BaseException) -> bool:
+    """Whether ``err`` says the store is busy or unreachable (worth waiting for), not a bad request."""
+    if isinstance(err, (ConnectionError, TimeoutError)):
+        return True
+    text = f"{type(err).__name__}: {err}".lower()
+    return any(marker in text for marker in UNAVAILABLE_MARKERS)
+
+
+def first_line(err: BaseException) -> str:
+    """The error's first line, shortened (SQLAlchemy appends the whole statement)."""
+    lines = str(err).strip().splitlines()
+    return (lines[0] if lines else type(err).__name__)[:160]
+
+
+def call_with_retry(fn: Callable[..., Any], store: str, what: str, wait_s: float | None = None,
+                    *args: Any, **kwargs: Any) -> Any:
+    """``fn(*args, **kwargs)``, retried while the store is unavailable, for up to ``wait_s`` seconds."""
+    wait_s = store_wait_s() if wait_s is None else wait_s
+    started, pause, said = time.monotonic(), 0.5, False
+    while True:
+        try:
+            result = fn(*args, **kwargs)
+        except Exception as err:
+            if not store_unavailable(err):
+                raise
+            waited = time.monotonic() - started
+            if waited >= wait_s:
+                raise TrackingStoreUnavailable(
+                    f"MLflow store {store} unavailable for {waited:.0f} s during {what} ({first_line(err)}); "
+                    f"free it (close the process holding it) or raise ${WAIT_ENV}"
+                ) from err
+            if not said:
+                print(f"MLflow store {store} is unavailable during {what} ({first_line(err)}); "
+                      f"retrying for up to {wait_s:.0f} s", file=sys.stderr, flush=True)
+                said = True
+            time.sleep(min(pause, max(0.0, wait_s - waited)))
+            pause = min(pause * 2, 8.0)
+            continue
+        if said:
+            print(f"MLflow store {store} available again after {time.monotonic() - started:.0f} s "
+                  f"({what})", file=sys.stderr, flush=True)
+        return result
+
+
+class RetryingClient:
+    """An ``MlflowClient`` whose every call waits out an unavailable store (see module doc)."""
+
+    def __init__(self, client: Any, store: str) -> None:
+        self._client, self._store = client, store
+
+    def __getattr__(self, name: str) -> Any:
+        attr = getattr(self._client, name)
+        if not callable(attr):
+            return attr
+
+        def retried(*args: Any, **kwargs: Any) -> Any:
+            return call_with_retry(attr, self._store, f"MlflowClient.{name}", None, *args, **kwargs)
+
+        return retried
+
+
+class PendingMetrics:
+    """Metric values waiting for the store; written in order once it answers again."""
+
+    def __init__(self, store: str, retry_every_s: float = 10.0) -> None:
+        self.store, self.retry_every_s = store, retry_every_s
+        self.values: list = []  # mlflow.entities.Metric
+        self._last_try = 0.0
+        self._said = False
+
+    def flush(self, write: Callable[[list], None], patient: bool, chunk: int = 1000) -> None:
+        """Write the pending values with ``write(values)``, ``chunk`` at a time (each chunk is
+        dropped from the queue once written). Not patient (during training): one attempt, none
+        while the last failure is under ``retry_every_s`` old, so that training goes on; patient
+        (the run's end): wait as :func:`call_with_retry` does."""
+        while self.values:
+            batch = self.values[:chunk]
+            if patient:
+                call_with_retry(write, self.store, f"writing {len(self.values)} metric values", None, batch)
+            else:
+                if time.monotonic() - self._last_try < self.retry_every_s:
+                    return
+                try:
+                    write(batch)
+                except Exception as err:
+                    if not store_unavailable(err):
+                        raise
+                    self._last_try = time.monotonic()
+                    if not self._said:
+                        print(f"MLflow store {self.store} is unavailable ({first_line(err)}); "
+                              f"training goes on and {len(self.values)} metric value(s) wait to be written",
+                              file=sys.stderr, flush=True)
+                        self._said = True
+                    return
+            del self.values[: len(batch)]
+        if self._said:
+            print(f"MLflow store {self.store} available again; the waiting metric values were written",
+                  file=sys.stderr, flush=True)
+            self._said = False
+
+    def save(self, path: Path) -> Path:
+        """Write the pending values as JSON lines (key, value, step, timestamp) to ``path``."""
+        with open(path, "w") as handle:
+            for m in self.values:
+                handle.write(json.dumps({"key": m.key, "value": m.value, "step": m.step, "timestamp": m.timestamp}) + "\n")
+        return path

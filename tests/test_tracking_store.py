@@ -1,0 +1,105 @@
+"""Tracking that survives a busy store, a crash-and-resume and Ctrl-C: one value per step, true statuses."""
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+from conftest import TINY_GOAL, goal_configs, run_cli
+from crash_callback import lock_sqlite_store
+from mlflow import MlflowClient
+
+from intentlab.store_retry import TrackingStoreUnavailable, call_with_retry, store_unavailable
+from intentlab.tracking import IntentlabMLFlowLogger
+
+CALLBACKS_ENV = {"PYTHONPATH": str(Path(__file__).parent)}
+
+
+def test_only_a_busy_or_unreachable_store_is_waited_for():
+    assert store_unavailable(RuntimeError("(sqlite3.OperationalError) database is locked"))
+    assert store_unavailable(ConnectionError("refused"))
+    assert not store_unavailable(ValueError("Invalid metric name: 'a//b'"))
+    calls = []
+
+    def flaky():
+        calls.append(1)
+        if len(calls) < 3:
+            raise RuntimeError("database is locked")
+        return "written"
+
+    assert call_with_retry(flaky, "sqlite:///x.db", "a test write", 30) == "written" and len(calls) == 3
+    with pytest.raises(ValueError, match="Invalid metric"):  # a real error is not retried
+        call_with_retry(lambda: (_ for _ in ()).throw(ValueError("Invalid metric")), "s", "w", 30)
+
+
+@pytest.mark.slow
+def test_a_store_that_stays_locked_fails_the_run_naming_it_and_keeps_the_values(workdir, monkeypatch):
+    uri = os.environ["MLFLOW_TRACKING_URI"]
+    logger = IntentlabMLFlowLogger(experiment_name="locked", run_name="r")
+    logger.log_metrics({"train/loss": 1.5}, step=0)  # written: the store is free
+    locker = lock_sqlite_store(uri[len("sqlite:///"):], 120)
+    try:
+        started = time.monotonic()
+        logger.log_metrics({"train/loss": 0.5}, step=1)  # queued, training goes on
+        assert time.monotonic() - started < 30
+        monkeypatch.setenv("INTENTLAB_STORE_WAIT_S", "2")
+        with pytest.raises(TrackingStoreUnavailable, match=rf"MLflow store {uri} unavailable .* kept in .*unwritten"):
+            logger.finalize("success")
+    finally:
+        locker.kill()
+        locker.wait()
+    saved = (workdir / f"unwritten_metrics-{logger.run_id}.jsonl").read_text()
+    assert '"key": "train/loss"' in saved and '"value": 0.5' in saved and '"step": 1' in saved
+
+
+@pytest.mark.slow
+def test_a_store_locked_for_30_s_during_training_does_not_stop_it(workdir):
+    # MLflow's sqlite sessions wait 20 s for a lock; a 30 s lock made the fit fail before
+    args = ["fit", *goal_configs("ids"), *TINY_GOAL, "--trainer.max_epochs", "6",
+            "--trainer.callbacks+=crash_callback.LockStoreAtEpoch", "--trainer.callbacks.lock_at_epoch=1",
+            "--trainer.callbacks.seconds=30"]
+    proc = run_cli(args, workdir, env=CALLBACKS_ENV)
+    assert "is unavailable" in proc.stderr and "available again" in proc.stderr
+    client = MlflowClient(os.environ["MLFLOW_TRACKING_URI"])
+    (run,) = client.search_runs([client.get_experiment_by_name("isnn-goal").experiment_id])
+    assert run.info.status == "FINISHED"
+    steps = [m.step for m in client.get_metric_history(run.info.run_id, "val/min_dist")]
+    assert len(steps) == 6 and len(set(steps)) == 6
+
+
+@pytest.mark.slow
+def test_steps_replayed_after_a_resume_are_logged_once(workdir):
+    # 4 steps an epoch; killed before step 6, after steps 4 and 5 were logged; resumed from step 4
+    args = ["fit", *goal_configs("ids"), *TINY_GOAL, "--trainer.max_epochs", "3", "--trainer.log_every_n_steps", "1"]
+    first = run_cli([*args, "--trainer.callbacks+=crash_callback.KillAtStep", "--trainer.callbacks.kill_at_step=6"],
+                    workdir, check=False, env=CALLBACKS_ENV)
+    assert first.returncode == -signal.SIGKILL, first.stderr[-2000:]
+    run_cli([*args, "--ckpt_path", "last"], workdir)
+    client = MlflowClient(os.environ["MLFLOW_TRACKING_URI"])
+    (run,) = client.search_runs([client.get_experiment_by_name("isnn-goal").experiment_id])
+    steps = [m.step for m in client.get_metric_history(run.info.run_id, "train/loss_step")]
+    assert sorted(steps) == sorted(set(steps)), steps  # one value per step
+    assert set(steps) == set(range(12)), steps  # and no gap
+
+
+@pytest.mark.slow
+def test_ctrl_c_ends_a_fit_killed_not_failed(workdir):
+    args = ["fit", *goal_configs("ids"), *TINY_GOAL, "--trainer.max_epochs", "1000"]
+    proc = subprocess.Popen([sys.executable, "-m", "intentlab", *args], cwd=workdir, stdout=subprocess.PIPE,
+                            stderr=subprocess.STDOUT, text=True)
+    try:
+        last = workdir / "checkpoints" / "isnn-goal" / "goal-ids" / "last.ckpt"
+        deadline = time.time() + 300
+        while not last.is_file() and time.time() < deadline:  # training: the first epoch is done
+            time.sleep(0.5)
+        proc.send_signal(signal.SIGINT)
+        proc.communicate(timeout=120)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    client = MlflowClient(os.environ["MLFLOW_TRACKING_URI"])
+    (run,) = client.search_runs([client.get_experiment_by_name("isnn-goal").experiment_id])
+    assert run.info.status == "KILLED"
