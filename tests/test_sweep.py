@@ -104,7 +104,9 @@ def killed_and_rerun_sweep(tmp_path_factory):
 
 def test_interrupt_leaves_nothing_running_and_rerun_completes_only_the_missing(killed_and_rerun_sweep):
     s = killed_and_rerun_sweep
-    assert all(r.info.status != "RUNNING" for r in s["after_kill"]), [(r.info.run_name, r.info.status) for r in s["after_kill"]]
+    # Ctrl-C: the children in flight end KILLED (as the README says), none RUNNING or FAILED
+    assert all(r.info.status in ("FINISHED", "KILLED") for r in s["after_kill"]), [
+        (r.info.run_name, r.info.status) for r in s["after_kill"]]
     runs = children(s["client"], "tiny")
     finished = [r for r in runs if r.info.status == "FINISHED"]
     keys = sorted((r.data.tags["variant"], r.data.tags["seed"]) for r in finished)
@@ -143,6 +145,23 @@ def test_report_numbers_equal_the_mlflow_metrics(killed_and_rerun_sweep):
         "report/report.md", "report/report.csv", "report/report.png"}
 
 
+def stop_process_group(proc, grace_s=30):
+    """SIGTERM ``proc``'s process group, SIGKILL it if it has not exited within ``grace_s`` (a busy
+    machine can slow a server's shutdown past any fixed wait); never leaves a process behind."""
+    try:
+        os.killpg(proc.pid, signal.SIGTERM)
+        proc.wait(timeout=grace_s)
+    except subprocess.TimeoutExpired:
+        pass
+    except ProcessLookupError:
+        return
+    try:
+        os.killpg(proc.pid, signal.SIGKILL)
+    except ProcessLookupError:
+        pass
+    proc.wait()
+
+
 def free_port():
     with socket.socket() as sock:
         sock.bind(("127.0.0.1", 0))
@@ -155,7 +174,8 @@ def test_mlflow_server_serves_the_sweep_over_rest(killed_and_rerun_sweep):
     mlflow_bin = os.path.join(os.path.dirname(sys.executable), "mlflow")
     server = subprocess.Popen([mlflow_bin, "server", "--backend-store-uri", s["uri"], "--host", "127.0.0.1",
                                "--port", str(port), "--workers", "1"],
-                              cwd=s["folder"], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+                              cwd=s["folder"], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                              start_new_session=True)  # its own group: the server and its workers stop together
     base = f"http://127.0.0.1:{port}/api/2.0/mlflow"
 
     def call(path, body=None):
@@ -187,8 +207,7 @@ def test_mlflow_server_serves_the_sweep_over_rest(killed_and_rerun_sweep):
         report = call(f"/artifacts/list?run_id={parent[0]['info']['run_id']}&path=report")["files"]
         assert "report/report.md" in {f["path"] for f in report}
     finally:
-        server.terminate()
-        server.wait(timeout=30)
+        stop_process_group(server)
 
 
 def test_failing_variant_is_failed_with_its_error_and_the_others_finish(workdir):

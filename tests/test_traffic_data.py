@@ -1,6 +1,8 @@
 """Highway traffic data: the highway-env generator, the HighD files it writes and reads back, the
 scene tensors (birth, death, null states, actions), DHW / TTC, the cache and the batching."""
 
+import re
+
 import numpy as np
 import pandas as pd
 import pytest
@@ -73,6 +75,35 @@ def test_a_hand_written_file_with_a_missing_column_names_the_file_and_the_column
         read_recording(tmp_path, 1)
     with pytest.raises(HighDFormatError, match="02_tracks.csv: missing"):
         read_recording(tmp_path, 2)
+
+
+@pytest.mark.parametrize("value, words", [("nan", "is empty (or NaN) in 1 row(s), first at line 5 (data row 3)"),
+                                          ("inf", "is not finite (inf) in 1 row(s), first at line 5"),
+                                          ("-inf", "is not finite (-inf) in 1 row(s), first at line 5")])
+def test_a_tracks_file_with_a_non_finite_value_names_the_file_column_and_line(tmp_path, recording_folder, value, words):
+    folder, _ = recording_folder
+    for name in ("01_tracksMeta.csv", "01_recordingMeta.csv"):
+        (tmp_path / name).write_bytes((folder / name).read_bytes())
+    lines = (folder / "01_tracks.csv").read_text().splitlines()
+    header = lines[0].split(",")
+    row = lines[4].split(",")  # line 5 of the file
+    row[header.index("xVelocity")] = value
+    lines[4] = ",".join(row)
+    (tmp_path / "01_tracks.csv").write_text("\n".join(lines) + "\n")
+    with pytest.raises(HighDFormatError, match=rf"01_tracks\.csv: column xVelocity {re.escape(words)}"):
+        read_recording(tmp_path, 1)
+
+
+def test_a_tracks_file_with_a_repeated_frame_and_id_is_refused_naming_both_lines(tmp_path, recording_folder):
+    folder, _ = recording_folder
+    for name in ("01_tracksMeta.csv", "01_recordingMeta.csv"):
+        (tmp_path / name).write_bytes((folder / name).read_bytes())
+    lines = (folder / "01_tracks.csv").read_text().splitlines()
+    frame, vehicle = lines[3].split(",")[:2]
+    (tmp_path / "01_tracks.csv").write_text("\n".join([*lines, lines[3]]) + "\n")  # line 4 again at the end
+    with pytest.raises(HighDFormatError, match=rf"1 repeated \(frame, id\) row\(s\); the first is frame {frame}, id "
+                                               rf"{vehicle} at line {len(lines) + 1}, already given at line 4"):
+        read_recording(tmp_path, 1)
 
 
 def test_birth_and_death_are_in_the_masks_exactly_where_the_tracks_start_and_end(recording_folder):

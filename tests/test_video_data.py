@@ -131,6 +131,11 @@ def malformed(kind):
         groups["train"]["actions"] = good["actions"][:-1]
     elif kind == "episode count mismatch":
         groups["test"]["actions"] = good["actions"][:, :-1]
+    elif kind in ("nan action", "infinite action"):
+        actions = good["actions"].copy()
+        actions[4, 3, 2] = np.nan if kind == "nan action" else np.inf
+        actions[5, 4, 0] = np.nan
+        groups["test" if kind == "infinite action" else "train"]["actions"] = actions
     return groups
 
 
@@ -143,6 +148,8 @@ def malformed(kind):
     ("4-d images", "/train/imgs", "4 dimensions"),
     ("frame count mismatch", "/train", "T (frames) differs"),
     ("episode count mismatch", "/test", "N (episodes) differs"),
+    ("nan action", "/train/actions", "2 NaN or infinite value(s) (first: nan at frame 4, episode 3, component 2)"),
+    ("infinite action", "/test/actions", "(first: inf at frame 4, episode 3, component 2)"),
 ])
 def test_malformed_files_name_the_dataset_and_the_problem(tmp_path, kind, where, words):
     path = tmp_path / "bad.h5"

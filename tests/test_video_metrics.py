@@ -37,7 +37,12 @@ def test_frechet_commuting_non_diagonal_covariances():
     s1, s2 = q @ torch.diag(a) @ q.T, q @ torch.diag(b) @ q.T  # singular S2 included
     expected = float((a + b - 2 * (a * b).sqrt()).sum())  # = 1 + 1 + 9
     assert expected == pytest.approx(11.0)
-    assert vm.frechet_distance(torch.zeros(3), s1, torch.zeros(3), s2) == pytest.approx(expected, abs=1e-8)
+    # S2's zero eigenvalue comes out of float64 round-off as some delta ~ n eps ||S1|| ||S2||, and
+    # 2 sqrt(delta) (up to 2e-7 here) lands in the trace: that, not 1e-8, is the attainable accuracy
+    delta = 3 * np.finfo(np.float64).eps * float(a.max() * b.max())
+    tolerance = 2 * 3 * np.sqrt(delta)  # one such square root per eigenvalue, with margin
+    assert tolerance < 1e-5  # still a test of the formula (a wrong term is off by >= 1)
+    assert vm.frechet_distance(torch.zeros(3), s1, torch.zeros(3), s2) == pytest.approx(expected, abs=tolerance)
 
 
 def test_frechet_matches_scipy_sqrtm_on_random_covariances():

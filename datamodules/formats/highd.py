@@ -108,15 +108,32 @@ def _read_csv(path: Path, kind: str) -> pd.DataFrame:
     for column in numeric:
         if not pd.api.types.is_numeric_dtype(frame[column]):
             raise HighDFormatError(f"{path}: column {column} must be numeric, found {frame[column].dtype}")
-        if frame[column].isna().any():
-            raise HighDFormatError(f"{path}: column {column} has empty values")
+        values = frame[column].to_numpy(dtype=float)
+        bad = np.flatnonzero(~np.isfinite(values))
+        if len(bad):
+            what = "empty (or NaN)" if np.isnan(values[bad[0]]) else f"not finite ({values[bad[0]]})"
+            raise HighDFormatError(f"{path}: column {column} is {what} in {len(bad)} row(s), first at line "
+                                   f"{bad[0] + 2} (data row {bad[0]}); every value must be a finite number")
     return frame
+
+
+def check_unique_rows(tracks: pd.DataFrame, path: Path) -> None:
+    """One row per (frame, id) in a tracks file: a repeated pair would give a vehicle two states."""
+    repeated = np.flatnonzero(tracks.duplicated(["frame", "id"], keep="first").to_numpy())
+    if len(repeated):
+        row = tracks.iloc[repeated[0]]
+        first = np.flatnonzero(((tracks["frame"] == row["frame"]) & (tracks["id"] == row["id"])).to_numpy())[0]
+        raise HighDFormatError(
+            f"{path}: {len(repeated)} repeated (frame, id) row(s); the first is frame {int(row['frame'])}, id "
+            f"{int(row['id'])} at line {repeated[0] + 2}, already given at line {first + 2}; keep one row per "
+            "vehicle and frame")
 
 
 def read_recording(folder: str | Path, index: int) -> HighDRecording:
     """Read and check one recording; errors name the file and the column."""
     files = recording_files(Path(folder), index)
     tracks = _read_csv(files["tracks"], "tracks")
+    check_unique_rows(tracks, files["tracks"])
     meta = _read_csv(files["tracksMeta"], "tracksMeta")
     recording = _read_csv(files["recordingMeta"], "recordingMeta")
     if len(recording) != 1:

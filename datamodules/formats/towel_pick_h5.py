@@ -62,6 +62,22 @@ def check_split(path, split: str, imgs_shape: tuple, imgs_dtype, actions_shape: 
         raise _fail(path, f"/{split}", f"is empty (imgs {tuple(imgs_shape)})", "store at least one frame of one episode")
 
 
+def check_finite_actions(path, split: str, actions, episodes_per_read: int = 4096) -> None:
+    """Raise :class:`TowelPickFormatError` naming the first NaN or infinite action (frame,
+    episode, component); read ``episodes_per_read`` episodes at a time, so a large file is never
+    loaded whole."""
+    t, n = actions.shape[:2]
+    for start in range(0, n, episodes_per_read):
+        block = np.asarray(actions[:, start : start + episodes_per_read])
+        bad = np.argwhere(~np.isfinite(block))
+        if len(bad):
+            frame, episode, component = (int(v) for v in bad[0])
+            count = int((~np.isfinite(block)).sum())
+            raise _fail(path, f"/{split}/actions", f"holds {count} NaN or infinite value(s) (first: "
+                        f"{block[frame, episode, component]} at frame {frame}, episode {start + episode}, "
+                        f"component {component})", "store finite actions (drop or repair those episodes)")
+
+
 def write_towel_pick(path: str | Path, splits: Mapping[str, Mapping[str, np.ndarray]]) -> None:
     """Write ``{split: {"imgs": [T, N, H, W, 3] uint8, "actions": [T, N, 4]}}`` atomically; actions
     are stored as float32."""
@@ -121,6 +137,7 @@ class TowelPickFile:
         import h5py
 
         self.path = Path(path)
+        self._finite_checked: set[str] = set()
         if not self.path.is_file():
             raise FileNotFoundError(f"{self.path}: no such file (expected an HDF5 file in the towel_pick layout: {LAYOUT})")
         try:
@@ -148,6 +165,9 @@ class TowelPickFile:
                             f"add '{name}' to the '{split}' group")
         imgs, actions = group["imgs"], group["actions"]
         check_split(self.path, split, imgs.shape, imgs.dtype, actions.shape, actions.dtype)
+        if split not in self._finite_checked:
+            check_finite_actions(self.path, split, actions)
+            self._finite_checked.add(split)
 
     def split(self, name: str) -> TowelPickSplit:
         self._check(name)
