@@ -222,6 +222,20 @@ class VideoDataModule(pl.LightningDataModule):
             return self.cache.fingerprint
         return f"towel_pick:{self.h5_file.resolve()}"
 
+    def frame_size(self) -> tuple[int, int]:
+        """(height, width) of the frames: ``image_size`` when generated, else read from the file
+        (its ``train`` split; opening checks the layout)."""
+        if self.cache is not None:
+            return self.hparams.image_size, self.hparams.image_size
+        with TowelPickFile(self.h5_file, required=("train",)) as opened:
+            return tuple(opened.split("train").image_shape[:2])
+
+    def frame_source(self) -> str:
+        """The setting that decides the frame size, for error messages."""
+        if self.cache is not None:
+            return f"data.init_args.image_size={self.hparams.image_size}"
+        return f"data.init_args.h5_path={self.hparams.h5_path}"
+
     # -- curriculum --------------------------------------------------------------------------------
     def rollout_length(self, global_step: int) -> int:
         """Frames to roll out at ``global_step`` under the curriculum (``rollout`` without one)."""

@@ -157,6 +157,21 @@ class IntentlabCLI(LightningCLI):
               "run, tagged resumed_from_run_id", file=sys.stderr)
         logger_args.tags = {**(_get(logger_args, "tags") or {}), "resumed_from_run_id": run_id}
 
+    # ---- data and model agree, before any data is generated or read --------------------------------
+    def _check_data(self) -> None:
+        check = getattr(self.model, "check_data", None)
+        if check is not None and self.datamodule is not None:
+            check(self.datamodule)
+
+    def before_fit(self) -> None:
+        self._check_data()
+
+    def before_validate(self) -> None:
+        self._check_data()
+
+    def before_test(self) -> None:
+        self._check_data()
+
     def after_fit(self) -> None:
         if not self.config[self.subcommand].get("test_after_fit", True) or self.trainer.interrupted:
             return

@@ -145,11 +145,17 @@ class IntentionPolicy(pl.LightningModule):
         if stage == "fit" and self.hparams.init_trunk_from:
             self.load_trunk(self.hparams.init_trunk_from)  # a resumed fit restores its own weights afterwards
         dm = getattr(self.trainer, "datamodule", None)
+        if dm is not None:
+            self.check_data(dm)
+
+    def check_data(self, datamodule) -> None:
+        """Refuse data whose action or pose size differs from the network's (the CLI calls it before
+        any data is generated, ``setup`` again)."""
         for field in ("action_dim", "pose_dim"):
-            if dm is not None and hasattr(dm, field) and getattr(dm, field) != self.hparams[field]:
+            if hasattr(datamodule, field) and getattr(datamodule, field) != self.hparams[field]:
                 raise ValueError(
-                    f"model.init_args.{field}={self.hparams[field]} but the data provides {field}={getattr(dm, field)}; "
-                    f"set model.init_args.{field}: {getattr(dm, field)}"
+                    f"model.init_args.{field}={self.hparams[field]} but the data provides {field}="
+                    f"{getattr(datamodule, field)}; set model.init_args.{field}: {getattr(datamodule, field)}"
                 )
 
     def load_trunk(self, path: str) -> None:

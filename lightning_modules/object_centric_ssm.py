@@ -102,7 +102,7 @@ class ObjectCentricSSM(VideoWorldModel):
             raise ValueError(f"model.rollout_objective must be 'best' or 'mean', got {rollout_objective!r}")
         if weight_init not in ("pytorch", "xavier_small"):
             raise ValueError(f"model.weight_init must be 'pytorch' or 'xavier_small', got {weight_init!r}")
-        self.rollout_schedule = check_schedule(train_rollouts or [[0, 5]], "model.train_rollouts")
+        self.rollout_schedule = check_schedule(train_rollouts or [[0, 5]], "model.train_rollouts (J)", minimum=1)
         self.decoder = SpatialBroadcastDecoder(latent_dim, image_size, decoder_channels, kernel_size=decoder_kernel)
         self.refinement = RefinementNetwork(latent_dim, image_size, refinement_channels, hidden, refinement_kernel)
         self.dynamics = InteractionNetwork(latent_dim, action_dim, hidden)

@@ -106,6 +106,25 @@ class VideoWorldModel(pl.LightningModule):
             raise ValueError(f"clips of {total_frames} frames leave no rollout after {self.hparams.context} context frames")
         return horizon
 
+    # -- data consistency -------------------------------------------------------------------------
+    def check_data(self, datamodule) -> None:
+        """Refuse data the networks were not built for (frame size, action size), naming both
+        settings; the CLI calls it before any data is generated or read, ``setup`` again."""
+        frame_size = getattr(datamodule, "frame_size", None)
+        if frame_size is not None:
+            height, width = frame_size()
+            side = self.hparams.image_size
+            if (height, width) != (side, side):
+                source = datamodule.frame_source() if hasattr(datamodule, "frame_source") else "the data"
+                fix = (f"set model.init_args.image_size: {height}" if height == width
+                       else "give square frames (the decoder draws image_size x image_size)")
+                raise ValueError(f"{source} gives frames of {height} x {width} but model.init_args.image_size="
+                                 f"{side} builds the networks for {side} x {side}; {fix}")
+        data_actions = getattr(datamodule, "action_dim", None)
+        if data_actions is not None and data_actions != self.hparams.action_dim:
+            raise ValueError(f"model.init_args.action_dim={self.hparams.action_dim} but the data's actions have "
+                             f"{data_actions} components; set model.init_args.action_dim: {data_actions}")
+
     # -- training ---------------------------------------------------------------------------------
     def setup(self, stage: str) -> None:
         if self.trainer.test_loop.inference_mode or self.trainer.validate_loop.inference_mode:
@@ -113,6 +132,9 @@ class VideoWorldModel(pl.LightningModule):
                 "trainer.inference_mode must be false for this model: iterative inference takes gradients "
                 "at validation and test time (set `trainer: {inference_mode: false}` in the config)"
             )
+        datamodule = getattr(self.trainer, "datamodule", None)
+        if datamodule is not None:
+            self.check_data(datamodule)
 
     def training_step(self, batch: dict, batch_idx: int) -> torch.Tensor:
         self.geco.target = float(schedule_value(self.geco_schedule, self.global_step))

@@ -74,3 +74,36 @@ def test_inference_mode_is_refused_with_the_fix(workdir):
     proc = run_cli(["fit", "--config", str(OCSSM / "base.yaml"), "--config", str(OCSSM / "ours.yaml"),
                     "--config", str(tiny), "--trainer.inference_mode", "true"], workdir, check=False)
     assert proc.returncode != 0 and "inference_mode: false" in proc.stderr
+
+
+def write_frames(path, side):
+    with h5py.File(path, "w") as f:
+        for split in ("train", "test"):
+            f.create_dataset(f"{split}/imgs", data=np.zeros((6, 3, side, side, 3), np.uint8))
+            f.create_dataset(f"{split}/actions", data=np.zeros((6, 3, 4), np.float32))
+
+
+@pytest.mark.parametrize("variant, side", [("ours", 24), ("vrnn", 64)])
+def test_frames_of_another_size_than_the_model_fail_before_training_naming_both(workdir, variant, side):
+    from intentlab.cli import IntentlabCLI
+
+    path = workdir / f"frames{side}.h5"
+    write_frames(path, side)
+    tiny = tiny_config(workdir, {"hidden": 16})
+    with pytest.raises(ValueError, match=rf"data.init_args.h5_path={path} gives frames of {side} x {side} but "
+                                         rf"model.init_args.image_size=16 .* set model.init_args.image_size: {side}"):
+        IntentlabCLI(args=["fit", "--config", str(OCSSM / "base.yaml"), "--config", str(OCSSM / f"{variant}.yaml"),
+                           "--config", str(tiny), "--data.init_args.h5_path", str(path)])
+    store = MlflowClient(f"sqlite:///{workdir}/mlruns/mlflow.db")
+    assert not store.search_runs([e.experiment_id for e in store.search_experiments()])  # no run was opened
+    with pytest.raises(ValueError, match=r"data.init_args.image_size=32 gives frames of 32 x 32"):
+        IntentlabCLI(args=["fit", "--config", str(OCSSM / "base.yaml"), "--config", str(OCSSM / f"{variant}.yaml"),
+                           "--config", str(tiny), "--data.init_args.image_size", "32"])
+    assert not (workdir / "data").exists()  # refused before generating anything
+
+
+def test_zero_training_rollouts_are_refused_naming_the_field():
+    from lightning_modules.object_centric_ssm import ObjectCentricSSM
+
+    with pytest.raises(ValueError, match=r"model.train_rollouts \(J\): every value must be >= 1, got \[0, 0\]"):
+        ObjectCentricSSM(slots=2, latent_dim=4, image_size=8, hidden=8, train_rollouts=[[0, 0]])
