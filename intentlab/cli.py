@@ -23,6 +23,7 @@ from lightning.pytorch.callbacks import ModelCheckpoint
 from lightning.pytorch.cli import LightningArgumentParser, LightningCLI
 from lightning.pytorch.utilities.model_helpers import is_overridden
 
+from intentlab.config_files import config_file_problem
 from intentlab.progress import EpochSummary
 from intentlab.tracking import RUN_ID_KEY, IntentlabMLFlowLogger, LogConfigToMLflow, RunRecorder, active_tracking_uri
 from lightning_modules.checkpoint_file import checkpoint_classes, read_checkpoint
@@ -101,6 +102,10 @@ class IntentlabCLI(LightningCLI):
         )
 
     def parse_arguments(self, parser: LightningArgumentParser, args: Any) -> None:
+        if args is None or isinstance(args, list):
+            problem = config_file_problem(list(sys.argv[1:] if args is None else args))
+            if problem:
+                parser.error(problem)  # names the file, before jsonargparse's own message that does not
         super().parse_arguments(parser, args)
         subcommand = self.config.get("subcommand")
         if subcommand and "weights_only" in self.config[subcommand] and self.config[subcommand].weights_only is None:

@@ -29,10 +29,10 @@ def main(argv: list[str] | None = None) -> None:
         raise SystemExit(f"usage: intentlab data {{{','.join(DATASETS)}}} [--field value ...]")
     module_name, class_name = DATASETS[argv[0]].rsplit(".", 1)
     cls = getattr(importlib.import_module(module_name), class_name)
-    parser = ArgumentParser(prog=f"intentlab data {argv[0]}", description=cls.__doc__)
-    parser.add_class_arguments(cls, "data")
-    config = parser.parse_args([f"--data.{a[2:]}" if a.startswith("--") else a for a in argv[1:]])
-    datamodule = parser.instantiate_classes(config).data
+    parser = ArgumentParser(prog=f"intentlab data {argv[0]}", description=(cls.__doc__ or "").split("\n\n")[0])
+    parser.add_class_arguments(cls)  # the constructor's arguments as top-level options: --field value
+    config = parser.parse_args(argv[1:])  # --help lists them with their descriptions
+    datamodule = cls(**config.as_dict())
     datamodule.prepare_data()
     folder = getattr(datamodule, "data_folder", None) or datamodule.cache.folder
     print(f"{argv[0]}: {folder} (fingerprint {datamodule.fingerprint})")

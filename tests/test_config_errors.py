@@ -1,7 +1,7 @@
 """Bad configs fail at parse or construction time, before any data or training, naming the field."""
 
 import pytest
-from conftest import TINY_GOAL, goal_configs
+from conftest import GOAL, TINY_GOAL, goal_configs
 
 from intentlab.cli import IntentlabCLI
 
@@ -47,3 +47,30 @@ def test_unreadable_checkpoint_fails_before_training_naming_ckpt_path(workdir, c
     with pytest.raises(ValueError, match=r"ckpt_path=.*broken.ckpt is not a readable checkpoint"):
         IntentlabCLI(args=["fit", *goal_configs("ids"), *TINY_GOAL, "--ckpt_path", str(bad)])
     assert not (workdir / "data").exists()
+
+
+def test_a_yaml_syntax_error_names_the_file_line_and_column(workdir, capsys):
+    broken = workdir / "broken.yaml"
+    broken.write_text("model:\n  init_args:\n    alpha: [0.4\n")
+    err = parse_error(capsys, ["--config", str(broken)])
+    assert f"config file {broken}: not valid YAML at line 4, column 1" in err
+
+
+def test_a_variant_config_without_its_base_says_which_file_and_that_the_base_goes_first(workdir, capsys):
+    with pytest.raises(SystemExit):
+        IntentlabCLI(args=["fit", "--config", str(GOAL / "ids.yaml")])
+    err = capsys.readouterr().err
+    assert f"config file {GOAL / 'ids.yaml'} sets model options (objective) but no model.class_path" in err
+    assert f"which must come first (here: --config {GOAL / 'base.yaml'} --config {GOAL / 'ids.yaml'})" in err
+
+
+@pytest.mark.parametrize("name, option", [("goal", "--num_targets"), ("reach", "--num_configs"),
+                                          ("traffic", "--recordings"), ("video", "--h5_path")])
+def test_intentlab_data_help_lists_the_options_with_their_descriptions(name, option, capsys):
+    from intentlab.data import main as data_main
+
+    with pytest.raises(SystemExit) as exc:
+        data_main([name, "--help"])
+    assert exc.value.code == 0
+    out = capsys.readouterr().out
+    assert f"intentlab data {name}" in out and option in out and "(type:" in out

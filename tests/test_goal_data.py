@@ -60,16 +60,20 @@ def test_changed_setting_gets_a_new_cache_and_unchanged_reuses_it(tmp_path):
     assert other.cache.folder != dm.cache.folder
 
 
-def test_corrupted_or_partial_cache_is_detected_and_regenerated(tmp_path):
+def test_corrupted_or_partial_cache_is_detected_and_regenerated(tmp_path, capsys):
     dm = tiny(tmp_path)
     dm.prepare_data()
+    assert "damaged" not in capsys.readouterr().err  # a first generation is not a repair
     good = dm.cache.load()
     raw = bytearray(dm.cache.arrays_path.read_bytes())
     raw[len(raw) // 2] ^= 0xFF
     dm.cache.arrays_path.write_bytes(bytes(raw))
     with pytest.raises(CorruptCacheError):
         dm.cache.load()
-    dm.prepare_data()  # regenerates
+    dm.prepare_data()  # regenerates, and says so in one line
+    lines = [line for line in capsys.readouterr().err.splitlines() if "damaged" in line]
+    assert len(lines) == 1 and f"cache {dm.cache.folder} is damaged ({dm.cache.arrays_path}: unreadable" in lines[0]
+    assert lines[0].endswith("generating it again")
     np.testing.assert_array_equal(dm.cache.load()["train/images"], good["train/images"])
     dm.cache.manifest_path.unlink()  # a write that died before its manifest
     assert not dm.cache.is_valid()

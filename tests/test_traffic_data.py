@@ -154,7 +154,7 @@ def test_project_dhw_and_ttc_agree_with_the_generators_columns(recording_folder)
     np.testing.assert_allclose(np.median(ours_ttc[both_ttc] / theirs_ttc[both_ttc]), 1.0, atol=1e-3)
 
 
-def test_file_cache_detects_corruption_regenerates_and_keys_on_settings(tmp_path):
+def test_file_cache_detects_corruption_regenerates_and_keys_on_settings(tmp_path, capsys):
     calls = []
 
     def generate(folder):
@@ -171,6 +171,8 @@ def test_file_cache_detects_corruption_regenerates_and_keys_on_settings(tmp_path
         cache.verify()
     cache.ensure(generate)
     assert len(calls) == 2 and cache.is_valid()
+    assert f"cache {cache.folder} is damaged ({cache.folder / '01_tracks.csv'}: checksum does not match" in (
+        capsys.readouterr().err)
     assert not any(p.name.endswith(".partial") for p in tmp_path.iterdir())
     assert FileSetCache(tmp_path, "traffic", {"flow": 2.0}).folder != cache.folder
 

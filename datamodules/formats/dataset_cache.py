@@ -13,6 +13,7 @@ from __future__ import annotations
 import hashlib
 import json
 import os
+import sys
 import tempfile
 from collections.abc import Callable, Mapping
 from pathlib import Path
@@ -68,6 +69,13 @@ def atomic_write(path: Path, write: Callable[[Any], None], mode: str = "wb") -> 
         raise
 
 
+def report_repair(folder: Path, problem: str) -> None:
+    """One line on stderr when an existing cache folder is found damaged and is regenerated (a
+    folder that does not exist yet is simply generated)."""
+    if folder.exists():
+        print(f"cache {folder} is damaged ({problem}); generating it again", file=sys.stderr, flush=True)
+
+
 class DatasetCache:
     def __init__(self, root: str | Path, name: str, settings: Mapping[str, Any]) -> None:
         self.settings = dict(settings)
@@ -111,16 +119,23 @@ class DatasetCache:
             raise CorruptCacheError(f"{self.arrays_path}: checksum does not match {self.manifest_path}")
         return arrays
 
-    def is_valid(self) -> bool:
+    def problem(self) -> str | None:
+        """What is wrong with the cached copy (None: valid)."""
         try:
             self.load()
-        except CorruptCacheError:
-            return False
-        return True
+        except CorruptCacheError as err:
+            return str(err)
+        return None
+
+    def is_valid(self) -> bool:
+        return self.problem() is None
 
     def ensure(self, generate: Callable[[], Mapping[str, np.ndarray]]) -> str:
-        """Generate and write the data set unless a valid copy exists; returns the checksum."""
-        if not self.is_valid():
+        """Generate and write the data set unless a valid copy exists; returns the checksum. A
+        damaged copy (partial write, checksum mismatch) is reported in one line, then redone."""
+        problem = self.problem()
+        if problem is not None:
+            report_repair(self.folder, problem)
             self.write(generate())
         return self.manifest()["checksum"]
 

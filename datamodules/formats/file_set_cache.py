@@ -18,7 +18,14 @@ from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import Any
 
-from datamodules.formats.dataset_cache import FORMAT_VERSION, MANIFEST, CorruptCacheError, read_manifest, settings_key
+from datamodules.formats.dataset_cache import (
+    FORMAT_VERSION,
+    MANIFEST,
+    CorruptCacheError,
+    read_manifest,
+    report_repair,
+    settings_key,
+)
 
 
 def file_sha256(path: Path) -> str:
@@ -50,18 +57,25 @@ class FileSetCache:
                 raise CorruptCacheError(f"{path}: checksum does not match {self.folder / MANIFEST}")
         return manifest
 
-    def is_valid(self) -> bool:
+    def problem(self) -> str | None:
+        """What is wrong with the cached copy (None: valid)."""
         try:
             self.verify()
-        except CorruptCacheError:
-            return False
-        return True
+        except CorruptCacheError as err:
+            return str(err)
+        return None
+
+    def is_valid(self) -> bool:
+        return self.problem() is None
 
     def ensure(self, generate: Callable[[Path], None]) -> dict[str, Any]:
         """Unless a valid copy exists, run ``generate(folder)`` (it writes its files there) and
-        publish the folder atomically. Returns the manifest."""
-        if self.is_valid():
+        publish the folder atomically. Returns the manifest. A damaged copy is reported in one
+        line, then redone."""
+        problem = self.problem()
+        if problem is None:
             return self.manifest()
+        report_repair(self.folder, problem)
         self.root.mkdir(parents=True, exist_ok=True)
         partial = Path(tempfile.mkdtemp(dir=self.root, prefix=f".{self.folder.name}.", suffix=".partial"))
         try:
