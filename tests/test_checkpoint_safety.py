@@ -76,6 +76,7 @@ def goal_checkpoint(workdir):
     return workdir / "checkpoints" / "isnn-goal" / "goal-ids" / "last.ckpt", client, run
 
 
+@pytest.mark.slow
 def test_a_checkpoint_of_another_family_is_refused_before_its_run_is_touched(goal_checkpoint, workdir):
     ckpt, client, run = goal_checkpoint
     maairl = REPO / "configs" / "maairl"
@@ -88,6 +89,7 @@ def test_a_checkpoint_of_another_family_is_refused_before_its_run_is_touched(goa
     assert after.data.metrics == run.data.metrics
 
 
+@pytest.mark.slow
 def test_a_checkpoint_whose_run_is_not_in_the_store_resumes_into_a_new_run(goal_checkpoint, workdir):
     ckpt, _, old_run = goal_checkpoint
     other_store = f"sqlite:///{workdir}/elsewhere/mlflow.db"

@@ -7,6 +7,8 @@ import yaml
 from conftest import TINY_GOAL, goal_configs, run_cli
 from mlflow import MlflowClient
 
+pytestmark = pytest.mark.slow  # end-to-end runs through the real CLI
+
 
 def client(workdir):
     return MlflowClient(f"sqlite:///{workdir}/mlruns/mlflow.db")
@@ -54,11 +56,12 @@ def test_print_config_shows_the_resolved_config(workdir):
     assert config["model"]["init_args"]["hit_radius"] == 0.07
 
 
-def test_killed_fit_resumes_the_same_mlflow_run(workdir):
-    # The first process is SIGKILLed at the start of its second epoch, after epoch 0's checkpoint.
-    killer = ["--trainer.callbacks+=crash_callback.KillAtEpoch", "--trainer.callbacks.kill_at_epoch=1"]
+def test_killed_fit_resumes_the_same_mlflow_run_with_one_value_per_step(workdir):
+    # 4 steps an epoch, every step logged; SIGKILLed before step 6 (a hard crash), after steps 4
+    # and 5 were logged and epoch 0's checkpoint was written: the resume replays steps 4 and 5
+    killer = ["--trainer.callbacks+=crash_callback.KillAtStep", "--trainer.callbacks.kill_at_step=6"]
     env = {"PYTHONPATH": str(__import__("pathlib").Path(__file__).parent)}
-    args = ["fit", *goal_configs("ids"), *TINY_GOAL, "--trainer.max_epochs", "3"]
+    args = ["fit", *goal_configs("ids"), *TINY_GOAL, "--trainer.max_epochs", "3", "--trainer.log_every_n_steps", "1"]
     first = run_cli([*args, *killer], workdir, check=False, env=env)
     assert first.returncode == -signal.SIGKILL, first.stderr[-2000:]
     c, run = only_run(workdir)
@@ -70,4 +73,7 @@ def test_killed_fit_resumes_the_same_mlflow_run(workdir):
     for key in ("train/loss_epoch", "val/min_dist"):
         steps = [m.step for m in c.get_metric_history(run.info.run_id, key)]
         assert len(steps) == 3 and steps == sorted(set(steps)), (key, steps)
+    # one value per step: the replayed steps 4 and 5 are not logged twice, and none is missing
+    steps = sorted(m.step for m in c.get_metric_history(run.info.run_id, "train/loss_step"))
+    assert steps == list(range(12)), steps
     assert "test/min_dist" in resumed.data.metrics

@@ -3,8 +3,11 @@
 import json
 from pathlib import Path
 
+import pytest
 from conftest import TINY_GOAL, goal_configs, run_cli
 from mlflow import MlflowClient
+
+pytestmark = pytest.mark.slow  # end-to-end runs through the real CLI
 
 
 def test_two_process_ddp_keeps_ranks_consistent(workdir):

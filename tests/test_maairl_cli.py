@@ -3,9 +3,12 @@ with manual optimisation, the Table 1 test metrics and figures in MLflow; and a 
 with a broken file fails before training, naming the file and the column."""
 
 import pandas as pd
+import pytest
 import yaml
 from conftest import REPO, run_cli
 from mlflow import MlflowClient
+
+pytestmark = pytest.mark.slow  # end-to-end runs through the real CLI
 
 MAAIRL = REPO / "configs" / "maairl"
 TINY = {

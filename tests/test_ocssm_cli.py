@@ -33,6 +33,7 @@ def latest_run(workdir):
     return client, run
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("variant,extra", [("ours", {"slots": 3, "hidden": 16}), ("vrnn", {"hidden": 16})])
 def test_fit_logs_table1_metrics_and_figures(workdir, variant, extra):
     tiny = tiny_config(workdir, extra)
@@ -55,6 +56,7 @@ def test_fit_logs_table1_metrics_and_figures(workdir, variant, extra):
     assert ("figures/slots_clip0.png" in figures) == (variant == "ours")
 
 
+@pytest.mark.slow
 def test_a_malformed_h5_file_fails_before_training(workdir):
     bad = workdir / "towel_pick_bad.h5"
     with h5py.File(bad, "w") as f:
@@ -69,6 +71,7 @@ def test_a_malformed_h5_file_fails_before_training(workdir):
     assert not (workdir / "checkpoints" / "ocssm-video").exists()
 
 
+@pytest.mark.slow
 def test_inference_mode_is_refused_with_the_fix(workdir):
     tiny = tiny_config(workdir, {"slots": 3, "hidden": 16})
     proc = run_cli(["fit", "--config", str(OCSSM / "base.yaml"), "--config", str(OCSSM / "ours.yaml"),

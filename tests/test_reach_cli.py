@@ -7,6 +7,8 @@ import yaml
 from conftest import REPO, run_cli
 from mlflow import MlflowClient
 
+pytestmark = pytest.mark.slow  # end-to-end runs through the real CLI
+
 REACH = REPO / "configs" / "isnn" / "reach"
 
 

@@ -18,6 +18,8 @@ from mlflow import MlflowClient
 
 from intentlab.sweep import main as sweep_main
 
+pytestmark = pytest.mark.slow  # end-to-end runs through the real CLI
+
 TINY = {
     "data.init_args.num_train": 96, "data.init_args.num_val": 32, "data.init_args.num_test": 32,
     "data.init_args.image_size": 16, "data.init_args.batch_size": 32, "data.init_args.data_dir": "data",

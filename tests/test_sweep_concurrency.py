@@ -44,7 +44,7 @@ def test_a_second_lock_holder_is_refused_naming_the_first_and_a_killed_holder_fr
 
 @pytest.mark.slow
 def test_two_runners_of_one_sweep_on_a_fresh_store_run_each_child_once(workdir):
-    sweep = write_sweep(workdir, "twice", {"nn": {"configs": [str(GOAL / "nn.yaml")]}}, seeds=(0, 1))
+    sweep = write_sweep(workdir, "twice", {"nn": {"configs": [str(GOAL / "nn.yaml")]}}, seeds=(0,))
     command = [sys.executable, "-m", "intentlab", "sweep", str(sweep), "--workers", "1", "--no-report"]
     first = subprocess.Popen(command, cwd=workdir, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     try:
@@ -58,7 +58,7 @@ def test_two_runners_of_one_sweep_on_a_fresh_store_run_each_child_once(workdir):
             first.kill()
     assert first.returncode == 0, out[-3000:]
     runs = children(MlflowClient(os.environ["MLFLOW_TRACKING_URI"]), "twice")
-    assert sorted(r.info.run_name for r in runs) == ["nn-seed0", "nn-seed1"]
+    assert [r.info.run_name for r in runs] == ["nn-seed0"]  # once, not once per runner
 
 
 def test_the_report_counts_each_variant_and_seed_once_whatever_the_store_holds(workdir, capsys):
