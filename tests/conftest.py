@@ -28,6 +28,15 @@ def workdir(tmp_path, monkeypatch):
     return tmp_path
 
 
+def default_sigint() -> None:
+    """``preexec_fn`` for a child that a test interrupts with SIGINT (Ctrl-C): a shell that starts
+    the suite in the background leaves SIGINT ignored, which Python would inherit, and then never
+    raise KeyboardInterrupt."""
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def run_cli(args: list[str], cwd: Path, check: bool = True, env: dict | None = None) -> subprocess.CompletedProcess:
     full_env = {**os.environ, **(env or {})}
     proc = subprocess.run([sys.executable, "-m", "intentlab", *args], cwd=cwd, env=full_env,

@@ -13,7 +13,7 @@ import urllib.request
 
 import pytest
 import yaml
-from conftest import GOAL, REPO, run_cli
+from conftest import GOAL, REPO, default_sigint, run_cli
 from mlflow import MlflowClient
 
 from intentlab.sweep import main as sweep_main
@@ -82,7 +82,8 @@ def killed_and_rerun_sweep(tmp_path_factory):
     path = write_sweep(folder, "tiny", {"nn": {"configs": [str(GOAL / "nn.yaml")]},
                                          "ids": {"configs": [str(GOAL / "ids.yaml")]}})
     cmd = [sys.executable, "-m", "intentlab", "sweep", str(path), "--workers", "2"]
-    proc = subprocess.Popen(cmd, cwd=folder, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    proc = subprocess.Popen(cmd, cwd=folder, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                            preexec_fn=default_sigint)
     client = MlflowClient(uri)
     deadline = time.time() + 300
     finished_before = []

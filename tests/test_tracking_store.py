@@ -8,7 +8,7 @@ import time
 from pathlib import Path
 
 import pytest
-from conftest import TINY_GOAL, goal_configs, run_cli
+from conftest import TINY_GOAL, default_sigint, goal_configs, run_cli
 from mlflow import MlflowClient
 
 from intentlab.store_retry import TrackingStoreUnavailable, call_with_retry, store_unavailable
@@ -76,7 +76,7 @@ def test_a_store_locked_for_25_s_during_training_does_not_stop_it(workdir):
 def test_ctrl_c_ends_a_fit_killed_not_failed(workdir):
     args = ["fit", *goal_configs("ids"), *TINY_GOAL, "--trainer.max_epochs", "1000"]
     proc = subprocess.Popen([sys.executable, "-m", "intentlab", *args], cwd=workdir, stdout=subprocess.PIPE,
-                            stderr=subprocess.STDOUT, text=True)
+                            stderr=subprocess.STDOUT, text=True, preexec_fn=default_sigint)
     try:
         last = workdir / "checkpoints" / "isnn-goal" / "goal-ids" / "last.ckpt"
         deadline = time.time() + 300

@@ -186,7 +186,7 @@ def test_datamodule_batches_scenes_with_masks_actions_and_little_padding(tmp_pat
     # one recording each: validation (checkpoint selection) and test never share a scene
     recordings = {name: {sc.recording for sc in scenes} for name, scenes in dm.scenes.items()}
     assert recordings == {"train": {1}, "val": {2}, "test": {3}}
-    with pytest.raises(ValueError, match="data.val_recordings \+ data.test_recordings"):
+    with pytest.raises(ValueError, match=r"data.val_recordings \+ data.test_recordings"):
         TrafficDataModule(recordings=2)
     np.testing.assert_allclose(dm.context.numpy(), [0.0, 4.0, 8.0, 12.0])
     padded, used = 0, 0
