@@ -4,10 +4,13 @@
   deaths, per-frame recording with highway-env's neighbour queries, HighD conversion) against
   highway-env's raw road stepping (``Road.act`` + ``Road.step``) of the same traffic;
 * training: time of one Algorithm 1 step (rollouts, L_D, L_G + L_Q, three optimiser steps) on a
-  batch of scenes with 10, 50 and 100 agents each, and the peak resident memory of a fresh
-  process doing it (the encoder is O(N^2) per step).
+  batch of scenes with 10, 50, 100 and 200 agents each, and the peak resident memory of a fresh
+  process doing it, for the dense encoder (every agent attends to every other: O(N^2)) and the
+  neighbourhood encoder (the k nearest, ``--neighbours``, default 8: linear in N), in one run.
+  The dense encoder is not run where its memory, extrapolated as N^2 from the largest size
+  measured, would pass ``--max-gib``.
 
-    .venv/bin/python benchmarks/traffic_throughput.py [--seconds 20] [--batch 4] [--steps 16]
+    .venv/bin/python benchmarks/traffic_throughput.py [--seconds 20] [--batch 4] [--steps 16] [--neighbours 8]
 """
 
 from __future__ import annotations
@@ -61,11 +64,11 @@ def synthetic_batch(agents: int, batch: int, steps: int) -> dict:
             "context": torch.tensor([0.0, 4.0, 8.0, 12.0]).expand(batch, 4).clone()}
 
 
-def train_step_worker(agents: int, batch: int, steps: int, repeats: int, queue) -> None:
+def train_step_worker(agents: int, batch: int, steps: int, repeats: int, neighbours, queue) -> None:
     from lightning_modules.latent_ma_airl import LatentMultiAgentAIRL
 
     torch.manual_seed(0)
-    model = LatentMultiAgentAIRL(latent_dim=4, hidden=64)
+    model = LatentMultiAgentAIRL(latent_dim=4, hidden=64, neighbours=neighbours)
     model.action_scale.copy_(torch.tensor([0.7, 0.2, 0.2, 0.4]))
     optimizers = model.configure_optimizers()
     data = synthetic_batch(agents, batch, steps)
@@ -84,6 +87,8 @@ def main() -> None:
     parser.add_argument("--batch", type=int, default=4)
     parser.add_argument("--steps", type=int, default=16)
     parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--neighbours", type=int, default=8, help="k of the neighbourhood encoder")
+    parser.add_argument("--max-gib", type=float, default=16.0, help="skip a dense size estimated above this")
     args = parser.parse_args()
     settings = TrafficSettings(duration=args.seconds, warmup=20.0)
     raw = raw_stepping(settings, seed=1)
@@ -92,14 +97,36 @@ def main() -> None:
     print(f"full generator:           {full:.0f} vehicle-steps/s (recording + HighD conversion)")
     print(f"ratio full/raw = {full / raw:.2f}")
     ctx = mp.get_context("spawn")
-    for agents in (10, 50, 100):
-        queue = ctx.Queue()
-        worker = ctx.Process(target=train_step_worker, args=(agents, args.batch, args.steps, args.repeats, queue))
-        worker.start()
-        seconds, peak_mb = queue.get()
-        worker.join()
-        print(f"training step, {args.batch} scenes x {agents:3d} agents x {args.steps} steps: "
-              f"{seconds * 1000:7.0f} ms, peak RSS {peak_mb:6.0f} MiB")
+    results: dict = {}
+    for neighbours in (None, args.neighbours):
+        name = "dense" if neighbours is None else f"{neighbours} nearest"
+        for agents in (10, 50, 100, 200):
+            measured = results.get(name)
+            if neighbours is None and measured:
+                largest = max(measured)
+                estimate = measured[largest][1] / 1024 * (agents / largest) ** 2
+                if estimate > args.max_gib:
+                    print(f"training step, {name:>10}, {agents:3d} agents: not run (about {estimate:.0f} GiB, "
+                          f"over --max-gib {args.max_gib:g})")
+                    continue
+            queue = ctx.Queue()
+            worker = ctx.Process(target=train_step_worker,
+                                 args=(agents, args.batch, args.steps, args.repeats, neighbours, queue))
+            worker.start()
+            seconds, peak_mb = queue.get()
+            worker.join()
+            results.setdefault(name, {})[agents] = (seconds, peak_mb)
+            print(f"training step, {name:>10}, {args.batch} scenes x {agents:3d} agents x {args.steps} steps: "
+                  f"{seconds * 1000:7.0f} ms, peak RSS {peak_mb:6.0f} MiB", flush=True)
+    near = results[f"{args.neighbours} nearest"]
+    for agents in (50, 100):
+        if agents in results["dense"]:
+            print(f"at {agents} agents: dense / {args.neighbours} nearest = "
+                  f"{results['dense'][agents][0] / near[agents][0]:.1f}x time, "
+                  f"{results['dense'][agents][1] / near[agents][1]:.1f}x memory")
+    print(f"{args.neighbours} nearest, 200 vs 100 agents: {near[200][0] / near[100][0]:.2f}x time "
+          f"(linear: 2), target at 100 agents <= 2 s and <= 1.5 GiB: "
+          f"{near[100][0]:.2f} s, {near[100][1] / 1024:.2f} GiB")
 
 
 if __name__ == "__main__":

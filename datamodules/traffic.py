@@ -132,7 +132,8 @@ class TrafficDataModule(pl.LightningDataModule):
         self.cache = None if data_dir else FileSetCache(Path(cache_dir), "traffic", generation_settings(self.settings, seed))
         self.scenes: dict[str, list[Scene]] = {}
         self.context: torch.Tensor | None = None
-        self.action_scale: torch.Tensor | None = None
+        self.action_scale: torch.Tensor | None = None  # per-axis std of the expert's (dl, dv)
+        self.action_mean: torch.Tensor | None = None  # and their mean
 
     @property
     def data_folder(self) -> Path:
@@ -181,17 +182,19 @@ class TrafficDataModule(pl.LightningDataModule):
             self.scenes[name] = scenes
         # context: lane markings relative to the leftmost one, averaged over recordings (section 6.2)
         self.context = torch.tensor(np.mean([np.abs(m - m[0]) for m in markings], axis=0), dtype=torch.float32)
-        self.action_scale = self.action_std(self.scenes["train"])
+        self.action_mean, self.action_scale = self.action_statistics(self.scenes["train"])
 
     @staticmethod
-    def action_std(scenes: list[Scene]) -> torch.Tensor:
-        """Per-axis std of (dl, dv) over consecutive alive steps of the training scenes: the
-        policy's unit of action (its Gaussian has unit variance in these units)."""
+    def action_statistics(scenes: list[Scene]) -> tuple[torch.Tensor, torch.Tensor]:
+        """Per-axis mean and std of (dl, dv) over consecutive alive steps of the training scenes:
+        the origin and unit of the policy's normalised action."""
         steps = []
         for s in scenes:
             both = s.alive[1:] & s.alive[:-1]
             steps.append((s.states[1:] - s.states[:-1])[both])
-        return torch.from_numpy(np.concatenate(steps).std(axis=0)).float().clamp(min=1e-3)
+        steps = np.concatenate(steps)
+        mean = torch.from_numpy(steps.mean(axis=0)).float()
+        return mean, torch.from_numpy(steps.std(axis=0)).float().clamp(min=1e-3)
 
     def _loader(self, split: str, shuffle: bool) -> DataLoader:
         scenes = self.scenes[split]

@@ -30,22 +30,55 @@ b (an unbounded r drove L_G to 5 * 10^4 at CPU scale; a reward pinned at the bou
 R2 vanishes there: combine R2 with no bound). ``discriminator_every`` n steps D on every n-th
 iteration only (the generator gets n updates per discriminator update).
 
-Deviation, stated: the policy's Gaussian has unit variance in *normalised* action units (the data
-module's per-axis action std) inside D, as in the paper; rollouts add reparameterised noise scaled
-by ``rollout_noise`` (unit variance would spread a 5 Hz step over the whole road).
+The policy's density, one parameter in both places (section 4.4 and the AIRL identity): pi(a | s, z)
+= N(mu(s, z), sigma^2 I) over the *normalised* action (a - mean) / std, the data module's per-axis
+mean and std of the expert's actions. Rollouts sample from exactly this Gaussian (reparameterised,
+a = mu + sigma eps) and D's log pi is its log density, so D = exp(r) / (exp(r) + pi) is eq. 11 with
+pi the density the generator samples from. The paper states unit variance; sigma is
+``policy_std`` (fixed, or learned with ``learn_policy_std``), a free knob: unit variance in these
+units would spread a 5 Hz step over the whole road. (An earlier version used std 1 inside D and
+0.1 in the rollouts, which gave D about 0.5 ||a_E - mu||^2 nats of separation for free and left the
+generator no gradient through log pi; ``rollout_noise`` is kept as a deprecated alias.)
+
+Reconstruction (eq. 16): ``reconstruction="paper"`` is ||tau_hat_E - tau_E||_2, the Euclidean norm
+over every step and state component (metres, m/s) of an agent's trajectory, averaged over agents;
+``"mean_position"`` (the earlier default) is the mean position error per step in metres / 10,
+about 40 times weaker at this scale, which made q collapsing onto the prior the optimum.
+
+Instance noise (``expert_noise``, on by default; a stated deviation): the recorded expert is
+deterministic, so its actions sit at the mode of any Gaussian pi around them and D = exp(r) /
+(exp(r) + pi) ranks them *below* a sample of that Gaussian unless r grows a peak of curvature
+1 / sigma^2 at every a_E(s). Measured with an oracle generator (the expert's own actions plus the
+generator's noise, sigma = 0.1) after 300 discriminator steps on held-out scenes: D(expert) 0.10,
+D(oracle) 0.44. D therefore sees the expert's actions replayed with the same noise, a_E + sigma
+eps: the expert becomes the stochastic policy N(a_E, sigma^2), whose AIRL reward log pi_E is
+smooth, and an oracle generator is indistinguishable from it by construction.
+
+Behaviour-cloning warm start (``bc_warmup_steps``, off by default; the paper is silent): for the
+first k iterations pi and q minimise -log pi(a_E | s_E, z_E) + KL(q || p) on the expert's own
+states, and D is not stepped.
 """
 
 from __future__ import annotations
 
 import math
+import warnings
+from typing import Literal
 
 import lightning.pytorch as pl
 import torch
 import torch.nn.functional as F
 from jsonargparse.typing import NonNegativeInt, PositiveFloat, PositiveInt
+from torch import nn
 
 from lightning_modules.components.airl_networks import InferenceNetwork, LatentPolicy, RewardNetwork
 from lightning_modules.metrics.traffic import collisions, headways, off_road
+
+
+def gaussian_log_density(x: torch.Tensor, mean: torch.Tensor, log_std: torch.Tensor) -> torch.Tensor:
+    """log N(x; mean, diag(exp(log_std))^2), summed over the last dimension."""
+    z = (x - mean) * torch.exp(-log_std)
+    return (-0.5 * z.square() - log_std - 0.5 * math.log(2 * math.pi)).sum(-1)
 
 
 class LatentMultiAgentAIRL(pl.LightningModule):
@@ -54,14 +87,25 @@ class LatentMultiAgentAIRL(pl.LightningModule):
         recurrent: LSTM policy (False: feed-forward on the current encoding).
         hidden: width of every encoder, LSTM and head.
         lr, disc_lr: Adam learning rates of policy + inference and of the reward (discriminator).
-        rollout_noise: std of the reparameterised action noise in rollouts (normalised units).
-        reconstruction_weight: weight of ||tau_hat_E - tau_E|| (metres / 10) in L_G.
+        policy_std: sigma of the policy's Gaussian over the normalised action, used both to sample
+            rollouts and for log pi inside D (the paper: 1, in its own units; see the module doc).
+        learn_policy_std: learn log sigma per action component (initialised at ``policy_std``).
+        rollout_noise: deprecated alias of ``policy_std``.
+        reconstruction: ``paper`` (||tau_hat_E - tau_E||_2 over steps and state components) or
+            ``mean_position`` (mean position error in metres / 10, the earlier default).
+        reconstruction_weight: weight of the reconstruction term in L_G.
+        bc_warmup_steps: iterations of behaviour cloning before the adversarial phase (0: none).
+        expert_noise: show D the expert's actions with the generator's sampling noise (instance
+            noise; see the module doc). False: the recorded, noise-free expert.
         eval_samples: z samples per trajectory for the min-over-samples metrics (paper: 10).
         val_samples: the same at validation (cheaper).
         context_dim: length of the context vector (lane markings: lanes + 1).
         label_smoothing, gradient_penalty, gradient_penalty_generated, kl_free_bits, reward_bound:
             the stabilisers of the module docstring (0 = off).
         discriminator_every: step D on every n-th iteration of Algorithm 1 (1: every iteration).
+        neighbours: agents each encoder attends to, the nearest first (None: every agent, the
+            paper's O(N^2) encoder; 8 matches HighD's neighbour columns and is linear in N).
+        neighbour_radius: only agents within this many metres count as neighbours (None: any).
     """
 
     def __init__(
@@ -71,8 +115,13 @@ class LatentMultiAgentAIRL(pl.LightningModule):
         hidden: PositiveInt = 64,
         lr: PositiveFloat = 1e-3,
         disc_lr: PositiveFloat = 1e-3,
-        rollout_noise: float = 0.1,
+        policy_std: PositiveFloat = 0.1,
+        learn_policy_std: bool = False,
+        rollout_noise: float | None = None,
+        reconstruction: Literal["paper", "mean_position"] = "paper",
         reconstruction_weight: float = 1.0,
+        bc_warmup_steps: NonNegativeInt = 0,
+        expert_noise: bool = True,
         eval_samples: PositiveInt = 10,
         val_samples: PositiveInt = 3,
         context_dim: PositiveInt = 4,
@@ -82,6 +131,8 @@ class LatentMultiAgentAIRL(pl.LightningModule):
         kl_free_bits: float = 0.0,
         reward_bound: float = 0.0,
         discriminator_every: PositiveInt = 1,
+        neighbours: PositiveInt | None = None,
+        neighbour_radius: PositiveFloat | None = None,
     ) -> None:
         super().__init__()
         if not 0.0 <= label_smoothing < 0.5:
@@ -91,12 +142,24 @@ class LatentMultiAgentAIRL(pl.LightningModule):
                             ("reward_bound", reward_bound)):
             if value < 0:
                 raise ValueError(f"model.{name} must be >= 0 (0 turns it off), got {value}")
+        if rollout_noise is not None:
+            warnings.warn("model.rollout_noise is deprecated: it is model.policy_std, the one std of the policy used "
+                          "for sampling and inside D", DeprecationWarning, stacklevel=2)
+            policy_std = rollout_noise
+        if reconstruction not in ("paper", "mean_position"):
+            raise ValueError(f"model.reconstruction must be 'paper' or 'mean_position', got {reconstruction!r}")
+        if policy_std <= 0:
+            raise ValueError(f"model.policy_std must be > 0, got {policy_std}")
         self.save_hyperparameters(logger=False)
+        self.hparams.policy_std = float(policy_std)
         self.automatic_optimization = False
-        self.policy = LatentPolicy(context_dim, latent_dim, hidden=hidden, recurrent=recurrent)
-        self.reward = RewardNetwork(context_dim, latent_dim, hidden=hidden)
-        self.inference = InferenceNetwork(context_dim, latent_dim, hidden=hidden) if latent_dim else None
-        self.register_buffer("action_scale", torch.ones(4))
+        near = {"neighbours": neighbours, "radius": neighbour_radius}
+        self.policy = LatentPolicy(context_dim, latent_dim, hidden=hidden, recurrent=recurrent, **near)
+        self.reward = RewardNetwork(context_dim, latent_dim, hidden=hidden, **near)
+        self.inference = InferenceNetwork(context_dim, latent_dim, hidden=hidden, **near) if latent_dim else None
+        self.register_buffer("action_scale", torch.ones(4))  # per-axis std of the expert's actions
+        self.register_buffer("action_mean", torch.zeros(4))  # and their mean: actions are centred
+        self.log_policy_std = nn.Parameter(torch.full((4,), math.log(policy_std)), requires_grad=learn_policy_std)
         self._test = None
         self._iterations = 0  # of Algorithm 1, for discriminator_every
 
@@ -105,14 +168,30 @@ class LatentMultiAgentAIRL(pl.LightningModule):
         dm = getattr(self.trainer, "datamodule", None) if self._trainer is not None else None
         if dm is None:
             return
-        if stage == "fit" and getattr(dm, "action_scale", None) is not None:
-            self.action_scale.copy_(dm.action_scale)
+        if stage == "fit":
+            self.adopt_action_statistics(dm)
         context = getattr(dm, "context", None)
         if context is not None and context.numel() != self.hparams.context_dim:
             raise ValueError(f"model.init_args.context_dim={self.hparams.context_dim} but the data's context has "
                              f"{context.numel()} entries (lane markings); set model.init_args.context_dim: {context.numel()}")
 
+    def adopt_action_statistics(self, datamodule) -> None:
+        """Take the data's per-axis action mean and std (the normalised action's origin and unit)."""
+        if getattr(datamodule, "action_scale", None) is not None:
+            self.action_scale.copy_(datamodule.action_scale)
+        if getattr(datamodule, "action_mean", None) is not None:
+            self.action_mean.copy_(datamodule.action_mean)
+
     # ---- pieces -------------------------------------------------------------------------------
+    @property
+    def policy_std(self) -> torch.Tensor:
+        """sigma ``[4]`` of pi(a | s, z) over the normalised action (sampling and D alike)."""
+        return self.log_policy_std.exp()
+
+    def physical(self, action: torch.Tensor) -> torch.Tensor:
+        """Normalised action -> (dl, dv) in metres and m/s."""
+        return self.action_mean + action * self.action_scale
+
     @property
     def latent(self) -> bool:
         return self.hparams.latent_dim > 0
@@ -131,9 +210,12 @@ class LatentMultiAgentAIRL(pl.LightningModule):
         size = batch["size"].unsqueeze(1).expand(-1, states.shape[1], -1, -1)
         return encoder(ego, batch["state"], batch["alive"], size, size, batch["context"][:, None])
 
-    def rollout(self, batch: dict, z: torch.Tensor | None, noise: float) -> tuple[torch.Tensor, torch.Tensor]:
-        """Autoregressive rollout of the ego agents from their expert state at t = 0.
-        Returns ``states [B, T, N, 4]`` and normalised ``actions [B, T-1, N, 4]``."""
+    def rollout(self, batch: dict, z: torch.Tensor | None, sample: bool,
+                mean_actions: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor]:
+        """Autoregressive rollout of the ego agents from their expert state at t = 0; ``sample``
+        draws a ~ N(mu, sigma^2) (reparameterised), else takes the mean mu, which is the policy's
+        unless ``mean_actions [B, T-1, N, 4]`` (normalised) is given. Returns ``states [B, T, N,
+        4]`` and normalised ``actions [B, T-1, N, 4]``."""
         expert, alive, ego = batch["state"], batch["alive"], batch["train"]
         size = batch["size"]
         context = batch["context"]
@@ -141,21 +223,33 @@ class LatentMultiAgentAIRL(pl.LightningModule):
         states, actions, memory = [current], [], None
         for t in range(expert.shape[1] - 1):
             ego_state = torch.where(ego[..., None], current, expert[:, t])
-            enc = self.policy.encoder(ego_state, expert[:, t], alive[:, t], size, size, context)
-            mean, memory = self.policy.step(enc, z, memory)
-            action = mean + noise * torch.randn_like(mean) if noise > 0 else mean
-            nxt = ego_state + action * self.action_scale
+            if mean_actions is None:
+                enc = self.policy.encoder(ego_state, expert[:, t], alive[:, t], size, size, context)
+                mean, memory = self.policy.step(enc, z, memory)
+            else:
+                mean = mean_actions[:, t]
+            action = mean + self.policy_std * torch.randn_like(mean) if sample else mean
+            nxt = ego_state + self.physical(action)
             current = torch.where(ego[..., None], nxt, expert[:, t + 1])
             states.append(current)
             actions.append(action)
         return torch.stack(states, 1), torch.stack(actions, 1)
 
+    def expert_for_discriminator(self, batch: dict) -> tuple[torch.Tensor, torch.Tensor]:
+        """The expert trajectory D scores: with ``expert_noise``, the expert's own actions replayed
+        with the generator's sampling noise (instance noise: the expert as the stochastic policy
+        N(a_E, sigma^2)); without, the recorded trajectory and actions."""
+        if self.hparams.expert_noise:
+            with torch.no_grad():
+                return self.rollout(batch, None, sample=True, mean_actions=self.expert_actions(batch))
+        return batch["state"], self.expert_actions(batch)
+
     def log_policy(self, states: torch.Tensor, actions: torch.Tensor, batch: dict, z) -> torch.Tensor:
-        """log pi(a_t | s_t, z) ``[B, T-1, N]`` under the unit-variance Gaussian (normalised units)."""
+        """log pi(a_t | s_t, z) ``[B, T-1, N]``: the density rollouts sample from, N(mu, sigma^2 I)
+        over the normalised action."""
         enc = self.encodings(self.policy.encoder, states, batch)
         mean = self.policy.sequence(enc[:, :-1], z)
-        d = actions.shape[-1]
-        return -0.5 * (actions - mean).square().sum(-1) - 0.5 * d * math.log(2 * math.pi)
+        return gaussian_log_density(actions, mean, self.log_policy_std)
 
     def reward_of(self, states, batch, z) -> torch.Tensor:
         """r(s_t, s_t+1 | z) ``[B, T-1, N]`` with the non-ego agents at their expert states,
@@ -170,7 +264,8 @@ class LatentMultiAgentAIRL(pl.LightningModule):
 
     def expert_actions(self, batch: dict) -> torch.Tensor:
         ego = batch["train"][:, None, :, None]
-        return torch.where(ego, batch["action"], torch.zeros_like(batch["action"])) / self.action_scale
+        normalised = (batch["action"] - self.action_mean) / self.action_scale
+        return torch.where(ego, normalised, torch.zeros_like(normalised))
 
     def infer(self, batch: dict):
         if not self.latent:
@@ -194,9 +289,8 @@ class LatentMultiAgentAIRL(pl.LightningModule):
         q = self.infer(batch)
         z_e = q.rsample() if q is not None else None
         z = self.prior_sample(batch)
-        noise = self.hparams.rollout_noise
-        tau, tau_a = self.rollout(batch, z, noise)
-        tau_e_hat, tau_e_hat_a = self.rollout(batch, z_e, noise) if self.latent else (tau, tau_a)
+        tau, tau_a = self.rollout(batch, z, sample=True)
+        tau_e_hat, tau_e_hat_a = self.rollout(batch, z_e, sample=True) if self.latent else (tau, tau_a)
         return {"q": q, "z": z, "z_e": z_e, "tau": tau, "tau_a": tau_a, "tau_e_hat": tau_e_hat,
                 "tau_e_hat_a": tau_e_hat_a}
 
@@ -211,11 +305,12 @@ class LatentMultiAgentAIRL(pl.LightningModule):
         grad_on = torch.is_grad_enabled()  # no penalties (no double backward) at validation
         r1 = self.hparams.gradient_penalty > 0 and grad_on
         r2 = self.hparams.gradient_penalty_generated > 0 and grad_on
-        expert_states = batch["state"].detach().requires_grad_(r1)
-        generated_states = gen["tau"].detach().requires_grad_(r2)
+        shown_states, shown_actions = self.expert_for_discriminator(batch)
+        expert_states = shown_states.detach().requires_grad_(r1)
+        generated_states = gen["tau"].detach().requires_grad_(grad_on)  # for R2 and the health measure
         # rewards kept apart from the logits: the penalties differentiate them
         reward_e = self.reward_of(expert_states, batch, zd)
-        logit_e = reward_e - self.log_policy(expert_states, self.expert_actions(batch), batch, zd)
+        logit_e = reward_e - self.log_policy(expert_states, shown_actions, batch, zd)
         logit_hat = self.discriminator_logits(gen["tau_e_hat"].detach(), gen["tau_e_hat_a"].detach(), batch, zd)
         reward_gen = self.reward_of(generated_states, batch, gen["z"])
         logit_gen = reward_gen - self.log_policy(generated_states, gen["tau_a"].detach(), batch, gen["z"])
@@ -228,10 +323,18 @@ class LatentMultiAgentAIRL(pl.LightningModule):
             if on:
                 out[name] = self.reward_gradient_penalty(reward, states, batch)
                 loss = loss + 0.5 * weight * out[name]
+        if grad_on and not r2:  # health: how steeply the reward falls off around the generated states
+            (grad,) = torch.autograd.grad(reward_gen[ego[:, None, :].expand_as(reward_gen)].sum(), generated_states,
+                                          retain_graph=True)
+            out["reward_grad_norm"] = self.masked_mean(grad.square().sum(-1), ego).sqrt().detach()
+        elif r2:
+            out["reward_grad_norm"] = out["gradient_penalty_generated"].detach().sqrt()
         with torch.no_grad():
             d_expert = self.masked_mean(torch.sigmoid(logit_e), ego)
             d_generated = self.masked_mean(torch.sigmoid(logit_gen), ego)
-        return {"loss_d": loss, "d_expert": d_expert, "d_generated": d_generated, **out}
+            d_expert_hat = self.masked_mean(torch.sigmoid(logit_hat), ego)
+        return {"loss_d": loss, "d_expert": d_expert, "d_generated": d_generated, "d_expert_hat": d_expert_hat,
+                **out}
 
     def reward_gradient_penalty(self, reward: torch.Tensor, states: torch.Tensor, batch: dict) -> torch.Tensor:
         """E ||d r(s_t, s_t+1 | z) / d s||^2 over the ego agents' states s (expert: R1, generated:
@@ -243,12 +346,29 @@ class LatentMultiAgentAIRL(pl.LightningModule):
         return self.masked_mean(per_agent, batch["train"])
 
     def generator_loss(self, batch: dict, gen: dict) -> dict[str, torch.Tensor]:
-        """L_G = -log D(tau, z) + reconstruction (eqs. 15-16) and L_Q = KL(q || p) (eq. 10)."""
+        """L_G = -log D(tau, z) + reconstruction (eqs. 15-16) and L_Q = KL(q || p) (eq. 10);
+        ``reconstruction_m`` is the mean position error in metres, logged whatever the term."""
         ego = batch["train"]
         adversarial = self.bce(self.discriminator_logits(gen["tau"], gen["tau_a"], batch, gen["z"]), 1.0, ego)
-        reconstruction = self.masked_mean(self.position_error(gen["tau_e_hat"], batch["state"]), ego)
-        loss_g = adversarial + self.hparams.reconstruction_weight * reconstruction / 10.0
-        q = gen["q"]
+        position_error = self.masked_mean(self.position_error(gen["tau_e_hat"], batch["state"]), ego)
+        loss_g = adversarial + self.hparams.reconstruction_weight * self.reconstruction_term(gen["tau_e_hat"], batch)
+        out = self.latent_loss(gen["q"], ego)
+        return {"loss_g": loss_g, **out, "adversarial": adversarial, "reconstruction_m": position_error}
+
+    def reconstruction_term(self, states: torch.Tensor, batch: dict) -> torch.Tensor:
+        """Eq. 16 as configured: ``paper`` = ||tau_hat_E - tau_E||_2 per ego agent (every step and
+        state component, SI units), averaged over agents; ``mean_position`` = mean position error
+        (m) / 10."""
+        ego = batch["train"]
+        if self.hparams.reconstruction == "mean_position":
+            return self.masked_mean(self.position_error(states, batch["state"]), ego) / 10.0
+        diff = torch.where(ego[:, None, :, None], states - batch["state"], torch.zeros_like(states))
+        norm = diff.square().sum((1, 3)).clamp(min=1e-12).sqrt()  # [B, N]
+        weights = ego.to(norm)
+        return (norm * weights).sum() / weights.sum().clamp(min=1)
+
+    def latent_loss(self, q, ego: torch.Tensor) -> dict[str, torch.Tensor]:
+        """L_Q = KL(q(z | tau_E) || p(z)) (eq. 10 in closed form), with free bits, and the KL itself."""
         if q is not None:
             prior = torch.distributions.Normal(torch.zeros_like(q.loc), torch.ones_like(q.scale))
             kl = torch.distributions.kl_divergence(q, prior)  # [B, N, latent]
@@ -258,8 +378,19 @@ class LatentMultiAgentAIRL(pl.LightningModule):
             kl_total = kl_per_dim.sum().detach()
         else:
             loss_q = kl_total = torch.zeros((), device=self.device)
-        return {"loss_g": loss_g, "loss_q": loss_q, "kl": kl_total, "adversarial": adversarial,
-                "reconstruction_m": reconstruction}
+        return {"loss_q": loss_q, "kl": kl_total}
+
+    def behaviour_cloning_loss(self, batch: dict) -> dict[str, torch.Tensor]:
+        """The warm start's objective: -log pi(a_E | s_E, z_E) per ego step (teacher-forced on the
+        expert's states, z_E ~ q(z | tau_E) reparameterised) and L_Q."""
+        ego = batch["train"]
+        q = self.infer(batch)
+        z_e = q.rsample() if q is not None else None
+        nll = -self.log_policy(batch["state"], self.expert_actions(batch), batch, z_e)
+        alive = (batch["alive"][:, 1:] & batch["alive"][:, :-1]).to(nll)
+        weights = alive * ego[:, None, :].to(nll)
+        bc_nll = (nll * weights).sum() / weights.sum().clamp(min=1)
+        return {"loss_g": bc_nll, "bc_nll": bc_nll, **self.latent_loss(q, ego)}
 
     def update(self, batch: dict, optimizers, backward=None) -> dict[str, torch.Tensor]:
         """One iteration of Algorithm 1: generate, step D on L_D (on every ``discriminator_every``-th
@@ -269,6 +400,17 @@ class LatentMultiAgentAIRL(pl.LightningModule):
         ``manual_backward``)."""
         backward = backward or (lambda loss, **kw: loss.backward(**kw))
         opt_g, opt_d, *opt_q = optimizers
+        generator_params = [*self.policy.parameters(), *([self.log_policy_std] if self.hparams.learn_policy_std else []),
+                            *(self.inference.parameters() if self.latent else [])]
+        if self._iterations < self.hparams.bc_warmup_steps:  # behaviour-cloning warm start: no D
+            self._iterations += 1
+            g_out = self.behaviour_cloning_loss(batch)
+            for opt in (opt_g, *opt_q):
+                opt.zero_grad()
+            backward(g_out["loss_g"] + g_out["loss_q"], inputs=generator_params)
+            for opt in (opt_g, *opt_q):
+                opt.step()
+            return g_out
         gen = self.generate(batch)
         d_out = {}
         if self._iterations % self.hparams.discriminator_every == 0:
@@ -278,7 +420,6 @@ class LatentMultiAgentAIRL(pl.LightningModule):
             opt_d.step()
         self._iterations += 1
         g_out = self.generator_loss(batch, gen)  # against the updated discriminator
-        generator_params = list(self.policy.parameters()) + (list(self.inference.parameters()) if self.latent else [])
         for opt in (opt_g, *opt_q):
             opt.zero_grad()
         backward(g_out["loss_g"] + g_out["loss_q"], inputs=generator_params)
@@ -293,8 +434,28 @@ class LatentMultiAgentAIRL(pl.LightningModule):
         b = int(batch["train"].sum())
         self.log_dict({f"train/{k}": v.detach() for k, v in out.items()}, on_step=True, on_epoch=True, batch_size=b)
 
+    def on_train_end(self) -> None:
+        """The per-epoch health figure (``figures/training_health.png``), from the run's history."""
+        from lightning.pytorch.loggers import MLFlowLogger
+
+        from lightning_modules.logging_utils import log_figure
+        from lightning_modules.plots.traffic import HEALTH_PANELS, training_health
+
+        loggers = [lg for lg in self.trainer.loggers if isinstance(lg, MLFlowLogger)]
+        if not loggers or not self.trainer.is_global_zero:
+            return
+        client, run_id = loggers[0].experiment, loggers[0].run_id
+        epochs = {m.step: m.value for m in client.get_metric_history(run_id, "epoch")}
+        history = {}
+        for _, keys in HEALTH_PANELS:
+            for key in keys:
+                points = client.get_metric_history(run_id, key)
+                history[key] = sorted((int(epochs.get(m.step, m.step)), m.value) for m in points)
+        log_figure(self.trainer, training_health(history), "figures/training_health.png")
+
     def configure_optimizers(self):
-        optimizers = [torch.optim.Adam(self.policy.parameters(), lr=self.hparams.lr),
+        policy = [*self.policy.parameters(), *([self.log_policy_std] if self.hparams.learn_policy_std else [])]
+        optimizers = [torch.optim.Adam(policy, lr=self.hparams.lr),
                       torch.optim.Adam(self.reward.parameters(), lr=self.hparams.disc_lr)]
         if self.latent:
             optimizers.append(torch.optim.Adam(self.inference.parameters(), lr=self.hparams.lr))
@@ -304,7 +465,7 @@ class LatentMultiAgentAIRL(pl.LightningModule):
     @torch.no_grad()
     def sample_rollouts(self, batch: dict, samples: int) -> torch.Tensor:
         """``[K, B, T, N, 4]``: mean-action rollouts for K samples of z from the prior."""
-        return torch.stack([self.rollout(batch, self.prior_sample(batch), noise=0.0)[0] for _ in range(samples)])
+        return torch.stack([self.rollout(batch, self.prior_sample(batch), sample=False)[0] for _ in range(samples)])
 
     @torch.no_grad()
     def rollout_statistics(self, rollouts: torch.Tensor, batch: dict) -> dict[str, torch.Tensor]:

@@ -43,6 +43,36 @@ def test_encoder_is_permutation_equivariant_and_ignores_masked_agents():
     assert torch.isfinite(solo).all() and (solo[:, 0, :16] == 0).all()  # nobody else: empty social embedding
 
 
+@pytest.mark.parametrize("radius", [None, 60.0])
+def test_the_k_nearest_encoder_equals_the_dense_one_on_a_scene_of_the_k_nearest(radius):
+    torch.manual_seed(0)
+    state, size = random_scene(n=12, t=2, seed=3)
+    alive = torch.ones(2, 12, dtype=torch.bool)
+    alive[:, 7] = False
+    context = MARKINGS.expand(2, 4)
+    dense = SocialEncoder(context_dim=4, hidden=16)
+    near = SocialEncoder(context_dim=4, hidden=16, neighbours=4, radius=radius)
+    near.load_state_dict(dense.state_dict())
+    out = near(state, state, alive, size, size, context)
+    for t in range(2):
+        for i in (0, 5, 11):
+            distance = (state[t, :, :2] - state[t, i, :2]).norm(dim=-1)
+            candidates = alive[t].clone()
+            candidates[i] = False
+            if radius is not None:
+                candidates &= distance <= radius
+            order = distance.masked_fill(~candidates, float("inf")).argsort()
+            keep = [int(j) for j in order[:4] if candidates[j]]
+            only = torch.zeros(12, dtype=torch.bool)
+            only[[i, *keep]] = True
+            reference = dense(state[t], state[t], only, size[t], size[t], context[t])
+            torch.testing.assert_close(out[t, i], reference[i], atol=1e-5, rtol=1e-5)
+    every = SocialEncoder(context_dim=4, hidden=16, neighbours=11)  # k = every other agent: the dense encoder
+    every.load_state_dict(dense.state_dict())
+    torch.testing.assert_close(every(state, state, alive, size, size, context),
+                               dense(state, state, alive, size, size, context))
+
+
 def test_headways_ttc_collisions_and_off_road_match_hand_computed_values():
     # three cars in lane 1 (y = 6) at x = 0, 30, 100 (length 4), one car in lane 0 at x = 10
     state = torch.tensor([[0.0, 6.0, 30.0, 0.0], [30.0, 6.0, 25.0, 0.0], [100.0, 6.0, 35.0, 0.0], [10.0, 2.0, 20.0, 0.0]])
@@ -86,32 +116,36 @@ def tiny_traffic(tmp_path_factory):
 def test_rollout_moves_only_the_generated_agents_and_follows_the_transition(tiny_traffic):
     torch.manual_seed(0)
     model = LatentMultiAgentAIRL(latent_dim=2, hidden=16)
-    model.action_scale.copy_(tiny_traffic.action_scale)
+    model.adopt_action_statistics(tiny_traffic)
     batch = next(iter(tiny_traffic.train_dataloader()))
-    states, actions = model.rollout(batch, model.prior_sample(batch), noise=0.0)
+    states, actions = model.rollout(batch, model.prior_sample(batch), sample=False)
     ego = batch["train"]
     others = ~ego[:, None, :].expand_as(batch["alive"]) & batch["alive"]
     torch.testing.assert_close(states[others], batch["state"][others])  # held at their expert states
     step = states[:, 1:] - states[:, :-1]
     e = ego[:, None, :].expand(-1, step.shape[1], -1)
-    torch.testing.assert_close(step[e], (actions * model.action_scale)[e])  # s_t+1 = s_t + a_t (section 6.1)
+    physical = model.action_mean + actions * model.action_scale  # the normalised action, de-normalised
+    torch.testing.assert_close(step[e], physical[e])  # s_t+1 = s_t + a_t (section 6.1)
     assert states.requires_grad  # differentiable rollouts
 
 
-def test_a_tiny_algorithm_1_run_decreases_the_kl_and_moves_the_discriminator(tiny_traffic):
+def test_a_tiny_algorithm_1_run_trains_both_players(tiny_traffic):
+    """On one batch, 25 iterations: D ranks the expert above the generated trajectories on average,
+    and the generator (adversarial + reconstruction) moves towards the expert."""
     torch.manual_seed(0)
     model = LatentMultiAgentAIRL(latent_dim=2, hidden=16, lr=3e-3, disc_lr=3e-3)
-    model.action_scale.copy_(tiny_traffic.action_scale)
+    model.adopt_action_statistics(tiny_traffic)
     batch = next(iter(b for b in tiny_traffic.train_dataloader() if b["train"].any()))
     optimizers = model.configure_optimizers()
     history = []
     for _ in range(25):
         out = model.update(batch, optimizers)
-        history.append(tuple(float(out[k].detach()) for k in ("loss_d", "loss_q", "d_expert", "d_generated")))
-    first, last = history[0], history[-1]
-    assert last[0] < first[0]  # D learns to tell expert from generated
-    assert last[2] > last[3]  # and scores the expert higher
-    assert min(h[1] for h in history[-5:]) < history[0][1] or history[0][1] < 1e-3  # L_Q goes down
+        history.append({k: float(out[k].detach()) for k in ("loss_d", "d_expert", "d_generated", "reconstruction_m")})
+    assert all(math.isfinite(v) for h in history for v in h.values())
+    assert sum(h["d_expert"] - h["d_generated"] for h in history) > 0  # D tells them apart
+    early = sum(h["reconstruction_m"] for h in history[:5]) / 5
+    late = sum(h["reconstruction_m"] for h in history[-5:]) / 5
+    assert late < early  # tau_hat_E comes closer to tau_E
 
 
 def test_ablation_configs_build_the_paper_variants():
@@ -127,9 +161,9 @@ def test_label_smoothing_lowers_the_expert_target_by_eps(tiny_traffic):
     is eps * mean(l) over the ego agents (BCE(l, y) = softplus(l) - y * l)."""
     torch.manual_seed(0)
     batch = next(iter(b for b in tiny_traffic.train_dataloader() if b["train"].any()))
-    plain = LatentMultiAgentAIRL(latent_dim=2, hidden=16)
-    plain.action_scale.copy_(tiny_traffic.action_scale)
-    smooth = LatentMultiAgentAIRL(latent_dim=2, hidden=16, label_smoothing=0.2)
+    plain = LatentMultiAgentAIRL(latent_dim=2, hidden=16, expert_noise=False)  # the recorded expert: no draw
+    plain.adopt_action_statistics(tiny_traffic)
+    smooth = LatentMultiAgentAIRL(latent_dim=2, hidden=16, label_smoothing=0.2, expert_noise=False)
     smooth.load_state_dict(plain.state_dict())
     with torch.no_grad():
         gen = plain.generate(batch)
@@ -144,8 +178,8 @@ def test_r1_and_r2_penalties_are_the_squared_reward_gradient_and_train_the_rewar
     batch = next(iter(b for b in tiny_traffic.train_dataloader() if b["train"].any()))
     key = "gradient_penalty" if where == "expert" else "gradient_penalty_generated"
     other = "gradient_penalty_generated" if where == "expert" else "gradient_penalty"
-    model = LatentMultiAgentAIRL(latent_dim=0, hidden=16, **{key: 10.0})
-    model.action_scale.copy_(tiny_traffic.action_scale)
+    model = LatentMultiAgentAIRL(latent_dim=0, hidden=16, expert_noise=False, **{key: 10.0})
+    model.adopt_action_statistics(tiny_traffic)
     gen = model.generate(batch)
     out = model.discriminator_loss(batch, gen)
     assert other not in out  # each penalty only where it is turned on
@@ -167,7 +201,7 @@ def test_free_bits_stop_the_kl_pushing_q_below_lambda(tiny_traffic):
     batch = next(iter(b for b in tiny_traffic.train_dataloader() if b["train"].any()))
     for free_bits, expect_gradient in ((0.0, True), (50.0, False)):
         model = LatentMultiAgentAIRL(latent_dim=2, hidden=16, kl_free_bits=free_bits)
-        model.action_scale.copy_(tiny_traffic.action_scale)
+        model.adopt_action_statistics(tiny_traffic)
         out = model.generator_loss(batch, model.generate(batch))
         assert float(out["loss_q"]) == pytest.approx(max(float(out["kl"]), 2 * free_bits) if free_bits else float(out["kl"]), rel=1e-5)
         grads = torch.autograd.grad(out["loss_q"], list(model.inference.parameters()), allow_unused=True)
@@ -179,7 +213,7 @@ def test_reward_bound_squashes_the_reward_to_b_tanh_of_the_raw_reward(tiny_traff
     torch.manual_seed(0)
     batch = next(iter(b for b in tiny_traffic.train_dataloader() if b["train"].any()))
     model = LatentMultiAgentAIRL(latent_dim=0, hidden=16, reward_bound=2.0)
-    model.action_scale.copy_(tiny_traffic.action_scale)
+    model.adopt_action_statistics(tiny_traffic)
     with torch.no_grad():
         model.reward.head[-1].bias.fill_(5.0)  # raw rewards far above the bound
         raw = model.reward(model.encodings(model.reward.encoder, batch["state"], batch), None)
@@ -192,7 +226,7 @@ def test_discriminator_every_n_steps_the_reward_on_every_nth_iteration_only(tiny
     torch.manual_seed(0)
     batch = next(iter(b for b in tiny_traffic.train_dataloader() if b["train"].any()))
     model = LatentMultiAgentAIRL(latent_dim=0, hidden=16, discriminator_every=2)
-    model.action_scale.copy_(tiny_traffic.action_scale)
+    model.adopt_action_statistics(tiny_traffic)
     optimizers = model.configure_optimizers()
     moved = []
     for _ in range(4):
@@ -214,3 +248,126 @@ def test_stabiliser_settings_are_checked():
         LatentMultiAgentAIRL(gradient_penalty_generated=-1.0)
     with pytest.raises(ValueError, match="reward_bound"):
         LatentMultiAgentAIRL(reward_bound=-1.0)
+
+
+@pytest.mark.parametrize("learn", [False, True])
+def test_the_discriminators_pi_is_the_density_the_rollouts_sample_from(tiny_traffic, learn):
+    """One Gaussian in both places (eq. 11): the first rollout step's actions, drawn many times from
+    the same state and z, have the policy's mean and the std inside log pi; log pi is that
+    Gaussian's log density; and the adversarial term's gradient reaches the policy mean."""
+    torch.manual_seed(0)
+    model = LatentMultiAgentAIRL(latent_dim=2, hidden=16, policy_std=0.3, learn_policy_std=learn)
+    model.adopt_action_statistics(tiny_traffic)
+    batch = next(iter(b for b in tiny_traffic.train_dataloader() if b["train"].any()))
+    ego = batch["train"]
+    z = model.prior_sample(batch)
+    with torch.no_grad():
+        first = torch.stack([model.rollout(batch, z, sample=True)[1][:, 0] for _ in range(300)])  # [S, B, N, 4]
+        mean = model.rollout(batch, z, sample=False)[1][:, 0]
+    draws = first[:, ego]  # [S, agents, 4]
+    torch.testing.assert_close(draws.mean(0), mean[ego], atol=0.3 * 4 / 300 ** 0.5, rtol=0)
+    assert draws.std(0).mean() == pytest.approx(0.3, rel=0.06)  # the std D uses, not another one
+    states, actions = model.rollout(batch, z, sample=True)
+    log_pi = model.log_policy(states, actions, batch, z)  # [B, T-1, N]
+    teacher = model.policy.sequence(model.encodings(model.policy.encoder, states, batch)[:, :-1], z)
+    expected = torch.distributions.Normal(teacher, torch.full_like(teacher, 0.3)).log_prob(actions).sum(-1)
+    torch.testing.assert_close(log_pi, expected)
+    out = model.generator_loss(batch, model.generate(batch))
+    head_bias = model.policy.head[-1].bias
+    wrt = [head_bias, model.log_policy_std] if learn else [head_bias]
+    grads = torch.autograd.grad(out["adversarial"], wrt)
+    assert float(grads[0].abs().sum()) > 0  # reaches the policy mean
+    assert model.log_policy_std.requires_grad == learn
+    if learn:
+        assert float(grads[1].abs().sum()) > 0  # and a learned std
+
+
+def test_actions_are_centred_and_scaled_by_the_experts_statistics(tiny_traffic):
+    model = LatentMultiAgentAIRL(latent_dim=0, hidden=16)
+    model.adopt_action_statistics(tiny_traffic)
+    seen = []
+    for batch in tiny_traffic.train_dataloader():
+        normalised = model.expert_actions(batch)
+        ego = batch["train"][:, None, :].expand(-1, normalised.shape[1], -1)
+        both = batch["alive"][:, 1:] & batch["alive"][:, :-1] & ego
+        torch.testing.assert_close(model.physical(normalised)[both], batch["action"][both])  # exact inverse
+        seen.append(normalised[both])
+    seen = torch.cat(seen)
+    assert seen.mean(0).abs().max() < 0.5  # centred: dx alone sat about 6 std off before
+    assert 0.5 < float(seen.std(0).mean()) < 2.0  # and in units of the expert's std
+
+
+def test_the_papers_reconstruction_is_the_trajectory_norm(tiny_traffic):
+    model = LatentMultiAgentAIRL(latent_dim=0, hidden=16)
+    batch = next(iter(b for b in tiny_traffic.train_dataloader() if b["train"].any()))
+    shifted = batch["state"] + torch.tensor([1.0, 0.0, 0.0, 0.0])  # every step 1 m ahead
+    steps = batch["state"].shape[1]
+    assert float(model.reconstruction_term(shifted, batch)) == pytest.approx(steps ** 0.5, rel=1e-5)  # ||(1,..,1)||
+    mean_position = LatentMultiAgentAIRL(latent_dim=0, hidden=16, reconstruction="mean_position")
+    assert float(mean_position.reconstruction_term(shifted, batch)) == pytest.approx(0.1, rel=1e-5)  # 1 m / 10
+
+
+def test_behaviour_cloning_warm_start_steps_the_policy_not_the_reward(tiny_traffic):
+    torch.manual_seed(0)
+    model = LatentMultiAgentAIRL(latent_dim=2, hidden=16, bc_warmup_steps=2)
+    model.adopt_action_statistics(tiny_traffic)
+    batch = next(iter(b for b in tiny_traffic.train_dataloader() if b["train"].any()))
+    optimizers = model.configure_optimizers()
+    reward = [p.detach().clone() for p in model.reward.parameters()]
+    nll = [float(model.update(batch, optimizers)["bc_nll"]) for _ in range(2)]
+    assert all(torch.equal(a, p) for a, p in zip(reward, model.reward.parameters()))  # D untouched
+    assert nll[1] < nll[0]  # cloning the expert's actions
+    assert "loss_d" in model.update(batch, optimizers)  # then Algorithm 1
+
+
+class OraclePolicy(torch.nn.Module):
+    """A generator whose mean action is the expert's own (normalised) action at every step."""
+
+    def __init__(self, encoder) -> None:
+        super().__init__()
+        self.encoder = encoder
+        self.actions = None  # [B, T-1, N, 4], set per batch
+
+    def step(self, encoding, z, memory=None):
+        t = 0 if memory is None else memory
+        return self.actions[:, t], t + 1
+
+    def sequence(self, encodings, z):
+        return self.actions[:, : encodings.shape[1]]
+
+
+def oracle_discriminator(dm, expert_noise: bool, iterations: int = 120) -> tuple[float, float]:
+    """Train D alone against the oracle generator (expert actions + the generator's noise) on the
+    training scenes; mean D(expert), D(oracle) on the held-out (validation and test) scenes."""
+    torch.manual_seed(0)
+    model = LatentMultiAgentAIRL(latent_dim=0, hidden=16, policy_std=0.1, disc_lr=3e-3, expert_noise=expert_noise)
+    model.adopt_action_statistics(dm)
+    model.policy = OraclePolicy(model.policy.encoder)
+    opt = torch.optim.Adam(model.reward.parameters(), lr=3e-3)
+    train = [b for b in dm.train_dataloader() if b["train"].any()]
+    for i in range(iterations):
+        batch = train[i % len(train)]
+        model.policy.actions = model.expert_actions(batch)
+        out = model.discriminator_loss(batch, model.generate(batch))
+        opt.zero_grad()
+        out["loss_d"].backward()
+        opt.step()
+    held = [b for loader in (dm.val_dataloader(), dm.test_dataloader()) for b in loader if b["train"].any()]
+    scores = []
+    with torch.no_grad():
+        for batch in held:
+            model.policy.actions = model.expert_actions(batch)
+            out = model.discriminator_loss(batch, model.generate(batch))
+            scores.append((float(out["d_expert"]), float(out["d_generated"])))
+    return sum(s[0] for s in scores) / len(scores), sum(s[1] for s in scores) / len(scores)
+
+
+def test_an_oracle_generator_leaves_a_trained_discriminator_unable_to_separate(tiny_traffic):
+    d_expert, d_oracle = oracle_discriminator(tiny_traffic, expert_noise=True)
+    assert abs(d_expert - d_oracle) < 0.05, (d_expert, d_oracle)
+    # L_D weighs one expert set against two generated ones (eqs. 12-14): on indistinguishable sets
+    # its optimum is D = 1/3 everywhere, not 1/2
+    assert abs(d_expert - 1 / 3) < 0.1 and abs(d_oracle - 1 / 3) < 0.1, (d_expert, d_oracle)
+    # without instance noise the noise-free expert sits at the mode of pi and is ranked below the oracle
+    d_expert, d_oracle = oracle_discriminator(tiny_traffic, expert_noise=False)
+    assert d_oracle - d_expert > 0.15, (d_expert, d_oracle)

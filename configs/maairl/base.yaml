@@ -32,7 +32,7 @@ model:
     hidden: 64
     lr: 0.001
     disc_lr: 0.001
-    rollout_noise: 0.1
+    policy_std: 0.1        # sigma of pi(a | s, z), normalised units: rollouts sample from it and D scores with it
     reconstruction_weight: 1.0
     eval_samples: 10
 checkpoint:

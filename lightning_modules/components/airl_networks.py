@@ -8,6 +8,7 @@ its own :class:`~lightning_modules.components.social_encoder.SocialEncoder`.
   final state to the mean and log standard deviation of a Gaussian over z.
 * reward r(s_t, s_t+1 | z): a feed-forward net on [encoding_t, encoding_t+1, z].
 
+``**neighbourhood`` (``neighbours``, ``radius``) goes to each encoder: None attends to every agent.
 Encodings are per agent: the LSTMs run over time for every agent of every scene at once
 (``[B, T, N, E]`` is folded to ``B * N`` sequences).
 """
@@ -34,9 +35,9 @@ def unfold_agents(x: torch.Tensor, b: int, n: int) -> torch.Tensor:
 
 class LatentPolicy(nn.Module):
     def __init__(self, context_dim: int, latent_dim: int, action_dim: int = 4, hidden: int = 64,
-                 recurrent: bool = True) -> None:
+                 recurrent: bool = True, **neighbourhood) -> None:
         super().__init__()
-        self.encoder = SocialEncoder(context_dim, hidden=hidden)
+        self.encoder = SocialEncoder(context_dim, hidden=hidden, **neighbourhood)
         self.recurrent = recurrent
         self.lstm = nn.LSTM(self.encoder.out_dim, hidden, batch_first=True) if recurrent else None
         in_dim = hidden if recurrent else self.encoder.out_dim
@@ -68,9 +69,9 @@ class LatentPolicy(nn.Module):
 
 
 class InferenceNetwork(nn.Module):
-    def __init__(self, context_dim: int, latent_dim: int, hidden: int = 64) -> None:
+    def __init__(self, context_dim: int, latent_dim: int, hidden: int = 64, **neighbourhood) -> None:
         super().__init__()
-        self.encoder = SocialEncoder(context_dim, hidden=hidden)
+        self.encoder = SocialEncoder(context_dim, hidden=hidden, **neighbourhood)
         self.lstm = nn.LSTM(self.encoder.out_dim, hidden, batch_first=True)
         self.head = mlp(hidden, (hidden,), 2 * latent_dim)
 
@@ -83,9 +84,9 @@ class InferenceNetwork(nn.Module):
 
 
 class RewardNetwork(nn.Module):
-    def __init__(self, context_dim: int, latent_dim: int, hidden: int = 64) -> None:
+    def __init__(self, context_dim: int, latent_dim: int, hidden: int = 64, **neighbourhood) -> None:
         super().__init__()
-        self.encoder = SocialEncoder(context_dim, hidden=hidden)
+        self.encoder = SocialEncoder(context_dim, hidden=hidden, **neighbourhood)
         self.head = mlp(2 * self.encoder.out_dim + latent_dim, (hidden, hidden), 1)
         self.latent_dim = latent_dim
 

@@ -10,8 +10,14 @@ For agent i among the alive agents j (mask m^j = 1 for an agent that is not in t
 
 with f(s^i, s^j) = (l^j - l^i, v^j - v^i) and, as the paper found useful for vehicles with extent
 (section 6.2), the gaps between the two bounding boxes' edges. The output is [h_s^i, h_c^i].
-Everything is batched over leading dimensions (batch, time) and over agents; the cost per step
-is O(N^2) in the number of agents N.
+Everything is batched over leading dimensions (batch, time) and over agents.
+
+Neighbourhood: with ``neighbours=None`` every alive j != i is attended to (the paper), O(N^2)
+pair embeddings per step. With ``neighbours=k`` only the k nearest alive agents (by centre
+distance, within ``radius`` metres when given) enter the sum: a softmax over k instead of N, the
+pair networks run on N * k pairs, so the cost grows linearly in N (HighD records 8 neighbours
+per vehicle: preceding, following and the six beside it). Distances are still computed for all
+pairs, but that is one subtraction per pair, not three networks.
 
 The ego agent's own state and the others' may come from different tensors (``ego`` and
 ``others``): in a rollout the ego is generated and the others are held at their expert states.
@@ -29,13 +35,10 @@ from lightning_modules.components.mlp import mlp
 STATE_SCALE = torch.tensor([100.0, 4.0, 10.0, 1.0])  # x, y (m), vx, vy (m/s) -> order 1
 
 
-def relative_features(ego: torch.Tensor, others: torch.Tensor, ego_size: torch.Tensor,
-                      others_size: torch.Tensor) -> torch.Tensor:
-    """``f(s^i, s^j)`` for all pairs: ``ego [..., N, 4]``, ``others [..., N, 4]`` -> ``[..., N, N, 8]``:
-    (dx, dy, dvx, dvy) and the signed gaps between the boxes' front/rear and left/right edges."""
-    d = others.unsqueeze(-3) - ego.unsqueeze(-2)  # [..., i, j, 4]: s^j - s^i
-    half_i = (ego_size / 2).unsqueeze(-2)  # [..., i, 1, 2]
-    half_j = (others_size / 2).unsqueeze(-3)  # [..., 1, j, 2]
+def pair_features(d: torch.Tensor, half_i: torch.Tensor, half_j: torch.Tensor) -> torch.Tensor:
+    """``f`` of aligned pairs: ``d = s^j - s^i [..., 4]``, half sizes ``[..., 2]`` of i and j ->
+    ``[..., 8]``: (dx, dy, dvx, dvy) and the signed gaps between the boxes' front/rear and
+    left/right edges, scaled to order 1."""
     gap_front = d[..., 0] - half_i[..., 0] - half_j[..., 0]  # j's rear ahead of i's front
     gap_rear = -d[..., 0] - half_i[..., 0] - half_j[..., 0]
     gap_side = d[..., 1] - half_i[..., 1] - half_j[..., 1]
@@ -44,37 +47,77 @@ def relative_features(ego: torch.Tensor, others: torch.Tensor, ego_size: torch.T
     return torch.cat([d / scale, torch.stack([gap_front, gap_rear, gap_side, gap_other_side], -1) / scale[:2].repeat(2)], -1)
 
 
+def relative_features(ego: torch.Tensor, others: torch.Tensor, ego_size: torch.Tensor,
+                      others_size: torch.Tensor) -> torch.Tensor:
+    """``f(s^i, s^j)`` for all pairs: ``ego [..., N, 4]``, ``others [..., N, 4]`` -> ``[..., N, N, 8]``
+    (see :func:`pair_features`)."""
+    d = others.unsqueeze(-3) - ego.unsqueeze(-2)  # [..., i, j, 4]: s^j - s^i
+    return pair_features(d, (ego_size / 2).unsqueeze(-2), (others_size / 2).unsqueeze(-3))
+
+
 class SocialEncoder(nn.Module):
     """``forward(ego, others, alive, ego_size, others_size, context) -> [..., N, 2 * hidden]``.
 
     ``ego``, ``others [..., N, 4]``; ``alive [..., N]``; sizes ``[..., N, 2]`` (length, width);
     ``context [..., L]`` with ego's leading dimensions (or 1 where it is the same for all)."""
 
-    def __init__(self, context_dim: int, state_dim: int = 4, hidden: int = 64, layers: Sequence[int] = (64,)) -> None:
+    def __init__(self, context_dim: int, state_dim: int = 4, hidden: int = 64, layers: Sequence[int] = (64,),
+                 neighbours: int | None = None, radius: float | None = None) -> None:
         super().__init__()
+        if neighbours is not None and neighbours < 1:
+            raise ValueError(f"neighbours must be >= 1 (None: every agent), got {neighbours}")
+        if radius is not None and radius <= 0:
+            raise ValueError(f"radius must be > 0 metres (None: no limit), got {radius}")
         rel_dim = 2 * state_dim
         self.embed_state = mlp(state_dim, layers, hidden)  # e_s
         self.relative = mlp(hidden + rel_dim, layers, hidden)  # g_h
         self.weight_logits = mlp(rel_dim, layers, 1)  # g_w
         self.context = mlp(state_dim + context_dim, layers, hidden)  # g_c
         self.out_dim = 2 * hidden
+        self.neighbours, self.radius = neighbours, radius
 
     def forward(self, ego: torch.Tensor, others: torch.Tensor, alive: torch.Tensor, ego_size: torch.Tensor,
                 others_size: torch.Tensor, context: torch.Tensor) -> torch.Tensor:
         scale = STATE_SCALE.to(ego)
         alive_f = alive.unsqueeze(-1)
         ego_n = torch.where(alive_f, ego, torch.zeros_like(ego)) / scale  # null states never reach a layer
-        others_n = torch.where(alive_f, others, torch.zeros_like(others)) / scale
-        rel = relative_features(torch.where(alive_f, ego, 0.0), torch.where(alive_f, others, 0.0), ego_size, others_size)
+        ego_z = torch.where(alive_f, ego, 0.0)
+        others_z = torch.where(alive_f, others, 0.0)
         n = ego.shape[-2]
-        h_state = self.embed_state(others_n)  # [..., N, H]
-        h_pair = self.relative(torch.cat([h_state.unsqueeze(-3).expand(*rel.shape[:-1], -1), rel], -1))  # [..., i, j, H]
-        logits = self.weight_logits(rel).squeeze(-1)  # [..., i, j]
-        valid = alive.unsqueeze(-2) & ~torch.eye(n, dtype=torch.bool, device=ego.device)  # alive j, j != i
-        logits = logits.masked_fill(~valid, float("-inf"))
-        weights = torch.softmax(logits, dim=-1)
-        weights = torch.nan_to_num(weights, nan=0.0)  # an agent alone in the scene: empty social sum
-        social = (weights.unsqueeze(-1) * h_pair).sum(dim=-2)  # [..., i, H]
+        valid = alive.unsqueeze(-2) & ~torch.eye(n, dtype=torch.bool, device=ego.device)  # [..., i, j]: alive j != i
+        if self.neighbours is None or self.neighbours >= n - 1:
+            social = self._social_dense(ego_z, others_z, ego_size, others_size, valid, scale)
+        else:
+            social = self._social_nearest(ego_z, others_z, ego_size, others_size, valid, scale)
         ctx = context.unsqueeze(-2).expand(*ego_n.shape[:-1], -1)
         h_context = self.context(torch.cat([ego_n, ctx / scale[1]], -1))
         return torch.cat([social, h_context], -1)
+
+    def _attend(self, h_state_j: torch.Tensor, rel: torch.Tensor, valid: torch.Tensor) -> torch.Tensor:
+        """sum_j softmax_j(g_w(f)) g_h(h_state^j, f) over the candidates j (last but one dim)."""
+        h_pair = self.relative(torch.cat([h_state_j, rel], -1))  # [..., i, j, H]
+        logits = self.weight_logits(rel).squeeze(-1).masked_fill(~valid, float("-inf"))
+        weights = torch.nan_to_num(torch.softmax(logits, dim=-1), nan=0.0)  # nobody else: empty social sum
+        return (weights.unsqueeze(-1) * h_pair).sum(dim=-2)  # [..., i, H]
+
+    def _social_dense(self, ego, others, ego_size, others_size, valid, scale) -> torch.Tensor:
+        rel = relative_features(ego, others, ego_size, others_size)  # [..., i, j, 8]
+        h_state = self.embed_state(others / scale)  # [..., j, H]
+        return self._attend(h_state.unsqueeze(-3).expand(*rel.shape[:-1], -1), rel, valid)
+
+    def _social_nearest(self, ego, others, ego_size, others_size, valid, scale) -> torch.Tensor:
+        k = self.neighbours
+        distance = (others[..., :2].unsqueeze(-3) - ego[..., :2].unsqueeze(-2)).norm(dim=-1)  # [..., i, j]
+        candidates = valid if self.radius is None else valid & (distance <= self.radius)
+        nearest = distance.masked_fill(~candidates, float("inf")).topk(k, dim=-1, largest=False).indices  # [..., i, k]
+        chosen = candidates.gather(-1, nearest)
+        lead = nearest.shape[:-2]
+
+        def pick(x: torch.Tensor) -> torch.Tensor:  # x [..., j, F] -> [..., i, k, F]
+            expanded = x.unsqueeze(-3).expand(*lead, x.shape[-2], x.shape[-2], x.shape[-1])
+            return expanded.gather(-2, nearest.unsqueeze(-1).expand(*nearest.shape, x.shape[-1]))
+
+        picked, picked_size = pick(others), pick(others_size.expand(*others.shape[:-1], 2))
+        half_i = (ego_size.expand(*ego.shape[:-1], 2) / 2).unsqueeze(-2)
+        rel = pair_features(picked - ego.unsqueeze(-2), half_i, picked_size / 2)  # [..., i, k, 8]
+        return self._attend(self.embed_state(picked / scale), rel, chosen)

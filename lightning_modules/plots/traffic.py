@@ -75,3 +75,33 @@ def reward_heatmap(model, batch: dict, cells: int = 41):
     fig.colorbar(image, ax=ax, label="r(s_t, s_t+1)")
     fig.tight_layout()
     return fig
+
+
+HEALTH_PANELS = (
+    ("discriminator", ("train/d_expert_epoch", "train/d_generated_epoch", "train/d_expert_hat_epoch")),
+    ("adversarial term -log D(tau, z)", ("train/adversarial_epoch",)),
+    ("KL(q || p) (nats)", ("train/kl_epoch",)),
+    ("reward gradient norm at generated states", ("train/reward_grad_norm_epoch",)),
+)
+
+
+def training_health(history: dict[str, list[tuple[int, float]]]):
+    """Per-epoch health of Algorithm 1 from ``{metric: [(epoch, value), ...]}``: D's outputs with the
+    healthy band 0.1-0.9, the adversarial term, KL(q || p) and the reward's gradient norm."""
+    plt = _plt()
+    fig, axes = plt.subplots(1, len(HEALTH_PANELS), figsize=(4 * len(HEALTH_PANELS), 3), squeeze=False)
+    for ax, (title, keys) in zip(axes[0], HEALTH_PANELS):
+        for key in keys:
+            points = history.get(key) or []
+            if points:
+                epochs, values = zip(*points)
+                ax.plot(epochs, values, marker="o", ms=3, label=key.split("/")[1].removesuffix("_epoch"))
+        if title == "discriminator":
+            ax.axhspan(0.1, 0.9, color="tab:green", alpha=0.08, label="healthy D(generated)")
+            ax.set_ylim(-0.02, 1.02)
+        ax.set_title(title, fontsize=9)
+        ax.set_xlabel("epoch")
+        if ax.get_legend_handles_labels()[0]:
+            ax.legend(fontsize=7)
+    fig.tight_layout()
+    return fig
