@@ -7,8 +7,8 @@
   batch of scenes with 10, 50, 100 and 200 agents each, and the peak resident memory of a fresh
   process doing it, for the dense encoder (every agent attends to every other: O(N^2)) and the
   neighbourhood encoder (the k nearest, ``--neighbours``, default 8: linear in N), in one run.
-  The dense encoder is not run where its memory, extrapolated as N^2 from the largest size
-  measured, would pass ``--max-gib``.
+  The dense encoder is not run where its memory, its growth over the smallest size extrapolated as
+  N^2 from the largest size measured, would pass ``--max-gib``.
 
     .venv/bin/python benchmarks/traffic_throughput.py [--seconds 20] [--batch 4] [--steps 16] [--neighbours 8]
 """
@@ -104,7 +104,8 @@ def main() -> None:
             measured = results.get(name)
             if neighbours is None and measured:
                 largest = max(measured)
-                estimate = measured[largest][1] / 1024 * (agents / largest) ** 2
+                base = min(peak for _, peak in measured.values())  # the process before N matters
+                estimate = (base + (measured[largest][1] - base) * (agents / largest) ** 2) / 1024
                 if estimate > args.max_gib:
                     print(f"training step, {name:>10}, {agents:3d} agents: not run (about {estimate:.0f} GiB, "
                           f"over --max-gib {args.max_gib:g})")

@@ -211,16 +211,19 @@ class LatentMultiAgentAIRL(pl.LightningModule):
         return encoder(ego, batch["state"], batch["alive"], size, size, batch["context"][:, None])
 
     def rollout(self, batch: dict, z: torch.Tensor | None, sample: bool,
-                mean_actions: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor]:
+                mean_actions: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         """Autoregressive rollout of the ego agents from their expert state at t = 0; ``sample``
         draws a ~ N(mu, sigma^2) (reparameterised), else takes the mean mu, which is the policy's
         unless ``mean_actions [B, T-1, N, 4]`` (normalised) is given. Returns ``states [B, T, N,
-        4]`` and normalised ``actions [B, T-1, N, 4]``."""
+        4]``, normalised ``actions [B, T-1, N, 4]`` and ``log_pi [B, T-1, N]``, log N(a; mu,
+        sigma^2) of each drawn action: the same number :meth:`log_policy` computes again from the
+        states (tested), without a second pass of the policy (its gradient with respect to mu
+        cancels exactly, a - mu = sigma eps; only a learned sigma gets one)."""
         expert, alive, ego = batch["state"], batch["alive"], batch["train"]
         size = batch["size"]
         context = batch["context"]
         current = expert[:, 0]
-        states, actions, memory = [current], [], None
+        states, actions, log_pis, memory = [current], [], [], None
         for t in range(expert.shape[1] - 1):
             ego_state = torch.where(ego[..., None], current, expert[:, t])
             if mean_actions is None:
@@ -233,7 +236,8 @@ class LatentMultiAgentAIRL(pl.LightningModule):
             current = torch.where(ego[..., None], nxt, expert[:, t + 1])
             states.append(current)
             actions.append(action)
-        return torch.stack(states, 1), torch.stack(actions, 1)
+            log_pis.append(gaussian_log_density(action, mean, self.log_policy_std))
+        return torch.stack(states, 1), torch.stack(actions, 1), torch.stack(log_pis, 1)
 
     def expert_for_discriminator(self, batch: dict) -> tuple[torch.Tensor, torch.Tensor]:
         """The expert trajectory D scores: with ``expert_noise``, the expert's own actions replayed
@@ -241,7 +245,7 @@ class LatentMultiAgentAIRL(pl.LightningModule):
         N(a_E, sigma^2)); without, the recorded trajectory and actions."""
         if self.hparams.expert_noise:
             with torch.no_grad():
-                return self.rollout(batch, None, sample=True, mean_actions=self.expert_actions(batch))
+                return self.rollout(batch, None, sample=True, mean_actions=self.expert_actions(batch))[:2]
         return batch["state"], self.expert_actions(batch)
 
     def log_policy(self, states: torch.Tensor, actions: torch.Tensor, batch: dict, z) -> torch.Tensor:
@@ -289,10 +293,10 @@ class LatentMultiAgentAIRL(pl.LightningModule):
         q = self.infer(batch)
         z_e = q.rsample() if q is not None else None
         z = self.prior_sample(batch)
-        tau, tau_a = self.rollout(batch, z, sample=True)
-        tau_e_hat, tau_e_hat_a = self.rollout(batch, z_e, sample=True) if self.latent else (tau, tau_a)
-        return {"q": q, "z": z, "z_e": z_e, "tau": tau, "tau_a": tau_a, "tau_e_hat": tau_e_hat,
-                "tau_e_hat_a": tau_e_hat_a}
+        tau, tau_a, tau_log_pi = self.rollout(batch, z, sample=True)
+        hat = self.rollout(batch, z_e, sample=True) if self.latent else (tau, tau_a, tau_log_pi)
+        return {"q": q, "z": z, "z_e": z_e, "tau": tau, "tau_a": tau_a, "tau_log_pi": tau_log_pi,
+                "tau_e_hat": hat[0], "tau_e_hat_a": hat[1], "tau_e_hat_log_pi": hat[2]}
 
     def bce(self, logits: torch.Tensor, target: float, ego: torch.Tensor) -> torch.Tensor:
         loss = F.binary_cross_entropy_with_logits(logits, torch.full_like(logits, target), reduction="none")
@@ -308,12 +312,16 @@ class LatentMultiAgentAIRL(pl.LightningModule):
         shown_states, shown_actions = self.expert_for_discriminator(batch)
         expert_states = shown_states.detach().requires_grad_(r1)
         generated_states = gen["tau"].detach().requires_grad_(grad_on)  # for R2 and the health measure
-        # rewards kept apart from the logits: the penalties differentiate them
+        # log pi is a constant of L_D (D steps the reward only): no graph for it; the rewards are kept
+        # apart from the logits because the penalties differentiate them
+        with torch.no_grad():
+            log_pi_e = self.log_policy(shown_states, shown_actions, batch, zd)
+        log_pi_hat, log_pi_gen = gen["tau_e_hat_log_pi"].detach(), gen["tau_log_pi"].detach()
         reward_e = self.reward_of(expert_states, batch, zd)
-        logit_e = reward_e - self.log_policy(expert_states, shown_actions, batch, zd)
-        logit_hat = self.discriminator_logits(gen["tau_e_hat"].detach(), gen["tau_e_hat_a"].detach(), batch, zd)
+        logit_e = reward_e - log_pi_e
+        logit_hat = self.reward_of(gen["tau_e_hat"].detach(), batch, zd) - log_pi_hat
         reward_gen = self.reward_of(generated_states, batch, gen["z"])
-        logit_gen = reward_gen - self.log_policy(generated_states, gen["tau_a"].detach(), batch, gen["z"])
+        logit_gen = reward_gen - log_pi_gen
         target = 1.0 - self.hparams.label_smoothing
         loss = self.bce(logit_e, target, ego) + self.bce(logit_hat, 0.0, ego) + self.bce(logit_gen, 0.0, ego)
         out = {}
@@ -349,7 +357,8 @@ class LatentMultiAgentAIRL(pl.LightningModule):
         """L_G = -log D(tau, z) + reconstruction (eqs. 15-16) and L_Q = KL(q || p) (eq. 10);
         ``reconstruction_m`` is the mean position error in metres, logged whatever the term."""
         ego = batch["train"]
-        adversarial = self.bce(self.discriminator_logits(gen["tau"], gen["tau_a"], batch, gen["z"]), 1.0, ego)
+        logits = self.reward_of(gen["tau"], batch, gen["z"]) - gen["tau_log_pi"]  # eq. 11 at the drawn actions
+        adversarial = self.bce(logits, 1.0, ego)
         position_error = self.masked_mean(self.position_error(gen["tau_e_hat"], batch["state"]), ego)
         loss_g = adversarial + self.hparams.reconstruction_weight * self.reconstruction_term(gen["tau_e_hat"], batch)
         out = self.latent_loss(gen["q"], ego)

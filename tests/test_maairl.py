@@ -118,7 +118,7 @@ def test_rollout_moves_only_the_generated_agents_and_follows_the_transition(tiny
     model = LatentMultiAgentAIRL(latent_dim=2, hidden=16)
     model.adopt_action_statistics(tiny_traffic)
     batch = next(iter(tiny_traffic.train_dataloader()))
-    states, actions = model.rollout(batch, model.prior_sample(batch), sample=False)
+    states, actions, _ = model.rollout(batch, model.prior_sample(batch), sample=False)
     ego = batch["train"]
     others = ~ego[:, None, :].expand_as(batch["alive"]) & batch["alive"]
     torch.testing.assert_close(states[others], batch["state"][others])  # held at their expert states
@@ -267,8 +267,9 @@ def test_the_discriminators_pi_is_the_density_the_rollouts_sample_from(tiny_traf
     draws = first[:, ego]  # [S, agents, 4]
     torch.testing.assert_close(draws.mean(0), mean[ego], atol=0.3 * 4 / 300 ** 0.5, rtol=0)
     assert draws.std(0).mean() == pytest.approx(0.3, rel=0.06)  # the std D uses, not another one
-    states, actions = model.rollout(batch, z, sample=True)
-    log_pi = model.log_policy(states, actions, batch, z)  # [B, T-1, N]
+    states, actions, drawn_log_pi = model.rollout(batch, z, sample=True)
+    log_pi = model.log_policy(states, actions, batch, z)  # [B, T-1, N], the policy run again on the states
+    torch.testing.assert_close(drawn_log_pi, log_pi, atol=1e-4, rtol=1e-5)  # the rollout's own log pi is the same
     teacher = model.policy.sequence(model.encodings(model.policy.encoder, states, batch)[:, :-1], z)
     expected = torch.distributions.Normal(teacher, torch.full_like(teacher, 0.3)).log_prob(actions).sum(-1)
     torch.testing.assert_close(log_pi, expected)

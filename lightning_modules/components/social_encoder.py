@@ -93,31 +93,47 @@ class SocialEncoder(nn.Module):
         h_context = self.context(torch.cat([ego_n, ctx / scale[1]], -1))
         return torch.cat([social, h_context], -1)
 
-    def _attend(self, h_state_j: torch.Tensor, rel: torch.Tensor, valid: torch.Tensor) -> torch.Tensor:
-        """sum_j softmax_j(g_w(f)) g_h(h_state^j, f) over the candidates j (last but one dim)."""
-        h_pair = self.relative(torch.cat([h_state_j, rel], -1))  # [..., i, j, H]
+    def _attend(self, h_state: torch.Tensor, rel: torch.Tensor, valid: torch.Tensor,
+                nearest: torch.Tensor | None = None) -> torch.Tensor:
+        """sum_j softmax_j(g_w(f)) g_h(h_state^j, f) over the candidates j of each i.
+
+        ``h_state [..., N, H]`` per agent j; ``rel [..., i, J, 8]`` and ``valid [..., i, J]`` per
+        candidate, J = N (dense) or the k indices ``nearest [..., i, k]``. g_h's first layer is
+        applied as W [h; f] + b = W_h h + W_f f + b, with W_h h computed once per agent and then
+        gathered: the same function and parameters, without an [..., i, J, H + 8] input."""
+        first = self.relative[0]
+        width = h_state.shape[-1]
+        per_agent = h_state @ first.weight[:, :width].T  # [..., N, H']
+        if nearest is None:
+            from_state = per_agent.unsqueeze(-3)  # broadcast over i
+        else:
+            from_state = gather_candidates(per_agent, nearest)
+        h_pair = self.relative[1:](from_state + rel @ first.weight[:, width:].T + first.bias)  # [..., i, J, H]
         logits = self.weight_logits(rel).squeeze(-1).masked_fill(~valid, float("-inf"))
         weights = torch.nan_to_num(torch.softmax(logits, dim=-1), nan=0.0)  # nobody else: empty social sum
         return (weights.unsqueeze(-1) * h_pair).sum(dim=-2)  # [..., i, H]
 
     def _social_dense(self, ego, others, ego_size, others_size, valid, scale) -> torch.Tensor:
         rel = relative_features(ego, others, ego_size, others_size)  # [..., i, j, 8]
-        h_state = self.embed_state(others / scale)  # [..., j, H]
-        return self._attend(h_state.unsqueeze(-3).expand(*rel.shape[:-1], -1), rel, valid)
+        return self._attend(self.embed_state(others / scale), rel, valid)
 
     def _social_nearest(self, ego, others, ego_size, others_size, valid, scale) -> torch.Tensor:
         k = self.neighbours
-        distance = (others[..., :2].unsqueeze(-3) - ego[..., :2].unsqueeze(-2)).norm(dim=-1)  # [..., i, j]
-        candidates = valid if self.radius is None else valid & (distance <= self.radius)
-        nearest = distance.masked_fill(~candidates, float("inf")).topk(k, dim=-1, largest=False).indices  # [..., i, k]
-        chosen = candidates.gather(-1, nearest)
-        lead = nearest.shape[:-2]
-
-        def pick(x: torch.Tensor) -> torch.Tensor:  # x [..., j, F] -> [..., i, k, F]
-            expanded = x.unsqueeze(-3).expand(*lead, x.shape[-2], x.shape[-2], x.shape[-1])
-            return expanded.gather(-2, nearest.unsqueeze(-1).expand(*nearest.shape, x.shape[-1]))
-
-        picked, picked_size = pick(others), pick(others_size.expand(*others.shape[:-1], 2))
+        with torch.no_grad():  # choosing the neighbours is not differentiated: no [..., N, N] graph is kept
+            distance = (others[..., :2].unsqueeze(-3) - ego[..., :2].unsqueeze(-2)).norm(dim=-1)  # [..., i, j]
+            candidates = valid if self.radius is None else valid & (distance <= self.radius)
+            nearest = distance.masked_fill(~candidates, float("inf")).topk(k, dim=-1, largest=False).indices
+            chosen = candidates.gather(-1, nearest)  # [..., i, k]
+        picked = gather_candidates(others, nearest)
+        picked_size = gather_candidates(others_size.expand(*others.shape[:-1], 2), nearest)
         half_i = (ego_size.expand(*ego.shape[:-1], 2) / 2).unsqueeze(-2)
         rel = pair_features(picked - ego.unsqueeze(-2), half_i, picked_size / 2)  # [..., i, k, 8]
-        return self._attend(self.embed_state(picked / scale), rel, chosen)
+        return self._attend(self.embed_state(others / scale), rel, chosen, nearest)
+
+
+def gather_candidates(x: torch.Tensor, nearest: torch.Tensor) -> torch.Tensor:
+    """``x [..., N, F]`` per agent j, ``nearest [..., i, k]`` indices into j -> ``[..., i, k, F]``."""
+    n, f = x.shape[-2], x.shape[-1]
+    flat = nearest.reshape(*nearest.shape[:-2], -1)  # [..., i * k]
+    picked = x.gather(-2, flat.unsqueeze(-1).expand(*flat.shape, f))
+    return picked.reshape(*nearest.shape, f)
