@@ -6,7 +6,7 @@ variants:
   wo_lstm_latent: {configs: [configs/maairl/wo_lstm_latent.yaml]}
   wo_latent: {configs: [configs/maairl/wo_latent.yaml]}
   w_latent: {configs: [configs/maairl/w_latent.yaml]}
-seeds: [0, 1, 2]
+seeds: [0, 1, 2, 3, 4]
 metrics:
   - test/ade_min10
   - test/fde_min10
