@@ -535,6 +535,10 @@ class LatentMultiAgentAIRL(pl.LightningModule):
             q = self.infer(batch)
             self._test["z"].append(q.loc[batch["train"]].cpu())
             self._test["style"].append(batch["style"][batch["train"]].cpu())
+        from lightning_modules.plots.traffic import reward_lane_contrast
+
+        for scene in torch.nonzero(batch["train"].any(-1))[:, 0].tolist():
+            self._test.setdefault("lane_contrast", []).append(reward_lane_contrast(self, batch, scene))
         if "figure_batch" not in self._test:
             scene = int(torch.nonzero(batch["train"].any(-1))[0, 0])  # a scene with a generated agent
             self._test["figure_batch"] = {k: v[scene:scene + 1] for k, v in batch.items()}
@@ -556,6 +560,8 @@ class LatentMultiAgentAIRL(pl.LightningModule):
             r2 = style_r2(torch.cat(self._test["z"]), torch.cat(self._test["style"]))
             for name, value in zip(STYLE_COLUMNS, r2):
                 metrics[f"test/style_r2_{name}"] = float(value)
+        if self._test.get("lane_contrast"):
+            metrics["test/reward_lane_contrast"] = float(sum(self._test["lane_contrast"]) / len(self._test["lane_contrast"]))
         for logger in self.trainer.loggers:
             logger.log_metrics(metrics, step=self.global_step)
         self.test_metrics = metrics

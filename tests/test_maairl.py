@@ -372,3 +372,23 @@ def test_an_oracle_generator_leaves_a_trained_discriminator_unable_to_separate(t
     # without instance noise the noise-free expert sits at the mode of pi and is ranked below the oracle
     d_expert, d_oracle = oracle_discriminator(tiny_traffic, expert_noise=False)
     assert d_oracle - d_expert > 0.15, (d_expert, d_oracle)
+
+
+def test_the_lane_contrast_is_positive_for_a_reward_that_peaks_on_lane_centres(tiny_traffic):
+    from lightning_modules.plots.traffic import reward_lane_contrast
+
+    model = LatentMultiAgentAIRL(latent_dim=0, hidden=16)
+    batch = next(iter(b for b in tiny_traffic.train_dataloader() if b["train"].any()))
+    markings = batch["context"][0]
+    centres = (markings[1:] + markings[:-1]) / 2
+
+    def lane_reward(states, sub, z):  # -(distance of the next y to the nearest lane centre)
+        y = states[:, 1:, :, 1:2]
+        return -(y - centres).abs().min(-1).values
+
+    model.reward_of = lane_reward
+    lane_width = float(markings[1] - markings[0])
+    scene = int(torch.nonzero(batch["train"].any(-1))[0, 0])
+    assert reward_lane_contrast(model, batch, scene) == pytest.approx(lane_width / 2)  # 0 on centres, -w/2 on markings
+    model.reward_of = lambda states, sub, z: -lane_reward(states, sub, z)
+    assert reward_lane_contrast(model, batch, scene) == pytest.approx(-lane_width / 2)

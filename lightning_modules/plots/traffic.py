@@ -43,6 +43,37 @@ def rollout_density(rollouts: torch.Tensor, batch: dict):
 
 
 @torch.no_grad()
+def reward_grid(model, batch: dict, xs: torch.Tensor, ys: torch.Tensor, scene: int = 0) -> torch.Tensor:
+    """r(s_0, s_1 | z) of the scene's first ego agent ``[len(ys), len(xs)]`` for next positions
+    (x_0 + xs, ys), velocity and every other vehicle kept; z = the inferred q-mean (or none)."""
+    one = {k: v[scene:scene + 1] if torch.is_tensor(v) else v for k, v in batch.items()}
+    i = first_ego(one)
+    grid_x, grid_y = torch.meshgrid(xs, ys, indexing="xy")
+    g = grid_x.numel()
+    expanded = {k: v.expand(g, *v.shape[1:]).clone() if torch.is_tensor(v) else v for k, v in one.items()}
+    states = expanded["state"][:, :2].clone()
+    states[:, 1, i, 0] = one["state"][0, 0, i, 0] + grid_x.flatten()
+    states[:, 1, i, 1] = grid_y.flatten()
+    sub = {**expanded, "state": expanded["state"][:, :2], "alive": expanded["alive"][:, :2]}
+    q = model.infer({**expanded}) if model.latent else None
+    z = q.loc if q is not None else None
+    return model.reward_of(states, sub, z)[:, 0, i].reshape(len(ys), len(xs))
+
+
+@torch.no_grad()
+def reward_lane_contrast(model, batch: dict, scene: int = 0) -> float:
+    """Mean r on the lane centres minus mean r on the inner lane markings, at the expert's next
+    advance along the road: > 0 for a reward that encodes the lanes (Figure 5's reading)."""
+    one = {k: v[scene:scene + 1] if torch.is_tensor(v) else v for k, v in batch.items()}
+    i = first_ego(one)
+    markings = one["context"][0]
+    advance = (one["state"][0, 1, i, 0] - one["state"][0, 0, i, 0]).reshape(1)
+    centres = (markings[1:] + markings[:-1]) / 2
+    r = reward_grid(model, one, advance, torch.cat([centres, markings[1:-1]]))[:, 0]
+    return float(r[: len(centres)].mean() - r[len(centres):].mean())
+
+
+@torch.no_grad()
 def reward_heatmap(model, batch: dict, cells: int = 41):
     """Figure 5: r(s_0, s_1) of the first ego agent for next positions on a grid around it
     (velocity kept), z = the inferred q-mean (or none)."""
@@ -54,16 +85,7 @@ def reward_heatmap(model, batch: dict, cells: int = 41):
     xs = torch.linspace(0.0, 2.0 * dt_dx, cells)
     markings = batch["context"][0]
     ys = torch.linspace(float(markings[0]), float(markings[-1]), cells)
-    grid_x, grid_y = torch.meshgrid(xs, ys, indexing="xy")
-    g = cells * cells
-    expanded = {k: v.expand(g, *v.shape[1:]).clone() if torch.is_tensor(v) else v for k, v in batch.items()}
-    states = expanded["state"][:, :2].clone()
-    states[:, 1, i, 0] = s0[0] + grid_x.flatten()
-    states[:, 1, i, 1] = grid_y.flatten()
-    sub = {**expanded, "state": expanded["state"][:, :2], "alive": expanded["alive"][:, :2]}
-    q = model.infer({**expanded}) if model.latent else None
-    z = q.loc if q is not None else None
-    r = model.reward_of(states, sub, z)[:, 0, i].reshape(cells, cells).cpu().numpy()
+    r = reward_grid(model, batch, xs, ys).cpu().numpy()
     fig, ax = plt.subplots(figsize=(5, 3))
     image = ax.imshow(r, origin="upper", aspect="auto", extent=[0, float(xs[-1]), float(ys[-1]), float(ys[0])], cmap="viridis")
     ax.scatter([float(state[0, 1, i, 0] - s0[0])], [float(state[0, 1, i, 1])], c="red", s=20, label="expert next")
