@@ -8,5 +8,5 @@ model:
     label_smoothing: 0.1    # expert target 0.9 in L_D
     gradient_penalty: 1.0   # R1 weight gamma on the expert states
     kl_free_bits: 0.5       # nats per latent dimension that L_Q leaves alone
-    reward_bound: 10.0      # r = 10 tanh(r_raw / 10): D(generated) >= sigmoid(-10 + 3.7)
+    reward_bound: 10.0      # r = 10 tanh(r_raw / 10): the adversarial term stays below about 10 + log pi
     discriminator_every: 2  # two generator updates per discriminator update
