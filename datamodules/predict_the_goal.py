@@ -37,8 +37,14 @@ class PredictTheGoalDataModule(pl.LightningDataModule):
         image_size: side in pixels (64 is paper-like; smaller for the CPU scale).
         target_radius: disc radius in units of the image side; also the coverage hit radius.
         min_separation: minimal distance between target centres, in units of the image side.
-        num_train, num_val, num_test: split sizes; each split has its own seed offset.
+        background_noise: std of the Gaussian pixel noise on the background.
+        num_train: training images (each split has its own seed offset).
+        num_val: validation images.
+        num_test: test images.
+        batch_size: images per batch.
         seed: the data seed; the same settings and seed give byte-identical arrays.
+        data_dir: cache root; the data go to ``data_dir/predict_the_goal-<key>/``.
+        num_workers: DataLoader worker processes.
     """
 
     action_dim = 2

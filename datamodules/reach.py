@@ -92,9 +92,21 @@ class ReachDataModule(pl.LightningDataModule):
         num_configs: task configurations; three demonstrations each (paper: 468 -> 1,404).
         window: K, steps per window (one z per window).
         val_fraction: fraction of configurations held out for validation.
+        batch_size: windows per batch.
         seed: data seed (placements, demonstrations, split).
-        image_size, max_step: scene settings; demo_*: the demonstrator's variation
-            (:class:`~datamodules.sims.reach_demonstrator.DemonstratorSettings`).
+        image_size: camera image side in pixels.
+        max_step: bound on the end-effector's displacement per step and axis (metres).
+        demo_speed: the demonstrator's cruise speed range (metres per step); the demo_* settings
+            are :class:`~datamodules.sims.reach_demonstrator.DemonstratorSettings`.
+        demo_bend: sideways via-point offset range, as a fraction of the distance.
+        demo_lift: upward via-point offset range, as a fraction of the distance.
+        demo_approach_gain: speed near the goal is this gain times the remaining distance (+ a minimum).
+        demo_noise: std of the per-step jitter of the demonstrator's command (metres).
+        demo_execution_noise: std of the per-axis error between command and executed step (metres).
+        demo_hold_steps: recorded steps at the goal after arriving.
+        tolerance: success radius around the target point (metres).
+        data_dir: cache root; the data go to ``data_dir/reach-<key>/``.
+        num_workers: DataLoader worker processes.
     """
 
     action_dim = 3

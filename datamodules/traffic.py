@@ -92,14 +92,22 @@ class TrafficDataModule(pl.LightningDataModule):
     Args:
         data_dir: the ``data/`` folder of a HighD release (``NN_tracks.csv`` ...); None generates
             traffic into ``cache_dir`` instead.
-        recordings, duration, flow, lanes, section_length, seed: the generator (see
+        recordings: recordings to generate (the generator:
             :class:`~datamodules.sims.highway_traffic.TrafficSettings`).
-        steps: frames per scene after downsampling; frame_step: keep every k-th frame (25 Hz / k).
+        duration: seconds recorded per generated recording (25 Hz).
+        flow: vehicles per second entering the section, all lanes together.
+        lanes: lanes of the generated road (and of the scenes kept from real HighD).
+        section_length: length of the recorded stretch in metres.
+        seed: generation seed, and the seed of the lane-change rebalancing and batching.
+        steps: frames per scene after downsampling.
+        frame_step: keep every k-th frame (25 Hz / k).
         scene_stride: scenes start every that many downsampled frames.
         lane_change_fraction: target share of lane-changing trajectories in the loss (paper: 30 %).
-        val_recordings, test_recordings: recordings held out for validation (checkpoint selection)
-            and for the test, taken from the end: the last ``test_recordings`` are the test set,
-            the ``val_recordings`` before them the validation set.
+        val_recordings: recordings held out for validation (checkpoint selection), the ones just
+            before the test recordings.
+        test_recordings: recordings held out for the test: the last ones.
+        batch_size: scenes per batch.
+        cache_dir: cache root of generated traffic (``cache_dir/traffic-<key>/``).
     """
 
     def __init__(

@@ -30,9 +30,17 @@ from lightning_modules.video_world_model import VideoWorldModel
 
 
 class ConditionalVRNN(VideoWorldModel):
-    """Args (besides :class:`VideoWorldModel`'s):
-        latent_dim: size of z (paper: 64); hidden: width of every MLP and the LSTM (paper: 256).
-        image_size, action_dim: data shapes; decoder_channels: the broadcast decoder's width.
+    """The conditional VRNN baseline (appendix A.1).
+
+    The arguments shared by the video world models are :class:`VideoWorldModel`'s.
+
+    Args:
+        latent_dim: size of z (paper: 64).
+        hidden: width of every MLP and of the LSTM (paper: 256).
+        image_size: frame side in pixels; must match the data.
+        action_dim: size of the action; must match the data.
+        decoder_channels: the broadcast decoder's conv width.
+        decoder_kernel: the decoder's convolution size.
         sigma: the image likelihood's fixed standard deviation (paper: 0.3).
     """
 

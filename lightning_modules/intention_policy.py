@@ -46,6 +46,7 @@ class IntentionPolicy(pl.LightningModule):
         alpha: IDS kept fraction in [1/N, 1]; None means 1/N (Algorithm 1's argmin).
         intention_dim: M, the dimension of z (paper: 5).
         intention_prior: ``multinomial`` (uniform over {0..prior_values-1}^M, section 5.1) or ``normal``.
+        prior_values: values per component of the multinomial prior (section 5.1: 5).
         loss: ``l1`` (paper's choice, section 5.1) or ``l2``.
         likelihood_scale: b in log r(z) = -L(z) / b; the SNN softmax temperature and the scale of
             the reported marginal negative log-likelihood. IDS and MC do not depend on it.
@@ -53,13 +54,24 @@ class IntentionPolicy(pl.LightningModule):
         buffer_size: K of the optimistic buffer.
         eval_samples: intention samples per example at validation/test (coverage uses them all).
         hit_radius: coverage radius in units of the image side (the data's target radius).
-        action_dim, pose_dim: sizes of u and of the optional pose input; must match the data.
-        trunk_*, attention_hidden, attention_gain, control_hidden, learnable_temperature: the network
-            (:class:`~lightning_modules.components.intention_policy_net.IntentionPolicyNet`).
-        kl_weight, kl_anneal_steps, cvae_hidden: the CVAE's KL weight, its linear warm-up from 0
-            over that many steps (0 = none), and the hidden sizes of q and p.
-        lr, lr_schedule, lr_final_fraction: Adam's rate, ``constant`` or ``cosine`` decay to
-            ``lr_final_fraction * lr`` at the last step (see :meth:`configure_optimizers`).
+        action_dim: size of the action u; must match the data.
+        pose_dim: size of the optional pose input (0: none); must match the data.
+        trunk_channels: output channels of each conv layer of the trunk.
+        trunk_kernel_sizes: kernel size of each conv layer of the trunk.
+        trunk_strides: stride of each conv layer of the trunk.
+        trunk_padding_mode: ``zeros``, ``replicate`` or ``reflect`` padding of the trunk's convolutions.
+        attention_hidden: hidden sizes of the intention attention MLP (Figure 1b).
+        attention_gain: ``one`` (attention weights as they are) or ``keypoints`` (scaled by the
+            number of keypoints C, so that z reaches the output at the keypoints' scale).
+        control_hidden: hidden sizes of the control MLP.
+        learnable_temperature: learn the spatial softmax's temperature.
+        kl_weight: the CVAE's KL weight (the scaled ELBO).
+        kl_anneal_steps: linear warm-up of the KL weight from 0 over that many steps (0: none).
+        cvae_hidden: hidden sizes of the CVAE's q(z | keypoints, target) and p(z | keypoints).
+        lr: Adam's learning rate.
+        lr_schedule: ``constant`` or ``cosine`` (decay to ``lr_final_fraction * lr`` at the last
+            step; see :meth:`configure_optimizers`).
+        lr_final_fraction: the cosine schedule's last learning rate as a fraction of ``lr``.
         init_trunk_from: a checkpoint (e.g. of the deterministic network) whose conv trunk and
             spatial softmax initialise this one at the start of fit, as the paper does (section 5.2).
     """

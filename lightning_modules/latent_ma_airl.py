@@ -82,11 +82,14 @@ def gaussian_log_density(x: torch.Tensor, mean: torch.Tensor, log_std: torch.Ten
 
 
 class LatentMultiAgentAIRL(pl.LightningModule):
-    """Args:
+    """Latent multi-agent AIRL (Algorithm 1) with its Table 1 ablations as arguments.
+
+    Args:
         latent_dim: size of z (0: no latent variable, no inference network).
         recurrent: LSTM policy (False: feed-forward on the current encoding).
         hidden: width of every encoder, LSTM and head.
-        lr, disc_lr: Adam learning rates of policy + inference and of the reward (discriminator).
+        lr: Adam learning rate of the policy and the inference network.
+        disc_lr: Adam learning rate of the reward (the discriminator).
         policy_std: sigma of the policy's Gaussian over the normalised action, used both to sample
             rollouts and for log pi inside D (the paper: 1, in its own units; see the module doc).
         learn_policy_std: learn log sigma per action component (initialised at ``policy_std``).
@@ -100,8 +103,11 @@ class LatentMultiAgentAIRL(pl.LightningModule):
         eval_samples: z samples per trajectory for the min-over-samples metrics (paper: 10).
         val_samples: the same at validation (cheaper).
         context_dim: length of the context vector (lane markings: lanes + 1).
-        label_smoothing, gradient_penalty, gradient_penalty_generated, kl_free_bits, reward_bound:
-            the stabilisers of the module docstring (0 = off).
+        label_smoothing: one-sided label smoothing: the expert's target in L_D is 1 - eps (0: off).
+        gradient_penalty: R1 weight gamma on the reward's gradient at the expert states (0: off).
+        gradient_penalty_generated: R2, the same at the generated trajectories (0: off).
+        kl_free_bits: nats per latent dimension below which L_Q does not push q to the prior (0: off).
+        reward_bound: b in r = b tanh(r_raw / b) (0: unbounded).
         discriminator_every: step D on every n-th iteration of Algorithm 1 (1: every iteration).
         neighbours: agents each encoder attends to, the nearest first (None: every agent, the
             paper's O(N^2) encoder; 8 matches HighD's neighbour columns and is linear in N).

@@ -55,12 +55,20 @@ def softplus_std(raw: torch.Tensor) -> torch.Tensor:
 
 
 class ObjectCentricSSM(VideoWorldModel):
-    """Args (besides :class:`VideoWorldModel`'s):
-        slots: K (paper: 6); latent_dim: D (paper: 64); image_size: frame side (64 at paper scale).
+    """The object-centric SSM (ours) and its OP3-style variant.
+
+    The arguments shared by the video world models are :class:`VideoWorldModel`'s.
+
+    Args:
+        slots: K, slots per frame (paper: 6).
+        latent_dim: D, dimensions per slot (paper: 64).
+        image_size: frame side in pixels (64 at paper scale); must match the data.
+        action_dim: size of the action; must match the data.
         refinement_steps: [I at t = 0, I at 0 < t < T] (authors' code: [4, 2]).
-        decoder_channels, refinement_channels: conv widths (paper: 32 both); decoder_kernel: the
-            decoder's convolution size (paper: 5); refinement_kernel:
-            the refinement convolutions' size (appendix table: 3; authors' code: 5).
+        decoder_channels: the broadcast decoder's conv width (paper: 32).
+        decoder_kernel: the decoder's convolution size (paper: 5).
+        refinement_channels: the refinement network's conv width (paper: 32).
+        refinement_kernel: the refinement convolutions' size (appendix table: 3; authors' code: 5).
         hidden: refinement LSTM and interaction-network width (paper: 128).
         slot_sigmas: (sigma for slot 1, for the rest) of the mixture likelihood (0.09, 0.11).
         discovery_prior: ``static`` (ours, sigma_O^2) or ``dynamics`` (OP3-style, sigma_D^2).

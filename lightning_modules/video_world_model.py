@@ -48,15 +48,18 @@ def _plain(value):
 
 
 class VideoWorldModel(pl.LightningModule):
-    """Subclasses pass these through ``**shared`` and call :meth:`save_all_hyperparameters`.
+    """Training and Table 1 evaluation shared by the video world models.
 
-    Args shared by the video world models:
+    Subclasses pass these arguments through ``**shared`` and call :meth:`save_all_hyperparameters`.
+
+    Args:
         context: T, frames given before the rollout (paper: 2).
         lr: Adam learning rate (paper: 3e-4).
         geco_target: GECO's C per frame as a schedule [[step, C], ...] (paper at 64 x 64:
             [[0, -25500], [200000, -26000]]); scale it with the number of pixels.
-        geco_ema, geco_step_size, geco_warm_start: appendix B.1 (0.99, 1e-6) and the plain-ELBO
-            steps before GECO takes over.
+        geco_ema: GECO's moving-average factor of the constraint (appendix B.1: 0.99).
+        geco_step_size: GECO's step size on the Lagrange multiplier (appendix B.1: 1e-6).
+        geco_warm_start: plain-ELBO steps before GECO takes over.
         eval_rollouts: K futures per test clip for the best-of-K metrics (paper: 100).
         i3d_path: TorchScript I3D (Kinetics-400) for FVD; without it FVD is not computed. A trusted
             input: ``torch.jit.load`` runs the file's code, so give only a file from a source you trust.
