@@ -1,0 +1,65 @@
+"""Object discovery scores of slot masks against ground-truth segmentations (as OP3 and IODINE
+report them).
+
+* :func:`adjusted_rand_index` -- the adjusted Rand index (Hubert & Arabie 1985) between two
+  labellings of the same pixels, per image, from their contingency table: 1 for the same
+  partition up to a renaming of labels, about 0 for chance, negative below chance.
+* :func:`foreground_ari` -- the ARI over the pixels whose true label is not the background, the
+  score object-centric models are compared on (a model is not asked to split the table).
+* :func:`mask_entropy` -- the mean per-pixel entropy of the slot assignment, in nats: log K for
+  flat masks, 0 for one slot per pixel.
+"""
+
+from __future__ import annotations
+
+import torch
+
+
+def adjusted_rand_index(true_labels: torch.Tensor, pred_labels: torch.Tensor,
+                        valid: torch.Tensor | None = None) -> torch.Tensor:
+    """ARI per row of ``true_labels``, ``pred_labels`` ``[B, P]`` (integer labels), counting only
+    the pixels where ``valid [B, P]`` is true. A row with fewer than two valid pixels, or where
+    both labellings put every pixel in one cluster, scores 1 (the partitions agree); NaN is never
+    returned."""
+    if true_labels.shape != pred_labels.shape or true_labels.ndim != 2:
+        raise ValueError(f"expected labels [B, P] of one shape, got {tuple(true_labels.shape)} and "
+                         f"{tuple(pred_labels.shape)}")
+    valid = torch.ones_like(true_labels, dtype=torch.bool) if valid is None else valid
+    true_ids = torch.unique(true_labels, return_inverse=True)[1]
+    pred_ids = torch.unique(pred_labels, return_inverse=True)[1]
+    n_true, n_pred = int(true_ids.max()) + 1, int(pred_ids.max()) + 1
+    b = true_labels.shape[0]
+    cell = true_ids * n_pred + pred_ids
+    table = torch.zeros(b, n_true * n_pred, dtype=torch.float64, device=true_labels.device)
+    table.scatter_add_(1, cell, valid.to(torch.float64))
+    table = table.reshape(b, n_true, n_pred)
+
+    def pairs(x: torch.Tensor) -> torch.Tensor:
+        return x * (x - 1) / 2
+
+    n = table.sum((1, 2))
+    index = pairs(table).sum((1, 2))
+    rows, cols = pairs(table.sum(2)).sum(1), pairs(table.sum(1)).sum(1)
+    expected = rows * cols / pairs(n).clamp(min=1)
+    maximum = (rows + cols) / 2
+    denominator = maximum - expected
+    ari = (index - expected) / torch.where(denominator == 0, torch.ones_like(denominator), denominator)
+    return torch.where(denominator == 0, torch.ones_like(ari), ari).float()
+
+
+def foreground_ari(true_labels: torch.Tensor, masks: torch.Tensor, background: int = 0) -> torch.Tensor:
+    """Foreground ARI per image: ``true_labels [B, H, W]`` (``background`` for the scene, one id
+    per object), ``masks [B, K, H, W]`` slot masks (probabilities or logits; each pixel goes to
+    its arg-max slot)."""
+    if masks.ndim != 4 or true_labels.shape != (masks.shape[0], *masks.shape[2:]):
+        raise ValueError(f"expected masks [B, K, H, W] and labels [B, H, W], got {tuple(masks.shape)} "
+                         f"and {tuple(true_labels.shape)}")
+    predicted = masks.argmax(1)
+    flat_true, flat_pred = true_labels.flatten(1), predicted.flatten(1)
+    return adjusted_rand_index(flat_true, flat_pred, valid=flat_true != background)
+
+
+def mask_entropy(masks: torch.Tensor) -> torch.Tensor:
+    """Mean per-pixel entropy (nats) of slot masks ``[B, K, H, W]`` that sum to 1 over K."""
+    p = masks.clamp(min=1e-12)
+    return -(p * p.log()).sum(1).mean((1, 2))
