@@ -5,6 +5,8 @@ to roll out); every such window, every ``clip_stride`` frames, is a sample. Batc
 
     images  [B, T + H, 3, H_img, W_img] float32 in [0, 1]
     actions [B, T + H, 4] float32, as stored (generated data: commanded actions in [-1, 1])
+    masks   [B, T + H, H_img, W_img] int64 ground-truth segmentation (0 background, one id per
+            object and the pusher), where the file has them (generated data; not the real BAIR file)
 
 Rollout curriculum (the world-model paper's appendix B.2: roll out 1 frame first, then 3, 5, 8):
 training batches always carry the longest clip; the model asks :meth:`VideoDataModule.rollout_length`
@@ -38,12 +40,15 @@ IN_MEMORY_LIMIT = 4 << 30  # bytes of images up to which in_memory=None loads a 
 class InMemoryClips:
     """A whole split as tensors (time-major), gathered per batch by fancy indexing."""
 
-    def __init__(self, imgs: np.ndarray, actions: np.ndarray) -> None:
+    def __init__(self, imgs: np.ndarray, actions: np.ndarray, masks: np.ndarray | None = None) -> None:
         self.imgs, self.actions = torch.from_numpy(imgs), torch.from_numpy(actions)
+        self.masks = None if masks is None else torch.from_numpy(masks)
 
-    def gather(self, episodes: torch.Tensor, starts: torch.Tensor, length: int) -> tuple[torch.Tensor, torch.Tensor]:
+    def gather(self, episodes: torch.Tensor, starts: torch.Tensor, length: int):
+        """(imgs [B, L, H, W, 3], actions [B, L, 4], masks [B, L, H, W] or None)."""
         frames = starts[:, None] + torch.arange(length)  # [B, L]
-        return self.imgs[frames, episodes[:, None]], self.actions[frames, episodes[:, None]]
+        masks = None if self.masks is None else self.masks[frames, episodes[:, None]]
+        return self.imgs[frames, episodes[:, None]], self.actions[frames, episodes[:, None]], masks
 
 
 class FileClips:
@@ -61,10 +66,16 @@ class FileClips:
     def __getstate__(self) -> dict:
         return {**self.__dict__, "_opened": None}  # an h5py handle must not cross processes
 
-    def gather(self, episodes: torch.Tensor, starts: torch.Tensor, length: int) -> tuple[torch.Tensor, torch.Tensor]:
+    def gather(self, episodes: torch.Tensor, starts: torch.Tensor, length: int):
+        """(imgs [B, L, H, W, 3], actions [B, L, 4], masks [B, L, H, W] or None)."""
         reader = self._reader()
-        clips = [reader.clip(int(e), int(s), length) for e, s in zip(episodes, starts)]
-        return (torch.from_numpy(np.stack([c[0] for c in clips])), torch.from_numpy(np.stack([c[1] for c in clips])))
+        pairs = [(int(e), int(s)) for e, s in zip(episodes, starts)]
+        clips = [reader.clip(e, s, length) for e, s in pairs]
+        masks = None
+        if reader.masks is not None:
+            masks = torch.from_numpy(np.stack([reader.clip_masks(e, s, length) for e, s in pairs]))
+        return (torch.from_numpy(np.stack([c[0] for c in clips])), torch.from_numpy(np.stack([c[1] for c in clips])),
+                masks)
 
 
 class ClipDataset(Dataset):
@@ -80,8 +91,11 @@ class ClipDataset(Dataset):
 
     def __getitems__(self, indices: list[int]) -> dict[str, torch.Tensor]:
         idx = torch.as_tensor(indices, dtype=torch.long)
-        imgs, actions = self.source.gather(self.episodes[idx], self.starts[idx], self.length)  # [B, L, H, W, 3]
-        return {"images": imgs.permute(0, 1, 4, 2, 3).float().div_(255.0), "actions": actions.float()}
+        imgs, actions, masks = self.source.gather(self.episodes[idx], self.starts[idx], self.length)  # [B, L, H, W, 3]
+        batch = {"images": imgs.permute(0, 1, 4, 2, 3).float().div_(255.0), "actions": actions.float()}
+        if masks is not None:
+            batch["masks"] = masks.long()  # ground-truth segmentation, generated data only
+        return batch
 
     def __getitem__(self, index: int) -> dict[str, torch.Tensor]:
         return {k: v[0] for k, v in self.__getitems__([index]).items()}
@@ -300,7 +314,7 @@ class VideoDataModule(pl.LightningDataModule):
         in_memory = self.hparams.in_memory
         if in_memory is None:
             in_memory = int(np.prod(split.imgs.shape)) <= IN_MEMORY_LIMIT
-        return InMemoryClips(*split.load()) if in_memory else FileClips(self.h5_file, split.name)
+        return InMemoryClips(*split.load(), split.load_masks()) if in_memory else FileClips(self.h5_file, split.name)
 
     # -- loaders -----------------------------------------------------------------------------------
     def _loader(self, split: str, shuffle: bool) -> DataLoader:

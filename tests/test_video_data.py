@@ -288,3 +288,38 @@ def test_intentlab_data_video_generates_the_cache(tmp_path, capsys):
     assert len(folders) == 1 and str(folders[0]) in out and "fingerprint" in out
     imgs, actions = read_towel_pick(folders[0] / "video.h5", "train")
     assert imgs.shape == (4, 2, 8, 8, 3) and actions.shape == (4, 2, 4)
+
+
+def test_generated_frames_carry_their_ground_truth_segmentation(prepared):
+    """Masks come from MuJoCo's segmentation rendering: each object where its colour is, the
+    pusher, and the table as background; batches carry them beside the images."""
+    from datamodules.sims.push_scene import PUSHER_LABEL, PushScene, PushSceneSettings
+
+    scene = PushScene(PushSceneSettings(image_size=32, simple=True))
+    try:
+        scene.reset(np.random.default_rng(3))
+        image, labels = scene.render(), scene.render_segmentation()
+    finally:
+        scene.close()
+    assert labels.shape == (32, 32) and labels.dtype == np.uint8
+    present = set(np.unique(labels).tolist())
+    assert {0, *(scene.active + 1).tolist()} <= present <= {0, PUSHER_LABEL, *(scene.active + 1).tolist()}
+    for slot in scene.active:  # a plain-coloured object: its pixels share one colour, unlike the background's
+        pixels = image[labels == slot + 1].astype(float)
+        assert len(pixels) > 4 and pixels.std(0).max() < pixels.mean(0).max() * 0.5
+        assert np.abs(pixels.mean(0) - image[labels == 0].astype(float).mean(0)).max() > 20
+    batch = next(iter(prepared.train_dataloader()))
+    assert batch["masks"].shape == (4, 5, 16, 16) and batch["masks"].dtype == torch.long
+    with h5py.File(prepared.h5_file) as f:
+        assert f["train/masks"].shape == f["train/imgs"].shape[:4]
+
+
+def test_masks_of_the_wrong_shape_are_refused_naming_the_dataset(tmp_path):
+    arrays = towel_arrays()
+    arrays["masks"] = np.zeros((7, 5, 8, 4), dtype=np.uint8)
+    with pytest.raises(TowelPickFormatError, match=r"/train/masks: has shape \(7, 5, 8, 4\)"):
+        write_towel_pick(tmp_path / "bad.h5", {"train": arrays, "test": towel_arrays()})
+    arrays["masks"] = np.zeros((7, 5, 8, 8), dtype=np.uint8)
+    write_towel_pick(tmp_path / "good.h5", {"train": arrays, "test": towel_arrays()})
+    with TowelPickFile(tmp_path / "good.h5") as f:
+        assert f.split("train").clip_masks(1, 2, 3).shape == (3, 8, 8) and f.split("test").masks is None

@@ -78,9 +78,17 @@ def check_finite_actions(path, split: str, actions, episodes_per_read: int = 409
                         f"component {component})", "store finite actions (drop or repair those episodes)")
 
 
+def check_masks(path, split: str, imgs_shape: tuple, masks_shape: tuple, masks_dtype) -> None:
+    """The optional ``masks`` dataset: [T, N, H, W] uint8, the frames' T, N, H and W."""
+    if tuple(masks_shape) != tuple(imgs_shape[:4]) or np.dtype(masks_dtype) != np.uint8:
+        raise _fail(path, f"/{split}/masks", f"has shape {tuple(masks_shape)} and dtype {np.dtype(masks_dtype)}, "
+                    f"expected {tuple(imgs_shape[:4])} uint8 (one label per pixel of imgs)",
+                    "store one uint8 label per pixel and frame, or leave masks out")
+
+
 def write_towel_pick(path: str | Path, splits: Mapping[str, Mapping[str, np.ndarray]]) -> None:
-    """Write ``{split: {"imgs": [T, N, H, W, 3] uint8, "actions": [T, N, 4]}}`` atomically; actions
-    are stored as float32."""
+    """Write ``{split: {"imgs": [T, N, H, W, 3] uint8, "actions": [T, N, 4], "masks"?: [T, N, H, W]
+    uint8}}`` atomically; actions are stored as float32."""
     import h5py
 
     path = Path(path)
@@ -90,6 +98,8 @@ def write_towel_pick(path: str | Path, splits: Mapping[str, Mapping[str, np.ndar
             raise _fail(path, f"/{split}", f"no {sorted(missing)} given", "pass both 'imgs' and 'actions'")
         imgs, actions = arrays["imgs"], arrays["actions"]
         check_split(path, split, imgs.shape, imgs.dtype, actions.shape, actions.dtype)
+        if "masks" in arrays:
+            check_masks(path, split, imgs.shape, arrays["masks"].shape, arrays["masks"].dtype)
     path.parent.mkdir(parents=True, exist_ok=True)
 
     def write_layout(handle) -> None:
@@ -100,6 +110,9 @@ def write_towel_pick(path: str | Path, splits: Mapping[str, Mapping[str, np.ndar
                 t, n = imgs.shape[:2]
                 group.create_dataset("imgs", data=imgs, chunks=(t, 1, *imgs.shape[2:]))
                 group.create_dataset("actions", data=actions, chunks=(t, min(n, 1024), 4))
+                if "masks" in arrays:
+                    group.create_dataset("masks", data=np.ascontiguousarray(arrays["masks"]),
+                                         chunks=(t, 1, *imgs.shape[2:4]))
 
     atomic_write(path, write_layout, mode="w+b")
 
@@ -110,6 +123,7 @@ class TowelPickSplit:
     def __init__(self, path: Path, name: str, group) -> None:
         self.path, self.name = path, name
         self.imgs, self.actions = group["imgs"], group["actions"]
+        self.masks = group["masks"] if "masks" in group else None  # ground truth, generated data only
         self.frames, self.num_episodes = self.imgs.shape[:2]
         self.image_shape = tuple(self.imgs.shape[2:])  # (H, W, 3)
 
@@ -121,9 +135,17 @@ class TowelPickSplit:
         window = slice(start, start + length)
         return self.imgs[window, episode], self.actions[window, episode].astype(np.float32)
 
+    def clip_masks(self, episode: int, start: int, length: int) -> np.ndarray:
+        """Ground-truth masks [L, H, W] uint8 of the same frames as :meth:`clip` (``masks`` required)."""
+        return self.masks[start : start + length, episode]
+
     def load(self) -> tuple[np.ndarray, np.ndarray]:
         """The whole split: imgs [T, N, H, W, 3] uint8, actions [T, N, 4] float32."""
         return self.imgs[()], self.actions[()].astype(np.float32)
+
+    def load_masks(self) -> np.ndarray | None:
+        """The whole split's ground-truth masks [T, N, H, W] uint8, or None without them."""
+        return None if self.masks is None else self.masks[()]
 
 
 class TowelPickFile:
@@ -165,6 +187,10 @@ class TowelPickFile:
                             f"add '{name}' to the '{split}' group")
         imgs, actions = group["imgs"], group["actions"]
         check_split(self.path, split, imgs.shape, imgs.dtype, actions.shape, actions.dtype)
+        if "masks" in group:
+            if not isinstance(group["masks"], h5py.Dataset):
+                raise _fail(self.path, f"/{split}/masks", "is not a dataset", "store masks as a dataset or leave it out")
+            check_masks(self.path, split, imgs.shape, group["masks"].shape, group["masks"].dtype)
         if split not in self._finite_checked:
             check_finite_actions(self.path, split, actions)
             self._finite_checked.add(split)

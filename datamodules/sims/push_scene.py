@@ -46,6 +46,7 @@ OBJECT_SLOTS = {
     "tall_block": ("box", (0.016, 0.016, 0.034), None, (0.016, 0.016, 0.034)),
 }
 SLOT_NAMES = tuple(OBJECT_SLOTS)
+PUSHER_LABEL = len(SLOT_NAMES) + 1  # the pusher's label in the segmentation ground truth
 
 # RGB palettes: neither contains the pusher's greys and blacks or the table's colours
 FULL_PALETTE = np.array([
@@ -275,6 +276,7 @@ class PushScene:
         self._base["bvh_aabb"] = {b: m.bvh_aabb[n].copy() for b, n in zip(self._slot_body, self._base["bvh_nodes"])}
         self.active = np.zeros(0, dtype=np.int64)  # slot indices of this episode's objects
         self.scales = np.ones(len(SLOT_NAMES))
+        self.segment_labels = self._segment_labels()
 
     # -- episode sampling --------------------------------------------------------------------------
     def reset(self, rng: np.random.Generator) -> None:
@@ -391,6 +393,36 @@ class PushScene:
         self._mujoco.mj_forward(self.model, self.data)
         self.renderer.update_scene(self.data, camera=self.camera)
         return self.renderer.render()
+
+    def _segment_labels(self) -> np.ndarray:
+        """Label per geom for :meth:`render_segmentation`: object slot k -> k + 1, every geom of
+        the pusher (palm, rod, fingers) -> ``PUSHER_LABEL``, the rest (table, rim, floor) -> 0."""
+        m = self.model
+        labels = np.zeros(m.ngeom, dtype=np.uint8)
+        labels[self._slot_geom] = np.arange(1, len(SLOT_NAMES) + 1)
+        for geom in range(m.ngeom):
+            body = int(m.geom_bodyid[geom])
+            while body > 0:
+                if body == self._pusher_body:
+                    labels[geom] = PUSHER_LABEL
+                    break
+                body = int(m.body_parentid[body])
+        return labels
+
+    def render_segmentation(self) -> np.ndarray:
+        """image_size x image_size uint8 ground truth of the current state, from MuJoCo's
+        segmentation rendering: 0 background (table, rim, floor), k + 1 for object slot k,
+        ``PUSHER_LABEL`` for the pusher. Call after :meth:`render` (same scene)."""
+        self.renderer.enable_segmentation_rendering()
+        try:
+            self.renderer.update_scene(self.data, camera=self.camera)
+            ids = self.renderer.render()  # [H, W, 2]: object id, object type (-1: nothing)
+        finally:
+            self.renderer.disable_segmentation_rendering()
+        geom = (ids[..., 1] == self._mujoco.mjtObj.mjOBJ_GEOM) & (ids[..., 0] >= 0)
+        out = np.zeros(ids.shape[:2], dtype=np.uint8)
+        out[geom] = self.segment_labels[ids[..., 0][geom]]
+        return out
 
     def close(self) -> None:
         self.renderer.close()

@@ -3,6 +3,9 @@
 
     imgs    [T, N, H, W, 3] uint8    frame t of episode n
     actions [T, N, 4] float32        the commanded (dx, dy, dz, grip) taken after frame t
+    masks   [T, N, H, W] uint8       ground-truth segmentation of frame t (MuJoCo's segmentation
+                                     rendering): 0 table and background, k + 1 object slot k,
+                                     ``PUSHER_LABEL`` the pusher -- what the real BAIR file lacks
 
 The stored action is the policy's command; the scene executes it with N(0, action_noise^2) noise
 (:func:`~datamodules.sims.push_scene.executed_action`). The last action has no following frame,
@@ -21,7 +24,7 @@ from tqdm.auto import tqdm
 from datamodules.sims.push_policy import PushPolicy, PushPolicySettings
 from datamodules.sims.push_scene import PushScene, PushSceneSettings, executed_action, scene_xml
 
-GENERATOR_VERSION = 2  # bump when the scene's, policy's or generator's code changes what they record
+GENERATOR_VERSION = 3  # bump when the scene's, policy's or generator's code changes what they record
 
 
 def generation_settings(scene: PushSceneSettings, policy: PushPolicySettings, episodes: int, test_episodes: int,
@@ -44,7 +47,8 @@ def generate_video_episodes(
     scene_settings: PushSceneSettings, policy_settings: PushPolicySettings, episodes: int, frames: int = 30,
     seed: int | tuple[int, ...] = 0, progress: bool = True, record_states: bool = False, desc: str = "pushing videos",
 ) -> dict[str, np.ndarray]:
-    """``imgs`` [T, N, H, W, 3] uint8 and ``actions`` [T, N, 4] float32 (commanded).
+    """``imgs`` [T, N, H, W, 3] uint8, ``actions`` [T, N, 4] float32 (commanded) and ``masks``
+    [T, N, H, W] uint8 (the ground-truth segmentation of each frame).
 
     ``record_states`` adds what the videos do not show, each at the time of frame t:
     ``executed_actions`` [T, N, 4] (with the noise), ``tip`` [T, N, 3] the commanded fingertip
@@ -56,6 +60,7 @@ def generate_video_episodes(
     size = scene_settings.image_size
     imgs = np.empty((frames, episodes, size, size, 3), dtype=np.uint8)
     actions = np.empty((frames, episodes, 4), dtype=np.float32)
+    masks = np.empty((frames, episodes, size, size), dtype=np.uint8)
     if record_states:
         most = scene_settings.object_count_range[1]
         executed = np.empty((frames, episodes, 4), dtype=np.float32)
@@ -72,6 +77,7 @@ def generate_video_episodes(
             radii = scene.object_radii()
             for t in range(frames):
                 imgs[t, n] = scene.render()
+                masks[t, n] = scene.render_segmentation()
                 tip, positions = scene.target.copy(), scene.object_positions()
                 command = policy.act(tip, positions, radii)
                 noisy = executed_action(command, scene_settings.action_noise, rng)
@@ -82,7 +88,7 @@ def generate_video_episodes(
                     objects[t, n, :len(positions)] = positions
     finally:
         scene.close()
-    out = {"imgs": imgs, "actions": actions}
+    out = {"imgs": imgs, "actions": actions, "masks": masks}
     if record_states:
         out.update(executed_actions=executed, tip=tips, object_positions=objects)
     return out
