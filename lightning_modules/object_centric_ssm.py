@@ -233,6 +233,7 @@ class ObjectCentricSSM(VideoWorldModel):
             "rollout_nll": rollout_nll / horizon,
             "kl": sum(f["kl"].mean() for f in frames),
             "rollout_spread": (summed.max(dim=1).values - summed.min(dim=1).values).mean() / horizon,
+            "slot_masks": torch.stack([f["mask_logprobs"].detach().exp()[:, :, 0] for f in frames], 1),  # [B, T, K, H, W]
         }
 
     # -- sampling and figures ------------------------------------------------------------------------
@@ -246,6 +247,13 @@ class ObjectCentricSSM(VideoWorldModel):
             n = min(self.hparams.eval_chunk, samples - start)
             chunks.append(self.roll_out(z, state, actions, self.hparams.context, horizon, n)["images"])
         return torch.cat(chunks, dim=1).clamp(0.0, 1.0)
+
+    @torch.no_grad()
+    def context_masks(self, images: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
+        """Slot masks [B, T, K, H, W] of the T context frames after discovery."""
+        with torch.enable_grad():
+            frames, _ = self.infer_context(images, actions, self.global_step)
+        return torch.stack([f["mask_logprobs"].detach().exp()[:, :, 0] for f in frames], 1)
 
     @torch.no_grad()
     def decompose(self, images: torch.Tensor, actions: torch.Tensor):

@@ -14,8 +14,9 @@ Shared here: Adam (3e-4, betas 0.9 / 0.999, no weight decay; clip the gradient n
 trainer's ``gradient_clip_val``), GECO (appendix B.1) with its target schedule, the rollout-length
 curriculum read from the data module (appendix B.2), the Table 1 metrics on the test set
 (``test/ssim_best``, ``test/psnr_best``, ``test/diversity_ssim``, ``test/fvd``, and the floor
-``test/copy_last_ssim`` / ``test/copy_last_psnr`` of holding the last context frame still) and the
-figures.
+``test/copy_last_ssim`` / ``test/copy_last_psnr`` of holding the last context frame still), object
+discovery for slot models (``val/fg_ari``, ``test/fg_ari`` against the generated data's ground-truth
+masks, and ``val/mask_entropy``, ``test/mask_entropy``) and the figures.
 """
 
 from __future__ import annotations
@@ -149,6 +150,11 @@ class VideoWorldModel(pl.LightningModule):
                       prog_bar=False, on_step=True, on_epoch=False)
         self.log_dict({"train/geco_weight": self.geco.weight, "train/geco_c_ema": self.geco.c_ema,
                        "train/horizon": float(horizon)}, on_step=True, on_epoch=False)
+        if "slot_masks" in out:
+            from lightning_modules.metrics.segmentation import mask_entropy
+
+            self.log("train/mask_entropy", mask_entropy(out["slot_masks"].flatten(0, 1)).mean(), on_step=True,
+                     on_epoch=False)
         return out["loss"]
 
     def on_train_batch_end(self, outputs, batch, batch_idx: int) -> None:
@@ -160,6 +166,21 @@ class VideoWorldModel(pl.LightningModule):
             out = self.loss(images, actions, images.shape[1] - self.hparams.context, self.global_step)
         self.log("val/nll_per_frame", out["nll_per_frame"].detach(), prog_bar=True, batch_size=images.shape[0])
         self.log("val/loss", out["loss"].detach(), batch_size=images.shape[0])
+        if "slot_masks" in out:
+            self.log_object_discovery("val", out["slot_masks"], batch)
+
+    def log_object_discovery(self, stage: str, slot_masks: torch.Tensor, batch: dict) -> None:
+        """``<stage>/mask_entropy`` of the context frames' slot masks [B, T, K, H, W] and, where the
+        data carry a ground-truth segmentation, ``<stage>/fg_ari`` (foreground ARI, objects and
+        pusher against the table)."""
+        from lightning_modules.metrics.segmentation import foreground_ari, mask_entropy
+
+        b, t = slot_masks.shape[:2]
+        flat = slot_masks.flatten(0, 1)
+        self.log(f"{stage}/mask_entropy", mask_entropy(flat).mean(), batch_size=b)
+        if "masks" in batch:
+            truth = batch["masks"][:, :t].flatten(0, 1)
+            self.log(f"{stage}/fg_ari", foreground_ari(truth, flat).mean(), batch_size=b)
 
     def configure_optimizers(self):
         return torch.optim.Adam(self.parameters(), lr=self.hparams.lr, betas=(0.9, 0.999), weight_decay=0.0)
@@ -182,6 +203,9 @@ class VideoWorldModel(pl.LightningModule):
         context = self.hparams.context
         horizon = images.shape[1] - context
         rollouts = self.sample_rollouts(images, actions, horizon, self.hparams.eval_rollouts)
+        slot_masks = self.context_masks(images, actions)
+        if slot_masks is not None:
+            self.log_object_discovery("test", slot_masks, batch)
         target = images[:, context:]
         ssim, psnr = rollout_scores(rollouts, target)
         self._test_metrics.update(ssim=ssim, psnr=psnr)
@@ -225,6 +249,10 @@ class VideoWorldModel(pl.LightningModule):
 
     def decompose(self, images: torch.Tensor, actions: torch.Tensor):
         """(recon [T, 3, H, W], masks [T, K, 1, H, W], slot_images [T, K, 3, H, W]) or None."""
+        return None
+
+    def context_masks(self, images: torch.Tensor, actions: torch.Tensor) -> torch.Tensor | None:
+        """Slot masks [B, T, K, H, W] of the context frames, for models with slots (else None)."""
         return None
 
     # -- to implement ----------------------------------------------------------------------------

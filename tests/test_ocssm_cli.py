@@ -2,6 +2,8 @@
 data, training with GECO and the rollout curriculum, the Table 1 test metrics and figures in
 MLflow; a malformed HDF5 file and a trainer in inference mode fail before training."""
 
+import math
+
 import h5py
 import numpy as np
 import pytest
@@ -54,6 +56,11 @@ def test_fit_logs_table1_metrics_and_figures(workdir, variant, extra):
     figures = {a.path for a in client.list_artifacts(run.info.run_id, "figures")}
     assert {"figures/rollouts_clip0.png", "figures/rollouts_clip0.gif"} <= figures
     assert ("figures/slots_clip0.png" in figures) == (variant == "ours")
+    # object discovery against the generated ground truth, for the slot model only
+    for key in ("val/fg_ari", "test/fg_ari", "test/mask_entropy", "train/mask_entropy"):
+        assert (key in m) == (variant == "ours"), key
+    if variant == "ours":
+        assert -1.0 <= m["test/fg_ari"] <= 1.0 and 0.0 <= m["test/mask_entropy"] <= math.log(3) + 1e-4
 
 
 @pytest.mark.slow
