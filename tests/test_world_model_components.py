@@ -258,3 +258,15 @@ def test_small_xavier_init_matches_the_reference_scale_and_starts_from_grey_unif
     assert default.refinement.delta.weight.std() > 5 * model.refinement.delta.weight.std()
     xavier_normal_small(default.refinement, gain=1.0)
     assert default.refinement.delta.weight.std().item() == pytest.approx(math.sqrt(2 / 32), rel=0.25)
+
+
+def test_the_gpu_benchmark_script_runs_as_a_tiny_smoke_run(capsys):
+    import sys
+    from pathlib import Path
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
+    import world_model_gpu
+
+    world_model_gpu.main(["--device", "cpu", "--tiny", "--steps", "1", "--warmup", "0", "--batch", "2"])
+    out = capsys.readouterr().out
+    assert "tiny scale" in out and out.count("s/step") == 4 and "J = 5 / J = 1 =" in out
