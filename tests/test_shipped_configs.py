@@ -1,0 +1,67 @@
+"""Every shipped config and sweep file composes and instantiates (model, data, trainer; no data
+generated, nothing trained), so a broken config fails here rather than at a user's first run."""
+
+from dataclasses import replace
+from pathlib import Path
+
+import pytest
+from conftest import REPO
+
+from intentlab.sweep import Sweep, resolve
+
+pytestmark = pytest.mark.slow  # about a minute: every shipped configuration is built
+
+CONFIGS = REPO / "configs"
+SWEEPS = sorted((CONFIGS / "sweeps").glob("*.yaml"))
+# files that go on top of a base and a variant, with the variant they are shown with
+OVERLAYS = {
+    "isnn/goal/paper_scale.yaml": "isnn/goal/ids.yaml",
+    "maairl/stabilised.yaml": "maairl/w_latent.yaml",
+    "maairl/highd_density.yaml": "maairl/w_latent.yaml",
+    "ocssm/paper_scale.yaml": "ocssm/ours.yaml",
+    "ocssm/ssm_paper_scale.yaml": "ocssm/ours.yaml",
+    "ocssm/vrnn_paper_scale.yaml": "ocssm/vrnn.yaml",
+}
+
+
+def single_runs():
+    """(name, config files) for every variant file of every family, on its family's base."""
+    runs = []
+    for base in sorted(CONFIGS.rglob("base.yaml")):
+        for path in sorted(base.parent.glob("*.yaml")):
+            rel = str(path.relative_to(CONFIGS))
+            if path == base:
+                continue
+            if rel in OVERLAYS:
+                files = [base, CONFIGS / OVERLAYS[rel], path]
+                if rel == "ocssm/ssm_paper_scale.yaml" or rel == "ocssm/vrnn_paper_scale.yaml":
+                    files = [base, CONFIGS / OVERLAYS[rel], CONFIGS / "ocssm/paper_scale.yaml", path]
+            else:
+                files = [base, path]
+            runs.append((rel, files))
+    return runs
+
+
+def test_every_config_file_is_covered():
+    covered = {str(f.relative_to(CONFIGS)) for _, files in single_runs() for f in files}
+    shipped = {str(p.relative_to(CONFIGS)) for p in CONFIGS.rglob("*.yaml") if "sweeps" not in p.parts}
+    assert shipped == covered, shipped ^ covered
+
+
+@pytest.mark.parametrize("name, files", single_runs(), ids=[name for name, _ in single_runs()])
+def test_a_shipped_config_instantiates(name, files, workdir):
+    sweep = Sweep(name="configs", base=[str(f) for f in files], variants={"run": {}}, seeds=[0],
+                  metrics=["test/x"], overrides={"trainer.logger.init_args.experiment_name": "configs"})
+    children, errors = resolve(sweep)
+    assert not errors, errors
+    assert not (workdir / "data").exists()  # instantiating generates nothing
+
+
+@pytest.mark.parametrize("path", SWEEPS, ids=[p.stem for p in SWEEPS])
+def test_a_shipped_sweep_file_resolves_every_child(path, workdir, monkeypatch):
+    monkeypatch.chdir(REPO)  # sweep files name configs relative to the repository
+    sweep = Sweep.load(path)
+    sweep = replace(sweep, seeds=sweep.seeds[:1])  # the other seeds only change seed_everything
+    children, errors = resolve(sweep)
+    assert not errors, errors
+    assert all(len(c.config_hash) == 16 for c in children)
