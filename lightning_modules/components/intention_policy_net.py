@@ -19,15 +19,18 @@ from lightning_modules.components.spatial_softmax import SpatialSoftmax
 
 
 class IntentionPolicyNet(nn.Module):
+    """The network; its trunk has no defaults here: the sizes are the LightningModule's arguments
+    (:class:`~lightning_modules.intention_policy.IntentionPolicy`), stated in one place."""
+
     def __init__(
         self,
         action_dim: int,
+        trunk_channels: Sequence[int],
+        trunk_kernel_sizes: Sequence[int],
+        trunk_strides: Sequence[int],
         intention_dim: int | None = 5,
         pose_dim: int = 0,
         in_channels: int = 3,
-        trunk_channels: Sequence[int] = (32, 32, 32),
-        trunk_kernel_sizes: Sequence[int] = (7, 5, 5),
-        trunk_strides: Sequence[int] = (2, 1, 1),
         trunk_padding_mode: str = "zeros",
         attention_hidden: Sequence[int] = (64,),
         attention_gain: str = "one",
