@@ -21,6 +21,12 @@ TINY = {
 }
 
 
+def model_configs(variant: str) -> list[str]:
+    """The base, the model class's own file (ssm.yaml for ours and OP3-style) and the variant."""
+    files = ["base.yaml", "vrnn.yaml"] if variant == "vrnn" else ["base.yaml", "ssm.yaml", f"{variant}.yaml"]
+    return [arg for name in files for arg in ("--config", str(OCSSM / name))]
+
+
 def tiny_config(workdir, model_extra=None):
     tiny = yaml.safe_load(yaml.safe_dump(TINY))
     tiny["model"]["init_args"].update(model_extra or {})
@@ -39,7 +45,7 @@ def latest_run(workdir):
 @pytest.mark.parametrize("variant,extra", [("ours", {"slots": 3, "hidden": 16}), ("vrnn", {"hidden": 16})])
 def test_fit_logs_table1_metrics_and_figures(workdir, variant, extra):
     tiny = tiny_config(workdir, extra)
-    proc = run_cli(["fit", "--config", str(OCSSM / "base.yaml"), "--config", str(OCSSM / f"{variant}.yaml"),
+    proc = run_cli(["fit", *model_configs(variant),
                     "--config", str(tiny)], workdir)
     assert "FVD is NOT computed" in proc.stderr
     client, run = latest_run(workdir)
@@ -71,7 +77,7 @@ def test_a_malformed_h5_file_fails_before_training(workdir):
             f.create_dataset(f"{split}/imgs", data=np.zeros((6, 3, 16, 16, 3), np.uint8))
             f.create_dataset(f"{split}/actions", data=np.zeros((6, 3, 5), np.float32))  # 5 != 4
     tiny = tiny_config(workdir, {"slots": 3, "hidden": 16})
-    proc = run_cli(["fit", "--config", str(OCSSM / "base.yaml"), "--config", str(OCSSM / "ours.yaml"),
+    proc = run_cli(["fit", *model_configs("ours"),
                     "--config", str(tiny), "--data.init_args.h5_path", str(bad)], workdir, check=False)
     assert proc.returncode != 0
     assert "actions" in proc.stderr and "towel_pick_bad.h5" in proc.stderr
@@ -81,7 +87,7 @@ def test_a_malformed_h5_file_fails_before_training(workdir):
 @pytest.mark.slow
 def test_inference_mode_is_refused_with_the_fix(workdir):
     tiny = tiny_config(workdir, {"slots": 3, "hidden": 16})
-    proc = run_cli(["fit", "--config", str(OCSSM / "base.yaml"), "--config", str(OCSSM / "ours.yaml"),
+    proc = run_cli(["fit", *model_configs("ours"),
                     "--config", str(tiny), "--trainer.inference_mode", "true"], workdir, check=False)
     assert proc.returncode != 0 and "inference_mode: false" in proc.stderr
 
@@ -102,12 +108,12 @@ def test_frames_of_another_size_than_the_model_fail_before_training_naming_both(
     tiny = tiny_config(workdir, {"hidden": 16})
     with pytest.raises(ValueError, match=rf"data.init_args.h5_path={path} gives frames of {side} x {side} but "
                                          rf"model.init_args.image_size=16 .* set model.init_args.image_size: {side}"):
-        IntentlabCLI(args=["fit", "--config", str(OCSSM / "base.yaml"), "--config", str(OCSSM / f"{variant}.yaml"),
+        IntentlabCLI(args=["fit", *model_configs(variant),
                            "--config", str(tiny), "--data.init_args.h5_path", str(path)])
     store = MlflowClient(f"sqlite:///{workdir}/mlruns/mlflow.db")
     assert not store.search_runs([e.experiment_id for e in store.search_experiments()])  # no run was opened
     with pytest.raises(ValueError, match=r"data.init_args.image_size=32 gives frames of 32 x 32"):
-        IntentlabCLI(args=["fit", "--config", str(OCSSM / "base.yaml"), "--config", str(OCSSM / f"{variant}.yaml"),
+        IntentlabCLI(args=["fit", *model_configs(variant),
                            "--config", str(tiny), "--data.init_args.image_size", "32"])
     assert not (workdir / "data").exists()  # refused before generating anything
 

@@ -13,32 +13,28 @@ pytestmark = pytest.mark.slow  # about a minute: every shipped configuration is 
 
 CONFIGS = REPO / "configs"
 SWEEPS = sorted((CONFIGS / "sweeps").glob("*.yaml"))
-# files that go on top of a base and a variant, with the variant they are shown with
-OVERLAYS = {
-    "isnn/goal/paper_scale.yaml": "isnn/goal/ids.yaml",
-    "maairl/stabilised.yaml": "maairl/w_latent.yaml",
-    "maairl/highd_density.yaml": "maairl/w_latent.yaml",
-    "ocssm/paper_scale.yaml": "ocssm/ours.yaml",
-    "ocssm/ssm_paper_scale.yaml": "ocssm/ours.yaml",
-    "ocssm/vrnn_paper_scale.yaml": "ocssm/vrnn.yaml",
+# the files each shipped file needs between its family's base and itself (variants of a model
+# class come after the class's own file; overlays after a variant)
+BEFORE = {
+    "isnn/goal/paper_scale.yaml": ["isnn/goal/ids.yaml"],
+    "maairl/stabilised.yaml": ["maairl/w_latent.yaml"],
+    "maairl/highd_density.yaml": ["maairl/w_latent.yaml"],
+    "ocssm/ours.yaml": ["ocssm/ssm.yaml"],
+    "ocssm/op3.yaml": ["ocssm/ssm.yaml"],
+    "ocssm/paper_scale.yaml": ["ocssm/ssm.yaml", "ocssm/ours.yaml"],
+    "ocssm/ssm_paper_scale.yaml": ["ocssm/ssm.yaml", "ocssm/ours.yaml", "ocssm/paper_scale.yaml"],
+    "ocssm/vrnn_paper_scale.yaml": ["ocssm/vrnn.yaml", "ocssm/paper_scale.yaml"],
 }
 
 
 def single_runs():
-    """(name, config files) for every variant file of every family, on its family's base."""
+    """(name, config files) for every file of every family, on its family's base."""
     runs = []
     for base in sorted(CONFIGS.rglob("base.yaml")):
         for path in sorted(base.parent.glob("*.yaml")):
             rel = str(path.relative_to(CONFIGS))
-            if path == base:
-                continue
-            if rel in OVERLAYS:
-                files = [base, CONFIGS / OVERLAYS[rel], path]
-                if rel == "ocssm/ssm_paper_scale.yaml" or rel == "ocssm/vrnn_paper_scale.yaml":
-                    files = [base, CONFIGS / OVERLAYS[rel], CONFIGS / "ocssm/paper_scale.yaml", path]
-            else:
-                files = [base, path]
-            runs.append((rel, files))
+            if path != base:
+                runs.append((rel, [base, *(CONFIGS / f for f in BEFORE.get(rel, [])), path]))
     return runs
 
 

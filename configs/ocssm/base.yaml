@@ -1,6 +1,8 @@
-# Object-centric world model on BAIR-style pushing video (world-model paper, Table 1), CPU scale.
-# A model file goes on top:
-#   intentlab fit --config configs/ocssm/base.yaml --config configs/ocssm/ours.yaml
+# Object-centric world model on BAIR-style pushing video (world-model paper, Table 1), CPU scale:
+# trainer and data only; each model class has its own file on top (ssm.yaml for ours and
+# OP3-style, then the variant; vrnn.yaml alone):
+#   intentlab fit --config configs/ocssm/base.yaml --config configs/ocssm/ssm.yaml --config configs/ocssm/ours.yaml
+#   intentlab fit --config configs/ocssm/base.yaml --config configs/ocssm/vrnn.yaml
 # Data: generated with MuJoCo in the towel_pick HDF5 layout (data/video-<key>/video.h5); point
 # --data.init_args.h5_path at towel_pick_30k_64x64.h5 (with configs/ocssm/paper_scale.yaml) to
 # train on BAIR. fit ends with a test: test/ssim_best, test/psnr_best, test/diversity_ssim (best
@@ -39,22 +41,6 @@ data:
     curriculum: [[0, 1], [300, 2], [600, 4]]
     clip_stride: 6
     batch_size: 4
-model:
-  class_path: lightning_modules.object_centric_ssm.ObjectCentricSSM
-  init_args:
-    slots: 4
-    latent_dim: 32
-    image_size: 32
-    refinement_steps: [3, 2]
-    decoder_channels: 16
-    decoder_kernel: 3
-    refinement_channels: 16
-    refinement_kernel: 3
-    hidden: 64
-    train_rollouts: [[0, 5]]
-    geco_target: [[0, -6500.0]]   # the paper's -26,000 per 64 x 64 frame, per 32 x 32 frame
-    geco_warm_start: 100
-    eval_rollouts: 20
 checkpoint:
   monitor: val/nll_per_frame
   mode: min

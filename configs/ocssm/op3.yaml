@@ -1,5 +1,6 @@
 # OP3-style: the dynamics prior (one shared variance) in the KL of eq. 2 and as the initial guess,
 # and the mean reconstruction over rollouts instead of BMR (one rollout, as OP3 trains).
+# Use after base.yaml and ssm.yaml.
 trainer:
   logger:
     init_args:

@@ -1,4 +1,5 @@
 # Ours: static discovery variance sigma_O^2, dynamics variance sigma_D^2 fitted by BMR (eq. 3).
+# Use after base.yaml and ssm.yaml.
 trainer:
   logger:
     init_args:

@@ -2,7 +2,7 @@
 # objects), the curriculum of appendix B.2 (1 rollout frame for 200k steps, then 3, 5, 8 for 50k
 # each), 32-channel 5 x 5 decoders, 100 futures per test clip. Add the model's own paper-scale
 # file after it:
-#   intentlab fit --config configs/ocssm/base.yaml --config configs/ocssm/ours.yaml \
+#   intentlab fit --config configs/ocssm/base.yaml --config configs/ocssm/ssm.yaml --config configs/ocssm/ours.yaml \
 #     --config configs/ocssm/paper_scale.yaml --config configs/ocssm/ssm_paper_scale.yaml
 # (VRNN: vrnn.yaml ... vrnn_paper_scale.yaml). With a real towel_pick file add
 # --data.init_args.h5_path towel_pick_30k_64x64.h5.

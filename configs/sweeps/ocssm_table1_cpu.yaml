@@ -4,8 +4,8 @@ name: ocssm-table1-cpu
 base: [configs/ocssm/base.yaml]
 variants:
   vrnn: {configs: [configs/ocssm/vrnn.yaml]}
-  op3: {configs: [configs/ocssm/op3.yaml]}
-  ours: {configs: [configs/ocssm/ours.yaml]}
+  op3: {configs: [configs/ocssm/ssm.yaml, configs/ocssm/op3.yaml]}
+  ours: {configs: [configs/ocssm/ssm.yaml, configs/ocssm/ours.yaml]}
 seeds: [0, 1, 2]
 metrics:
   - test/ssim_best

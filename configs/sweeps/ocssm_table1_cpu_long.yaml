@@ -14,8 +14,8 @@ overrides:
   data.init_args.curriculum: [[0, 1], [6000, 2], [7000, 4]]
 variants:
   vrnn: {configs: [configs/ocssm/vrnn.yaml]}
-  op3: {configs: [configs/ocssm/op3.yaml], overrides: {model.init_args.weight_init: xavier_small}}
-  ours: {configs: [configs/ocssm/ours.yaml], overrides: {model.init_args.weight_init: xavier_small}}
+  op3: {configs: [configs/ocssm/ssm.yaml, configs/ocssm/op3.yaml], overrides: {model.init_args.weight_init: xavier_small}}
+  ours: {configs: [configs/ocssm/ssm.yaml, configs/ocssm/ours.yaml], overrides: {model.init_args.weight_init: xavier_small}}
 seeds: [0]
 metrics:
   - test/ssim_best
