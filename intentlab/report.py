@@ -1,9 +1,13 @@
 """``intentlab report SWEEP``: the paper-style table of a sweep, read back from MLflow.
 
 Rows are variants, columns the sweep file's metrics as ``mean ± std`` over seeds (sample std;
-a variant with one seed shows its value alone, since one run has no spread), plus the number of
-seeds and the mean wall time of a child. The table is printed, written as Markdown and CSV with a
-bar plot to ``reports/<sweep>/`` and logged to the parent run.
+a variant with one seed shows its value alone, since one run has no spread) and, from three seeds
+on, the 95 % bootstrap interval of the mean in brackets, plus the number of seeds and the mean
+wall time of a child. With a reference variant (the sweep file's ``reference``, or
+``--reference``) a second table gives every other variant's difference to it and the p-value of
+Welch's t-test (:mod:`intentlab.significance`), so the report says whether its ordering is
+resolved. The tables are printed, written as Markdown and CSV with a bar plot to
+``reports/<sweep>/`` and logged to the parent run.
 """
 
 from __future__ import annotations
@@ -36,11 +40,19 @@ def mean_std(values: list[float]) -> tuple[float, float]:
 
 
 def metric_cell(values: list[float]) -> str:
-    """``mean ± std``, the mean alone for one value, ``n/a`` for none."""
+    """``mean ± std [bootstrap interval]`` (the interval from three values on), the mean alone for
+    one value, ``n/a`` for none."""
+    from intentlab.significance import bootstrap_interval
+
     mean, std = mean_std(values)
     if math.isnan(mean):
         return "n/a"
-    return f"{mean:.3f}" if math.isnan(std) else f"{mean:.3f} ± {std:.3f}"
+    if math.isnan(std):
+        return f"{mean:.3f}"
+    if len(values) < 3:
+        return f"{mean:.3f} ± {std:.3f}"
+    low, high = bootstrap_interval(values)
+    return f"{mean:.3f} ± {std:.3f} [{low:.3f}, {high:.3f}]"
 
 
 def newest_per_variant_and_seed(children: list) -> list:
@@ -62,6 +74,17 @@ def newest_per_variant_and_seed(children: list) -> list:
     return sorted(chosen.values(), key=lambda c: order[id(c)])
 
 
+def logged_sweep(client, parent) -> Sweep | None:
+    """The sweep file logged to the parent run, or None (none logged, or unreadable)."""
+    try:
+        sweep_files = [a.path for a in client.list_artifacts(parent.info.run_id) if a.path.endswith(".yaml")]
+        if sweep_files:
+            return Sweep.load(client.download_artifacts(parent.info.run_id, sweep_files[0]), check_configs=False)
+    except Exception:
+        return None
+    return None
+
+
 def collect(sweep_name: str, metrics: list[str] | None = None):
     """The latest parent run of the sweep, its metric list and one Row per variant (FINISHED children)."""
     from mlflow import MlflowClient
@@ -77,12 +100,8 @@ def collect(sweep_name: str, metrics: list[str] | None = None):
         raise SystemExit(f"experiment {sweep_name!r} has no sweep parent run")
     parent = parents[0]
     if metrics is None:
-        try:  # the sweep file logged to the parent run names the metrics
-            sweep_files = [a.path for a in client.list_artifacts(parent.info.run_id) if a.path.endswith(".yaml")]
-            if sweep_files:
-                metrics = Sweep.load(client.download_artifacts(parent.info.run_id, sweep_files[0])).metrics
-        except Exception:
-            metrics = None
+        logged = logged_sweep(client, parent)  # the sweep file logged to the parent run names the metrics
+        metrics = logged.metrics if logged is not None else None
     children = client.search_runs([exp.experiment_id], f"tags.`mlflow.parentRunId` = '{parent.info.run_id}'",
                                   order_by=["start_time ASC"], max_results=10000)
     rows: dict[str, Row] = {}
@@ -111,9 +130,23 @@ def table(metrics: list[str], rows: list[Row]) -> tuple[str, list[list[str]]]:
         wall = mean_std(row.wall_s)[0]
         cells += [f"{len(row.seeds)} ({','.join(row.seeds)})", "n/a" if math.isnan(wall) else f"{wall:.0f} s"]
         body.append(cells)
+    return markdown([header, *body]), [header, *body]
+
+
+def markdown(cells: list[list[str]]) -> str:
+    """A Markdown table from ``[header, *rows]``."""
+    header, *body = cells
     md = ["| " + " | ".join(header) + " |", "|" + "|".join("---" for _ in header) + "|"]
-    md += ["| " + " | ".join(cells) + " |" for cells in body]
-    return "\n".join(md), [header, *body]
+    md += ["| " + " | ".join(row) + " |" for row in body]
+    return "\n".join(md)
+
+
+def comparison(metrics: list[str], rows: list[Row], reference: str) -> tuple[str, list[list[str]]]:
+    """The differences to ``reference`` with Welch's p-values, as Markdown and cells."""
+    from intentlab.significance import comparison_rows
+
+    cells = [[f"vs {reference}", *metrics], *comparison_rows(metrics, rows, reference)]
+    return markdown(cells), cells
 
 
 def bar_plot(metrics: list[str], rows: list[Row], path: Path) -> None:
@@ -139,22 +172,35 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("sweep", help="sweep name or sweep YAML file")
     parser.add_argument("--metrics", nargs="*", default=None, help="metrics to show (default: the sweep file's)")
     parser.add_argument("--out", default=None, help="output folder (default: reports/<sweep>)")
+    parser.add_argument("--reference", default=None,
+                        help="variant to test the others against (default: the sweep file's reference)")
     args = parser.parse_args(argv)
-    metrics = args.metrics
+    metrics, reference = args.metrics, args.reference
     name = args.sweep
     if name.endswith((".yaml", ".yml")):
         sweep = Sweep.load(name)
-        name, metrics = sweep.name, metrics or sweep.metrics
+        name, metrics, reference = sweep.name, metrics or sweep.metrics, reference or sweep.reference
     client, parent, metrics, rows = collect(name, metrics)
+    if reference is None:
+        logged = logged_sweep(client, parent)
+        reference = logged.reference if logged is not None else None
     md, cells = table(metrics, rows)
+    if reference is not None and rows:
+        versus_md, versus = comparison(metrics, rows, reference)
+        md += f"\n\nDifference to {reference} (mean over seeds) and Welch's t-test p-value:\n\n{versus_md}"
+    else:
+        versus = None
     out = Path(args.out or Path("reports") / name)
     out.mkdir(parents=True, exist_ok=True)
     (out / "report.md").write_text(md + "\n")
     with open(out / "report.csv", "w", newline="") as f:
         csv.writer(f).writerows(cells)
+    if versus is not None:
+        with open(out / "comparison.csv", "w", newline="") as f:
+            csv.writer(f).writerows(versus)
     if rows:
         bar_plot(metrics, rows, out / "report.png")
-    for file in ("report.md", "report.csv", "report.png"):
+    for file in ("report.md", "report.csv", "comparison.csv", "report.png"):
         if (out / file).exists():
             client.log_artifact(parent.info.run_id, str(out / file), "report")
     print(f"\n{name} (parent run {parent.info.run_id})\n\n{md}\n\nwritten to {out}/ and logged to the parent run")

@@ -15,6 +15,7 @@ A sweep file::
       data.init_args.num_targets: [2, 3, 5]
     seeds: [0, 1]                        # each sets seed_everything (the data set stays the same)
     metrics: [test/min_dist, test/coverage]   # report columns, in this order
+    reference: nn                        # optional: the report tests every variant against it
     overrides: {trainer.max_epochs: 10}  # optional: applied to every child
 
 Each child is one ``intentlab fit`` process, tagged with the sweep name, variant, seed and a hash
@@ -75,14 +76,17 @@ class Sweep:
     grid: dict[str, list[Any]] = field(default_factory=dict)
     overrides: dict[str, Any] = field(default_factory=dict)
     path: Path | None = None
+    reference: str | None = None
 
     @classmethod
-    def load(cls, path: str | Path) -> "Sweep":
+    def load(cls, path: str | Path, check_configs: bool = True) -> "Sweep":
+        """Read and check a sweep file; ``check_configs=False`` skips the check that the config
+        files exist (a sweep file read back from a run, on another machine)."""
         path = Path(path)
         if not path.is_file():
             raise FileNotFoundError(f"sweep file {path} does not exist")
         raw = yaml.safe_load(path.read_text()) or {}
-        known = {"name", "base", "variants", "seeds", "metrics", "grid", "overrides"}
+        known = {"name", "base", "variants", "seeds", "metrics", "grid", "overrides", "reference"}
         unknown = set(raw) - known
         if unknown:
             raise ValueError(f"{path}: unknown key(s) {sorted(unknown)}; allowed: {sorted(known)}")
@@ -102,14 +106,17 @@ class Sweep:
                     raise ValueError(f"{path}: variant '{variant}' takes {key} from variant '{upstream}', which is not "
                                      f"declared before it; variants declared before it: {earlier or 'none'}")
             earlier.append(variant)
-            for c in [*base, *spec.get("configs", [])]:
+            for c in [*base, *spec.get("configs", [])] if check_configs else []:
                 if not Path(c).is_file():
                     raise FileNotFoundError(f"{path}: variant '{variant}' names config {c}, which does not exist")
             raw["variants"][variant] = spec
+        reference = raw.get("reference")
+        if reference is not None and str(reference).split("@")[0] not in raw["variants"]:
+            raise ValueError(f"{path}: reference {reference!r} is not a variant; variants: {sorted(raw['variants'])}")
         return cls(
             name=raw["name"], base=list(base), variants=raw["variants"], seeds=list(raw.get("seeds") or [0]),
             metrics=list(raw["metrics"]), grid=dict(raw.get("grid") or {}), overrides=dict(raw.get("overrides") or {}),
-            path=path,
+            path=path, reference=None if reference is None else str(reference),
         )
 
     def children(self) -> list[Child]:

@@ -24,3 +24,51 @@ def test_table_shows_a_single_seed_without_a_spread():
     assert one == ["one", "0.500", "1 (0)", "12 s"]
     assert none == ["none", "n/a", "1 (0)", "n/a"]
     assert md.splitlines()[3] == "| one | 0.500 | 1 (0) | 12 s |"
+
+
+def test_bootstrap_interval_brackets_the_mean_and_is_repeatable():
+    from intentlab.significance import bootstrap_interval
+
+    assert bootstrap_interval([2.0, 2.0, 2.0]) == (2.0, 2.0)
+    low, high = bootstrap_interval([1.0, 2.0, 3.0, 4.0, 5.0])
+    assert 1.0 <= low < 3.0 < high <= 5.0 and (low, high) == bootstrap_interval([1.0, 2.0, 3.0, 4.0, 5.0])
+    assert all(math.isnan(v) for v in bootstrap_interval([1.0]))
+
+
+def test_welch_test_matches_a_hand_computed_case():
+    from intentlab.significance import welch_test
+
+    # means 2 and 5, variances 1 and 1, n = 3: t = -3 / sqrt(2 / 3) = -3.674, Welch df = 4 -> p = 0.0213
+    difference, p = welch_test([1.0, 2.0, 3.0], [4.0, 5.0, 6.0])
+    assert difference == -3.0 and p == __import__("pytest").approx(0.02131, abs=2e-4)
+    assert math.isnan(welch_test([1.0], [2.0, 3.0])[1])
+    assert welch_test([1.0, 1.0], [1.0, 1.0])[1] == 1.0
+
+
+def test_cells_from_three_seeds_carry_the_interval_and_the_comparison_names_the_reference():
+    from intentlab.report import comparison
+
+    rows = [Row("ref", {"test/a": [1.0, 2.0, 3.0]}, ["0", "1", "2"], []),
+            Row("other", {"test/a": [4.0, 5.0, 6.0]}, ["0", "1", "2"], [])]
+    _, cells = table(["test/a"], rows)
+    assert cells[1][1].startswith("2.000 ± 1.000 [") and cells[1][1].endswith("]")
+    md, versus = comparison(["test/a"], rows, "ref")
+    assert versus == [["vs ref", "test/a"], ["other", "+3.000 (p = 0.021)"]]
+    with __import__("pytest").raises(ValueError, match="reference variant 'nope'"):
+        comparison(["test/a"], rows, "nope")
+
+
+def test_a_sweep_files_reference_must_be_one_of_its_variants(tmp_path):
+    import pytest
+    import yaml
+    from conftest import GOAL
+
+    from intentlab.sweep import Sweep
+
+    spec = {"name": "s", "base": [str(GOAL / "base.yaml")], "variants": {"nn": {}, "ids": {}}, "metrics": ["test/x"]}
+    path = tmp_path / "s.yaml"
+    path.write_text(yaml.safe_dump({**spec, "reference": "nn"}))
+    assert Sweep.load(path).reference == "nn"
+    path.write_text(yaml.safe_dump({**spec, "reference": "cvae"}))
+    with pytest.raises(ValueError, match=r"reference 'cvae' is not a variant"):
+        Sweep.load(path)

@@ -8,4 +8,5 @@ variants:
   mc: {configs: [configs/isnn/goal/mc.yaml]}
   cvae: {configs: [configs/isnn/goal/cvae.yaml]}
 seeds: [0, 1, 2]
+reference: ids
 metrics: [test/min_dist, test/coverage]

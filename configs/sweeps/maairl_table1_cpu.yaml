@@ -7,6 +7,7 @@ variants:
   wo_latent: {configs: [configs/maairl/wo_latent.yaml]}
   w_latent: {configs: [configs/maairl/w_latent.yaml]}
 seeds: [0, 1, 2, 3, 4]
+reference: w_latent
 metrics:
   - test/ade_min10
   - test/fde_min10

@@ -17,6 +17,7 @@ variants:
     configs: [configs/isnn/reach/snn_pretrained.yaml]
     checkpoints: {model.init_args.init_trunk_from: nn}
 seeds: [0]
+reference: ids
 metrics:
   - eval/success_rate
   - eval/configs_reaching_0
