@@ -20,13 +20,20 @@ from lightning_modules.intention_policy import IntentionPolicy
 from lightning_modules.objectives.best_of_many import best_of_many
 
 REACH_NET = dict(
-    action_dim=3, pose_dim=3, trunk_channels=(32, 32, 32), trunk_kernel_sizes=(7, 5, 5), trunk_strides=(2, 1, 1),
-    attention_hidden=(64,), control_hidden=(64, 64),
+    action_dim=3,
+    pose_dim=3,
+    trunk_channels=(32, 32, 32),
+    trunk_kernel_sizes=(7, 5, 5),
+    trunk_strides=(2, 1, 1),
+    attention_hidden=(64,),
+    control_hidden=(64, 64),
 )
 
 
 def make(objective: str) -> IntentionPolicy:
-    module = IntentionPolicy(objective=objective, num_samples=5, intention_prior="multinomial", **REACH_NET)
+    module = IntentionPolicy(
+        objective=objective, num_samples=5, intention_prior="multinomial", **REACH_NET
+    )
     module.log_dict = lambda *a, **k: None  # no trainer attached
     return module
 
@@ -79,12 +86,16 @@ def main() -> None:
         for name, (step, module) in cases.items():
             results[name] += time_steps(step, module, batch, args.repeats // 3)
     medians = {name: statistics.median(t) * 1000 for name, t in results.items()}
-    print(f"threads={torch.get_num_threads()} batch={args.batch} images=64x64 trunk=3 conv, 32 keypoints")
+    print(
+        f"threads={torch.get_num_threads()} batch={args.batch} images=64x64 trunk=3 conv, 32 keypoints"
+    )
     for name, ms in medians.items():
         print(f"  {name:22s} {ms:8.1f} ms / training step (median of {len(results[name])})")
     base = medians["deterministic"]
     print(f"ratio ids/deterministic = {medians['ids N=5'] / base:.2f} (target <= 1.3)")
-    print(f"ratio per-sample-loop/deterministic = {medians['per-sample loop N=5'] / base:.2f} (for reference)")
+    print(
+        f"ratio per-sample-loop/deterministic = {medians['per-sample loop N=5'] / base:.2f} (for reference)"
+    )
 
 
 if __name__ == "__main__":

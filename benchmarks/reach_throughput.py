@@ -47,26 +47,51 @@ def main() -> None:
     settings = ReachSceneSettings()
     raw = raw_render_fps(settings, 2000)
     t0 = time.perf_counter()
-    data = generate_reach_dataset(settings, DemonstratorSettings(), args.configs, seed=0, progress=False)
+    data = generate_reach_dataset(
+        settings, DemonstratorSettings(), args.configs, seed=0, progress=False
+    )
     gen_s = time.perf_counter() - t0
     gen_fps = len(data["images"]) / gen_s
     print(f"raw render: {raw:.0f} frames/s (64 x 64, shadows off)")
-    print(f"generation: {gen_fps:.0f} frames/s end to end ({len(data['images'])} frames, {args.configs} configurations, {gen_s:.1f} s)")
+    print(
+        f"generation: {gen_fps:.0f} frames/s end to end ({len(data['images'])} frames, "
+        f"{args.configs} configurations, {gen_s:.1f} s)"
+    )
     print(f"ratio generation/raw render = {gen_fps / raw:.2f} (target >= 0.70)")
 
     torch.manual_seed(0)
-    policy = IntentionPolicy(objective="ids", action_dim=3, pose_dim=3, trunk_channels=(16, 32, 32),
-                             trunk_kernel_sizes=(5, 5, 3), trunk_strides=(2, 2, 1), trunk_padding_mode="replicate",
-                             attention_gain="keypoints", test_sampling="prior").eval()  # configs/isnn/reach/base.yaml
+    policy = IntentionPolicy(
+        objective="ids",
+        action_dim=3,
+        pose_dim=3,
+        trunk_channels=(16, 32, 32),
+        trunk_kernel_sizes=(5, 5, 3),
+        trunk_strides=(2, 2, 1),
+        trunk_padding_mode="replicate",
+        attention_gain="keypoints",
+        test_sampling="prior",
+    ).eval()  # configs/isnn/reach/base.yaml
     scene = ReachScene(settings)
     t0 = time.perf_counter()
-    outcomes, steps, _ = evaluate(policy, scene, args.eval_configs, args.trials, args.max_steps, 0.015,
-                                  lambda u: u * 0.01, seed=1, progress=False)
+    outcomes, steps, _ = evaluate(
+        policy,
+        scene,
+        args.eval_configs,
+        args.trials,
+        args.max_steps,
+        0.015,
+        lambda u: u * 0.01,
+        seed=1,
+        progress=False,
+    )
     eval_s = time.perf_counter() - t0
     scene.close()
     trials = outcomes.size
-    print(f"evaluation: {trials / eval_s * 60:.0f} trials/min ({trials} trials, {int(steps.sum())} policy steps, "
-          f"{steps.sum() / eval_s:.0f} steps/s, {eval_s:.1f} s; untrained policy, so most trials run all {args.max_steps} steps)")
+    print(
+        f"evaluation: {trials / eval_s * 60:.0f} trials/min ({trials} trials, {int(steps.sum())} policy steps, "
+        f"{steps.sum() / eval_s:.0f} steps/s, {eval_s:.1f} s; untrained policy, so most trials run all "
+        f"{args.max_steps} steps)"
+    )
 
 
 if __name__ == "__main__":

@@ -44,7 +44,9 @@ def full_generation(settings: TrafficSettings, seed: int) -> tuple[float, int]:
     recording = simulate_recording(settings, seed, progress=False)
     highd_tables(recording, 1)
     elapsed = time.perf_counter() - t0
-    warm = settings.warmup / (settings.warmup + settings.duration)  # warm-up steps are generated too
+    warm = settings.warmup / (
+        settings.warmup + settings.duration
+    )  # warm-up steps are generated too
     vehicle_steps = recording.alive_per_frame.sum() / (1 - warm)
     return vehicle_steps / elapsed, int(recording.alive_per_frame.mean())
 
@@ -55,13 +57,25 @@ def synthetic_batch(agents: int, batch: int, steps: int) -> dict:
     x0 = torch.rand(batch, agents, generator=g) * 380
     v = 22 + 6 * torch.rand(batch, agents, generator=g)
     t = torch.arange(steps).float()[None, :, None] * 0.2
-    state = torch.stack([x0[:, None] + v[:, None] * t, (2 + 4 * lane)[:, None].expand(-1, steps, -1),
-                         v[:, None].expand(-1, steps, -1), torch.zeros(batch, steps, agents)], -1)
+    state = torch.stack(
+        [
+            x0[:, None] + v[:, None] * t,
+            (2 + 4 * lane)[:, None].expand(-1, steps, -1),
+            v[:, None].expand(-1, steps, -1),
+            torch.zeros(batch, steps, agents),
+        ],
+        -1,
+    )
     alive = torch.ones(batch, steps, agents, dtype=torch.bool)
-    return {"state": state, "action": state[:, 1:] - state[:, :-1], "alive": alive,
-            "ontology": alive.to(torch.int8), "train": torch.ones(batch, agents, dtype=torch.bool),
-            "size": torch.tensor([4.5, 1.9]).expand(batch, agents, 2).clone(),
-            "context": torch.tensor([0.0, 4.0, 8.0, 12.0]).expand(batch, 4).clone()}
+    return {
+        "state": state,
+        "action": state[:, 1:] - state[:, :-1],
+        "alive": alive,
+        "ontology": alive.to(torch.int8),
+        "train": torch.ones(batch, agents, dtype=torch.bool),
+        "size": torch.tensor([4.5, 1.9]).expand(batch, agents, 2).clone(),
+        "context": torch.tensor([0.0, 4.0, 8.0, 12.0]).expand(batch, 4).clone(),
+    }
 
 
 def train_step_worker(agents: int, batch: int, steps: int, repeats: int, neighbours, queue) -> None:
@@ -83,12 +97,16 @@ def train_step_worker(agents: int, batch: int, steps: int, repeats: int, neighbo
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--seconds", type=float, default=20.0, help="simulated seconds per measurement")
+    parser.add_argument(
+        "--seconds", type=float, default=20.0, help="simulated seconds per measurement"
+    )
     parser.add_argument("--batch", type=int, default=4)
     parser.add_argument("--steps", type=int, default=16)
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--neighbours", type=int, default=8, help="k of the neighbourhood encoder")
-    parser.add_argument("--max-gib", type=float, default=16.0, help="skip a dense size estimated above this")
+    parser.add_argument(
+        "--max-gib", type=float, default=16.0, help="skip a dense size estimated above this"
+    )
     args = parser.parse_args()
     settings = TrafficSettings(duration=args.seconds, warmup=20.0)
     raw = raw_stepping(settings, seed=1)
@@ -107,27 +125,38 @@ def main() -> None:
                 base = min(peak for _, peak in measured.values())  # the process before N matters
                 estimate = (base + (measured[largest][1] - base) * (agents / largest) ** 2) / 1024
                 if estimate > args.max_gib:
-                    print(f"training step, {name:>10}, {agents:3d} agents: not run (about {estimate:.0f} GiB, "
-                          f"over --max-gib {args.max_gib:g})")
+                    print(
+                        f"training step, {name:>10}, {agents:3d} agents: not run (about {estimate:.0f} GiB, "
+                        f"over --max-gib {args.max_gib:g})"
+                    )
                     continue
             queue = ctx.Queue()
-            worker = ctx.Process(target=train_step_worker,
-                                 args=(agents, args.batch, args.steps, args.repeats, neighbours, queue))
+            worker = ctx.Process(
+                target=train_step_worker,
+                args=(agents, args.batch, args.steps, args.repeats, neighbours, queue),
+            )
             worker.start()
             seconds, peak_mb = queue.get()
             worker.join()
             results.setdefault(name, {})[agents] = (seconds, peak_mb)
-            print(f"training step, {name:>10}, {args.batch} scenes x {agents:3d} agents x {args.steps} steps: "
-                  f"{seconds * 1000:7.0f} ms, peak RSS {peak_mb:6.0f} MiB", flush=True)
+            print(
+                f"training step, {name:>10}, {args.batch} scenes x {agents:3d} agents x {args.steps} steps: "
+                f"{seconds * 1000:7.0f} ms, peak RSS {peak_mb:6.0f} MiB",
+                flush=True,
+            )
     near = results[f"{args.neighbours} nearest"]
     for agents in (50, 100):
         if agents in results["dense"]:
-            print(f"at {agents} agents: dense / {args.neighbours} nearest = "
-                  f"{results['dense'][agents][0] / near[agents][0]:.1f}x time, "
-                  f"{results['dense'][agents][1] / near[agents][1]:.1f}x memory")
-    print(f"{args.neighbours} nearest, 200 vs 100 agents: {near[200][0] / near[100][0]:.2f}x time "
-          f"(linear: 2), target at 100 agents <= 2 s and <= 1.5 GiB: "
-          f"{near[100][0]:.2f} s, {near[100][1] / 1024:.2f} GiB")
+            print(
+                f"at {agents} agents: dense / {args.neighbours} nearest = "
+                f"{results['dense'][agents][0] / near[agents][0]:.1f}x time, "
+                f"{results['dense'][agents][1] / near[agents][1]:.1f}x memory"
+            )
+    print(
+        f"{args.neighbours} nearest, 200 vs 100 agents: {near[200][0] / near[100][0]:.2f}x time "
+        f"(linear: 2), target at 100 agents <= 2 s and <= 1.5 GiB: "
+        f"{near[100][0]:.2f} s, {near[100][1] / 1024:.2f} GiB"
+    )
 
 
 if __name__ == "__main__":

@@ -20,12 +20,32 @@ import time
 
 import torch
 
-PAPER = dict(slots=6, latent_dim=64, image_size=64, refinement_steps=(4, 2), decoder_channels=32, decoder_kernel=5,
-             refinement_channels=32, refinement_kernel=3, hidden=128, weight_init="xavier_small",
-             geco_target=[[0, -25500.0]])
-TINY = dict(slots=3, latent_dim=8, image_size=16, refinement_steps=(2, 1), decoder_channels=8, decoder_kernel=3,
-            refinement_channels=8, refinement_kernel=3, hidden=16, weight_init="xavier_small",
-            geco_target=[[0, -500.0]])
+PAPER = dict(
+    slots=6,
+    latent_dim=64,
+    image_size=64,
+    refinement_steps=(4, 2),
+    decoder_channels=32,
+    decoder_kernel=5,
+    refinement_channels=32,
+    refinement_kernel=3,
+    hidden=128,
+    weight_init="xavier_small",
+    geco_target=[[0, -25500.0]],
+)
+TINY = dict(
+    slots=3,
+    latent_dim=8,
+    image_size=16,
+    refinement_steps=(2, 1),
+    decoder_channels=8,
+    decoder_kernel=3,
+    refinement_channels=8,
+    refinement_kernel=3,
+    hidden=16,
+    weight_init="xavier_small",
+    geco_target=[[0, -500.0]],
+)
 
 
 def synchronise(device: torch.device) -> None:
@@ -33,7 +53,9 @@ def synchronise(device: torch.device) -> None:
         torch.cuda.synchronize(device)
 
 
-def measure(rollouts: int, horizon: int, args, device: torch.device, deadline: float) -> dict | None:
+def measure(
+    rollouts: int, horizon: int, args, device: torch.device, deadline: float
+) -> dict | None:
     """Median seconds per step and peak memory of ours with J = ``rollouts``, or None past the deadline."""
     from lightning_modules.object_centric_ssm import ObjectCentricSSM
 
@@ -62,7 +84,9 @@ def measure(rollouts: int, horizon: int, args, device: torch.device, deadline: f
             times.append(time.perf_counter() - start)
     if not times:
         return None
-    peak = torch.cuda.max_memory_allocated(device) / 2**30 if device.type == "cuda" else float("nan")
+    peak = (
+        torch.cuda.max_memory_allocated(device) / 2**30 if device.type == "cuda" else float("nan")
+    )
     return {"seconds": statistics.median(times), "steps": len(times), "peak_gib": peak}
 
 
@@ -72,24 +96,35 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--batch", type=int, default=16)
     parser.add_argument("--steps", type=int, default=50, help="timed steps per configuration")
     parser.add_argument("--warmup", type=int, default=5)
-    parser.add_argument("--budget-s", type=float, default=420.0, help="stop measuring after this many seconds")
-    parser.add_argument("--tiny", action="store_true", help="a tiny model (a smoke run on any machine)")
+    parser.add_argument(
+        "--budget-s", type=float, default=420.0, help="stop measuring after this many seconds"
+    )
+    parser.add_argument(
+        "--tiny", action="store_true", help="a tiny model (a smoke run on any machine)"
+    )
     args = parser.parse_args(argv)
     device = torch.device(args.device)
     deadline = time.monotonic() + args.budget_s
     name = torch.cuda.get_device_name(device) if device.type == "cuda" else "cpu"
     scale = "tiny" if args.tiny else "paper"
-    print(f"device {name}, {scale} scale, batch {args.batch}, {args.steps} timed steps after {args.warmup}")
+    print(
+        f"device {name}, {scale} scale, batch {args.batch}, {args.steps} timed steps after {args.warmup}"
+    )
     results = {}
     for horizon in (1, 8):
         for rollouts in (1, 5):
             result = measure(rollouts, horizon, args, device, deadline)
             if result is None:
-                print(f"  J = {rollouts}, rollout {horizon}: not measured (the {args.budget_s:.0f} s budget is spent)")
+                print(
+                    f"  J = {rollouts}, rollout {horizon}: not measured (the {args.budget_s:.0f} s budget is spent)"
+                )
                 continue
             results[rollouts, horizon] = result
-            print(f"  J = {rollouts}, rollout {horizon}: {result['seconds']:.3f} s/step over {result['steps']} steps, "
-                  f"peak memory {result['peak_gib']:.2f} GiB", flush=True)
+            print(
+                f"  J = {rollouts}, rollout {horizon}: {result['seconds']:.3f} s/step over {result['steps']} steps, "
+                f"peak memory {result['peak_gib']:.2f} GiB",
+                flush=True,
+            )
         if (1, horizon) in results and (5, horizon) in results:
             ratio = results[5, horizon]["seconds"] / results[1, horizon]["seconds"]
             print(f"  rollout {horizon}: J = 5 / J = 1 = {ratio:.2f}x (target <= 1.5x)")

@@ -34,7 +34,9 @@ from lightning_modules.components.broadcast_decoder import SpatialBroadcastDecod
 class TiledDecoder(nn.Module):
     """The textbook broadcast decoder: concatenate the tiled latent with coordinates, convolve."""
 
-    def __init__(self, reference: SpatialBroadcastDecoder, latent_dim: int, channels: int, kernel: int) -> None:
+    def __init__(
+        self, reference: SpatialBroadcastDecoder, latent_dim: int, channels: int, kernel: int
+    ) -> None:
         super().__init__()
         self.size = reference.grid_size
         self.first = nn.Conv2d(latent_dim + 2, channels, kernel)
@@ -43,7 +45,9 @@ class TiledDecoder(nn.Module):
     def forward(self, z):
         n, d = z.shape
         grid = coordinate_grid(self.size, self.size).expand(n, 2, self.size, self.size)
-        return self.rest(self.first(torch.cat([z.view(n, d, 1, 1).expand(n, d, self.size, self.size), grid], 1)))
+        return self.rest(
+            self.first(torch.cat([z.view(n, d, 1, 1).expand(n, d, self.size, self.size), grid], 1))
+        )
 
 
 def median_seconds(fn, repeats: int) -> float:
@@ -68,12 +72,24 @@ def build(name: str, args):
     from lightning_modules.conditional_vrnn import ConditionalVRNN
     from lightning_modules.object_centric_ssm import ObjectCentricSSM
 
-    common = dict(image_size=args.image_size, decoder_channels=args.channels, decoder_kernel=args.kernel,
-                  eval_rollouts=args.futures)
+    common = dict(
+        image_size=args.image_size,
+        decoder_channels=args.channels,
+        decoder_kernel=args.kernel,
+        eval_rollouts=args.futures,
+    )
     if name == "vrnn":
         return ConditionalVRNN(latent_dim=32, hidden=128, geco_target=[[0, -3500.0]], **common)
-    ssm = dict(slots=args.slots, latent_dim=32, refinement_steps=REFINEMENT_STEPS, refinement_channels=16, hidden=64,
-               geco_target=[[0, -6500.0]], train_rollouts=[[0, SSM_ROLLOUTS[name]]], **common)
+    ssm = dict(
+        slots=args.slots,
+        latent_dim=32,
+        refinement_steps=REFINEMENT_STEPS,
+        refinement_channels=16,
+        hidden=64,
+        geco_target=[[0, -6500.0]],
+        train_rollouts=[[0, SSM_ROLLOUTS[name]]],
+        **common,
+    )
     if name == "op3":
         return ObjectCentricSSM(**ssm, discovery_prior="dynamics", rollout_objective="mean")
     return ObjectCentricSSM(**ssm)
@@ -97,7 +113,10 @@ def step_worker(name: str, rollout: int, args, queue) -> None:
     sample = None
     if rollout == args.rollout:
         model.eval()
-        sample = median_seconds(lambda: model.sample_rollouts(images, actions, rollout, args.futures), 1) / args.batch
+        sample = (
+            median_seconds(lambda: model.sample_rollouts(images, actions, rollout, args.futures), 1)
+            / args.batch
+        )
     queue.put((seconds, before, peak, sample))
 
 
@@ -141,7 +160,9 @@ def decoded_slot_frames(name: str, rollout: int, args) -> int | None:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     parser.add_argument("--image-size", type=int, default=32)
     parser.add_argument("--channels", type=int, default=16)
     parser.add_argument("--kernel", type=int, default=3)
@@ -155,34 +176,49 @@ def main() -> None:
     print(f"torch threads: {torch.get_num_threads()}")
 
     latent, n = 32, 128
-    decoder = SpatialBroadcastDecoder(latent, args.image_size, args.channels, kernel_size=args.kernel)
+    decoder = SpatialBroadcastDecoder(
+        latent, args.image_size, args.channels, kernel_size=args.kernel
+    )
     tiled = TiledDecoder(decoder, latent, args.channels, args.kernel)
     z = torch.randn(n, latent, requires_grad=True)
     factorised_ms = median_seconds(lambda: sum(o.sum() for o in decoder(z)).backward(), 3) / n * 1e3
     tiled_ms = median_seconds(lambda: tiled(z).sum().backward(), 3) / n * 1e3
-    print(f"decoder {args.image_size}x{args.image_size}, {args.channels} ch, {args.kernel}x{args.kernel}: "
-          f"factorised {factorised_ms:.2f} ms / slot-frame, tiled {tiled_ms:.2f} ms, ratio {tiled_ms / factorised_ms:.2f}")
+    print(
+        f"decoder {args.image_size}x{args.image_size}, {args.channels} ch, {args.kernel}x{args.kernel}: "
+        f"factorised {factorised_ms:.2f} ms / slot-frame, tiled {tiled_ms:.2f} ms, ratio {tiled_ms / factorised_ms:.2f}"
+    )
 
-    print(f"training step, batch {args.batch}, K = {args.slots} (median of {args.repeats}); peak RSS of a fresh process")
+    print(
+        f"training step, batch {args.batch}, K = {args.slots} (median of {args.repeats}); peak RSS of a fresh process"
+    )
     steps = {}
     for rollout in sorted({1, args.rollout}):
         for name in ("ours J=5", "ours J=1", "op3", "vrnn"):
             seconds, before, peak, sample = in_fresh_process(step_worker, name, rollout, args)
             steps[name, rollout] = seconds
             frames = decoded_slot_frames(name, rollout, args)
-            line = (f"  {name:8s} rollout {rollout}: {seconds:5.2f} s/step, peak RSS {peak:5.0f} MiB "
-                    f"({peak - before:+.0f} MiB over the built model)")
+            line = (
+                f"  {name:8s} rollout {rollout}: {seconds:5.2f} s/step, peak RSS {peak:5.0f} MiB "
+                f"({peak - before:+.0f} MiB over the built model)"
+            )
             if frames:
                 line += f", {frames} slot-frames decoded"
             if sample is not None:
                 line += f"; {args.futures} test futures {sample:.2f} s per clip"
             print(line)
         ratio = steps["ours J=5", rollout] / steps["ours J=1", rollout]
-        work = decoded_slot_frames("ours J=5", rollout, args) / decoded_slot_frames("ours J=1", rollout, args)
-        print(f"  rollout {rollout}: J = 5 / J = 1 step time {ratio:.2f}x (target <= 1.5x; decoded slot-frames {work:.2f}x)")
+        work = decoded_slot_frames("ours J=5", rollout, args) / decoded_slot_frames(
+            "ours J=1", rollout, args
+        )
+        print(
+            f"  rollout {rollout}: J = 5 / J = 1 step time {ratio:.2f}x "
+            f"(target <= 1.5x; decoded slot-frames {work:.2f}x)"
+        )
     batched, looped = in_fresh_process(rollout_worker, args)
-    print(f"J = 5 rollouts of {args.rollout} frames, forward + backward: batched {batched:.3f} s, "
-          f"loop of 5 single rollouts {looped:.3f} s (batched / loop {batched / looped:.2f})")
+    print(
+        f"J = 5 rollouts of {args.rollout} frames, forward + backward: batched {batched:.3f} s, "
+        f"loop of 5 single rollouts {looped:.3f} s (batched / loop {batched / looped:.2f})"
+    )
 
 
 if __name__ == "__main__":

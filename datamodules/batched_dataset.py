@@ -13,10 +13,14 @@ from torch.utils.data import DataLoader, Dataset
 
 
 class BatchedTensorDataset(Dataset):
-    def __init__(self, tensors: Mapping[str, torch.Tensor], transform: Callable[[dict], dict] | None = None) -> None:
+    def __init__(
+        self, tensors: Mapping[str, torch.Tensor], transform: Callable[[dict], dict] | None = None
+    ) -> None:
         lengths = {len(t) for t in tensors.values()}
         if len(lengths) != 1:
-            raise ValueError(f"all arrays must have the same length, got { {k: len(v) for k, v in tensors.items()} }")
+            raise ValueError(
+                f"all arrays must have the same length, got { {k: len(v) for k, v in tensors.items()} }"
+            )
         self.tensors = dict(tensors)
         self.length = lengths.pop()
         self.transform = transform or (lambda batch: batch)
@@ -37,7 +41,15 @@ def keep_batch(batch):
     return batch
 
 
-def batch_loader(dataset: Dataset, batch_size: int, shuffle: bool, num_workers: int = 0) -> DataLoader:
+def batch_loader(
+    dataset: Dataset, batch_size: int, shuffle: bool, num_workers: int = 0
+) -> DataLoader:
     """A DataLoader over a dataset with ``__getitems__`` that assembles whole batches itself."""
-    return DataLoader(dataset, batch_size=batch_size, shuffle=shuffle, collate_fn=keep_batch,
-                      num_workers=num_workers, persistent_workers=num_workers > 0)
+    return DataLoader(
+        dataset,
+        batch_size=batch_size,
+        shuffle=shuffle,
+        collate_fn=keep_batch,
+        num_workers=num_workers,
+        persistent_workers=num_workers > 0,
+    )

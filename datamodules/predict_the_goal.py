@@ -67,11 +67,15 @@ class PredictTheGoalDataModule(pl.LightningDataModule):
     ) -> None:
         super().__init__()
         self.save_hyperparameters(logger=False)
-        self.settings = GoalImageSettings(num_targets, image_size, target_radius, min_separation, background_noise)
+        self.settings = GoalImageSettings(
+            num_targets, image_size, target_radius, min_separation, background_noise
+        )
         self.settings.validate()  # bad settings fail at config time, before any generation
         self.sizes = {"train": num_train, "val": num_val, "test": num_test}
         self.cache = DatasetCache(
-            Path(data_dir), "predict_the_goal", {**self.settings.to_dict(), "sizes": self.sizes, "seed": seed}
+            Path(data_dir),
+            "predict_the_goal",
+            {**self.settings.to_dict(), "sizes": self.sizes, "seed": seed},
         )
         self.datasets: dict[str, BatchedTensorDataset] = {}
 
@@ -86,7 +90,12 @@ class PredictTheGoalDataModule(pl.LightningDataModule):
     def _generate(self) -> dict:
         arrays = {}
         for offset, split in enumerate(SPLITS):
-            part = generate(self.settings, self.sizes[split], self.hparams.seed * 1000 + offset, desc=f"goal {split}")
+            part = generate(
+                self.settings,
+                self.sizes[split],
+                self.hparams.seed * 1000 + offset,
+                desc=f"goal {split}",
+            )
             arrays.update({f"{split}/{k}": v for k, v in part.items()})
         return arrays
 
@@ -109,7 +118,9 @@ class PredictTheGoalDataModule(pl.LightningDataModule):
             )
 
     def _loader(self, split: str, shuffle: bool) -> DataLoader:
-        return batch_loader(self.datasets[split], self.hparams.batch_size, shuffle, self.hparams.num_workers)
+        return batch_loader(
+            self.datasets[split], self.hparams.batch_size, shuffle, self.hparams.num_workers
+        )
 
     def train_dataloader(self) -> DataLoader:
         return self._loader("train", shuffle=True)

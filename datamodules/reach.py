@@ -34,7 +34,7 @@ class Standardizer:
     std: torch.Tensor
 
     @classmethod
-    def fit(cls, values: torch.Tensor) -> "Standardizer":
+    def fit(cls, values: torch.Tensor) -> Standardizer:
         return cls(values.mean(dim=0), values.std(dim=0).clamp(min=1e-6))
 
     def normalize(self, x: torch.Tensor) -> torch.Tensor:
@@ -47,8 +47,14 @@ class Standardizer:
 class WindowDataset(Dataset):
     """Windows ``[start, start + K)`` over flat per-step tensors; batches are gathered at once."""
 
-    def __init__(self, steps: dict[str, torch.Tensor], window_starts: torch.Tensor, window: int,
-                 action_scale: "Standardizer", pose_scale: "Standardizer") -> None:
+    def __init__(
+        self,
+        steps: dict[str, torch.Tensor],
+        window_starts: torch.Tensor,
+        window: int,
+        action_scale: Standardizer,
+        pose_scale: Standardizer,
+    ) -> None:
         self.steps, self.window_starts, self.window = steps, window_starts, window
         self.action_scale, self.pose_scale = action_scale, pose_scale
 
@@ -56,7 +62,9 @@ class WindowDataset(Dataset):
         return len(self.window_starts)
 
     def __getitems__(self, indices: list[int]) -> dict[str, torch.Tensor]:
-        rows = self.window_starts[torch.as_tensor(indices)][:, None] + torch.arange(self.window)  # [B, K]
+        rows = self.window_starts[torch.as_tensor(indices)][:, None] + torch.arange(
+            self.window
+        )  # [B, K]
         images = self.steps["images"][rows]  # [B, K, H, W, 3] uint8
         return {
             "image": images.permute(0, 1, 4, 2, 3).float().div_(255.0),
@@ -68,7 +76,9 @@ class WindowDataset(Dataset):
         return {k: v[0] for k, v in self.__getitems__([index]).items()}
 
 
-def split_configs(num_configs: int, val_fraction: float, seed: int) -> tuple[np.ndarray, np.ndarray]:
+def split_configs(
+    num_configs: int, val_fraction: float, seed: int
+) -> tuple[np.ndarray, np.ndarray]:
     """Configuration ids for training and validation (never split inside a configuration)."""
     order = np.random.default_rng(seed).permutation(num_configs)
     num_val = max(1, round(val_fraction * num_configs))
@@ -138,11 +148,19 @@ class ReachDataModule(pl.LightningDataModule):
         self.save_hyperparameters(logger=False)
         self.scene_settings = ReachSceneSettings(image_size=image_size, max_step=max_step)
         self.demo_settings = DemonstratorSettings(
-            speed=tuple(demo_speed), bend=tuple(demo_bend), lift=tuple(demo_lift), approach_gain=demo_approach_gain,
-            noise=demo_noise, execution_noise=demo_execution_noise, tolerance=tolerance, hold_steps=demo_hold_steps,
+            speed=tuple(demo_speed),
+            bend=tuple(demo_bend),
+            lift=tuple(demo_lift),
+            approach_gain=demo_approach_gain,
+            noise=demo_noise,
+            execution_noise=demo_execution_noise,
+            tolerance=tolerance,
+            hold_steps=demo_hold_steps,
         )
         self.cache = DatasetCache(
-            Path(data_dir), "reach", generation_settings(self.scene_settings, self.demo_settings, num_configs, seed)
+            Path(data_dir),
+            "reach",
+            generation_settings(self.scene_settings, self.demo_settings, num_configs, seed),
         )
         self.datasets: dict[str, WindowDataset] = {}
         self.action_scale = self.pose_scale = None
@@ -153,7 +171,11 @@ class ReachDataModule(pl.LightningDataModule):
 
     def prepare_data(self) -> None:
         h = self.hparams
-        self.cache.ensure(lambda: generate_reach_dataset(self.scene_settings, self.demo_settings, h.num_configs, h.seed))
+        self.cache.ensure(
+            lambda: generate_reach_dataset(
+                self.scene_settings, self.demo_settings, h.num_configs, h.seed
+            )
+        )
 
     def setup(self, stage: str | None = None) -> None:
         if self.datasets:
@@ -163,15 +185,21 @@ class ReachDataModule(pl.LightningDataModule):
         train_cfg, val_cfg = split_configs(h.num_configs, h.val_fraction, h.seed)
         steps = {k: torch.from_numpy(arrays[k]) for k in ("images", "poses", "actions")}
         in_train = np.isin(arrays["traj_config"], train_cfg)
-        train_steps = np.concatenate([np.arange(s, s + n) for s, n in zip(
-            arrays["traj_start"][in_train], arrays["traj_length"][in_train])])
+        train_steps = np.concatenate(
+            [
+                np.arange(s, s + n)
+                for s, n in zip(arrays["traj_start"][in_train], arrays["traj_length"][in_train])
+            ]
+        )
         train_steps = torch.from_numpy(train_steps)
         self.action_scale = Standardizer.fit(steps["actions"][train_steps])
         self.pose_scale = Standardizer.fit(steps["poses"][train_steps])
         self.split_configs = {"train": train_cfg, "val": val_cfg}
         for split, cfg in self.split_configs.items():
             starts = torch.from_numpy(window_starts(arrays, cfg, h.window))
-            self.datasets[split] = WindowDataset(steps, starts, h.window, self.action_scale, self.pose_scale)
+            self.datasets[split] = WindowDataset(
+                steps, starts, h.window, self.action_scale, self.pose_scale
+            )
 
     def denormalize(self, actions: torch.Tensor) -> torch.Tensor:
         """Network actions -> displacements in metres."""
@@ -182,7 +210,9 @@ class ReachDataModule(pl.LightningDataModule):
         return self.pose_scale.normalize(positions)
 
     def _loader(self, split: str, shuffle: bool) -> DataLoader:
-        return batch_loader(self.datasets[split], self.hparams.batch_size, shuffle, self.hparams.num_workers)
+        return batch_loader(
+            self.datasets[split], self.hparams.batch_size, shuffle, self.hparams.num_workers
+        )
 
     def train_dataloader(self) -> DataLoader:
         return self._loader("train", shuffle=True)

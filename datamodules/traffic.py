@@ -51,8 +51,17 @@ def collate_scenes(scenes: list[Scene], context: torch.Tensor) -> dict[str, torc
     alive = ontology == 1
     both = alive[:, 1:] & alive[:, :-1]
     action = torch.where(both[..., None], state[:, 1:] - state[:, :-1], torch.tensor(NULL_VALUE))
-    return {"state": state, "action": action, "alive": alive, "ontology": ontology, "train": train,
-            "lane_change": lane_change, "size": size, "style": style, "context": context.expand(b, -1).clone()}
+    return {
+        "state": state,
+        "action": action,
+        "alive": alive,
+        "ontology": ontology,
+        "train": train,
+        "lane_change": lane_change,
+        "size": size,
+        "style": style,
+        "context": context.expand(b, -1).clone(),
+    }
 
 
 class SimilarSizeBatchSampler(Sampler[list[int]]):
@@ -60,13 +69,26 @@ class SimilarSizeBatchSampler(Sampler[list[int]]):
     batches, shuffle the batch order. Padding per batch is then the spread inside one batch."""
 
     def __init__(self, sizes: list[int], batch_size: int, shuffle: bool, seed: int = 0) -> None:
-        self.sizes, self.batch_size, self.shuffle, self.seed, self.epoch = np.asarray(sizes), batch_size, shuffle, seed, 0
+        self.sizes, self.batch_size, self.shuffle, self.seed, self.epoch = (
+            np.asarray(sizes),
+            batch_size,
+            shuffle,
+            seed,
+            0,
+        )
 
     def __iter__(self):
         rng = np.random.default_rng(self.seed + self.epoch)
         self.epoch += 1
-        order = np.lexsort((rng.random(len(self.sizes)) if self.shuffle else np.arange(len(self.sizes)), self.sizes))
-        batches = [order[i:i + self.batch_size].tolist() for i in range(0, len(order), self.batch_size)]
+        order = np.lexsort(
+            (
+                rng.random(len(self.sizes)) if self.shuffle else np.arange(len(self.sizes)),
+                self.sizes,
+            )
+        )
+        batches = [
+            order[i : i + self.batch_size].tolist() for i in range(0, len(order), self.batch_size)
+        ]
         if self.shuffle:
             rng.shuffle(batches)
         return iter(batches)
@@ -130,14 +152,27 @@ class TrafficDataModule(pl.LightningDataModule):
     ) -> None:
         super().__init__()
         if not 0.0 <= lane_change_fraction < 1.0:
-            raise ValueError(f"data.lane_change_fraction must be in [0, 1), got {lane_change_fraction}")
+            raise ValueError(
+                f"data.lane_change_fraction must be in [0, 1), got {lane_change_fraction}"
+            )
         if data_dir is None and val_recordings + test_recordings >= recordings:
-            raise ValueError(f"data.val_recordings + data.test_recordings = {val_recordings} + {test_recordings} "
-                             f"must be below data.recordings={recordings} (some must remain for training)")
+            raise ValueError(
+                f"data.val_recordings + data.test_recordings = {val_recordings} + {test_recordings} "
+                f"must be below data.recordings={recordings} (some must remain for training)"
+            )
         self.save_hyperparameters(logger=False)
-        self.settings = TrafficSettings(lanes=lanes, section_length=section_length, flow=flow, duration=duration,
-                                        recordings=recordings)
-        self.cache = None if data_dir else FileSetCache(Path(cache_dir), "traffic", generation_settings(self.settings, seed))
+        self.settings = TrafficSettings(
+            lanes=lanes,
+            section_length=section_length,
+            flow=flow,
+            duration=duration,
+            recordings=recordings,
+        )
+        self.cache = (
+            None
+            if data_dir
+            else FileSetCache(Path(cache_dir), "traffic", generation_settings(self.settings, seed))
+        )
         self.scenes: dict[str, list[Scene]] = {}
         self.context: torch.Tensor | None = None
         self.action_scale: torch.Tensor | None = None  # per-axis std of the expert's (dl, dv)
@@ -155,9 +190,13 @@ class TrafficDataModule(pl.LightningDataModule):
 
     def prepare_data(self) -> None:
         if self.cache is not None:
-            self.cache.ensure(lambda folder: write_traffic_recordings(self.settings, self.hparams.seed, folder))
+            self.cache.ensure(
+                lambda folder: write_traffic_recordings(self.settings, self.hparams.seed, folder)
+            )
         else:
-            list_recordings(self.data_folder)  # a wrong folder fails here; setup checks every file and column
+            list_recordings(
+                self.data_folder
+            )  # a wrong folder fails here; setup checks every file and column
 
     def setup(self, stage: str | None = None) -> None:
         if self.scenes:
@@ -168,11 +207,16 @@ class TrafficDataModule(pl.LightningDataModule):
         indices = list_recordings(self.data_folder)
         held_out = h.val_recordings + h.test_recordings
         if len(indices) <= held_out:
-            raise ValueError(f"{self.data_folder}: {len(indices)} recordings, need more than data.val_recordings + "
-                             f"data.test_recordings = {held_out}")
+            raise ValueError(
+                f"{self.data_folder}: {len(indices)} recordings, need more than data.val_recordings + "
+                f"data.test_recordings = {held_out}"
+            )
         rng = np.random.default_rng(h.seed)
-        split = {"train": indices[:-held_out], "val": indices[-held_out:-h.test_recordings],
-                 "test": indices[-h.test_recordings:]}
+        split = {
+            "train": indices[:-held_out],
+            "val": indices[-held_out : -h.test_recordings],
+            "test": indices[-h.test_recordings :],
+        }
         markings = []
         for name, chosen in split.items():
             scenes = []
@@ -182,14 +226,25 @@ class TrafficDataModule(pl.LightningDataModule):
                     m = recording.lane_markings(side)
                     if len(m) == h.lanes + 1:
                         markings.append(m[::-1] if side == "upper" else m)
-                scenes += scenes_from_recording(recording, h.steps, h.frame_step, h.scene_stride,
-                                                h.lane_change_fraction if name == "train" else 0.0, rng,
-                                                lanes=h.lanes, style_columns=tuple(STYLE_COLUMNS.values()))
+                scenes += scenes_from_recording(
+                    recording,
+                    h.steps,
+                    h.frame_step,
+                    h.scene_stride,
+                    h.lane_change_fraction if name == "train" else 0.0,
+                    rng,
+                    lanes=h.lanes,
+                    style_columns=tuple(STYLE_COLUMNS.values()),
+                )
             if not scenes:
-                raise ValueError(f"{self.data_folder}: no {h.lanes}-lane scenes of {h.steps} steps in recordings {chosen}")
+                raise ValueError(
+                    f"{self.data_folder}: no {h.lanes}-lane scenes of {h.steps} steps in recordings {chosen}"
+                )
             self.scenes[name] = scenes
         # context: lane markings relative to the leftmost one, averaged over recordings (section 6.2)
-        self.context = torch.tensor(np.mean([np.abs(m - m[0]) for m in markings], axis=0), dtype=torch.float32)
+        self.context = torch.tensor(
+            np.mean([np.abs(m - m[0]) for m in markings], axis=0), dtype=torch.float32
+        )
         self.action_mean, self.action_scale = self.action_statistics(self.scenes["train"])
 
     @staticmethod
@@ -206,10 +261,14 @@ class TrafficDataModule(pl.LightningDataModule):
 
     def _loader(self, split: str, shuffle: bool) -> DataLoader:
         scenes = self.scenes[split]
-        sampler = SimilarSizeBatchSampler([s.num_agents for s in scenes], self.hparams.batch_size, shuffle,
-                                          self.hparams.seed)
-        return DataLoader(_SceneList(scenes), batch_sampler=sampler,
-                          collate_fn=lambda batch: collate_scenes(batch, self.context))
+        sampler = SimilarSizeBatchSampler(
+            [s.num_agents for s in scenes], self.hparams.batch_size, shuffle, self.hparams.seed
+        )
+        return DataLoader(
+            _SceneList(scenes),
+            batch_sampler=sampler,
+            collate_fn=lambda batch: collate_scenes(batch, self.context),
+        )
 
     def train_dataloader(self) -> DataLoader:
         return self._loader("train", shuffle=True)

@@ -24,7 +24,9 @@ import numpy as np
 from datamodules.formats.highd import HighDRecording
 
 PRENATAL, ALIVE, DEAD = 0, 1, 2
-NULL_VALUE = 1.0e4  # the null state s_O and null action a_O: far from any position or speed (metres, m/s)
+NULL_VALUE = (
+    1.0e4  # the null state s_O and null action a_O: far from any position or speed (metres, m/s)
+)
 STATE_FIELDS = ("x", "y", "vx", "vy")
 
 
@@ -53,7 +55,9 @@ class Scene:
         return self.states.shape[1]
 
 
-def shared_frame(recording: HighDRecording, direction: int) -> tuple[dict[str, np.ndarray], np.ndarray]:
+def shared_frame(
+    recording: HighDRecording, direction: int
+) -> tuple[dict[str, np.ndarray], np.ndarray]:
     """Tracks of one driving direction in the shared frame, and that direction's lane markings in it."""
     tracks = recording.tracks
     meta = recording.tracks_meta.set_index("id")
@@ -73,16 +77,29 @@ def shared_frame(recording: HighDRecording, direction: int) -> tuple[dict[str, n
         x, y, vx, vy = x_end - xc, markings[-1] - yc, -vx, -vy
         lanes = markings[-1] - markings[::-1]
     columns = {
-        "frame": t["frame"].to_numpy(), "id": t["id"].to_numpy(), "x": x, "y": y, "vx": vx, "vy": vy,
-        "lane": t["laneId"].to_numpy(), "length": t["width"].to_numpy(dtype=np.float64),
+        "frame": t["frame"].to_numpy(),
+        "id": t["id"].to_numpy(),
+        "x": x,
+        "y": y,
+        "vx": vx,
+        "vy": vy,
+        "lane": t["laneId"].to_numpy(),
+        "length": t["width"].to_numpy(dtype=np.float64),
         "width": t["height"].to_numpy(dtype=np.float64),
     }
     return columns, lanes
 
 
-def scenes_from_recording(recording: HighDRecording, steps: int, frame_step: int, stride: int,
-                          lane_change_fraction: float, rng: np.random.Generator, lanes: int = 3,
-                          style_columns: tuple[str, ...] = ()) -> list[Scene]:
+def scenes_from_recording(
+    recording: HighDRecording,
+    steps: int,
+    frame_step: int,
+    stride: int,
+    lane_change_fraction: float,
+    rng: np.random.Generator,
+    lanes: int = 3,
+    style_columns: tuple[str, ...] = (),
+) -> list[Scene]:
     """All scenes of one recording (both directions where they have ``lanes`` lanes)."""
     scenes = []
     meta = recording.tracks_meta.set_index("id")
@@ -95,7 +112,7 @@ def scenes_from_recording(recording: HighDRecording, steps: int, frame_step: int
             continue
         frames = np.arange(cols["frame"].min(), cols["frame"].max() + 1, frame_step)
         for start in range(0, len(frames) - steps + 1, max(1, stride)):
-            window = frames[start:start + steps]
+            window = frames[start : start + steps]
             in_window = np.isin(cols["frame"], window)
             ids = np.unique(cols["id"][in_window])
             if len(ids) == 0:
@@ -123,7 +140,9 @@ def _scene(cols, meta, window, ids, recording_index, style_columns) -> Scene:
     first = np.where(alive.any(0), alive.argmax(0), t)
     last = np.where(alive.any(0), t - 1 - alive[::-1].argmax(0), -1)
     steps = np.arange(t)[:, None]
-    ontology = np.where(steps < first, PRENATAL, np.where(steps > last, DEAD, ALIVE)).astype(np.int8)
+    ontology = np.where(steps < first, PRENATAL, np.where(steps > last, DEAD, ALIVE)).astype(
+        np.int8
+    )
     lane_change = np.array([len(set(lane[alive[:, a], a].tolist())) > 1 for a in range(n)])
     size = np.zeros((n, 2), dtype=np.float32)
     size[ai, 0], size[ai, 1] = cols["length"][rows], cols["width"][rows]
@@ -132,8 +151,17 @@ def _scene(cols, meta, window, ids, recording_index, style_columns) -> Scene:
         if column in meta.columns:
             style[:, k] = meta.loc[ids, column].to_numpy(dtype=np.float32)
     full = alive.all(0)
-    return Scene(states, ontology, lane_change, full.copy(), size, style, ids.astype(np.int64),
-                 recording_index, int(window[0]))
+    return Scene(
+        states,
+        ontology,
+        lane_change,
+        full.copy(),
+        size,
+        style,
+        ids.astype(np.int64),
+        recording_index,
+        int(window[0]),
+    )
 
 
 def _rebalance(scenes: list[Scene], fraction: float, rng: np.random.Generator) -> None:

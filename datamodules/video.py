@@ -40,7 +40,9 @@ IN_MEMORY_LIMIT = 4 << 30  # bytes of images up to which in_memory=None loads a 
 class InMemoryClips:
     """A whole split as tensors (time-major), gathered per batch by fancy indexing."""
 
-    def __init__(self, imgs: np.ndarray, actions: np.ndarray, masks: np.ndarray | None = None) -> None:
+    def __init__(
+        self, imgs: np.ndarray, actions: np.ndarray, masks: np.ndarray | None = None
+    ) -> None:
         self.imgs, self.actions = torch.from_numpy(imgs), torch.from_numpy(actions)
         self.masks = None if masks is None else torch.from_numpy(masks)
 
@@ -60,7 +62,10 @@ class FileClips:
 
     def _reader(self):
         if self._opened is None or self._opened[0] != os.getpid():
-            self._opened = (os.getpid(), TowelPickFile(self.path, required=(self.split,)).split(self.split))
+            self._opened = (
+                os.getpid(),
+                TowelPickFile(self.path, required=(self.split,)).split(self.split),
+            )
         return self._opened[1]
 
     def __getstate__(self) -> dict:
@@ -74,8 +79,11 @@ class FileClips:
         masks = None
         if reader.masks is not None:
             masks = torch.from_numpy(np.stack([reader.clip_masks(e, s, length) for e, s in pairs]))
-        return (torch.from_numpy(np.stack([c[0] for c in clips])), torch.from_numpy(np.stack([c[1] for c in clips])),
-                masks)
+        return (
+            torch.from_numpy(np.stack([c[0] for c in clips])),
+            torch.from_numpy(np.stack([c[1] for c in clips])),
+            masks,
+        )
 
 
 class ClipDataset(Dataset):
@@ -91,8 +99,13 @@ class ClipDataset(Dataset):
 
     def __getitems__(self, indices: list[int]) -> dict[str, torch.Tensor]:
         idx = torch.as_tensor(indices, dtype=torch.long)
-        imgs, actions, masks = self.source.gather(self.episodes[idx], self.starts[idx], self.length)  # [B, L, H, W, 3]
-        batch = {"images": imgs.permute(0, 1, 4, 2, 3).float().div_(255.0), "actions": actions.float()}
+        imgs, actions, masks = self.source.gather(
+            self.episodes[idx], self.starts[idx], self.length
+        )  # [B, L, H, W, 3]
+        batch = {
+            "images": imgs.permute(0, 1, 4, 2, 3).float().div_(255.0),
+            "actions": actions.float(),
+        }
         if masks is not None:
             batch["masks"] = masks.long()  # ground-truth segmentation, generated data only
         return batch
@@ -104,17 +117,25 @@ class ClipDataset(Dataset):
 def clip_index(episodes: np.ndarray, frames: int, length: int, stride: int) -> np.ndarray:
     """``[M, 2]`` (episode, start) of every window of ``length`` frames, starting every ``stride``."""
     starts = np.arange(0, frames - length + 1, stride)
-    return np.stack(np.meshgrid(episodes, starts, indexing="ij"), axis=-1).reshape(-1, 2).astype(np.int64)
+    return (
+        np.stack(np.meshgrid(episodes, starts, indexing="ij"), axis=-1)
+        .reshape(-1, 2)
+        .astype(np.int64)
+    )
 
 
-def split_episodes(num_episodes: int, val_fraction: float, seed: int) -> tuple[np.ndarray, np.ndarray]:
+def split_episodes(
+    num_episodes: int, val_fraction: float, seed: int
+) -> tuple[np.ndarray, np.ndarray]:
     """Training and validation episode ids of the file's ``train`` group."""
     order = np.random.default_rng(seed).permutation(num_episodes)
     num_val = max(1, round(val_fraction * num_episodes))
     return np.sort(order[num_val:]), np.sort(order[:num_val])
 
 
-def check_curriculum(curriculum: list[list[int]] | None, rollout: int) -> list[tuple[int, int]] | None:
+def check_curriculum(
+    curriculum: list[list[int]] | None, rollout: int
+) -> list[tuple[int, int]] | None:
     """``[[start_step, rollout_length], ...]``: steps from 0, strictly increasing; lengths in
     [1, rollout], never decreasing. Raises ValueError naming ``data.curriculum``."""
     if curriculum is None:
@@ -122,18 +143,26 @@ def check_curriculum(curriculum: list[list[int]] | None, rollout: int) -> list[t
     pairs = []
     for entry in curriculum:
         if len(entry) != 2:
-            raise ValueError(f"data.curriculum entries must be [start_step, rollout_length], got {entry}")
+            raise ValueError(
+                f"data.curriculum entries must be [start_step, rollout_length], got {entry}"
+            )
         pairs.append((int(entry[0]), int(entry[1])))
     if not pairs or pairs[0][0] != 0:
         raise ValueError(f"data.curriculum must start at step 0, got {curriculum}")
     for (step_a, len_a), (step_b, len_b) in zip(pairs, pairs[1:]):
         if step_b <= step_a:
-            raise ValueError(f"data.curriculum start steps must increase, got {step_a} then {step_b}")
+            raise ValueError(
+                f"data.curriculum start steps must increase, got {step_a} then {step_b}"
+            )
         if len_b < len_a:
-            raise ValueError(f"data.curriculum rollout lengths must not decrease, got {len_a} then {len_b}")
+            raise ValueError(
+                f"data.curriculum rollout lengths must not decrease, got {len_a} then {len_b}"
+            )
     for _, length in pairs:
         if not 1 <= length <= rollout:
-            raise ValueError(f"data.curriculum rollout length {length} outside [1, data.rollout={rollout}]")
+            raise ValueError(
+                f"data.curriculum rollout length {length} outside [1, data.rollout={rollout}]"
+            )
     return pairs
 
 
@@ -191,31 +220,52 @@ class VideoDataModule(pl.LightningDataModule):
         in_memory: bool | None = None,
     ) -> None:
         super().__init__()
-        for name, value, least in (("context", context, 1), ("rollout", rollout, 1), ("clip_stride", clip_stride, 1),
-                                   ("batch_size", batch_size, 1), ("num_workers", num_workers, 0), ("seed", seed, 0)):
+        for name, value, least in (
+            ("context", context, 1),
+            ("rollout", rollout, 1),
+            ("clip_stride", clip_stride, 1),
+            ("batch_size", batch_size, 1),
+            ("num_workers", num_workers, 0),
+            ("seed", seed, 0),
+        ):
             if value < least:
                 raise ValueError(f"data.{name} must be >= {least}, got {value}")
         if not 0.0 < val_fraction < 1.0:
             raise ValueError(f"data.val_fraction must be in (0, 1), got {val_fraction}")
         if h5_path is None:
-            for name, value, least in (("episodes", episodes, 2), ("test_episodes", test_episodes, 1),
-                                       ("frames", frames, 1), ("image_size", image_size, 1)):
+            for name, value, least in (
+                ("episodes", episodes, 2),
+                ("test_episodes", test_episodes, 1),
+                ("frames", frames, 1),
+                ("image_size", image_size, 1),
+            ):
                 if value < least:
                     raise ValueError(f"data.{name} must be >= {least}, got {value}")
             if context + rollout > frames:
-                raise ValueError(f"data.context + data.rollout = {context} + {rollout} exceeds data.frames = {frames}")
+                raise ValueError(
+                    f"data.context + data.rollout = {context} + {rollout} exceeds data.frames = {frames}"
+                )
             if max(1, round(val_fraction * episodes)) >= episodes:
-                raise ValueError(f"data.val_fraction={val_fraction} of data.episodes={episodes} leaves no training episode")
+                raise ValueError(
+                    f"data.val_fraction={val_fraction} of data.episodes={episodes} leaves no training episode"
+                )
             if action_noise < 0:
                 raise ValueError(f"data.action_noise must be >= 0, got {action_noise}")
         self.curriculum = check_curriculum(curriculum, rollout)
         self.save_hyperparameters(logger=False)
         self.clip_length = context + rollout
         if h5_path is None:
-            self.scene_settings = PushSceneSettings(image_size=image_size, simple=simple, action_noise=action_noise)
+            self.scene_settings = PushSceneSettings(
+                image_size=image_size, simple=simple, action_noise=action_noise
+            )
             self.policy_settings = PushPolicySettings()
-            self.cache = FileSetCache(Path(data_dir), "video", generation_settings(
-                self.scene_settings, self.policy_settings, episodes, test_episodes, frames, seed))
+            self.cache = FileSetCache(
+                Path(data_dir),
+                "video",
+                generation_settings(
+                    self.scene_settings, self.policy_settings, episodes, test_episodes, frames, seed
+                ),
+            )
         else:
             self.cache = None
         self.datasets: dict[str, ClipDataset] = {}
@@ -257,7 +307,9 @@ class VideoDataModule(pl.LightningDataModule):
             return self.hparams.rollout
         return [length for start, length in self.curriculum if start <= global_step][-1]
 
-    def truncate_to_curriculum(self, batch: dict[str, torch.Tensor], global_step: int) -> dict[str, torch.Tensor]:
+    def truncate_to_curriculum(
+        self, batch: dict[str, torch.Tensor], global_step: int
+    ) -> dict[str, torch.Tensor]:
         """The batch cut to ``context + rollout_length(global_step)`` frames."""
         keep = self.hparams.context + self.rollout_length(global_step)
         return {k: v[:, :keep] for k, v in batch.items()}
@@ -266,8 +318,14 @@ class VideoDataModule(pl.LightningDataModule):
     def _generate(self, folder: Path) -> None:
         h = self.hparams
         splits = {
-            split: generate_video_episodes(self.scene_settings, self.policy_settings, count, h.frames,
-                                           seed=(h.seed, stream), desc=f"{split} videos")
+            split: generate_video_episodes(
+                self.scene_settings,
+                self.policy_settings,
+                count,
+                h.frames,
+                seed=(h.seed, stream),
+                desc=f"{split} videos",
+            )
             for split, count, stream in (("train", h.episodes, 0), ("test", h.test_episodes, 1))
         }
         write_towel_pick(folder / VIDEO_FILE, splits)
@@ -279,8 +337,10 @@ class VideoDataModule(pl.LightningDataModule):
             frames = opened.split(split).frames
             if frames < self.clip_length:
                 opened.close()
-                raise ValueError(f"{self.h5_file}:/{split} has {frames} frames per episode, fewer than "
-                                 f"data.context + data.rollout = {self.clip_length}")
+                raise ValueError(
+                    f"{self.h5_file}:/{split} has {frames} frames per episode, fewer than "
+                    f"data.context + data.rollout = {self.clip_length}"
+                )
         return opened
 
     def prepare_data(self) -> None:
@@ -296,29 +356,47 @@ class VideoDataModule(pl.LightningDataModule):
             try:
                 self.cache.verify()
             except CorruptCacheError as err:
-                raise CorruptCacheError(f"{err}; run prepare_data() (or `intentlab data video ...`) first") from err
+                raise CorruptCacheError(
+                    f"{err}; run prepare_data() (or `intentlab data video ...`) first"
+                ) from err
         with self._open() as opened:
             train, test = opened.split("train"), opened.split("test")
-            sources = {name: self._source(split) for name, split in (("train", train), ("test", test))}
+            sources = {
+                name: self._source(split) for name, split in (("train", train), ("test", test))
+            }
             train_eps, val_eps = split_episodes(train.num_episodes, h.val_fraction, h.seed)
             if len(train_eps) == 0:
-                raise ValueError(f"{self.h5_file}: {train.num_episodes} training episodes leave none for training "
-                                 f"after data.val_fraction={h.val_fraction}")
+                raise ValueError(
+                    f"{self.h5_file}: {train.num_episodes} training episodes leave none for training "
+                    f"after data.val_fraction={h.val_fraction}"
+                )
             frames = {"train": train.frames, "test": test.frames}
-            self.split_episodes = {"train": train_eps, "val": val_eps, "test": np.arange(test.num_episodes)}
+            self.split_episodes = {
+                "train": train_eps,
+                "val": val_eps,
+                "test": np.arange(test.num_episodes),
+            }
         for name, group in (("train", "train"), ("val", "train"), ("test", "test")):
-            clips = clip_index(self.split_episodes[name], frames[group], self.clip_length, h.clip_stride)
+            clips = clip_index(
+                self.split_episodes[name], frames[group], self.clip_length, h.clip_stride
+            )
             self.datasets[name] = ClipDataset(sources[group], clips, self.clip_length)
 
     def _source(self, split) -> InMemoryClips | FileClips:
         in_memory = self.hparams.in_memory
         if in_memory is None:
             in_memory = int(np.prod(split.imgs.shape)) <= IN_MEMORY_LIMIT
-        return InMemoryClips(*split.load(), split.load_masks()) if in_memory else FileClips(self.h5_file, split.name)
+        return (
+            InMemoryClips(*split.load(), split.load_masks())
+            if in_memory
+            else FileClips(self.h5_file, split.name)
+        )
 
     # -- loaders -----------------------------------------------------------------------------------
     def _loader(self, split: str, shuffle: bool) -> DataLoader:
-        return batch_loader(self.datasets[split], self.hparams.batch_size, shuffle, self.hparams.num_workers)
+        return batch_loader(
+            self.datasets[split], self.hparams.batch_size, shuffle, self.hparams.num_workers
+        )
 
     def train_dataloader(self) -> DataLoader:
         return self._loader("train", shuffle=True)

@@ -18,14 +18,19 @@ from pathlib import Path
 from typing import Any
 
 import lightning.pytorch as pl
-import torch
 from lightning.pytorch.callbacks import ModelCheckpoint
 from lightning.pytorch.cli import LightningArgumentParser, LightningCLI
 from lightning.pytorch.utilities.model_helpers import is_overridden
 
 from intentlab.config_files import config_file_problem
 from intentlab.progress import EpochSummary
-from intentlab.tracking import RUN_ID_KEY, IntentlabMLFlowLogger, LogConfigToMLflow, RunRecorder, active_tracking_uri
+from intentlab.tracking import (
+    RUN_ID_KEY,
+    IntentlabMLFlowLogger,
+    LogConfigToMLflow,
+    RunRecorder,
+    active_tracking_uri,
+)
 from lightning_modules.checkpoint_file import checkpoint_classes, read_checkpoint
 
 LOGGER_CLASS = f"{IntentlabMLFlowLogger.__module__}.{IntentlabMLFlowLogger.__name__}"
@@ -55,8 +60,11 @@ def check_checkpoint_matches(path: Path, cfg: Any) -> str | None:
     of another method family never reopens (and fails) that family's run.
     """
     checkpoint = read_checkpoint(path)
-    for what, recorded, configured in zip(("model", "data"), checkpoint_classes(checkpoint),
-                                          (_config_class(cfg, "model"), _config_class(cfg, "data"))):
+    for what, recorded, configured in zip(
+        ("model", "data"),
+        checkpoint_classes(checkpoint),
+        (_config_class(cfg, "model"), _config_class(cfg, "data")),
+    ):
         if recorded and configured and recorded != configured:
             raise ValueError(
                 f"ckpt_path={path} was written by {what} class {recorded}, but the config's {what} is "
@@ -98,28 +106,45 @@ class IntentlabCLI(LightningCLI):
         parser.add_lightning_class_args(ModelCheckpoint, "checkpoint")
         parser.set_defaults({"checkpoint.save_last": True})
         parser.add_argument(
-            "--test_after_fit", type=bool, default=True, help="after fit, test the best checkpoint (fit only)"
+            "--test_after_fit",
+            type=bool,
+            default=True,
+            help="after fit, test the best checkpoint (fit only)",
         )
 
     def parse_arguments(self, parser: LightningArgumentParser, args: Any) -> None:
         if args is None or isinstance(args, list):
             problem = config_file_problem(list(sys.argv[1:] if args is None else args))
             if problem:
-                parser.error(problem)  # names the file, before jsonargparse's own message that does not
+                parser.error(
+                    problem
+                )  # names the file, before jsonargparse's own message that does not
         super().parse_arguments(parser, args)
         subcommand = self.config.get("subcommand")
-        if subcommand and "weights_only" in self.config[subcommand] and self.config[subcommand].weights_only is None:
-            self.config[subcommand].weights_only = True  # Lightning restores --ckpt_path without running code
+        if (
+            subcommand
+            and "weights_only" in self.config[subcommand]
+            and self.config[subcommand].weights_only is None
+        ):
+            self.config[
+                subcommand
+            ].weights_only = True  # Lightning restores --ckpt_path without running code
         ckpt_path = self.config[subcommand].get("ckpt_path") if subcommand else None
         if ckpt_path and Path(str(ckpt_path)).is_file():
             # checked (safely) before Lightning reads its hparams and before any run is opened; the
             # run id is kept for the resume
             path = Path(str(ckpt_path))
-            self._checkpoint_run_id = (path, check_checkpoint_matches(path, self.config[subcommand]))
+            self._checkpoint_run_id = (
+                path,
+                check_checkpoint_matches(path, self.config[subcommand]),
+            )
 
     def instantiate_trainer(self, **kwargs: Any) -> pl.Trainer:
         trainer = super().instantiate_trainer(**kwargs)
-        trainer.callbacks += [RunRecorder(), EpochSummary()]  # always on, whatever callbacks the config lists
+        trainer.callbacks += [
+            RunRecorder(),
+            EpochSummary(),
+        ]  # always on, whatever callbacks the config lists
         return trainer
 
     # ---- run naming, checkpoint folder, resume --------------------------------------------------
@@ -134,7 +159,11 @@ class IntentlabCLI(LightningCLI):
         cfg = self.config[self.subcommand] if self.subcommand else self.config
         logger_args = self._logger_args(cfg)
         config_files = [Path(str(p)) for p in (_get(cfg, "config") or []) if p is not None]
-        experiment = _get(logger_args, "experiment_name", "intentlab") if logger_args is not None else "intentlab"
+        experiment = (
+            _get(logger_args, "experiment_name", "intentlab")
+            if logger_args is not None
+            else "intentlab"
+        )
         run_name = _get(logger_args, "run_name") if logger_args is not None else None
         if logger_args is not None and run_name is None:
             run_name = config_files[-1].stem if config_files else "run"
@@ -144,22 +173,31 @@ class IntentlabCLI(LightningCLI):
         ckpt_path = _get(cfg, "ckpt_path")
         if ckpt_path is None or logger_args is None or _get(logger_args, "run_id") is not None:
             return
-        path = Path(cfg.checkpoint.dirpath) / "last.ckpt" if ckpt_path == "last" else Path(str(ckpt_path))
+        path = (
+            Path(cfg.checkpoint.dirpath) / "last.ckpt"
+            if ckpt_path == "last"
+            else Path(str(ckpt_path))
+        )
         if ckpt_path in ("best", "last", "hpc", "registry") and not path.is_file():
             return  # Lightning resolves it (or says what is missing)
         if not path.is_file():
             raise FileNotFoundError(f"ckpt_path={ckpt_path}: no such checkpoint file")
         checked = getattr(self, "_checkpoint_run_id", None)
-        run_id = checked[1] if checked and checked[0] == path else check_checkpoint_matches(path, cfg)
+        run_id = (
+            checked[1] if checked and checked[0] == path else check_checkpoint_matches(path, cfg)
+        )
         if not run_id:
             return
         uri = _get(logger_args, "tracking_uri") or active_tracking_uri()
         if run_in_store(run_id, uri):
             logger_args.run_id = run_id  # continue the same MLflow run
             return
-        print(f"note: ckpt_path={path} belongs to MLflow run {run_id}, which is not in the store {uri} "
-              "(a checkpoint copied from another machine or store?); the training state is resumed into a new "
-              "run, tagged resumed_from_run_id", file=sys.stderr)
+        print(
+            f"note: ckpt_path={path} belongs to MLflow run {run_id}, which is not in the store {uri} "
+            "(a checkpoint copied from another machine or store?); the training state is resumed into a new "
+            "run, tagged resumed_from_run_id",
+            file=sys.stderr,
+        )
         logger_args.tags = {**(_get(logger_args, "tags") or {}), "resumed_from_run_id": run_id}
 
     # ---- data and model agree, before any data is generated or read --------------------------------
@@ -183,7 +221,9 @@ class IntentlabCLI(LightningCLI):
         if not is_overridden("test_dataloader", self.datamodule, pl.LightningDataModule):
             return
         best = getattr(self.trainer.checkpoint_callback, "best_model_path", "")
-        self.trainer.test(self.model, datamodule=self.datamodule, ckpt_path=best or None, weights_only=True)
+        self.trainer.test(
+            self.model, datamodule=self.datamodule, ckpt_path=best or None, weights_only=True
+        )
 
 
 def main(argv: list[str] | None = None) -> None:

@@ -50,7 +50,9 @@ def config_file_problem(argv: list[str]) -> str | None:
             content = yaml.safe_load(path.read_text())
         except yaml.YAMLError as err:
             mark = getattr(err, "problem_mark", None)
-            where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark is not None else ""
+            where = (
+                f" at line {mark.line + 1}, column {mark.column + 1}" if mark is not None else ""
+            )
             problem = getattr(err, "problem", None) or str(err).splitlines()[0]
             return f"config file {path}: not valid YAML{where}: {problem}"
         if content is None:
@@ -64,10 +66,20 @@ def config_file_problem(argv: list[str]) -> str | None:
             if "class_path" in options:
                 chosen.add(section)
             elif section not in chosen:
-                keys = sorted((options.get("init_args") or {}) if isinstance(options.get("init_args"), dict) else options)
+                keys = sorted(
+                    (options.get("init_args") or {})
+                    if isinstance(options.get("init_args"), dict)
+                    else options
+                )
                 base = path.parent / "base.yaml"
-                example = f" (here: --config {base} --config {path})" if base.is_file() and base != path else ""
-                return (f"config file {path} sets {section} options ({', '.join(map(str, keys[:4]))}) but no "
-                        f"{section}.class_path, and no config before it chose the {section} class: it is a variant "
-                        f"of a base config, which must come first{example}")
+                example = (
+                    f" (here: --config {base} --config {path})"
+                    if base.is_file() and base != path
+                    else ""
+                )
+                return (
+                    f"config file {path} sets {section} options ({', '.join(map(str, keys[:4]))}) but no "
+                    f"{section}.class_path, and no config before it chose the {section} class: it is a variant "
+                    f"of a base config, which must come first{example}"
+                )
     return None

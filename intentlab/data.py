@@ -29,8 +29,12 @@ def main(argv: list[str] | None = None) -> None:
         raise SystemExit(f"usage: intentlab data {{{','.join(DATASETS)}}} [--field value ...]")
     module_name, class_name = DATASETS[argv[0]].rsplit(".", 1)
     cls = getattr(importlib.import_module(module_name), class_name)
-    parser = ArgumentParser(prog=f"intentlab data {argv[0]}", description=(cls.__doc__ or "").split("\n\n")[0])
-    parser.add_class_arguments(cls)  # the constructor's arguments as top-level options: --field value
+    parser = ArgumentParser(
+        prog=f"intentlab data {argv[0]}", description=(cls.__doc__ or "").split("\n\n")[0]
+    )
+    parser.add_class_arguments(
+        cls
+    )  # the constructor's arguments as top-level options: --field value
     config = parser.parse_args(argv[1:])  # --help lists them with their descriptions
     datamodule = cls(**config.as_dict())
     datamodule.prepare_data()

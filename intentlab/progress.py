@@ -15,9 +15,20 @@ class EpochSummary(pl.Callback):
         self.started = time.time()
 
     def on_validation_epoch_end(self, trainer: pl.Trainer, pl_module: pl.LightningModule) -> None:
-        if trainer.progress_bar_callback is not None or trainer.sanity_checking or trainer.global_rank != 0:
+        if (
+            trainer.progress_bar_callback is not None
+            or trainer.sanity_checking
+            or trainer.global_rank != 0
+        ):
             return
-        shown = {k: float(v) for k, v in trainer.callback_metrics.items() if k.startswith(("val/", "train/loss"))}
+        shown = {
+            k: float(v)
+            for k, v in trainer.callback_metrics.items()
+            if k.startswith(("val/", "train/loss"))
+        }
         values = " ".join(f"{k}={v:.4f}" for k, v in sorted(shown.items()))
-        print(f"epoch {trainer.current_epoch + 1}/{trainer.max_epochs} step {trainer.global_step} "
-              f"({time.time() - self.started:.0f}s): {values}", flush=True)
+        print(
+            f"epoch {trainer.current_epoch + 1}/{trainer.max_epochs} step {trainer.global_step} "
+            f"({time.time() - self.started:.0f}s): {values}",
+            flush=True,
+        )

@@ -63,13 +63,18 @@ def newest_per_variant_and_seed(children: list) -> list:
     for child in children:
         if child.info.status != "FINISHED":
             continue
-        key = (child.data.tags.get(VARIANT_TAG, child.info.run_name), child.data.tags.get(SEED_TAG, "?"))
+        key = (
+            child.data.tags.get(VARIANT_TAG, child.info.run_name),
+            child.data.tags.get(SEED_TAG, "?"),
+        )
         repeats[key] = repeats.get(key, 0) + 1
         if key not in chosen or (child.info.end_time or 0) > (chosen[key].info.end_time or 0):
             chosen[key] = child
     for (variant, seed), count in repeats.items():
         if count > 1:
-            print(f"note: {count} finished runs of {variant} seed {seed} under this parent; the newest is counted")
+            print(
+                f"note: {count} finished runs of {variant} seed {seed} under this parent; the newest is counted"
+            )
     order = {id(c): i for i, c in enumerate(children)}
     return sorted(chosen.values(), key=lambda c: order[id(c)])
 
@@ -77,9 +82,13 @@ def newest_per_variant_and_seed(children: list) -> list:
 def logged_sweep(client, parent) -> Sweep | None:
     """The sweep file logged to the parent run, or None (none logged, or unreadable)."""
     try:
-        sweep_files = [a.path for a in client.list_artifacts(parent.info.run_id) if a.path.endswith(".yaml")]
+        sweep_files = [
+            a.path for a in client.list_artifacts(parent.info.run_id) if a.path.endswith(".yaml")
+        ]
         if sweep_files:
-            return Sweep.load(client.download_artifacts(parent.info.run_id, sweep_files[0]), check_configs=False)
+            return Sweep.load(
+                client.download_artifacts(parent.info.run_id, sweep_files[0]), check_configs=False
+            )
     except Exception:
         return None
     return None
@@ -94,16 +103,26 @@ def collect(sweep_name: str, metrics: list[str] | None = None):
     client = MlflowClient(active_tracking_uri())
     exp = client.get_experiment_by_name(sweep_name)
     if exp is None:
-        raise SystemExit(f"no MLflow experiment named {sweep_name!r} in {active_tracking_uri()}; run the sweep first")
-    parents = client.search_runs([exp.experiment_id], f"tags.{PARENT_TAG} = '{sweep_name}'", order_by=["start_time DESC"])
+        raise SystemExit(
+            f"no MLflow experiment named {sweep_name!r} in {active_tracking_uri()}; run the sweep first"
+        )
+    parents = client.search_runs(
+        [exp.experiment_id], f"tags.{PARENT_TAG} = '{sweep_name}'", order_by=["start_time DESC"]
+    )
     if not parents:
         raise SystemExit(f"experiment {sweep_name!r} has no sweep parent run")
     parent = parents[0]
     if metrics is None:
-        logged = logged_sweep(client, parent)  # the sweep file logged to the parent run names the metrics
+        logged = logged_sweep(
+            client, parent
+        )  # the sweep file logged to the parent run names the metrics
         metrics = logged.metrics if logged is not None else None
-    children = client.search_runs([exp.experiment_id], f"tags.`mlflow.parentRunId` = '{parent.info.run_id}'",
-                                  order_by=["start_time ASC"], max_results=10000)
+    children = client.search_runs(
+        [exp.experiment_id],
+        f"tags.`mlflow.parentRunId` = '{parent.info.run_id}'",
+        order_by=["start_time ASC"],
+        max_results=10000,
+    )
     rows: dict[str, Row] = {}
     for child in newest_per_variant_and_seed(children):
         variant = child.data.tags.get(VARIANT_TAG, child.info.run_name)
@@ -128,7 +147,10 @@ def table(metrics: list[str], rows: list[Row]) -> tuple[str, list[list[str]]]:
         cells = [row.variant]
         cells += [metric_cell(row.values.get(m, [])) for m in metrics]
         wall = mean_std(row.wall_s)[0]
-        cells += [f"{len(row.seeds)} ({','.join(row.seeds)})", "n/a" if math.isnan(wall) else f"{wall:.0f} s"]
+        cells += [
+            f"{len(row.seeds)} ({','.join(row.seeds)})",
+            "n/a" if math.isnan(wall) else f"{wall:.0f} s",
+        ]
         body.append(cells)
     return markdown([header, *body]), [header, *body]
 
@@ -159,7 +181,13 @@ def bar_plot(metrics: list[str], rows: list[Row], path: Path) -> None:
     names = [r.variant for r in rows]
     for ax, metric in zip(axes[0], metrics):
         stats = [mean_std(r.values.get(metric, [])) for r in rows]
-        ax.bar(range(len(rows)), [s[0] for s in stats], yerr=[0.0 if math.isnan(s[1]) else s[1] for s in stats], capsize=3, color="tab:blue")
+        ax.bar(
+            range(len(rows)),
+            [s[0] for s in stats],
+            yerr=[0.0 if math.isnan(s[1]) else s[1] for s in stats],
+            capsize=3,
+            color="tab:blue",
+        )
         ax.set_xticks(range(len(rows)), names, rotation=45, ha="right", fontsize=8)
         ax.set_title(metric, fontsize=9)
     fig.tight_layout()
@@ -170,16 +198,25 @@ def bar_plot(metrics: list[str], rows: list[Row], path: Path) -> None:
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(prog="intentlab report", description=__doc__.split("\n\n")[0])
     parser.add_argument("sweep", help="sweep name or sweep YAML file")
-    parser.add_argument("--metrics", nargs="*", default=None, help="metrics to show (default: the sweep file's)")
+    parser.add_argument(
+        "--metrics", nargs="*", default=None, help="metrics to show (default: the sweep file's)"
+    )
     parser.add_argument("--out", default=None, help="output folder (default: reports/<sweep>)")
-    parser.add_argument("--reference", default=None,
-                        help="variant to test the others against (default: the sweep file's reference)")
+    parser.add_argument(
+        "--reference",
+        default=None,
+        help="variant to test the others against (default: the sweep file's reference)",
+    )
     args = parser.parse_args(argv)
     metrics, reference = args.metrics, args.reference
     name = args.sweep
     if name.endswith((".yaml", ".yml")):
         sweep = Sweep.load(name)
-        name, metrics, reference = sweep.name, metrics or sweep.metrics, reference or sweep.reference
+        name, metrics, reference = (
+            sweep.name,
+            metrics or sweep.metrics,
+            reference or sweep.reference,
+        )
     client, parent, metrics, rows = collect(name, metrics)
     if reference is None:
         logged = logged_sweep(client, parent)
@@ -203,7 +240,9 @@ def main(argv: list[str] | None = None) -> None:
     for file in ("report.md", "report.csv", "comparison.csv", "report.png"):
         if (out / file).exists():
             client.log_artifact(parent.info.run_id, str(out / file), "report")
-    print(f"\n{name} (parent run {parent.info.run_id})\n\n{md}\n\nwritten to {out}/ and logged to the parent run")
+    print(
+        f"\n{name} (parent run {parent.info.run_id})\n\n{md}\n\nwritten to {out}/ and logged to the parent run"
+    )
     print(f"open the dashboard: {dashboard_command()}")
 
 

@@ -18,8 +18,9 @@ import math
 import numpy as np
 
 
-def bootstrap_interval(values: list[float], level: float = 0.95, resamples: int = 10000,
-                       seed: int = 0) -> tuple[float, float]:
+def bootstrap_interval(
+    values: list[float], level: float = 0.95, resamples: int = 10000, seed: int = 0
+) -> tuple[float, float]:
     """Percentile bootstrap interval of the mean; (nan, nan) for fewer than two values."""
     data = np.asarray([v for v in values if not math.isnan(v)], dtype=float)
     if len(data) < 2:
@@ -51,7 +52,9 @@ def comparison_rows(metrics: list[str], rows: list, reference: str) -> list[list
     """``[variant, 'diff (p = ...)' per metric]`` for every variant but the reference."""
     by_name = {r.variant: r for r in rows}
     if reference not in by_name:
-        raise ValueError(f"reference variant {reference!r} has no finished run; variants: {sorted(by_name)}")
+        raise ValueError(
+            f"reference variant {reference!r} has no finished run; variants: {sorted(by_name)}"
+        )
     base = by_name[reference]
     out = []
     for row in rows:
@@ -60,7 +63,10 @@ def comparison_rows(metrics: list[str], rows: list, reference: str) -> list[list
         cells = [row.variant]
         for metric in metrics:
             difference, p = welch_test(row.values.get(metric, []), base.values.get(metric, []))
-            cells.append("n/a" if math.isnan(difference) else
-                         f"{difference:+.3f} (p = {'n/a' if math.isnan(p) else f'{p:.3f}'})")
+            cells.append(
+                "n/a"
+                if math.isnan(difference)
+                else f"{difference:+.3f} (p = {'n/a' if math.isnan(p) else f'{p:.3f}'})"
+            )
         out.append(cells)
     return out

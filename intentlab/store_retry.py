@@ -26,8 +26,16 @@ from typing import Any
 
 WAIT_ENV = "INTENTLAB_STORE_WAIT_S"
 DEFAULT_WAIT_S = 300.0
-UNAVAILABLE_MARKERS = ("database is locked", "database is busy", "unable to open database", "disk i/o error",
-                       "api request to", "connection refused", "max retries exceeded", "temporarily unavailable")
+UNAVAILABLE_MARKERS = (
+    "database is locked",
+    "database is busy",
+    "unable to open database",
+    "disk i/o error",
+    "api request to",
+    "connection refused",
+    "max retries exceeded",
+    "temporarily unavailable",
+)
 
 
 class TrackingStoreUnavailable(RuntimeError):
@@ -62,8 +70,14 @@ def first_line(err: BaseException) -> str:
     return (lines[0] if lines else type(err).__name__)[:160]
 
 
-def call_with_retry(fn: Callable[..., Any], store: str, what: str, wait_s: float | None = None,
-                    *args: Any, **kwargs: Any) -> Any:
+def call_with_retry(
+    fn: Callable[..., Any],
+    store: str,
+    what: str,
+    wait_s: float | None = None,
+    *args: Any,
+    **kwargs: Any,
+) -> Any:
     """``fn(*args, **kwargs)``, retried while the store is unavailable, for up to ``wait_s`` seconds."""
     wait_s = store_wait_s() if wait_s is None else wait_s
     started, pause, said = time.monotonic(), 0.5, False
@@ -80,15 +94,23 @@ def call_with_retry(fn: Callable[..., Any], store: str, what: str, wait_s: float
                     f"free it (close the process holding it) or raise ${WAIT_ENV}"
                 ) from err
             if not said:
-                print(f"MLflow store {store} is unavailable during {what} ({first_line(err)}); "
-                      f"retrying for up to {wait_s:.0f} s", file=sys.stderr, flush=True)
+                print(
+                    f"MLflow store {store} is unavailable during {what} ({first_line(err)}); "
+                    f"retrying for up to {wait_s:.0f} s",
+                    file=sys.stderr,
+                    flush=True,
+                )
                 said = True
             time.sleep(min(pause, max(0.0, wait_s - waited)))
             pause = min(pause * 2, 8.0)
             continue
         if said:
-            print(f"MLflow store {store} available again after {time.monotonic() - started:.0f} s "
-                  f"({what})", file=sys.stderr, flush=True)
+            print(
+                f"MLflow store {store} available again after {time.monotonic() - started:.0f} s "
+                f"({what})",
+                file=sys.stderr,
+                flush=True,
+            )
         return result
 
 
@@ -126,7 +148,9 @@ class PendingMetrics:
         while self.values:
             batch = self.values[:chunk]
             if patient:
-                call_with_retry(write, self.store, f"writing {len(self.values)} metric values", None, batch)
+                call_with_retry(
+                    write, self.store, f"writing {len(self.values)} metric values", None, batch
+                )
             else:
                 if time.monotonic() - self._last_try < self.retry_every_s:
                     return
@@ -137,20 +161,31 @@ class PendingMetrics:
                         raise
                     self._last_try = time.monotonic()
                     if not self._said:
-                        print(f"MLflow store {self.store} is unavailable ({first_line(err)}); "
-                              f"training goes on and {len(self.values)} metric value(s) wait to be written",
-                              file=sys.stderr, flush=True)
+                        print(
+                            f"MLflow store {self.store} is unavailable ({first_line(err)}); "
+                            f"training goes on and {len(self.values)} metric value(s) wait to be written",
+                            file=sys.stderr,
+                            flush=True,
+                        )
                         self._said = True
                     return
             del self.values[: len(batch)]
         if self._said:
-            print(f"MLflow store {self.store} available again; the waiting metric values were written",
-                  file=sys.stderr, flush=True)
+            print(
+                f"MLflow store {self.store} available again; the waiting metric values were written",
+                file=sys.stderr,
+                flush=True,
+            )
             self._said = False
 
     def save(self, path: Path) -> Path:
         """Write the pending values as JSON lines (key, value, step, timestamp) to ``path``."""
         with open(path, "w") as handle:
             for m in self.values:
-                handle.write(json.dumps({"key": m.key, "value": m.value, "step": m.step, "timestamp": m.timestamp}) + "\n")
+                handle.write(
+                    json.dumps(
+                        {"key": m.key, "value": m.value, "step": m.step, "timestamp": m.timestamp}
+                    )
+                    + "\n"
+                )
         return path

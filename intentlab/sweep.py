@@ -51,7 +51,9 @@ class Child:
     configs: tuple[str, ...]
     overrides: dict[str, Any] = field(default_factory=dict)
     config_hash: str = ""
-    needs: dict[str, str] = field(default_factory=dict)  # override key -> name of the child whose checkpoint it gets
+    needs: dict[str, str] = field(
+        default_factory=dict
+    )  # override key -> name of the child whose checkpoint it gets
 
     @property
     def name(self) -> str:
@@ -79,7 +81,7 @@ class Sweep:
     reference: str | None = None
 
     @classmethod
-    def load(cls, path: str | Path, check_configs: bool = True) -> "Sweep":
+    def load(cls, path: str | Path, check_configs: bool = True) -> Sweep:
         """Read and check a sweep file; ``check_configs=False`` skips the check that the config
         files exist (a sweep file read back from a run, on another machine)."""
         path = Path(path)
@@ -99,24 +101,38 @@ class Sweep:
             spec = spec or {}
             bad = set(spec) - {"configs", "overrides", "checkpoints"}
             if bad:
-                raise ValueError(f"{path}: variant '{variant}' has unknown key(s) {sorted(bad)}; "
-                                 "use 'configs', 'overrides' and 'checkpoints'")
+                raise ValueError(
+                    f"{path}: variant '{variant}' has unknown key(s) {sorted(bad)}; "
+                    "use 'configs', 'overrides' and 'checkpoints'"
+                )
             for key, upstream in (spec.get("checkpoints") or {}).items():
                 if upstream not in earlier:
-                    raise ValueError(f"{path}: variant '{variant}' takes {key} from variant '{upstream}', which is not "
-                                     f"declared before it; variants declared before it: {earlier or 'none'}")
+                    raise ValueError(
+                        f"{path}: variant '{variant}' takes {key} from variant '{upstream}', which is not "
+                        f"declared before it; variants declared before it: {earlier or 'none'}"
+                    )
             earlier.append(variant)
             for c in [*base, *spec.get("configs", [])] if check_configs else []:
                 if not Path(c).is_file():
-                    raise FileNotFoundError(f"{path}: variant '{variant}' names config {c}, which does not exist")
+                    raise FileNotFoundError(
+                        f"{path}: variant '{variant}' names config {c}, which does not exist"
+                    )
             raw["variants"][variant] = spec
         reference = raw.get("reference")
         if reference is not None and str(reference).split("@")[0] not in raw["variants"]:
-            raise ValueError(f"{path}: reference {reference!r} is not a variant; variants: {sorted(raw['variants'])}")
+            raise ValueError(
+                f"{path}: reference {reference!r} is not a variant; variants: {sorted(raw['variants'])}"
+            )
         return cls(
-            name=raw["name"], base=list(base), variants=raw["variants"], seeds=list(raw.get("seeds") or [0]),
-            metrics=list(raw["metrics"]), grid=dict(raw.get("grid") or {}), overrides=dict(raw.get("overrides") or {}),
-            path=path, reference=None if reference is None else str(reference),
+            name=raw["name"],
+            base=list(base),
+            variants=raw["variants"],
+            seeds=list(raw.get("seeds") or [0]),
+            metrics=list(raw["metrics"]),
+            grid=dict(raw.get("grid") or {}),
+            overrides=dict(raw.get("overrides") or {}),
+            path=path,
+            reference=None if reference is None else str(reference),
         )
 
     def children(self) -> list[Child]:
@@ -126,14 +142,30 @@ class Sweep:
         grid_keys = list(self.grid)
         for seed in self.seeds:
             for variant, spec in self.variants.items():
-                for values in itertools.product(*(self.grid[k] for k in grid_keys)) if grid_keys else [()]:
+                for values in (
+                    itertools.product(*(self.grid[k] for k in grid_keys)) if grid_keys else [()]
+                ):
                     suffix = ",".join(f"{k.split('.')[-1]}={v}" for k, v in zip(grid_keys, values))
                     name = f"{variant}@{suffix}" if suffix else variant
-                    overrides = {**self.overrides, **dict(zip(grid_keys, values)), **spec.get("overrides", {})}
+                    overrides = {
+                        **self.overrides,
+                        **dict(zip(grid_keys, values)),
+                        **spec.get("overrides", {}),
+                    }
                     overrides["seed_everything"] = seed
-                    needs = {key: (f"{up}@{suffix}" if suffix else up) + f"-seed{seed}"
-                             for key, up in (spec.get("checkpoints") or {}).items()}
-                    out.append(Child(name, seed, tuple([*self.base, *spec.get("configs", [])]), overrides, needs=needs))
+                    needs = {
+                        key: (f"{up}@{suffix}" if suffix else up) + f"-seed{seed}"
+                        for key, up in (spec.get("checkpoints") or {}).items()
+                    }
+                    out.append(
+                        Child(
+                            name,
+                            seed,
+                            tuple([*self.base, *spec.get("configs", [])]),
+                            overrides,
+                            needs=needs,
+                        )
+                    )
         return out
 
 
@@ -166,8 +198,13 @@ def resolve(sweep: Sweep) -> tuple[list[Child], list[str]]:
     lightning_log.setLevel(logging.WARNING)  # no "GPU available ..." banner per child
     by_name = {c.name: c for c in children}
     for child in children:
-        for key, upstream in child.needs.items():  # resolved earlier, so its hash (and folder) is known
-            child.overrides[key] = str(child_checkpoint_dir(sweep.name, by_name[upstream]) / "last.ckpt")
+        for (
+            key,
+            upstream,
+        ) in child.needs.items():  # resolved earlier, so its hash (and folder) is known
+            child.overrides[key] = str(
+                child_checkpoint_dir(sweep.name, by_name[upstream]) / "last.ckpt"
+            )
         args = child.cli_args()
         stderr = io.StringIO()
         try:
@@ -192,17 +229,44 @@ def main(argv: list[str] | None = None) -> None:
 
     parser = argparse.ArgumentParser(prog="intentlab sweep", description=__doc__.split("\n\n")[0])
     parser.add_argument("file", help="sweep YAML")
-    parser.add_argument("--dry-run", action="store_true", help="validate every child's config, print them, run nothing")
-    parser.add_argument("--workers", type=int, default=None,
-                        help=f"children in flight at once (default here: {default_workers()}, i.e. cores / 2)")
-    parser.add_argument("--executor", choices=["local", "slurm", "debug"], default="local",
-                        help="submitit executor: local processes, SLURM jobs, or in-process debugging")
-    parser.add_argument("--slurm", action="append", default=[], metavar="KEY=VALUE",
-                        help="SlurmExecutor parameter, e.g. --slurm partition=gpu --slurm time=120 (repeatable)")
-    parser.add_argument("--timeout-min", type=int, default=24 * 60,
-                        help="time limit of one child in minutes (default: one day)")
-    parser.add_argument("--log-dir", default=None, help="folder for the children's logs (default: logs/<sweep name>)")
-    parser.add_argument("--no-report", action="store_true", help="do not print the report at the end")
+    parser.add_argument(
+        "--dry-run",
+        action="store_true",
+        help="validate every child's config, print them, run nothing",
+    )
+    parser.add_argument(
+        "--workers",
+        type=int,
+        default=None,
+        help=f"children in flight at once (default here: {default_workers()}, i.e. cores / 2)",
+    )
+    parser.add_argument(
+        "--executor",
+        choices=["local", "slurm", "debug"],
+        default="local",
+        help="submitit executor: local processes, SLURM jobs, or in-process debugging",
+    )
+    parser.add_argument(
+        "--slurm",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="SlurmExecutor parameter, e.g. --slurm partition=gpu --slurm time=120 (repeatable)",
+    )
+    parser.add_argument(
+        "--timeout-min",
+        type=int,
+        default=24 * 60,
+        help="time limit of one child in minutes (default: one day)",
+    )
+    parser.add_argument(
+        "--log-dir",
+        default=None,
+        help="folder for the children's logs (default: logs/<sweep name>)",
+    )
+    parser.add_argument(
+        "--no-report", action="store_true", help="do not print the report at the end"
+    )
     args = parser.parse_args(argv)
     sweep = Sweep.load(args.file)
     print(f"validating {len(sweep.children())} child configs ...", flush=True)
@@ -215,8 +279,15 @@ def main(argv: list[str] | None = None) -> None:
         print(f"{len(children)} children, all configs valid")
         return
     slurm = dict(kv.split("=", 1) for kv in args.slurm)
-    runner = SweepRunner(sweep, children, workers=args.workers, executor=args.executor, slurm=slurm,
-                         timeout_min=args.timeout_min, log_dir=Path(args.log_dir) if args.log_dir else None)
+    runner = SweepRunner(
+        sweep,
+        children,
+        workers=args.workers,
+        executor=args.executor,
+        slurm=slurm,
+        timeout_min=args.timeout_min,
+        log_dir=Path(args.log_dir) if args.log_dir else None,
+    )
     started = time.time()
     from intentlab.sweep_lock import SweepAlreadyRunning
 
@@ -225,11 +296,16 @@ def main(argv: list[str] | None = None) -> None:
     except SweepAlreadyRunning as err:
         raise SystemExit(f"intentlab sweep: {err}") from None
     except KeyboardInterrupt:
-        print("\ninterrupted: the children in flight were stopped and marked KILLED; "
-              "run the same command again to finish the missing ones", file=sys.stderr)
+        print(
+            "\ninterrupted: the children in flight were stopped and marked KILLED; "
+            "run the same command again to finish the missing ones",
+            file=sys.stderr,
+        )
         raise SystemExit(130) from None
-    print(f"\nsweep {sweep.name}: {counts.done} run, {counts.skipped} already finished, {counts.failed} failed; "
-          f"{(time.time() - started) / 60:.1f} min wall with {runner.workers} worker(s)")
+    print(
+        f"\nsweep {sweep.name}: {counts.done} run, {counts.skipped} already finished, {counts.failed} failed; "
+        f"{(time.time() - started) / 60:.1f} min wall with {runner.workers} worker(s)"
+    )
     if not args.no_report:
         from intentlab.report import main as report_main
 

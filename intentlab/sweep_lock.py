@@ -63,8 +63,16 @@ class SweepLock:
             ) from None
         handle.seek(0)
         handle.truncate()
-        handle.write(json.dumps({"pid": os.getpid(), "host": socket.gethostname(), "started": time.time(),
-                                 "command": " ".join(["intentlab", *sys.argv[1:]])[:300]}))
+        handle.write(
+            json.dumps(
+                {
+                    "pid": os.getpid(),
+                    "host": socket.gethostname(),
+                    "started": time.time(),
+                    "command": " ".join(["intentlab", *sys.argv[1:]])[:300],
+                }
+            )
+        )
         handle.flush()
         self._handle = handle
 
@@ -76,7 +84,7 @@ class SweepLock:
             self._handle.close()
             self._handle = None
 
-    def __enter__(self) -> "SweepLock":
+    def __enter__(self) -> SweepLock:
         self.acquire()
         return self
 

@@ -66,7 +66,9 @@ def run_child_process(command: list[str], log_path: str, env_updates: dict[str, 
     with open(log_path, "a") as log:
         log.write(f"$ {' '.join(command)}\n")
         log.flush()
-        proc = subprocess.Popen(command, stdout=log, stderr=subprocess.STDOUT, env={**os.environ, **env_updates})
+        proc = subprocess.Popen(
+            command, stdout=log, stderr=subprocess.STDOUT, env={**os.environ, **env_updates}
+        )
         try:
             return proc.wait()
         except BaseException:  # cancelled: stop the child too
@@ -88,7 +90,9 @@ def make_executor(kind: str, folder: Path, timeout_min: int, slurm: dict[str, An
     if kind not in ("local", "slurm", "debug"):
         raise ValueError(f"--executor must be 'local', 'slurm' or 'debug', got {kind!r}")
     executor = submitit.AutoExecutor(folder=folder, cluster=kind)
-    executor.update_parameters(timeout_min=timeout_min, **{f"slurm_{k}": v for k, v in (slurm or {}).items()})
+    executor.update_parameters(
+        timeout_min=timeout_min, **{f"slurm_{k}": v for k, v in (slurm or {}).items()}
+    )
     return executor
 
 
@@ -158,8 +162,14 @@ class SweepRunner:
 
         if self._experiment_id is None:
             exp = self.client.get_experiment_by_name(self.sweep.name)
-            self._experiment_id = exp.experiment_id if exp is not None else self.client.create_experiment(
-                self.sweep.name, default_artifact_location(active_tracking_uri(), self.sweep.name))
+            self._experiment_id = (
+                exp.experiment_id
+                if exp is not None
+                else self.client.create_experiment(
+                    self.sweep.name,
+                    default_artifact_location(active_tracking_uri(), self.sweep.name),
+                )
+            )
         return self._experiment_id
 
     def open_parent(self) -> str:
@@ -168,17 +178,24 @@ class SweepRunner:
 
         exp_id = self.experiment_id()
         found = self.client.search_runs(
-            [exp_id], f"tags.{PARENT_TAG} = '{self.sweep.name}' and tags.{SWEEP_HASH_TAG} = '{self.sweep_hash}'",
-            order_by=["start_time DESC"], max_results=1,
+            [exp_id],
+            f"tags.{PARENT_TAG} = '{self.sweep.name}' and tags.{SWEEP_HASH_TAG} = '{self.sweep_hash}'",
+            order_by=["start_time DESC"],
+            max_results=1,
         )
         if found:
             parent = found[0].info.run_id
             self.client.update_run(parent, status="RUNNING")
         else:
             run = self.client.create_run(
-                exp_id, run_name=f"{self.sweep.name} (sweep)",
-                tags={PARENT_TAG: self.sweep.name, SWEEP_TAG: self.sweep.name,
-                      SWEEP_HASH_TAG: self.sweep_hash, **git_state()},
+                exp_id,
+                run_name=f"{self.sweep.name} (sweep)",
+                tags={
+                    PARENT_TAG: self.sweep.name,
+                    SWEEP_TAG: self.sweep.name,
+                    SWEEP_HASH_TAG: self.sweep_hash,
+                    **git_state(),
+                },
             )
             parent = run.info.run_id
             if self.sweep.path is not None:
@@ -204,7 +221,8 @@ class SweepRunner:
         runs = self.child_runs(child=child)
         if not runs and code != 0:  # died before it could open its own run
             run = self.client.create_run(
-                self.experiment_id(), run_name=child.name,
+                self.experiment_id(),
+                run_name=child.name,
                 tags={"mlflow.parentRunId": self.parent_id, **self.child_tags(child)},
             )
             runs = [self.client.get_run(run.info.run_id)]
@@ -229,12 +247,18 @@ class SweepRunner:
             child = by_hash.get(run.data.tags.get(HASH_TAG))
             if child is None or WALL_TAG in run.data.tags:
                 continue
-            seconds = max(0.0, ((run.info.end_time or run.info.start_time) - run.info.start_time) / 1000)
+            seconds = max(
+                0.0, ((run.info.end_time or run.info.start_time) - run.info.start_time) / 1000
+            )
             self.record(child, 0, seconds, (self.log_dir / f"{child.name}.log").resolve())
 
     def child_tags(self, child: Child) -> dict[str, str]:
-        return {SWEEP_TAG: self.sweep.name, VARIANT_TAG: child.variant, SEED_TAG: str(child.seed),
-                HASH_TAG: child.config_hash}
+        return {
+            SWEEP_TAG: self.sweep.name,
+            VARIANT_TAG: child.variant,
+            SEED_TAG: str(child.seed),
+            HASH_TAG: child.config_hash,
+        }
 
     # ---- running -----------------------------------------------------------------------------
     def checkpoint_dir(self, child: Child) -> Path:
@@ -244,15 +268,30 @@ class SweepRunner:
         import json
 
         ckpt_dir = self.checkpoint_dir(child)
-        cmd = [sys.executable, "-m", "intentlab", "fit", *child.cli_args(),
-               "--trainer.logger.init_args.experiment_name", self.sweep.name,
-               "--trainer.logger.init_args.run_name", child.name,
-               "--trainer.logger.init_args.tags", json.dumps(self.child_tags(child)),
-               "--trainer.logger.init_args.parent_run_id", self.parent_id,
-               "--checkpoint.dirpath", str(ckpt_dir),
-               "--trainer.enable_progress_bar", "false"]
+        cmd = [
+            sys.executable,
+            "-m",
+            "intentlab",
+            "fit",
+            *child.cli_args(),
+            "--trainer.logger.init_args.experiment_name",
+            self.sweep.name,
+            "--trainer.logger.init_args.run_name",
+            child.name,
+            "--trainer.logger.init_args.tags",
+            json.dumps(self.child_tags(child)),
+            "--trainer.logger.init_args.parent_run_id",
+            self.parent_id,
+            "--checkpoint.dirpath",
+            str(ckpt_dir),
+            "--trainer.enable_progress_bar",
+            "false",
+        ]
         if (ckpt_dir / "last.ckpt").is_file():
-            cmd += ["--ckpt_path", "last"]  # a killed attempt got this far: resume it, same MLflow run
+            cmd += [
+                "--ckpt_path",
+                "last",
+            ]  # a killed attempt got this far: resume it, same MLflow run
         return cmd
 
     def set_aside_foreign_checkpoint(self, child: Child) -> None:
@@ -262,10 +301,15 @@ class SweepRunner:
         last = ckpt_dir / "last.ckpt"
         if not last.is_file() or self.resumable(last):
             return
-        superseded = ckpt_dir.with_name(f"{ckpt_dir.name}.superseded-{time.strftime('%Y%m%d-%H%M%S')}")
+        superseded = ckpt_dir.with_name(
+            f"{ckpt_dir.name}.superseded-{time.strftime('%Y%m%d-%H%M%S')}"
+        )
         ckpt_dir.rename(superseded)
-        print(f"{child.name}: {last} belongs to a run outside this sweep run (or one that finished); "
-              f"it is kept as {superseded} and {child.name} starts afresh", file=sys.stderr)
+        print(
+            f"{child.name}: {last} belongs to a run outside this sweep run (or one that finished); "
+            f"it is kept as {superseded} and {child.name} starts afresh",
+            file=sys.stderr,
+        )
 
     def resumable(self, last: Path) -> bool:
         """Whether ``last`` is the checkpoint of an unfinished child of this parent run. A child of
@@ -278,10 +322,16 @@ class SweepRunner:
             run = self.client.get_run(run_id) if run_id else None
         except Exception:  # unreadable checkpoint, or its run was deleted from the store
             return False
-        return (run is not None and run.info.lifecycle_stage == "active" and run.info.status != "FINISHED"
-                and run.data.tags.get("mlflow.parentRunId") == self.parent_id)
+        return (
+            run is not None
+            and run.info.lifecycle_stage == "active"
+            and run.info.status != "FINISHED"
+            and run.data.tags.get("mlflow.parentRunId") == self.parent_id
+        )
 
-    def next_ready(self, todo: deque, finished: set[str], failed: set[str], counts: "Counts", bar) -> Child | None:
+    def next_ready(
+        self, todo: deque, finished: set[str], failed: set[str], counts: Counts, bar
+    ) -> Child | None:
         """Take the first child of ``todo`` whose checkpoint sources have finished (None if none is
         ready yet); a child whose source failed is dropped as failed."""
         for child in list(todo):
@@ -290,7 +340,8 @@ class SweepRunner:
                 todo.remove(child)
                 counts.failed += 1
                 failed.add(child.name)
-                bar.write(f"FAILED {child.name}: not run, because {', '.join(s.name for s in sources if s.name in failed)} failed")
+                because = ", ".join(s.name for s in sources if s.name in failed)
+                bar.write(f"FAILED {child.name}: not run, because {because} failed")
                 bar.update(1)
                 continue
             if all(s.config_hash in finished for s in sources):
@@ -309,19 +360,30 @@ class SweepRunner:
         self.open_parent()
         stale = self.mark_running_children("KILLED")
         if stale:
-            print(f"marked {stale} child run(s) left RUNNING by an earlier runner as KILLED", flush=True)
+            print(
+                f"marked {stale} child run(s) left RUNNING by an earlier runner as KILLED",
+                flush=True,
+            )
         children = self.children
         self.record_interrupted_finishers(children)
         finished = {r.data.tags.get(HASH_TAG) for r in self.child_runs("FINISHED")}
         todo = deque(c for c in children if c.config_hash not in finished)
         counts = Counts(total=len(children), skipped=len(children) - len(todo))
         self.log_dir.mkdir(parents=True, exist_ok=True)
-        executor = make_executor(self.executor_kind, self.log_dir / ".submitit", self.timeout_min, self.slurm)
+        executor = make_executor(
+            self.executor_kind, self.log_dir / ".submitit", self.timeout_min, self.slurm
+        )
         env = {"OMP_NUM_THREADS": str(self.threads), "MKL_NUM_THREADS": str(self.threads)}
         running: dict[Any, tuple[Child, float, Path]] = {}
         failed: set[str] = set()
         status = "KILLED"
-        bar = tqdm(total=counts.total, initial=counts.skipped, desc=self.sweep.name, unit="run", dynamic_ncols=True)
+        bar = tqdm(
+            total=counts.total,
+            initial=counts.skipped,
+            desc=self.sweep.name,
+            unit="run",
+            dynamic_ncols=True,
+        )
         refresh_every = 1.0 if sys.stderr.isatty() else 30.0  # a log file gets a line every 30 s
         last_refresh, last_counts = 0.0, None
         try:
@@ -332,10 +394,14 @@ class SweepRunner:
                         break
                     log_path = (self.log_dir / f"{child.name}.log").resolve()
                     self.set_aside_foreign_checkpoint(child)
-                    job = executor.submit(run_child_process, self.command(child), str(log_path), env)
+                    job = executor.submit(
+                        run_child_process, self.command(child), str(log_path), env
+                    )
                     running[job] = (child, time.time(), log_path)
                 if todo and not running:  # cannot happen when sources come first; never spin
-                    raise RuntimeError(f"{[c.name for c in todo]} wait for checkpoints that no run will produce")
+                    raise RuntimeError(
+                        f"{[c.name for c in todo]} wait for checkpoints that no run will produce"
+                    )
                 for job in [j for j in running if j.done()]:
                     child, started, log_path = running.pop(job)
                     try:
@@ -356,8 +422,14 @@ class SweepRunner:
                 counts.running = len(running)
                 state = (counts.done, counts.running, counts.failed, counts.left)
                 if state != last_counts or time.time() - last_refresh > refresh_every:
-                    bar.set_postfix(done=counts.done, running=counts.running, failed=counts.failed,
-                                    left=counts.left, skipped=counts.skipped, refresh=False)
+                    bar.set_postfix(
+                        done=counts.done,
+                        running=counts.running,
+                        failed=counts.failed,
+                        left=counts.left,
+                        skipped=counts.skipped,
+                        refresh=False,
+                    )
                     bar.refresh()
                     last_refresh, last_counts = time.time(), state
                 if running:

@@ -92,7 +92,9 @@ class IntentlabMLFlowLogger(MLFlowLogger):
         self._raw_client = self._mlflow_client
         self._mlflow_client = RetryingClient(self._raw_client, uri)
         self._pending = PendingMetrics(uri)
-        self._logged_up_to: dict[str, int] | None = None  # a resumed run: last step already in the store, per key
+        self._logged_up_to: dict[str, int] | None = (
+            None  # a resumed run: last step already in the store, per key
+        )
         self.interrupted = False  # set by RunRecorder on Ctrl-C / SIGTERM: the run ends KILLED
 
     @property
@@ -107,7 +109,10 @@ class IntentlabMLFlowLogger(MLFlowLogger):
     def _steps_in_store(self, client) -> dict[str, int]:
         """The last step of every metric the resumed run already holds."""
         keys = client.get_run(self._run_id).data.metrics
-        return {key: max((m.step for m in client.get_metric_history(self._run_id, key)), default=-1) for key in keys}
+        return {
+            key: max((m.step for m in client.get_metric_history(self._run_id, key)), default=-1)
+            for key in keys
+        }
 
     @rank_zero_only
     def log_metrics(self, metrics, step: int | None = None) -> None:
@@ -123,7 +128,9 @@ class IntentlabMLFlowLogger(MLFlowLogger):
             key = re.sub("[^a-zA-Z0-9_/. -]+", "", key)
             if self._logged_up_to is not None and step <= self._logged_up_to.get(key, -1):
                 continue  # replayed after a resume: the first value of this step stays
-            self._pending.values.append(Metric(key=key, value=float(value), timestamp=timestamp_ms, step=step))
+            self._pending.values.append(
+                Metric(key=key, value=float(value), timestamp=timestamp_ms, step=step)
+            )
         self._pending.flush(self._write_metrics, patient=False)
 
     def _write_metrics(self, values: list) -> None:
@@ -140,8 +147,10 @@ class IntentlabMLFlowLogger(MLFlowLogger):
             self._pending.flush(self._write_metrics, patient=True)
         except TrackingStoreUnavailable as err:
             saved = self._pending.save(Path(f"unwritten_metrics-{self.run_id}.jsonl"))
-            raise TrackingStoreUnavailable(f"{err}; the {len(self._pending.values)} metric value(s) not written "
-                                           f"are kept in {saved.resolve()}") from err
+            raise TrackingStoreUnavailable(
+                f"{err}; the {len(self._pending.values)} metric value(s) not written "
+                f"are kept in {saved.resolve()}"
+            ) from err
         if status == "failed" and self.interrupted:
             status = "KILLED"
         super().finalize(status)
@@ -155,15 +164,22 @@ class IntentlabMLFlowLogger(MLFlowLogger):
 
 def git_state(cwd: str | Path | None = None) -> dict[str, str]:
     """The commit and dirty flag of the working tree, or 'unknown' outside a git checkout."""
+
     def git(*args: str) -> str:
-        return subprocess.run(["git", *args], cwd=cwd, capture_output=True, text=True, check=True).stdout.strip()
+        return subprocess.run(
+            ["git", *args], cwd=cwd, capture_output=True, text=True, check=True
+        ).stdout.strip()
 
     try:
         commit = git("rev-parse", "HEAD")
         dirty = bool(git("status", "--porcelain", "--untracked-files=no"))
     except (OSError, subprocess.CalledProcessError):
         return {"git_commit": "unknown", "git_dirty": "unknown"}
-    return {"git_commit": commit, "git_dirty": str(dirty).lower(), "mlflow.source.git.commit": commit}
+    return {
+        "git_commit": commit,
+        "git_dirty": str(dirty).lower(),
+        "mlflow.source.git.commit": commit,
+    }
 
 
 def flatten(config: Any, prefix: str = "") -> dict[str, Any]:
@@ -171,7 +187,9 @@ def flatten(config: Any, prefix: str = "") -> dict[str, Any]:
     out: dict[str, Any] = {}
     if isinstance(config, dict):
         items = config.items()
-    elif isinstance(config, (list, tuple)) and any(isinstance(v, (dict, list, tuple)) for v in config):
+    elif isinstance(config, (list, tuple)) and any(
+        isinstance(v, (dict, list, tuple)) for v in config
+    ):
         items = ((str(i), v) for i, v in enumerate(config))
     else:
         return {prefix: config}
@@ -202,7 +220,10 @@ def log_params_once(logger: MLFlowLogger, params: dict[str, Any]) -> None:
         text = text[:MAX_PARAM_LENGTH]
         if key in existing:
             if existing[key] != text:
-                warnings.warn(f"parameter {key!r} changed on resume ({existing[key]!r} -> {text!r}); keeping the first")
+                warnings.warn(
+                    f"parameter {key!r} changed on resume ({existing[key]!r} -> {text!r}); keeping the first",
+                    stacklevel=2,
+                )
             continue
         fresh.append(Param(key=key[:250], value=text))
     for i in range(0, len(fresh), 100):
@@ -217,7 +238,9 @@ class LogConfigToMLflow(SaveConfigCallback):
         if logger is None or trainer.global_rank != 0:
             return
         text = self.parser.dump(self.config, skip_unset=False)
-        logger.experiment.log_text(logger.run_id, text, f"config_{stage}.yaml" if stage != "fit" else "config.yaml")
+        logger.experiment.log_text(
+            logger.run_id, text, f"config_{stage}.yaml" if stage != "fit" else "config.yaml"
+        )
         import yaml
 
         log_params_once(logger, flatten(yaml.safe_load(text)))
@@ -243,8 +266,12 @@ class RunRecorder(pl.Callback):
         if logger is not None:
             checkpoint[RUN_ID_KEY] = logger.run_id
 
-    def on_exception(self, trainer: pl.Trainer, pl_module: pl.LightningModule, exception: BaseException) -> None:
+    def on_exception(
+        self, trainer: pl.Trainer, pl_module: pl.LightningModule, exception: BaseException
+    ) -> None:
         """Ctrl-C and SIGTERM (a cancelled sweep child, a scheduler's stop) end the run KILLED."""
         logger = mlflow_logger(trainer)
-        if isinstance(logger, IntentlabMLFlowLogger) and isinstance(exception, (KeyboardInterrupt, SIGTERMException)):
+        if isinstance(logger, IntentlabMLFlowLogger) and isinstance(
+            exception, (KeyboardInterrupt, SIGTERMException)
+        ):
             logger.interrupted = True

@@ -47,7 +47,9 @@ def read_checkpoint(path: str | Path, field: str = "ckpt_path") -> dict[str, Any
         checkpoint = torch.load(path, map_location="cpu", weights_only=True)
     except pickle.UnpicklingError as err:
         text = str(err)
-        found = re.search(r"GLOBAL\s+([\w.]+)", text) or re.search(r"[Uu]nsupported global:?\s*([\w.]+)", text)
+        found = re.search(r"GLOBAL\s+([\w.]+)", text) or re.search(
+            r"[Uu]nsupported global:?\s*([\w.]+)", text
+        )
         if found:
             raise UnsafeCheckpointError(
                 f"{field}={path}: refused to load: the file asks to build {found.group(1)}, which a weights-only "
@@ -56,10 +58,16 @@ def read_checkpoint(path: str | Path, field: str = "ckpt_path") -> dict[str, Any
                 "this project, it is damaged or was edited; do not load it with weights_only=False unless you "
                 "trust whoever made it."
             ) from err
-        detail = next((line for line in text.splitlines()[3:] if line.strip()), text.splitlines()[0])
-        raise ValueError(f"{field}={path} is not a readable checkpoint (UnpicklingError: {detail.strip()})") from err
+        detail = next(
+            (line for line in text.splitlines()[3:] if line.strip()), text.splitlines()[0]
+        )
+        raise ValueError(
+            f"{field}={path} is not a readable checkpoint (UnpicklingError: {detail.strip()})"
+        ) from err
     except Exception as err:  # truncated file, not a torch file, ...
-        raise ValueError(f"{field}={path} is not a readable checkpoint ({type(err).__name__}: {err})") from err
+        raise ValueError(
+            f"{field}={path} is not a readable checkpoint ({type(err).__name__}: {err})"
+        ) from err
     if not isinstance(checkpoint, dict) or "state_dict" not in checkpoint:
         raise ValueError(f"{field}={path} is not a Lightning checkpoint (no 'state_dict' in it)")
     return checkpoint
@@ -67,6 +75,7 @@ def read_checkpoint(path: str | Path, field: str = "ckpt_path") -> dict[str, Any
 
 def checkpoint_classes(checkpoint: dict[str, Any]) -> tuple[str | None, str | None]:
     """``(model class path, data class path)`` recorded in a checkpoint, None where absent."""
+
     def class_path(key: str) -> str | None:
         hparams = checkpoint.get(key)
         value = hparams.get("_class_path") if isinstance(hparams, dict) else None

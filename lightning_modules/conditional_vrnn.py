@@ -61,7 +61,9 @@ class ConditionalVRNN(VideoWorldModel):
         self.posterior_net = mlp(action_dim + 2 * hidden, [hidden], 2 * latent_dim, nn.ELU)
         self.prior_net = mlp(action_dim + hidden, [hidden], 2 * latent_dim, nn.ELU)
         self.embed_z = nn.Sequential(mlp(latent_dim, [hidden], hidden, nn.ELU), nn.ELU())
-        self.decoder = SpatialBroadcastDecoder(2 * hidden, image_size, decoder_channels, kernel_size=decoder_kernel)
+        self.decoder = SpatialBroadcastDecoder(
+            2 * hidden, image_size, decoder_channels, kernel_size=decoder_kernel
+        )
         self.lstm = nn.LSTMCell(2 * hidden, hidden)
 
     @staticmethod
@@ -77,7 +79,11 @@ class ConditionalVRNN(VideoWorldModel):
         phi_z); z comes from the posterior when there is one, else from the prior."""
         h, c = state
         prior = self.gaussian(self.prior_net(torch.cat([action, h], dim=-1)))
-        posterior = None if phi_x is None else self.gaussian(self.posterior_net(torch.cat([action, phi_x, h], dim=-1)))
+        posterior = (
+            None
+            if phi_x is None
+            else self.gaussian(self.posterior_net(torch.cat([action, phi_x, h], dim=-1)))
+        )
         z = (posterior or prior).rsample()
         phi_z = self.embed_z(z)
         mean, _ = self.decoder(torch.cat([phi_z, h], dim=-1))
@@ -93,17 +99,25 @@ class ConditionalVRNN(VideoWorldModel):
         total, nlls, kls = images.new_zeros(()), [], []
         for t in range(frames):
             phi_x = self.encoder(images[:, t])
-            mean, posterior, prior, phi_z = self.step(phi_x, self.previous_action(actions, t), state)
+            mean, posterior, prior, phi_z = self.step(
+                phi_x, self.previous_action(actions, t), state
+            )
             nll = gaussian_nll(images[:, t], mean, self.hparams.sigma)
             kl = kl_divergence(posterior, prior).sum(dim=-1)
             total = total + kl.mean() + self.geco.reconstruction_term(nll.mean(), step)
             state = self.lstm(torch.cat([phi_x, phi_z], dim=-1), state)
             nlls.append(nll.mean())
             kls.append(kl.mean())
-        return {"loss": total, "nll_per_frame": torch.stack(nlls).mean(), "kl": torch.stack(kls).sum()}
+        return {
+            "loss": total,
+            "nll_per_frame": torch.stack(nlls).mean(),
+            "kl": torch.stack(kls).sum(),
+        }
 
     @torch.no_grad()
-    def sample_rollouts(self, images: torch.Tensor, actions: torch.Tensor, horizon: int, samples: int) -> torch.Tensor:
+    def sample_rollouts(
+        self, images: torch.Tensor, actions: torch.Tensor, horizon: int, samples: int
+    ) -> torch.Tensor:
         b = images.shape[0]
         context = self.hparams.context
         state = self.initial_state(b, images.device, images.dtype)

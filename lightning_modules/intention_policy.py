@@ -115,11 +115,15 @@ class IntentionPolicy(pl.LightningModule):
                 f"use alpha in [{1.0 / num_samples:.4g}, 1]"
             )
         if not 0.0 <= lr_final_fraction <= 1.0:
-            raise ValueError(f"model.lr_final_fraction must be in [0, 1] (the last step's lr / lr), got {lr_final_fraction}")
+            raise ValueError(
+                f"model.lr_final_fraction must be in [0, 1] (the last step's lr / lr), got {lr_final_fraction}"
+            )
         if objective == "deterministic" and num_samples != 1:
             num_samples = 1  # a deterministic network has one prediction per input
         if objective == "cvae" and test_sampling != "prior":
-            raise ValueError("model.test_sampling must be 'prior' for objective='cvae' (z ~ p(z | x) at test time)")
+            raise ValueError(
+                "model.test_sampling must be 'prior' for objective='cvae' (z ~ p(z | x) at test time)"
+            )
         self.save_hyperparameters(logger=False)  # the CLI logs the whole resolved config instead
         self.net = IntentionPolicyNet(
             action_dim=action_dim,
@@ -134,7 +138,9 @@ class IntentionPolicy(pl.LightningModule):
             control_hidden=control_hidden,
             learnable_temperature=learnable_temperature,
         )
-        self.prior = IntentionPrior("normal" if objective == "cvae" else intention_prior, intention_dim, prior_values)
+        self.prior = IntentionPrior(
+            "normal" if objective == "cvae" else intention_prior, intention_dim, prior_values
+        )
         self.buffer = OptimisticBuffer(buffer_size, intention_dim)
         if objective == "cvae":
             kp_dim = 2 * self.net.num_keypoints + pose_dim
@@ -155,7 +161,9 @@ class IntentionPolicy(pl.LightningModule):
 
     def setup(self, stage: str) -> None:
         if stage == "fit" and self.hparams.init_trunk_from:
-            self.load_trunk(self.hparams.init_trunk_from)  # a resumed fit restores its own weights afterwards
+            self.load_trunk(
+                self.hparams.init_trunk_from
+            )  # a resumed fit restores its own weights afterwards
         dm = getattr(self.trainer, "datamodule", None)
         if dm is not None:
             self.check_data(dm)
@@ -175,14 +183,18 @@ class IntentionPolicy(pl.LightningModule):
         field = "model.init_args.init_trunk_from"
         state = read_checkpoint(path, field)["state_dict"]  # weights only: the file cannot run code
         prefixes = ("net.trunk.", "net.keypoints.")
-        trunk = {k[len("net."):]: v for k, v in state.items() if k.startswith(prefixes)}
+        trunk = {k[len("net.") :]: v for k, v in state.items() if k.startswith(prefixes)}
         if not trunk:
             raise ValueError(f"{field}={path}: the checkpoint has no net.trunk weights")
-        own = {k: v for k, v in self.net.state_dict().items() if k.startswith(("trunk.", "keypoints."))}
+        own = {
+            k: v for k, v in self.net.state_dict().items() if k.startswith(("trunk.", "keypoints."))
+        }
         mismatched = [k for k in own if k not in trunk or trunk[k].shape != own[k].shape]
         if mismatched:
-            raise ValueError(f"{field}={path}: trunk does not match this network ({mismatched[:3]} ...); "
-                             "use the same trunk_channels, trunk_kernel_sizes and trunk_strides")
+            raise ValueError(
+                f"{field}={path}: trunk does not match this network ({mismatched[:3]} ...); "
+                "use the same trunk_channels, trunk_kernel_sizes and trunk_strides"
+            )
         self.net.load_state_dict(trunk, strict=False)
 
     def window_losses(self, predictions: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
@@ -198,15 +210,24 @@ class IntentionPolicy(pl.LightningModule):
             feats = torch.cat([feats, pose], dim=-1)
         return feats.mean(dim=1)
 
-    def sample_test_intentions(self, keypoints: torch.Tensor, pose: torch.Tensor | None, count: int,
-                               sampling: str | None = None) -> torch.Tensor | None:
+    def sample_test_intentions(
+        self,
+        keypoints: torch.Tensor,
+        pose: torch.Tensor | None,
+        count: int,
+        sampling: str | None = None,
+    ) -> torch.Tensor | None:
         """Test-time z ``[B, count, M]``: optimistic buffer, prior, or the CVAE's p(z | x).
         ``sampling`` overrides ``test_sampling`` (``optimistic`` or ``prior``) for I-SNN objectives."""
         b = keypoints.shape[0]
         if self.objective == "deterministic":
             return None
         if self.objective == "cvae":
-            return self.conditional_prior(self.conditioning(keypoints, pose)).sample((count,)).transpose(0, 1)
+            return (
+                self.conditional_prior(self.conditioning(keypoints, pose))
+                .sample((count,))
+                .transpose(0, 1)
+            )
         if (sampling or self.hparams.test_sampling) == "optimistic" and len(self.buffer) > 0:
             return self.buffer.sample((b, count))
         return self.prior.sample((b, count), device=keypoints.device)
@@ -225,11 +246,19 @@ class IntentionPolicy(pl.LightningModule):
         if self.objective == "cvae":
             return self._cvae_step(batch, keypoints)
         b, n = keypoints.shape[0], self.hparams.num_samples
-        z = None if self.objective == "deterministic" else self.prior.sample((b, n), device=self.device)
+        z = (
+            None
+            if self.objective == "deterministic"
+            else self.prior.sample((b, n), device=self.device)
+        )
         predictions, _ = self.net.head(keypoints, z, batch.get("pose"))
         losses = self.window_losses(predictions, batch["action"])  # [B, N]
-        reduction = {"ids": "ids", "snn": "snn", "mc": "mean", "deterministic": "mean"}[self.objective]
-        result = best_of_many(losses, reduction, self.hparams.alpha, temperature=self.hparams.likelihood_scale)
+        reduction = {"ids": "ids", "snn": "snn", "mc": "mean", "deterministic": "mean"}[
+            self.objective
+        ]
+        result = best_of_many(
+            losses, reduction, self.hparams.alpha, temperature=self.hparams.likelihood_scale
+        )
         if z is not None:
             self.push_best_intentions(z[torch.arange(b, device=z.device), result.best_index])
         steps = batch["action"].shape[1]
@@ -274,7 +303,12 @@ class IntentionPolicy(pl.LightningModule):
         loss = recon + beta * kl
         steps = actions.shape[1]
         self.log_dict(
-            {"train/loss": loss, "train/best_loss": recon.detach() / steps, "train/kl": kl.detach(), "train/kl_weight": beta},
+            {
+                "train/loss": loss,
+                "train/best_loss": recon.detach() / steps,
+                "train/kl": kl.detach(),
+                "train/kl_weight": beta,
+            },
             on_step=True,
             on_epoch=True,
             batch_size=actions.shape[0],
@@ -293,7 +327,13 @@ class IntentionPolicy(pl.LightningModule):
             self.log(f"{stage}/min_dist", metrics["min_dist"], on_epoch=True, prog_bar=True)
             self.log(f"{stage}/coverage", metrics["coverage"], on_epoch=True, prog_bar=True)
         label_error = self.window_losses(predictions, batch["action"]).min(dim=1).values.mean()
-        self.log(f"{stage}/best_loss", label_error, on_epoch=True, batch_size=predictions.shape[0], sync_dist=True)
+        self.log(
+            f"{stage}/best_loss",
+            label_error,
+            on_epoch=True,
+            batch_size=predictions.shape[0],
+            sync_dist=True,
+        )
         return predictions
 
     def validation_step(self, batch: dict, batch_idx: int) -> None:
@@ -332,5 +372,9 @@ class IntentionPolicy(pl.LightningModule):
             return optimizer
         total = max(1, int(self.trainer.estimated_stepping_batches))
         scheduler = torch.optim.lr_scheduler.CosineAnnealingLR(
-            optimizer, T_max=total, eta_min=self.hparams.lr * self.hparams.lr_final_fraction)
-        return {"optimizer": optimizer, "lr_scheduler": {"scheduler": scheduler, "interval": "step"}}
+            optimizer, T_max=total, eta_min=self.hparams.lr * self.hparams.lr_final_fraction
+        )
+        return {
+            "optimizer": optimizer,
+            "lr_scheduler": {"scheduler": scheduler, "interval": "step"},
+        }

@@ -75,7 +75,9 @@ from lightning_modules.components.airl_networks import InferenceNetwork, LatentP
 from lightning_modules.metrics.traffic import collisions, headways, off_road
 
 
-def gaussian_log_density(x: torch.Tensor, mean: torch.Tensor, log_std: torch.Tensor) -> torch.Tensor:
+def gaussian_log_density(
+    x: torch.Tensor, mean: torch.Tensor, log_std: torch.Tensor
+) -> torch.Tensor:
     """log N(x; mean, diag(exp(log_std))^2), summed over the last dimension."""
     z = (x - mean) * torch.exp(-log_std)
     return (-0.5 * z.square() - log_std - 0.5 * math.log(2 * math.pi)).sum(-1)
@@ -142,30 +144,47 @@ class LatentMultiAgentAIRL(pl.LightningModule):
     ) -> None:
         super().__init__()
         if not 0.0 <= label_smoothing < 0.5:
-            raise ValueError(f"model.label_smoothing must be in [0, 0.5) (the expert target is 1 - eps), got {label_smoothing}")
-        for name, value in (("gradient_penalty", gradient_penalty), ("kl_free_bits", kl_free_bits),
-                            ("gradient_penalty_generated", gradient_penalty_generated),
-                            ("reward_bound", reward_bound)):
+            raise ValueError(
+                f"model.label_smoothing must be in [0, 0.5) (the expert target is 1 - eps), got {label_smoothing}"
+            )
+        for name, value in (
+            ("gradient_penalty", gradient_penalty),
+            ("kl_free_bits", kl_free_bits),
+            ("gradient_penalty_generated", gradient_penalty_generated),
+            ("reward_bound", reward_bound),
+        ):
             if value < 0:
                 raise ValueError(f"model.{name} must be >= 0 (0 turns it off), got {value}")
         if rollout_noise is not None:
-            warnings.warn("model.rollout_noise is deprecated: it is model.policy_std, the one std of the policy used "
-                          "for sampling and inside D", DeprecationWarning, stacklevel=2)
+            warnings.warn(
+                "model.rollout_noise is deprecated: it is model.policy_std, the one std of the policy used "
+                "for sampling and inside D",
+                DeprecationWarning,
+                stacklevel=2,
+            )
             policy_std = rollout_noise
         if reconstruction not in ("paper", "mean_position"):
-            raise ValueError(f"model.reconstruction must be 'paper' or 'mean_position', got {reconstruction!r}")
+            raise ValueError(
+                f"model.reconstruction must be 'paper' or 'mean_position', got {reconstruction!r}"
+            )
         if policy_std <= 0:
             raise ValueError(f"model.policy_std must be > 0, got {policy_std}")
         self.save_hyperparameters(logger=False)
         self.hparams.policy_std = float(policy_std)
         self.automatic_optimization = False
         near = {"neighbours": neighbours, "radius": neighbour_radius}
-        self.policy = LatentPolicy(context_dim, latent_dim, hidden=hidden, recurrent=recurrent, **near)
+        self.policy = LatentPolicy(
+            context_dim, latent_dim, hidden=hidden, recurrent=recurrent, **near
+        )
         self.reward = RewardNetwork(context_dim, latent_dim, hidden=hidden, **near)
-        self.inference = InferenceNetwork(context_dim, latent_dim, hidden=hidden, **near) if latent_dim else None
+        self.inference = (
+            InferenceNetwork(context_dim, latent_dim, hidden=hidden, **near) if latent_dim else None
+        )
         self.register_buffer("action_scale", torch.ones(4))  # per-axis std of the expert's actions
         self.register_buffer("action_mean", torch.zeros(4))  # and their mean: actions are centred
-        self.log_policy_std = nn.Parameter(torch.full((4,), math.log(policy_std)), requires_grad=learn_policy_std)
+        self.log_policy_std = nn.Parameter(
+            torch.full((4,), math.log(policy_std)), requires_grad=learn_policy_std
+        )
         self._test = None
         self._iterations = 0  # of Algorithm 1, for discriminator_every
 
@@ -178,8 +197,10 @@ class LatentMultiAgentAIRL(pl.LightningModule):
             self.adopt_action_statistics(dm)
         context = getattr(dm, "context", None)
         if context is not None and context.numel() != self.hparams.context_dim:
-            raise ValueError(f"model.init_args.context_dim={self.hparams.context_dim} but the data's context has "
-                             f"{context.numel()} entries (lane markings); set model.init_args.context_dim: {context.numel()}")
+            raise ValueError(
+                f"model.init_args.context_dim={self.hparams.context_dim} but the data's context has "
+                f"{context.numel()} entries (lane markings); set model.init_args.context_dim: {context.numel()}"
+            )
 
     def adopt_action_statistics(self, datamodule) -> None:
         """Take the data's per-axis action mean and std (the normalised action's origin and unit)."""
@@ -216,8 +237,13 @@ class LatentMultiAgentAIRL(pl.LightningModule):
         size = batch["size"].unsqueeze(1).expand(-1, states.shape[1], -1, -1)
         return encoder(ego, batch["state"], batch["alive"], size, size, batch["context"][:, None])
 
-    def rollout(self, batch: dict, z: torch.Tensor | None, sample: bool,
-                mean_actions: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    def rollout(
+        self,
+        batch: dict,
+        z: torch.Tensor | None,
+        sample: bool,
+        mean_actions: torch.Tensor | None = None,
+    ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         """Autoregressive rollout of the ego agents from their expert state at t = 0; ``sample``
         draws a ~ N(mu, sigma^2) (reparameterised), else takes the mean mu, which is the policy's
         unless ``mean_actions [B, T-1, N, 4]`` (normalised) is given. Returns ``states [B, T, N,
@@ -251,10 +277,14 @@ class LatentMultiAgentAIRL(pl.LightningModule):
         N(a_E, sigma^2)); without, the recorded trajectory and actions."""
         if self.hparams.expert_noise:
             with torch.no_grad():
-                return self.rollout(batch, None, sample=True, mean_actions=self.expert_actions(batch))[:2]
+                return self.rollout(
+                    batch, None, sample=True, mean_actions=self.expert_actions(batch)
+                )[:2]
         return batch["state"], self.expert_actions(batch)
 
-    def log_policy(self, states: torch.Tensor, actions: torch.Tensor, batch: dict, z) -> torch.Tensor:
+    def log_policy(
+        self, states: torch.Tensor, actions: torch.Tensor, batch: dict, z
+    ) -> torch.Tensor:
         """log pi(a_t | s_t, z) ``[B, T-1, N]``: the density rollouts sample from, N(mu, sigma^2 I)
         over the normalised action."""
         enc = self.encodings(self.policy.encoder, states, batch)
@@ -301,11 +331,22 @@ class LatentMultiAgentAIRL(pl.LightningModule):
         z = self.prior_sample(batch)
         tau, tau_a, tau_log_pi = self.rollout(batch, z, sample=True)
         hat = self.rollout(batch, z_e, sample=True) if self.latent else (tau, tau_a, tau_log_pi)
-        return {"q": q, "z": z, "z_e": z_e, "tau": tau, "tau_a": tau_a, "tau_log_pi": tau_log_pi,
-                "tau_e_hat": hat[0], "tau_e_hat_a": hat[1], "tau_e_hat_log_pi": hat[2]}
+        return {
+            "q": q,
+            "z": z,
+            "z_e": z_e,
+            "tau": tau,
+            "tau_a": tau_a,
+            "tau_log_pi": tau_log_pi,
+            "tau_e_hat": hat[0],
+            "tau_e_hat_a": hat[1],
+            "tau_e_hat_log_pi": hat[2],
+        }
 
     def bce(self, logits: torch.Tensor, target: float, ego: torch.Tensor) -> torch.Tensor:
-        loss = F.binary_cross_entropy_with_logits(logits, torch.full_like(logits, target), reduction="none")
+        loss = F.binary_cross_entropy_with_logits(
+            logits, torch.full_like(logits, target), reduction="none"
+        )
         return self.masked_mean(loss, ego)
 
     def discriminator_loss(self, batch: dict, gen: dict) -> dict[str, torch.Tensor]:
@@ -317,7 +358,9 @@ class LatentMultiAgentAIRL(pl.LightningModule):
         r2 = self.hparams.gradient_penalty_generated > 0 and grad_on
         shown_states, shown_actions = self.expert_for_discriminator(batch)
         expert_states = shown_states.detach().requires_grad_(r1)
-        generated_states = gen["tau"].detach().requires_grad_(grad_on)  # for R2 and the health measure
+        generated_states = (
+            gen["tau"].detach().requires_grad_(grad_on)
+        )  # for R2 and the health measure
         # log pi is a constant of L_D (D steps the reward only): no graph for it; the rewards are kept
         # apart from the logits because the penalties differentiate them
         with torch.no_grad():
@@ -329,17 +372,33 @@ class LatentMultiAgentAIRL(pl.LightningModule):
         reward_gen = self.reward_of(generated_states, batch, gen["z"])
         logit_gen = reward_gen - log_pi_gen
         target = 1.0 - self.hparams.label_smoothing
-        loss = self.bce(logit_e, target, ego) + self.bce(logit_hat, 0.0, ego) + self.bce(logit_gen, 0.0, ego)
+        loss = (
+            self.bce(logit_e, target, ego)
+            + self.bce(logit_hat, 0.0, ego)
+            + self.bce(logit_gen, 0.0, ego)
+        )
         out = {}
         for on, name, reward, states, weight in (
-                (r1, "gradient_penalty", reward_e, expert_states, self.hparams.gradient_penalty),
-                (r2, "gradient_penalty_generated", reward_gen, generated_states, self.hparams.gradient_penalty_generated)):
+            (r1, "gradient_penalty", reward_e, expert_states, self.hparams.gradient_penalty),
+            (
+                r2,
+                "gradient_penalty_generated",
+                reward_gen,
+                generated_states,
+                self.hparams.gradient_penalty_generated,
+            ),
+        ):
             if on:
                 out[name] = self.reward_gradient_penalty(reward, states, batch)
                 loss = loss + 0.5 * weight * out[name]
-        if grad_on and not r2:  # health: how steeply the reward falls off around the generated states
-            (grad,) = torch.autograd.grad(reward_gen[ego[:, None, :].expand_as(reward_gen)].sum(), generated_states,
-                                          retain_graph=True)
+        if (
+            grad_on and not r2
+        ):  # health: how steeply the reward falls off around the generated states
+            (grad,) = torch.autograd.grad(
+                reward_gen[ego[:, None, :].expand_as(reward_gen)].sum(),
+                generated_states,
+                retain_graph=True,
+            )
             out["reward_grad_norm"] = self.masked_mean(grad.square().sum(-1), ego).sqrt().detach()
         elif r2:
             out["reward_grad_norm"] = out["gradient_penalty_generated"].detach().sqrt()
@@ -347,10 +406,17 @@ class LatentMultiAgentAIRL(pl.LightningModule):
             d_expert = self.masked_mean(torch.sigmoid(logit_e), ego)
             d_generated = self.masked_mean(torch.sigmoid(logit_gen), ego)
             d_expert_hat = self.masked_mean(torch.sigmoid(logit_hat), ego)
-        return {"loss_d": loss, "d_expert": d_expert, "d_generated": d_generated, "d_expert_hat": d_expert_hat,
-                **out}
+        return {
+            "loss_d": loss,
+            "d_expert": d_expert,
+            "d_generated": d_generated,
+            "d_expert_hat": d_expert_hat,
+            **out,
+        }
 
-    def reward_gradient_penalty(self, reward: torch.Tensor, states: torch.Tensor, batch: dict) -> torch.Tensor:
+    def reward_gradient_penalty(
+        self, reward: torch.Tensor, states: torch.Tensor, batch: dict
+    ) -> torch.Tensor:
         """E ||d r(s_t, s_t+1 | z) / d s||^2 over the ego agents' states s (expert: R1, generated:
         R2), with the graph kept so that L_D's gradient includes it. ``reward [B, T-1, N]`` was
         computed from ``states``, which must require grad."""
@@ -363,12 +429,23 @@ class LatentMultiAgentAIRL(pl.LightningModule):
         """L_G = -log D(tau, z) + reconstruction (eqs. 15-16) and L_Q = KL(q || p) (eq. 10);
         ``reconstruction_m`` is the mean position error in metres, logged whatever the term."""
         ego = batch["train"]
-        logits = self.reward_of(gen["tau"], batch, gen["z"]) - gen["tau_log_pi"]  # eq. 11 at the drawn actions
+        logits = (
+            self.reward_of(gen["tau"], batch, gen["z"]) - gen["tau_log_pi"]
+        )  # eq. 11 at the drawn actions
         adversarial = self.bce(logits, 1.0, ego)
-        position_error = self.masked_mean(self.position_error(gen["tau_e_hat"], batch["state"]), ego)
-        loss_g = adversarial + self.hparams.reconstruction_weight * self.reconstruction_term(gen["tau_e_hat"], batch)
+        position_error = self.masked_mean(
+            self.position_error(gen["tau_e_hat"], batch["state"]), ego
+        )
+        loss_g = adversarial + self.hparams.reconstruction_weight * self.reconstruction_term(
+            gen["tau_e_hat"], batch
+        )
         out = self.latent_loss(gen["q"], ego)
-        return {"loss_g": loss_g, **out, "adversarial": adversarial, "reconstruction_m": position_error}
+        return {
+            "loss_g": loss_g,
+            **out,
+            "adversarial": adversarial,
+            "reconstruction_m": position_error,
+        }
 
     def reconstruction_term(self, states: torch.Tensor, batch: dict) -> torch.Tensor:
         """Eq. 16 as configured: ``paper`` = ||tau_hat_E - tau_E||_2 per ego agent (every step and
@@ -388,7 +465,9 @@ class LatentMultiAgentAIRL(pl.LightningModule):
             prior = torch.distributions.Normal(torch.zeros_like(q.loc), torch.ones_like(q.scale))
             kl = torch.distributions.kl_divergence(q, prior)  # [B, N, latent]
             weights = ego[..., None].to(kl)
-            kl_per_dim = (kl * weights).sum((0, 1)) / weights.sum().clamp(min=1)  # mean over ego agents
+            kl_per_dim = (kl * weights).sum((0, 1)) / weights.sum().clamp(
+                min=1
+            )  # mean over ego agents
             loss_q = kl_per_dim.clamp(min=self.hparams.kl_free_bits).sum()
             kl_total = kl_per_dim.sum().detach()
         else:
@@ -415,8 +494,11 @@ class LatentMultiAgentAIRL(pl.LightningModule):
         ``manual_backward``)."""
         backward = backward or (lambda loss, **kw: loss.backward(**kw))
         opt_g, opt_d, *opt_q = optimizers
-        generator_params = [*self.policy.parameters(), *([self.log_policy_std] if self.hparams.learn_policy_std else []),
-                            *(self.inference.parameters() if self.latent else [])]
+        generator_params = [
+            *self.policy.parameters(),
+            *([self.log_policy_std] if self.hparams.learn_policy_std else []),
+            *(self.inference.parameters() if self.latent else []),
+        ]
         if self._iterations < self.hparams.bc_warmup_steps:  # behaviour-cloning warm start: no D
             self._iterations += 1
             g_out = self.behaviour_cloning_loss(batch)
@@ -447,7 +529,12 @@ class LatentMultiAgentAIRL(pl.LightningModule):
             return
         out = self.update(batch, self.optimizers(), backward=self.manual_backward)
         b = int(batch["train"].sum())
-        self.log_dict({f"train/{k}": v.detach() for k, v in out.items()}, on_step=True, on_epoch=True, batch_size=b)
+        self.log_dict(
+            {f"train/{k}": v.detach() for k, v in out.items()},
+            on_step=True,
+            on_epoch=True,
+            batch_size=b,
+        )
 
     def on_train_end(self) -> None:
         """The per-epoch health figure (``figures/training_health.png``), from the run's history."""
@@ -469,9 +556,14 @@ class LatentMultiAgentAIRL(pl.LightningModule):
         log_figure(self.trainer, training_health(history), "figures/training_health.png")
 
     def configure_optimizers(self):
-        policy = [*self.policy.parameters(), *([self.log_policy_std] if self.hparams.learn_policy_std else [])]
-        optimizers = [torch.optim.Adam(policy, lr=self.hparams.lr),
-                      torch.optim.Adam(self.reward.parameters(), lr=self.hparams.disc_lr)]
+        policy = [
+            *self.policy.parameters(),
+            *([self.log_policy_std] if self.hparams.learn_policy_std else []),
+        ]
+        optimizers = [
+            torch.optim.Adam(policy, lr=self.hparams.lr),
+            torch.optim.Adam(self.reward.parameters(), lr=self.hparams.disc_lr),
+        ]
         if self.latent:
             optimizers.append(torch.optim.Adam(self.inference.parameters(), lr=self.hparams.lr))
         return optimizers
@@ -480,7 +572,9 @@ class LatentMultiAgentAIRL(pl.LightningModule):
     @torch.no_grad()
     def sample_rollouts(self, batch: dict, samples: int) -> torch.Tensor:
         """``[K, B, T, N, 4]``: mean-action rollouts for K samples of z from the prior."""
-        return torch.stack([self.rollout(batch, self.prior_sample(batch), sample=False)[0] for _ in range(samples)])
+        return torch.stack(
+            [self.rollout(batch, self.prior_sample(batch), sample=False)[0] for _ in range(samples)]
+        )
 
     @torch.no_grad()
     def rollout_statistics(self, rollouts: torch.Tensor, batch: dict) -> dict[str, torch.Tensor]:
@@ -509,9 +603,11 @@ class LatentMultiAgentAIRL(pl.LightningModule):
         dhw, ttc, _ = headways(combined, alive, size[..., 0], markings)
         ego_t = ego[None, :, None, :].expand_as(dhw)
         return {
-            "speed_min": speed.min(2).values[ego_k], "speed_max": speed.max(2).values[ego_k],
+            "speed_min": speed.min(2).values[ego_k],
+            "speed_max": speed.max(2).values[ego_k],
             "bad_final": bad[ego_k].float(),
-            "dhw": dhw[ego_t & torch.isfinite(dhw)], "ttc": ttc[ego_t & torch.isfinite(ttc)],
+            "dhw": dhw[ego_t & torch.isfinite(dhw)],
+            "ttc": ttc[ego_t & torch.isfinite(ttc)],
         }
 
     def validation_step(self, batch: dict, batch_idx: int) -> None:
@@ -520,7 +616,9 @@ class LatentMultiAgentAIRL(pl.LightningModule):
         with torch.no_grad():
             gen = self.generate(batch)
             out = {**self.discriminator_loss(batch, gen), **self.generator_loss(batch, gen)}
-            stats = self.rollout_statistics(self.sample_rollouts(batch, self.hparams.val_samples), batch)
+            stats = self.rollout_statistics(
+                self.sample_rollouts(batch, self.hparams.val_samples), batch
+            )
         b = int(batch["train"].sum())
         self.log_dict({f"val/{k}": v for k, v in out.items()}, on_epoch=True, batch_size=b)
         self.log("val/ade_min", stats["ade"].mean(), on_epoch=True, batch_size=b, prog_bar=True)
@@ -544,17 +642,28 @@ class LatentMultiAgentAIRL(pl.LightningModule):
         from lightning_modules.plots.traffic import reward_lane_contrast
 
         for scene in torch.nonzero(batch["train"].any(-1))[:, 0].tolist():
-            self._test.setdefault("lane_contrast", []).append(reward_lane_contrast(self, batch, scene))
+            self._test.setdefault("lane_contrast", []).append(
+                reward_lane_contrast(self, batch, scene)
+            )
         if "figure_batch" not in self._test:
-            scene = int(torch.nonzero(batch["train"].any(-1))[0, 0])  # a scene with a generated agent
-            self._test["figure_batch"] = {k: v[scene:scene + 1] for k, v in batch.items()}
+            scene = int(
+                torch.nonzero(batch["train"].any(-1))[0, 0]
+            )  # a scene with a generated agent
+            self._test["figure_batch"] = {k: v[scene : scene + 1] for k, v in batch.items()}
 
     def on_test_epoch_end(self) -> None:
         from lightning_modules.metrics.style_recovery import style_r2
 
         metrics = {}
-        names = {"ade": "ade_min{k}", "fde": "fde_min{k}", "speed_min": "speed_min", "speed_max": "speed_max",
-                 "bad_final": "bad_final_rate", "dhw": "dhw_mean", "ttc": "ttc_mean"}
+        names = {
+            "ade": "ade_min{k}",
+            "fde": "fde_min{k}",
+            "speed_min": "speed_min",
+            "speed_max": "speed_max",
+            "bad_final": "bad_final_rate",
+            "dhw": "dhw_mean",
+            "ttc": "ttc_mean",
+        }
         for source, prefix in (("model", "test/"), ("expert", "test/expert_")):
             for key, values in self._test[source].items():
                 value = torch.cat(values)
@@ -567,7 +676,9 @@ class LatentMultiAgentAIRL(pl.LightningModule):
             for name, value in zip(STYLE_COLUMNS, r2):
                 metrics[f"test/style_r2_{name}"] = float(value)
         if self._test.get("lane_contrast"):
-            metrics["test/reward_lane_contrast"] = float(sum(self._test["lane_contrast"]) / len(self._test["lane_contrast"]))
+            metrics["test/reward_lane_contrast"] = float(
+                sum(self._test["lane_contrast"]) / len(self._test["lane_contrast"])
+            )
         for logger in self.trainer.loggers:
             logger.log_metrics(metrics, step=self.global_step)
         self.test_metrics = metrics

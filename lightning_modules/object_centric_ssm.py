@@ -103,16 +103,30 @@ class ObjectCentricSSM(VideoWorldModel):
         super().__init__(**shared)
         self.save_all_hyperparameters()
         if len(refinement_steps) != 2 or min(refinement_steps) < 1:
-            raise ValueError(f"model.refinement_steps must be [I_0, I_t] with both >= 1, got {refinement_steps}")
+            raise ValueError(
+                f"model.refinement_steps must be [I_0, I_t] with both >= 1, got {refinement_steps}"
+            )
         if discovery_prior not in ("static", "dynamics"):
-            raise ValueError(f"model.discovery_prior must be 'static' or 'dynamics', got {discovery_prior!r}")
+            raise ValueError(
+                f"model.discovery_prior must be 'static' or 'dynamics', got {discovery_prior!r}"
+            )
         if rollout_objective not in ("best", "mean"):
-            raise ValueError(f"model.rollout_objective must be 'best' or 'mean', got {rollout_objective!r}")
+            raise ValueError(
+                f"model.rollout_objective must be 'best' or 'mean', got {rollout_objective!r}"
+            )
         if weight_init not in ("pytorch", "xavier_small"):
-            raise ValueError(f"model.weight_init must be 'pytorch' or 'xavier_small', got {weight_init!r}")
-        self.rollout_schedule = check_schedule(train_rollouts or [[0, 5]], "model.train_rollouts (J)", minimum=1)
-        self.decoder = SpatialBroadcastDecoder(latent_dim, image_size, decoder_channels, kernel_size=decoder_kernel)
-        self.refinement = RefinementNetwork(latent_dim, image_size, refinement_channels, hidden, refinement_kernel)
+            raise ValueError(
+                f"model.weight_init must be 'pytorch' or 'xavier_small', got {weight_init!r}"
+            )
+        self.rollout_schedule = check_schedule(
+            train_rollouts or [[0, 5]], "model.train_rollouts (J)", minimum=1
+        )
+        self.decoder = SpatialBroadcastDecoder(
+            latent_dim, image_size, decoder_channels, kernel_size=decoder_kernel
+        )
+        self.refinement = RefinementNetwork(
+            latent_dim, image_size, refinement_channels, hidden, refinement_kernel
+        )
         self.dynamics = InteractionNetwork(latent_dim, action_dim, hidden)
         if weight_init == "xavier_small":
             for net in (self.decoder, self.refinement, self.dynamics):
@@ -136,7 +150,9 @@ class ObjectCentricSSM(VideoWorldModel):
         return (mask_logprobs.exp() * rgb).sum(dim=1)
 
     # -- discovery ----------------------------------------------------------------------------------
-    def discover(self, image: torch.Tensor, prior: Normal, guess: torch.Tensor, steps: int, step: int) -> dict:
+    def discover(
+        self, image: torch.Tensor, prior: Normal, guess: torch.Tensor, steps: int, step: int
+    ) -> dict:
         """Iterative amortized inference for one frame (eq. 2 refined ``steps`` times).
 
         image [B, 3, H, W]; prior over [B, K, D]; guess lambda^(1) [B, K, 2D]."""
@@ -159,9 +175,19 @@ class ObjectCentricSSM(VideoWorldModel):
                 )
                 delta, state = self.refinement(image_in, vector_in, state)
                 lam = lam + delta.view(b, k, two_d)
-        return {"z": z, "lam": lam, "loss": weighted, "nll": nll, "kl": kl, "rgb": rgb, "mask_logprobs": mask_logprobs}
+        return {
+            "z": z,
+            "lam": lam,
+            "loss": weighted,
+            "nll": nll,
+            "kl": kl,
+            "rgb": rgb,
+            "mask_logprobs": mask_logprobs,
+        }
 
-    def infer_context(self, images: torch.Tensor, actions: torch.Tensor, step: int) -> tuple[list[dict], torch.Tensor]:
+    def infer_context(
+        self, images: torch.Tensor, actions: torch.Tensor, step: int
+    ) -> tuple[list[dict], torch.Tensor]:
         """Discovery over the T context frames; returns the per-frame results and the interaction
         network's state after the last one."""
         b = images.shape[0]
@@ -184,8 +210,16 @@ class ObjectCentricSSM(VideoWorldModel):
         return frames, state
 
     # -- dynamics -----------------------------------------------------------------------------------
-    def roll_out(self, z: torch.Tensor, state: torch.Tensor, actions: torch.Tensor, start: int, horizon: int,
-                 samples: int, targets: torch.Tensor | None = None) -> dict:
+    def roll_out(
+        self,
+        z: torch.Tensor,
+        state: torch.Tensor,
+        actions: torch.Tensor,
+        start: int,
+        horizon: int,
+        samples: int,
+        targets: torch.Tensor | None = None,
+    ) -> dict:
         """``samples`` futures per clip from p_D, sharing the context sample z [B, K, D].
 
         Returns ``images`` [B, samples, horizon, 3, H, W] and, with targets [B, horizon, 3, H, W],
@@ -202,7 +236,11 @@ class ObjectCentricSSM(VideoWorldModel):
             rgb, mask_logprobs = self.decode(z)
             if targets is not None:
                 target = targets[:, h].repeat_interleave(samples, dim=0)
-                nlls.append(gaussian_mixture_nll(target, rgb, mask_logprobs, self.log_sigmas).view(b, samples))
+                nlls.append(
+                    gaussian_mixture_nll(target, rgb, mask_logprobs, self.log_sigmas).view(
+                        b, samples
+                    )
+                )
             else:
                 images.append(self.compose(rgb, mask_logprobs).view(b, samples, *rgb.shape[2:]))
         out = {}
@@ -217,8 +255,15 @@ class ObjectCentricSSM(VideoWorldModel):
         context = self.hparams.context
         frames, state = self.infer_context(images, actions, step)
         samples = int(schedule_value(self.rollout_schedule, step))
-        future = self.roll_out(frames[-1]["z"], state, actions, context, horizon, samples,
-                               targets=images[:, context : context + horizon])
+        future = self.roll_out(
+            frames[-1]["z"],
+            state,
+            actions,
+            context,
+            horizon,
+            samples,
+            targets=images[:, context : context + horizon],
+        )
         summed = future["nll"].sum(dim=2)  # [B, J]
         reduction = "ids" if self.hparams.rollout_objective == "best" else "mean"
         chosen = best_of_many(summed, reduction, alpha=1.0 / samples)
@@ -232,20 +277,27 @@ class ObjectCentricSSM(VideoWorldModel):
             "context_nll": context_nll / context,
             "rollout_nll": rollout_nll / horizon,
             "kl": sum(f["kl"].mean() for f in frames),
-            "rollout_spread": (summed.max(dim=1).values - summed.min(dim=1).values).mean() / horizon,
-            "slot_masks": torch.stack([f["mask_logprobs"].detach().exp()[:, :, 0] for f in frames], 1),  # [B, T, K, H, W]
+            "rollout_spread": (summed.max(dim=1).values - summed.min(dim=1).values).mean()
+            / horizon,
+            "slot_masks": torch.stack(
+                [f["mask_logprobs"].detach().exp()[:, :, 0] for f in frames], 1
+            ),  # [B, T, K, H, W]
         }
 
     # -- sampling and figures ------------------------------------------------------------------------
     @torch.no_grad()
-    def sample_rollouts(self, images: torch.Tensor, actions: torch.Tensor, horizon: int, samples: int) -> torch.Tensor:
+    def sample_rollouts(
+        self, images: torch.Tensor, actions: torch.Tensor, horizon: int, samples: int
+    ) -> torch.Tensor:
         with torch.enable_grad():  # the refinement network reads gradients
             frames, state = self.infer_context(images, actions, self.global_step)
         z, state = frames[-1]["z"].detach(), state.detach()
         chunks = []
         for start in range(0, samples, self.hparams.eval_chunk):
             n = min(self.hparams.eval_chunk, samples - start)
-            chunks.append(self.roll_out(z, state, actions, self.hparams.context, horizon, n)["images"])
+            chunks.append(
+                self.roll_out(z, state, actions, self.hparams.context, horizon, n)["images"]
+            )
         return torch.cat(chunks, dim=1).clamp(0.0, 1.0)
 
     @torch.no_grad()

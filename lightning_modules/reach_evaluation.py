@@ -30,8 +30,18 @@ class TrialRecording:
 
 
 @torch.no_grad()
-def rollout_config(policy, scene, task, trials: int, max_steps: int, tolerance: float, denormalize,
-                   record: int = 0, sampling: str | None = None, normalize_pose=None) -> tuple[np.ndarray, np.ndarray, list[TrialRecording]]:
+def rollout_config(
+    policy,
+    scene,
+    task,
+    trials: int,
+    max_steps: int,
+    tolerance: float,
+    denormalize,
+    record: int = 0,
+    sampling: str | None = None,
+    normalize_pose=None,
+) -> tuple[np.ndarray, np.ndarray, list[TrialRecording]]:
     """Run ``trials`` trials on one task; returns outcomes [T] (object index or -1), steps [T],
     and recordings of the first ``record`` trials."""
     device = policy.device
@@ -52,14 +62,22 @@ def rollout_config(policy, scene, task, trials: int, max_steps: int, tolerance: 
         for i in idx:
             scene.set_end_effector(positions[i])
             frames.append(scene.render())
-        images = torch.from_numpy(np.stack(frames)).to(device).permute(0, 3, 1, 2).float().div_(255.0)[:, None]
+        images = (
+            torch.from_numpy(np.stack(frames))
+            .to(device)
+            .permute(0, 3, 1, 2)
+            .float()
+            .div_(255.0)[:, None]
+        )
         pose = torch.from_numpy(positions[idx]).float().to(device)[:, None]
         if normalize_pose is not None:
             pose = normalize_pose(pose)
         keypoints = policy.net.encode(images)  # [A, 1, C, 2]
         if z is None:  # sampled once per trial, held for the whole episode
             z = policy.sample_test_intentions(keypoints, pose, 1, sampling)  # [T, 1, M] or None
-        actions, attention = policy.net.head(keypoints, None if z is None else z[torch.as_tensor(idx)], pose)
+        actions, attention = policy.net.head(
+            keypoints, None if z is None else z[torch.as_tensor(idx)], pose
+        )
         u = denormalize(actions[:, 0, 0]).cpu().numpy().astype(np.float64)
         for j, i in enumerate(idx):
             if i < record:
@@ -77,8 +95,20 @@ def rollout_config(policy, scene, task, trials: int, max_steps: int, tolerance: 
     return outcomes, steps, recordings
 
 
-def evaluate(policy, scene, num_configs: int, trials: int, max_steps: int, tolerance: float, denormalize,
-             seed: int, record: int = 0, progress: bool = True, sampling: str | None = None, normalize_pose=None):
+def evaluate(
+    policy,
+    scene,
+    num_configs: int,
+    trials: int,
+    max_steps: int,
+    tolerance: float,
+    denormalize,
+    seed: int,
+    record: int = 0,
+    progress: bool = True,
+    sampling: str | None = None,
+    normalize_pose=None,
+):
     """Outcomes ``[C, T]``, steps ``[C, T]`` and the recordings of the first configuration.
     ``sampling`` (``optimistic`` / ``prior``) overrides the policy's ``test_sampling``;
     ``denormalize`` maps the policy's actions to metres, ``normalize_pose`` metres to its pose input."""
@@ -89,8 +119,18 @@ def evaluate(policy, scene, num_configs: int, trials: int, max_steps: int, toler
     desc = "closed-loop evaluation" + (f" ({sampling})" if sampling else "")
     for c in tqdm(range(num_configs), desc=desc, unit="config", disable=not progress):
         task = sample_task(rng, scene.settings)
-        out, st, rec = rollout_config(policy, scene, task, trials, max_steps, tolerance, denormalize,
-                                      record=record if c == 0 else 0, sampling=sampling, normalize_pose=normalize_pose)
+        out, st, rec = rollout_config(
+            policy,
+            scene,
+            task,
+            trials,
+            max_steps,
+            tolerance,
+            denormalize,
+            record=record if c == 0 else 0,
+            sampling=sampling,
+            normalize_pose=normalize_pose,
+        )
         outcomes.append(out)
         steps.append(st)
         recordings += rec
@@ -107,7 +147,9 @@ def histogram_figure(outcomes: np.ndarray, title: str):
     from datamodules.sims.reach_scene import OBJECT_NAMES
 
     fig, ax = plt.subplots(figsize=(4.5, 3))
-    labels = [name.replace("_", "\n") for name in OBJECT_NAMES] + ["failure"]  # two lines: no overlap
+    labels = [name.replace("_", "\n") for name in OBJECT_NAMES] + [
+        "failure"
+    ]  # two lines: no overlap
     ax.bar(labels, outcome_histogram(outcomes), color=["#e6d37a", "#2f4fd8", "#d8321f", "grey"])
     ax.tick_params(axis="x", labelsize=8)
     ax.set_ylabel("trials")
@@ -133,7 +175,9 @@ def attention_strip(recording: TrialRecording, snapshots: int = 5):
         ax.scatter(pts[:, 0], pts[:, 1], s=8, c="lime")
         if recording.attention is not None:
             top = int(recording.attention.argmax())
-            ax.scatter(pts[top, 0], pts[top, 1], s=80, facecolors="none", edgecolors="red", linewidths=1.5)
+            ax.scatter(
+                pts[top, 0], pts[top, 1], s=80, facecolors="none", edgecolors="red", linewidths=1.5
+            )
         ax.set_title(f"step {t}", fontsize=8)
         ax.axis("off")
     fig.tight_layout()
@@ -149,9 +193,15 @@ def gif_bytes(recordings: list[TrialRecording], scale: int = 3) -> bytes:
     frames = []
     for t in range(length):
         row = [r.frames[min(t, len(r.frames) - 1)] for r in recordings]
-        frames.append(Image.fromarray(np.concatenate(row, axis=1)).resize((size * scale * len(row), size * scale)))
+        frames.append(
+            Image.fromarray(np.concatenate(row, axis=1)).resize(
+                (size * scale * len(row), size * scale)
+            )
+        )
     buffer = io.BytesIO()
-    frames[0].save(buffer, format="GIF", save_all=True, append_images=frames[1:], duration=80, loop=0)
+    frames[0].save(
+        buffer, format="GIF", save_all=True, append_images=frames[1:], duration=80, loop=0
+    )
     return buffer.getvalue()
 
 
@@ -170,8 +220,15 @@ class ClosedLoopReachEvaluation(pl.Callback):
             ``test_sampling``.
     """
 
-    def __init__(self, num_configs: int = 10, trials: int = 20, max_steps: int = 150, seed: int = 10_000,
-                 video_trials: int = 3, compare_sampling: bool = True) -> None:
+    def __init__(
+        self,
+        num_configs: int = 10,
+        trials: int = 20,
+        max_steps: int = 150,
+        seed: int = 10_000,
+        video_trials: int = 3,
+        compare_sampling: bool = True,
+    ) -> None:
         self.num_configs, self.trials, self.max_steps = num_configs, trials, max_steps
         self.seed, self.video_trials, self.compare_sampling = seed, video_trials, compare_sampling
         self.outcomes: dict[str, np.ndarray] = {}
@@ -197,16 +254,31 @@ class ClosedLoopReachEvaluation(pl.Callback):
         try:
             for i, sampling in enumerate(self.samplings(pl_module, self.compare_sampling)):
                 outcomes, steps, rec = evaluate(
-                    pl_module, scene, self.num_configs, self.trials, self.max_steps, dm.demo_settings.tolerance,
-                    dm.denormalize, self.seed, record=self.video_trials if i == 0 else 0, sampling=sampling,
+                    pl_module,
+                    scene,
+                    self.num_configs,
+                    self.trials,
+                    self.max_steps,
+                    dm.demo_settings.tolerance,
+                    dm.denormalize,
+                    self.seed,
+                    record=self.video_trials if i == 0 else 0,
+                    sampling=sampling,
                     normalize_pose=dm.normalize_pose,
                 )
                 self.outcomes[sampling or "policy"] = outcomes
-                stages = ["eval"] if sampling is None else ([f"eval/{sampling}"] + (["eval"] if i == 0 else []))
+                stages = (
+                    ["eval"]
+                    if sampling is None
+                    else ([f"eval/{sampling}"] + (["eval"] if i == 0 else []))
+                )
                 for stage in stages:
                     metrics.update(reach_metrics(outcomes, stage))
                     metrics[f"{stage}/mean_steps_to_success"] = (
-                        float(steps[outcomes >= 0].mean()) if (outcomes >= 0).any() else float("nan"))
+                        float(steps[outcomes >= 0].mean())
+                        if (outcomes >= 0).any()
+                        else float("nan")
+                    )
                 self._log_histogram(trainer, pl_module, outcomes, sampling)
                 recordings = recordings or rec
         finally:
@@ -219,9 +291,15 @@ class ClosedLoopReachEvaluation(pl.Callback):
     def _log_histogram(self, trainer, pl_module, outcomes, sampling: str | None) -> None:
         from lightning_modules.logging_utils import log_figure
 
-        name = getattr(pl_module.hparams, "objective", "policy") + (f", {sampling} z" if sampling else "")
+        name = getattr(pl_module.hparams, "objective", "policy") + (
+            f", {sampling} z" if sampling else ""
+        )
         suffix = f"_{sampling}" if sampling else ""
-        log_figure(trainer, histogram_figure(outcomes, f"{name}: objects reached"), f"figures/reach_histogram{suffix}.png")
+        log_figure(
+            trainer,
+            histogram_figure(outcomes, f"{name}: objects reached"),
+            f"figures/reach_histogram{suffix}.png",
+        )
 
     def _log_rollouts(self, trainer, recordings) -> None:
         from lightning_modules.logging_utils import log_figure, log_file

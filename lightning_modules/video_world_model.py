@@ -87,7 +87,12 @@ class VideoWorldModel(pl.LightningModule):
                 "FVD, e.g. i3d_torchscript.pt, or leave i3d_path unset (FVD is then not computed)"
             )
         self.geco_schedule = check_schedule(geco_target or [[0, -26000.0]], "model.geco_target")
-        self.geco = GECO(self.geco_schedule[0][1], ema=geco_ema, step_size=geco_step_size, warm_start=geco_warm_start)
+        self.geco = GECO(
+            self.geco_schedule[0][1],
+            ema=geco_ema,
+            step_size=geco_step_size,
+            warm_start=geco_warm_start,
+        )
         self._test_metrics = None
         self._fvd = None
 
@@ -102,12 +107,16 @@ class VideoWorldModel(pl.LightningModule):
     def horizon(self, total_frames: int) -> int:
         """Rollout steps this training step: the data module's curriculum if it has one."""
         horizon = total_frames - self.hparams.context
-        datamodule = getattr(self.trainer, "datamodule", None) if self._trainer is not None else None
+        datamodule = (
+            getattr(self.trainer, "datamodule", None) if self._trainer is not None else None
+        )
         curriculum = getattr(datamodule, "rollout_length", None)
         if curriculum is not None:
             horizon = min(horizon, int(curriculum(self.global_step)))
         if horizon < 1:
-            raise ValueError(f"clips of {total_frames} frames leave no rollout after {self.hparams.context} context frames")
+            raise ValueError(
+                f"clips of {total_frames} frames leave no rollout after {self.hparams.context} context frames"
+            )
         return horizon
 
     # -- data consistency -------------------------------------------------------------------------
@@ -119,15 +128,24 @@ class VideoWorldModel(pl.LightningModule):
             height, width = frame_size()
             side = self.hparams.image_size
             if (height, width) != (side, side):
-                source = datamodule.frame_source() if hasattr(datamodule, "frame_source") else "the data"
-                fix = (f"set model.init_args.image_size: {height}" if height == width
-                       else "give square frames (the decoder draws image_size x image_size)")
-                raise ValueError(f"{source} gives frames of {height} x {width} but model.init_args.image_size="
-                                 f"{side} builds the networks for {side} x {side}; {fix}")
+                source = (
+                    datamodule.frame_source() if hasattr(datamodule, "frame_source") else "the data"
+                )
+                fix = (
+                    f"set model.init_args.image_size: {height}"
+                    if height == width
+                    else "give square frames (the decoder draws image_size x image_size)"
+                )
+                raise ValueError(
+                    f"{source} gives frames of {height} x {width} but model.init_args.image_size="
+                    f"{side} builds the networks for {side} x {side}; {fix}"
+                )
         data_actions = getattr(datamodule, "action_dim", None)
         if data_actions is not None and data_actions != self.hparams.action_dim:
-            raise ValueError(f"model.init_args.action_dim={self.hparams.action_dim} but the data's actions have "
-                             f"{data_actions} components; set model.init_args.action_dim: {data_actions}")
+            raise ValueError(
+                f"model.init_args.action_dim={self.hparams.action_dim} but the data's actions have "
+                f"{data_actions} components; set model.init_args.action_dim: {data_actions}"
+            )
 
     # -- training ---------------------------------------------------------------------------------
     def setup(self, stage: str) -> None:
@@ -146,25 +164,49 @@ class VideoWorldModel(pl.LightningModule):
         horizon = self.horizon(images.shape[1])
         out = self.loss(images, actions, horizon, self.global_step)
         self._last_nll = out["nll_per_frame"].detach()
-        self.log_dict({f"train/{k}": v.detach() for k, v in out.items() if v.ndim == 0},
-                      prog_bar=False, on_step=True, on_epoch=False)
-        self.log_dict({"train/geco_weight": self.geco.weight, "train/geco_c_ema": self.geco.c_ema,
-                       "train/horizon": float(horizon)}, on_step=True, on_epoch=False)
+        self.log_dict(
+            {f"train/{k}": v.detach() for k, v in out.items() if v.ndim == 0},
+            prog_bar=False,
+            on_step=True,
+            on_epoch=False,
+        )
+        self.log_dict(
+            {
+                "train/geco_weight": self.geco.weight,
+                "train/geco_c_ema": self.geco.c_ema,
+                "train/horizon": float(horizon),
+            },
+            on_step=True,
+            on_epoch=False,
+        )
         if "slot_masks" in out:
             from lightning_modules.metrics.segmentation import mask_entropy
 
-            self.log("train/mask_entropy", mask_entropy(out["slot_masks"].flatten(0, 1)).mean(), on_step=True,
-                     on_epoch=False)
+            self.log(
+                "train/mask_entropy",
+                mask_entropy(out["slot_masks"].flatten(0, 1)).mean(),
+                on_step=True,
+                on_epoch=False,
+            )
         return out["loss"]
 
     def on_train_batch_end(self, outputs, batch, batch_idx: int) -> None:
-        self.geco.update(self._last_nll, self.global_step - 1)  # global_step counts the step just taken
+        self.geco.update(
+            self._last_nll, self.global_step - 1
+        )  # global_step counts the step just taken
 
     def validation_step(self, batch: dict, batch_idx: int) -> None:
         images, actions = batch["images"], batch["actions"]
         with torch.enable_grad():
-            out = self.loss(images, actions, images.shape[1] - self.hparams.context, self.global_step)
-        self.log("val/nll_per_frame", out["nll_per_frame"].detach(), prog_bar=True, batch_size=images.shape[0])
+            out = self.loss(
+                images, actions, images.shape[1] - self.hparams.context, self.global_step
+            )
+        self.log(
+            "val/nll_per_frame",
+            out["nll_per_frame"].detach(),
+            prog_bar=True,
+            batch_size=images.shape[0],
+        )
         self.log("val/loss", out["loss"].detach(), batch_size=images.shape[0])
         if "slot_masks" in out:
             self.log_object_discovery("val", out["slot_masks"], batch)
@@ -183,7 +225,9 @@ class VideoWorldModel(pl.LightningModule):
             self.log(f"{stage}/fg_ari", foreground_ari(truth, flat).mean(), batch_size=b)
 
     def configure_optimizers(self):
-        return torch.optim.Adam(self.parameters(), lr=self.hparams.lr, betas=(0.9, 0.999), weight_decay=0.0)
+        return torch.optim.Adam(
+            self.parameters(), lr=self.hparams.lr, betas=(0.9, 0.999), weight_decay=0.0
+        )
 
     # -- test: Table 1 ---------------------------------------------------------------------------
     def on_test_start(self) -> None:
@@ -223,29 +267,46 @@ class VideoWorldModel(pl.LightningModule):
         results = self._test_metrics.compute()
         self.log_dict({f"test/{k}": float(v) for k, v in results.items() if k != "num_sequences"})
         still = self._copy_last.compute()
-        self.log_dict({"test/copy_last_ssim": float(still["ssim_best"]), "test/copy_last_psnr": float(still["psnr_best"])})
+        self.log_dict(
+            {
+                "test/copy_last_ssim": float(still["ssim_best"]),
+                "test/copy_last_psnr": float(still["psnr_best"]),
+            }
+        )
         if self._fvd is not None:
             self.log("test/fvd", float(self._fvd.compute()))
         if self._figure_batch is not None and self.trainer.is_global_zero:
             self.log_test_figures(*self._figure_batch)
 
     def log_test_figures(self, images, actions, rollouts, ssim) -> None:
-        from lightning_modules.plots.video import rollout_gif, rollout_strip, slot_decomposition_strip
+        from lightning_modules.plots.video import (
+            rollout_gif,
+            rollout_strip,
+            slot_decomposition_strip,
+        )
 
         context = self.hparams.context
         scores = ssim.mean(dim=2)  # [clips, rollouts], time-averaged SSIM
         for i in range(images.shape[0]):
             ranked = rollouts[i, scores[i].argsort(descending=True)]  # best first
-            log_figure(self.trainer, rollout_strip(images[i, :context], images[i, context:], rollouts[i],
-                                                   scores=scores[i]), f"figures/rollouts_clip{i}.png")
+            log_figure(
+                self.trainer,
+                rollout_strip(
+                    images[i, :context], images[i, context:], rollouts[i], scores=scores[i]
+                ),
+                f"figures/rollouts_clip{i}.png",
+            )
             with tempfile.TemporaryDirectory() as tmp:
                 path = Path(tmp) / f"rollouts_clip{i}.gif"
                 rollout_gif(images[i, :context], images[i, context:], ranked, path)
                 log_file(self.trainer, path, "figures")
             decomposition = self.decompose(images[i : i + 1], actions[i : i + 1])
             if decomposition is not None:
-                log_figure(self.trainer, slot_decomposition_strip(images[i], *decomposition),
-                           f"figures/slots_clip{i}.png")
+                log_figure(
+                    self.trainer,
+                    slot_decomposition_strip(images[i], *decomposition),
+                    f"figures/slots_clip{i}.png",
+                )
 
     def decompose(self, images: torch.Tensor, actions: torch.Tensor):
         """(recon [T, 3, H, W], masks [T, K, 1, H, W], slot_images [T, K, 3, H, W]) or None."""
@@ -259,5 +320,7 @@ class VideoWorldModel(pl.LightningModule):
     def loss(self, images: torch.Tensor, actions: torch.Tensor, horizon: int, step: int) -> dict:
         raise NotImplementedError
 
-    def sample_rollouts(self, images: torch.Tensor, actions: torch.Tensor, horizon: int, samples: int) -> torch.Tensor:
+    def sample_rollouts(
+        self, images: torch.Tensor, actions: torch.Tensor, horizon: int, samples: int
+    ) -> torch.Tensor:
         raise NotImplementedError

@@ -10,9 +10,24 @@ GOAL = REPO / "configs" / "isnn" / "goal"
 
 # A tiny Predict-the-Goal scale: seconds per run.
 TINY_GOAL = [
-    "--data.init_args.num_train", "128", "--data.init_args.num_val", "32", "--data.init_args.num_test", "32",
-    "--data.init_args.image_size", "16", "--data.init_args.batch_size", "32", "--data.init_args.data_dir", "data",
-    "--trainer.max_epochs", "1", "--trainer.enable_progress_bar", "false", "--trainer.enable_model_summary", "false",
+    "--data.init_args.num_train",
+    "128",
+    "--data.init_args.num_val",
+    "32",
+    "--data.init_args.num_test",
+    "32",
+    "--data.init_args.image_size",
+    "16",
+    "--data.init_args.batch_size",
+    "32",
+    "--data.init_args.data_dir",
+    "data",
+    "--trainer.max_epochs",
+    "1",
+    "--trainer.enable_progress_bar",
+    "false",
+    "--trainer.enable_model_summary",
+    "false",
 ]
 
 
@@ -37,10 +52,20 @@ def default_sigint() -> None:
     signal.signal(signal.SIGINT, signal.SIG_DFL)
 
 
-def run_cli(args: list[str], cwd: Path, check: bool = True, env: dict | None = None) -> subprocess.CompletedProcess:
+def run_cli(
+    args: list[str], cwd: Path, check: bool = True, env: dict | None = None
+) -> subprocess.CompletedProcess:
     full_env = {**os.environ, **(env or {})}
-    proc = subprocess.run([sys.executable, "-m", "intentlab", *args], cwd=cwd, env=full_env,
-                          capture_output=True, text=True, timeout=600)
+    proc = subprocess.run(
+        [sys.executable, "-m", "intentlab", *args],
+        cwd=cwd,
+        env=full_env,
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
     if check and proc.returncode != 0:
-        raise AssertionError(f"intentlab {' '.join(args)} failed ({proc.returncode}):\n{proc.stdout[-3000:]}\n{proc.stderr[-5000:]}")
+        raise AssertionError(
+            f"intentlab {' '.join(args)} failed ({proc.returncode}):\n{proc.stdout[-3000:]}\n{proc.stderr[-5000:]}"
+        )
     return proc

@@ -5,7 +5,6 @@ import signal
 
 import lightning.pytorch as pl
 
-
 LOCKER = """
 import sqlite3, sys, time
 con = sqlite3.connect(sys.argv[1], isolation_level=None)
@@ -22,7 +21,9 @@ def lock_sqlite_store(path: str, seconds: float):
     import subprocess
     import sys
 
-    proc = subprocess.Popen([sys.executable, "-c", LOCKER, path, str(seconds)], stdout=subprocess.PIPE, text=True)
+    proc = subprocess.Popen(
+        [sys.executable, "-c", LOCKER, path, str(seconds)], stdout=subprocess.PIPE, text=True
+    )
     assert proc.stdout.readline().strip() == "locked"
     return proc
 
@@ -36,7 +37,7 @@ class LockStoreAtEpoch(pl.Callback):
 
     def on_train_epoch_start(self, trainer, pl_module) -> None:
         if trainer.current_epoch == self.lock_at_epoch:
-            lock_sqlite_store(os.environ["MLFLOW_TRACKING_URI"][len("sqlite:///"):], self.seconds)
+            lock_sqlite_store(os.environ["MLFLOW_TRACKING_URI"][len("sqlite:///") :], self.seconds)
 
 
 class KillAtStep(pl.Callback):

@@ -14,10 +14,12 @@ class BufferProbe(pl.Callback):
         sizes = trainer.strategy.all_gather(pl_module.buffer.size)
         if trainer.global_rank == 0:
             with open(self.output, "w") as f:
-                json.dump({
-                    "world_size": trainer.world_size,
-                    "identical": bool((values == values[0]).all()),
-                    "sizes": sizes.tolist(),
-                    "steps": trainer.global_step,
-                }, f)
-
+                json.dump(
+                    {
+                        "world_size": trainer.world_size,
+                        "identical": bool((values == values[0]).all()),
+                        "sizes": sizes.tolist(),
+                        "steps": trainer.global_step,
+                    },
+                    f,
+                )

@@ -23,14 +23,18 @@ class _RunsShell:
 
 def crafted_checkpoint(folder, marker):
     path = folder / "crafted.ckpt"
-    torch.save({"state_dict": {}, "mlflow_run_id": "x", "payload": _RunsShell(f"touch {marker}")}, path)
+    torch.save(
+        {"state_dict": {}, "mlflow_run_id": "x", "payload": _RunsShell(f"touch {marker}")}, path
+    )
     return path
 
 
 def test_reading_a_crafted_checkpoint_refuses_it_and_runs_nothing(tmp_path):
     marker = tmp_path / "pwned"
     path = crafted_checkpoint(tmp_path, marker)
-    with pytest.raises(UnsafeCheckpointError, match=r"ckpt_path=.*crafted.ckpt: refused to load.*posix.system"):
+    with pytest.raises(
+        UnsafeCheckpointError, match=r"ckpt_path=.*crafted.ckpt: refused to load.*posix.system"
+    ):
         read_checkpoint(path)
     assert not marker.exists()
 
@@ -50,7 +54,9 @@ def test_init_trunk_from_a_crafted_checkpoint_is_refused(workdir):
     marker = workdir / "pwned"
     path = crafted_checkpoint(workdir, marker)
     policy = IntentionPolicy(objective="ids", num_samples=2)
-    with pytest.raises(UnsafeCheckpointError, match=r"model.init_args.init_trunk_from=.*refused to load"):
+    with pytest.raises(
+        UnsafeCheckpointError, match=r"model.init_args.init_trunk_from=.*refused to load"
+    ):
         policy.load_trunk(str(path))
     assert not marker.exists()
 
@@ -77,24 +83,51 @@ def goal_checkpoint(workdir):
 
 
 @pytest.mark.slow
-def test_a_checkpoint_of_another_family_is_refused_before_its_run_is_touched(goal_checkpoint, workdir):
+def test_a_checkpoint_of_another_family_is_refused_before_its_run_is_touched(
+    goal_checkpoint, workdir
+):
     ckpt, client, run = goal_checkpoint
     maairl = REPO / "configs" / "maairl"
-    with pytest.raises(ValueError, match=r"written by model class lightning_modules.intention_policy.IntentionPolicy, "
-                                         r"but the config's model is lightning_modules.latent_ma_airl.LatentMultiAgentAIRL"):
-        IntentlabCLI(args=["fit", "--config", str(maairl / "base.yaml"), "--config", str(maairl / "w_latent.yaml"),
-                           "--ckpt_path", str(ckpt)])
+    with pytest.raises(
+        ValueError,
+        match=r"written by model class lightning_modules.intention_policy.IntentionPolicy, "
+        r"but the config's model is lightning_modules.latent_ma_airl.LatentMultiAgentAIRL",
+    ):
+        IntentlabCLI(
+            args=[
+                "fit",
+                "--config",
+                str(maairl / "base.yaml"),
+                "--config",
+                str(maairl / "w_latent.yaml"),
+                "--ckpt_path",
+                str(ckpt),
+            ]
+        )
     after = client.get_run(run.info.run_id)
     assert after.info.status == "FINISHED" and after.info.end_time == run.info.end_time
     assert after.data.metrics == run.data.metrics
 
 
 @pytest.mark.slow
-def test_a_checkpoint_whose_run_is_not_in_the_store_resumes_into_a_new_run(goal_checkpoint, workdir):
+def test_a_checkpoint_whose_run_is_not_in_the_store_resumes_into_a_new_run(
+    goal_checkpoint, workdir
+):
     ckpt, _, old_run = goal_checkpoint
     other_store = f"sqlite:///{workdir}/elsewhere/mlflow.db"
-    proc = run_cli(["fit", *goal_configs("ids"), *TINY_GOAL, "--trainer.max_epochs", "2", "--ckpt_path", str(ckpt)],
-                   workdir, env={"MLFLOW_TRACKING_URI": other_store})
+    proc = run_cli(
+        [
+            "fit",
+            *goal_configs("ids"),
+            *TINY_GOAL,
+            "--trainer.max_epochs",
+            "2",
+            "--ckpt_path",
+            str(ckpt),
+        ],
+        workdir,
+        env={"MLFLOW_TRACKING_URI": other_store},
+    )
     assert f"belongs to MLflow run {old_run.info.run_id}, which is not in the store" in proc.stderr
     client = MlflowClient(other_store)
     (run,) = client.search_runs([client.get_experiment_by_name("isnn-goal").experiment_id])

@@ -23,45 +23,89 @@ def only_run(workdir, experiment="isnn-goal"):
 
 
 def test_fit_writes_an_mlflow_run_with_params_metrics_config_and_figure(workdir):
-    run_cli(["fit", *goal_configs("ids"), *TINY_GOAL, "--model.init_args.alpha", "0.4",
-             "--trainer.logger.init_args.log_model", "true"], workdir)
+    run_cli(
+        [
+            "fit",
+            *goal_configs("ids"),
+            *TINY_GOAL,
+            "--model.init_args.alpha",
+            "0.4",
+            "--trainer.logger.init_args.log_model",
+            "true",
+        ],
+        workdir,
+    )
     c, run = only_run(workdir)
     assert run.info.status == "FINISHED" and run.info.run_name == "goal-ids"
     params = run.data.params
     assert params["model.objective"] == "ids" and params["model.alpha"] == "0.4"
     assert params["model.num_samples"] == "5" and params["data.num_targets"] == "5"
-    assert params["model.hit_radius"] == params["data.target_radius"] == "0.07"  # ${...} was resolved
-    for key in ("train/loss_epoch", "val/min_dist", "val/coverage", "test/min_dist", "test/coverage"):
+    assert (
+        params["model.hit_radius"] == params["data.target_radius"] == "0.07"
+    )  # ${...} was resolved
+    for key in (
+        "train/loss_epoch",
+        "val/min_dist",
+        "val/coverage",
+        "test/min_dist",
+        "test/coverage",
+    ):
         assert key in run.data.metrics, key
     assert 0.0 <= run.data.metrics["test/coverage"] <= 1.0
     assert run.data.tags["data_fingerprint"] and run.data.tags["git_commit"]
     artifacts = {a.path for a in c.list_artifacts(run.info.run_id)}
     assert "config.yaml" in artifacts
-    config = yaml.safe_load(open(c.download_artifacts(run.info.run_id, "config.yaml", str(workdir))))
-    assert config["model"]["init_args"]["objective"] == "ids" and config["model"]["init_args"]["alpha"] == 0.4
+    config = yaml.safe_load(
+        open(c.download_artifacts(run.info.run_id, "config.yaml", str(workdir)))
+    )
+    assert (
+        config["model"]["init_args"]["objective"] == "ids"
+        and config["model"]["init_args"]["alpha"] == 0.4
+    )
     assert config["model"]["init_args"]["hit_radius"] == 0.07
-    assert {a.path for a in c.list_artifacts(run.info.run_id, "figures")} == {"figures/predict_the_goal.png"}
+    assert {a.path for a in c.list_artifacts(run.info.run_id, "figures")} == {
+        "figures/predict_the_goal.png"
+    }
     assert (workdir / "checkpoints" / "isnn-goal" / "goal-ids" / "last.ckpt").is_file()
-    logged = [a.path for a in c.list_artifacts(run.info.run_id) if a.is_dir and a.path.startswith("epoch=")]
+    logged = [
+        a.path
+        for a in c.list_artifacts(run.info.run_id)
+        if a.is_dir and a.path.startswith("epoch=")
+    ]
     assert logged, "log_model=true should log the best checkpoint"
     assert any(f.path.endswith(".ckpt") for f in c.list_artifacts(run.info.run_id, logged[0]))
 
 
 def test_print_config_shows_the_resolved_config(workdir):
-    out = run_cli(["fit", *goal_configs("snn"), *TINY_GOAL, "--data.num_targets", "3", "--print_config"],
-                  workdir).stdout
+    out = run_cli(
+        ["fit", *goal_configs("snn"), *TINY_GOAL, "--data.num_targets", "3", "--print_config"],
+        workdir,
+    ).stdout
     config = yaml.safe_load(out)
     assert config["model"]["init_args"]["objective"] == "snn"
-    assert config["data"]["init_args"]["num_targets"] == 3  # the short form of --data.init_args.num_targets
+    assert (
+        config["data"]["init_args"]["num_targets"] == 3
+    )  # the short form of --data.init_args.num_targets
     assert config["model"]["init_args"]["hit_radius"] == 0.07
 
 
 def test_killed_fit_resumes_the_same_mlflow_run_with_one_value_per_step(workdir):
     # 4 steps an epoch, every step logged; SIGKILLed before step 6 (a hard crash), after steps 4
     # and 5 were logged and epoch 0's checkpoint was written: the resume replays steps 4 and 5
-    killer = ["--trainer.callbacks+=crash_callback.KillAtStep", "--trainer.callbacks.kill_at_step=6"]
+    killer = [
+        "--trainer.callbacks+=crash_callback.KillAtStep",
+        "--trainer.callbacks.kill_at_step=6",
+    ]
     env = {"PYTHONPATH": str(__import__("pathlib").Path(__file__).parent)}
-    args = ["fit", *goal_configs("ids"), *TINY_GOAL, "--trainer.max_epochs", "3", "--trainer.log_every_n_steps", "1"]
+    args = [
+        "fit",
+        *goal_configs("ids"),
+        *TINY_GOAL,
+        "--trainer.max_epochs",
+        "3",
+        "--trainer.log_every_n_steps",
+        "1",
+    ]
     first = run_cli([*args, *killer], workdir, check=False, env=env)
     assert first.returncode == -signal.SIGKILL, first.stderr[-2000:]
     c, run = only_run(workdir)

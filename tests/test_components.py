@@ -10,7 +10,9 @@ from lightning_modules.components.spatial_softmax import SpatialSoftmax
 
 def test_spatial_softmax_matches_hand_computed_coordinates_on_non_square_map():
     # 2 x 3 map (H=2, W=3); pixel centres x in {-2/3, 0, 2/3}, y in {-1/2, 1/2}
-    logits = torch.tensor([[[math.log(1.0), math.log(2.0), math.log(1.0)], [math.log(4.0), 0.0, 0.0]]])
+    logits = torch.tensor(
+        [[[math.log(1.0), math.log(2.0), math.log(1.0)], [math.log(4.0), 0.0, 0.0]]]
+    )
     features = logits.unsqueeze(0)  # [1, 1, 2, 3]
     # probabilities = [[1, 2, 1], [4, 1, 1]] / 10
     expected_x = (1 * (-2 / 3) + 2 * 0 + 1 * (2 / 3) + 4 * (-2 / 3) + 1 * 0 + 1 * (2 / 3)) / 10
@@ -27,7 +29,9 @@ def test_spatial_softmax_peak_lands_on_the_peak_pixel_and_temperature_sharpens()
     soft = SpatialSoftmax(temperature=1.0)(features)
     torch.testing.assert_close(soft[0, 0], torch.tensor([(2 * 1 + 1) / 6 - 1, (2 * 3 + 1) / 4 - 1]))
     sharp = SpatialSoftmax(temperature=0.01)(features)
-    torch.testing.assert_close(sharp[0, 1], torch.tensor([(2 * 5 + 1) / 6 - 1, (2 * 0 + 1) / 4 - 1]))
+    torch.testing.assert_close(
+        sharp[0, 1], torch.tensor([(2 * 5 + 1) / 6 - 1, (2 * 0 + 1) / 4 - 1])
+    )
     assert sharp[0, 1, 0] > soft[0, 1, 0]  # a lower temperature moves the estimate towards the peak
 
 
@@ -57,8 +61,14 @@ def test_intention_attention_weights_are_a_softmax_that_scales_each_keypoint():
 
 def test_policy_head_is_batched_over_samples_and_equals_one_sample_at_a_time():
     torch.manual_seed(0)
-    net = IntentionPolicyNet(action_dim=3, intention_dim=5, pose_dim=2, trunk_channels=(4, 6),
-                             trunk_kernel_sizes=(3, 3), trunk_strides=(2, 1))
+    net = IntentionPolicyNet(
+        action_dim=3,
+        intention_dim=5,
+        pose_dim=2,
+        trunk_channels=(4, 6),
+        trunk_kernel_sizes=(3, 3),
+        trunk_strides=(2, 1),
+    )
     images = torch.rand(2, 4, 3, 16, 12)  # B=2, T=4 non-square frames
     pose = torch.randn(2, 4, 2)
     keypoints = net.encode(images)
@@ -72,7 +82,13 @@ def test_policy_head_is_batched_over_samples_and_equals_one_sample_at_a_time():
 
 
 def test_deterministic_network_has_no_intention_module_and_ignores_z():
-    net = IntentionPolicyNet(action_dim=2, intention_dim=None, trunk_channels=(4,), trunk_kernel_sizes=(3,), trunk_strides=(1,))
+    net = IntentionPolicyNet(
+        action_dim=2,
+        intention_dim=None,
+        trunk_channels=(4,),
+        trunk_kernel_sizes=(3,),
+        trunk_strides=(1,),
+    )
     assert net.attention is None and not net.stochastic
     keypoints = net.encode(torch.rand(3, 1, 3, 8, 8))
     out, attention = net.head(keypoints, None)

@@ -30,14 +30,25 @@ def test_zero_samples_is_rejected_naming_num_samples(workdir, capsys):
 
 def test_alpha_below_one_over_n_fails_before_training(workdir):
     with pytest.raises(ValueError, match=r"model.alpha=0.1 is below 1/N"):
-        IntentlabCLI(args=["fit", *goal_configs("ids"), *TINY_GOAL, "--model.init_args.alpha", "0.1"])
+        IntentlabCLI(
+            args=["fit", *goal_configs("ids"), *TINY_GOAL, "--model.init_args.alpha", "0.1"]
+        )
     assert not (workdir / "data").exists()  # nothing was generated
 
 
 def test_mismatched_action_dim_names_the_field(workdir):
     with pytest.raises(ValueError, match=r"model.init_args.action_dim=3"):
-        IntentlabCLI(args=["fit", *goal_configs("ids"), *TINY_GOAL, "--model.init_args.action_dim", "3",
-                           "--trainer.max_epochs", "1"])
+        IntentlabCLI(
+            args=[
+                "fit",
+                *goal_configs("ids"),
+                *TINY_GOAL,
+                "--model.init_args.action_dim",
+                "3",
+                "--trainer.max_epochs",
+                "1",
+            ]
+        )
 
 
 @pytest.mark.parametrize("content", [b"not a checkpoint", b""])
@@ -56,16 +67,31 @@ def test_a_yaml_syntax_error_names_the_file_line_and_column(workdir, capsys):
     assert f"config file {broken}: not valid YAML at line 4, column 1" in err
 
 
-def test_a_variant_config_without_its_base_says_which_file_and_that_the_base_goes_first(workdir, capsys):
+def test_a_variant_config_without_its_base_says_which_file_and_that_the_base_goes_first(
+    workdir, capsys
+):
     with pytest.raises(SystemExit):
         IntentlabCLI(args=["fit", "--config", str(GOAL / "ids.yaml")])
     err = capsys.readouterr().err
-    assert f"config file {GOAL / 'ids.yaml'} sets model options (objective) but no model.class_path" in err
-    assert f"which must come first (here: --config {GOAL / 'base.yaml'} --config {GOAL / 'ids.yaml'})" in err
+    assert (
+        f"config file {GOAL / 'ids.yaml'} sets model options (objective) but no model.class_path"
+        in err
+    )
+    assert (
+        f"which must come first (here: --config {GOAL / 'base.yaml'} --config {GOAL / 'ids.yaml'})"
+        in err
+    )
 
 
-@pytest.mark.parametrize("name, option", [("goal", "--num_targets"), ("reach", "--num_configs"),
-                                          ("traffic", "--recordings"), ("video", "--h5_path")])
+@pytest.mark.parametrize(
+    "name, option",
+    [
+        ("goal", "--num_targets"),
+        ("reach", "--num_configs"),
+        ("traffic", "--recordings"),
+        ("video", "--h5_path"),
+    ],
+)
 def test_intentlab_data_help_lists_the_options_with_their_descriptions(name, option, capsys):
     from intentlab.data import main as data_main
 

@@ -12,9 +12,27 @@ pytestmark = pytest.mark.slow  # end-to-end runs through the real CLI
 
 def test_two_process_ddp_keeps_ranks_consistent(workdir):
     env = {"PYTHONPATH": str(Path(__file__).parent), "OMP_NUM_THREADS": "1"}
-    run_cli(["fit", *goal_configs("ids"), *TINY_GOAL, "--trainer.strategy", "ddp", "--trainer.devices", "2",
-             "--trainer.accelerator", "cpu", "--trainer.max_epochs", "2", "--model.init_args.buffer_size", "1000",
-             "--trainer.callbacks+=ddp_probe.BufferProbe", "--trainer.callbacks.output=probe.json"], workdir, env=env)
+    run_cli(
+        [
+            "fit",
+            *goal_configs("ids"),
+            *TINY_GOAL,
+            "--trainer.strategy",
+            "ddp",
+            "--trainer.devices",
+            "2",
+            "--trainer.accelerator",
+            "cpu",
+            "--trainer.max_epochs",
+            "2",
+            "--model.init_args.buffer_size",
+            "1000",
+            "--trainer.callbacks+=ddp_probe.BufferProbe",
+            "--trainer.callbacks.output=probe.json",
+        ],
+        workdir,
+        env=env,
+    )
     probe = json.loads((workdir / "probe.json").read_text())
     assert probe["world_size"] == 2
     assert probe["identical"], "optimistic buffers diverged across ranks"

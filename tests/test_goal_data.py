@@ -10,16 +10,29 @@ from datamodules.sims.goal_images import PALETTE, GoalImageSettings, generate
 
 
 def tiny(tmp_path, **overrides):
-    args = dict(num_targets=3, image_size=16, num_train=40, num_val=8, num_test=8, batch_size=16,
-                data_dir=str(tmp_path), target_radius=0.1, min_separation=0.25)
+    args = dict(
+        num_targets=3,
+        image_size=16,
+        num_train=40,
+        num_val=8,
+        num_test=8,
+        batch_size=16,
+        data_dir=str(tmp_path),
+        target_radius=0.1,
+        min_separation=0.25,
+    )
     args.update(overrides)
     return PredictTheGoalDataModule(**args)
 
 
 def test_images_show_each_target_in_its_colour_at_its_position():
-    settings = GoalImageSettings(num_targets=3, image_size=32, target_radius=0.08, min_separation=0.3, background_noise=0.0)
+    settings = GoalImageSettings(
+        num_targets=3, image_size=32, target_radius=0.08, min_separation=0.3, background_noise=0.0
+    )
     data = generate(settings, 5, seed=3)
-    for image, targets, label_index, label in zip(data["images"], data["targets"], data["label_index"], data["labels"]):
+    for image, targets, label_index, label in zip(
+        data["images"], data["targets"], data["label_index"], data["labels"]
+    ):
         np.testing.assert_array_equal(label, targets[label_index])
         for k, (x, y) in enumerate(targets):
             pixel = image[int(y * 32), int(x * 32)]  # the pixel holding the centre
@@ -55,7 +68,10 @@ def test_changed_setting_gets_a_new_cache_and_unchanged_reuses_it(tmp_path):
     mtime = dm.cache.arrays_path.stat().st_mtime_ns
     again = tiny(tmp_path)
     again.prepare_data()
-    assert again.cache.folder == dm.cache.folder and again.cache.arrays_path.stat().st_mtime_ns == mtime
+    assert (
+        again.cache.folder == dm.cache.folder
+        and again.cache.arrays_path.stat().st_mtime_ns == mtime
+    )
     other = tiny(tmp_path, num_targets=2)
     assert other.cache.folder != dm.cache.folder
 
@@ -72,7 +88,10 @@ def test_corrupted_or_partial_cache_is_detected_and_regenerated(tmp_path, capsys
         dm.cache.load()
     dm.prepare_data()  # regenerates, and says so in one line
     lines = [line for line in capsys.readouterr().err.splitlines() if "damaged" in line]
-    assert len(lines) == 1 and f"cache {dm.cache.folder} is damaged ({dm.cache.arrays_path}: unreadable" in lines[0]
+    assert (
+        len(lines) == 1
+        and f"cache {dm.cache.folder} is damaged ({dm.cache.arrays_path}: unreadable" in lines[0]
+    )
     assert lines[0].endswith("generating it again")
     np.testing.assert_array_equal(dm.cache.load()["train/images"], good["train/images"])
     dm.cache.manifest_path.unlink()  # a write that died before its manifest
@@ -84,7 +103,9 @@ def test_manifest_records_settings_and_checksum(tmp_path):
     checksum = cache.write({"v": np.arange(4)})
     umask = os.umask(0)
     os.umask(umask)
-    assert cache.arrays_path.stat().st_mode & 0o777 == 0o666 & ~umask  # readable like any other file
+    assert (
+        cache.arrays_path.stat().st_mode & 0o777 == 0o666 & ~umask
+    )  # readable like any other file
     manifest = json.loads(cache.manifest_path.read_text())
     assert manifest["settings"] == {"a": 1} and manifest["checksum"] == checksum
     assert manifest["arrays"]["v"]["shape"] == [4]
@@ -99,12 +120,18 @@ def test_batches_have_the_documented_shapes(tmp_path):
     assert 0.0 <= batch["image"].min() and batch["image"].max() <= 1.0
     assert batch["action"].shape == (16, 1, 2) and batch["targets"].shape == (16, 3, 2)
     rows = np.arange(16)
-    np.testing.assert_allclose(batch["action"][:, 0].numpy(), batch["targets"].numpy()[rows, batch["label_index"].numpy()])
+    np.testing.assert_allclose(
+        batch["action"][:, 0].numpy(), batch["targets"].numpy()[rows, batch["label_index"].numpy()]
+    )
 
 
 @pytest.mark.parametrize(
     "overrides, field",
-    [({"num_targets": 9}, "num_targets"), ({"target_radius": 0.3}, "target_radius"), ({"min_separation": 0.01}, "min_separation")],
+    [
+        ({"num_targets": 9}, "num_targets"),
+        ({"target_radius": 0.3}, "target_radius"),
+        ({"min_separation": 0.01}, "min_separation"),
+    ],
 )
 def test_bad_settings_fail_at_construction_naming_the_field(tmp_path, overrides, field):
     with pytest.raises(ValueError, match=field):
@@ -114,7 +141,19 @@ def test_bad_settings_fail_at_construction_naming_the_field(tmp_path, overrides,
 def test_data_subcommand_generates_the_cache_and_names_bad_fields(tmp_path, capsys):
     from intentlab.data import main
 
-    main(["goal", "--num_train", "12", "--num_val", "4", "--num_test", "4", "--data_dir", str(tmp_path)])
+    main(
+        [
+            "goal",
+            "--num_train",
+            "12",
+            "--num_val",
+            "4",
+            "--num_test",
+            "4",
+            "--data_dir",
+            str(tmp_path),
+        ]
+    )
     out = capsys.readouterr().out
     folder = next(tmp_path.glob("predict_the_goal-*"))
     assert str(folder) in out and (folder / "manifest.json").is_file()

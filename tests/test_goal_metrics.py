@@ -14,7 +14,9 @@ def test_min_distance_is_the_mean_distance_to_the_nearest_target():
 
 
 def test_coverage_counts_targets_hit_by_any_sample():
-    targets = torch.tensor([[[0.1, 0.1], [0.5, 0.5], [0.9, 0.9]], [[0.2, 0.8], [0.8, 0.2], [0.5, 0.5]]])
+    targets = torch.tensor(
+        [[[0.1, 0.1], [0.5, 0.5], [0.9, 0.9]], [[0.2, 0.8], [0.8, 0.2], [0.5, 0.5]]]
+    )
     predictions = torch.tensor(
         [
             [[0.11, 0.1], [0.5, 0.52], [0.5, 0.5]],  # hits targets 0 and 1 -> 2/3

@@ -6,8 +6,10 @@ import sys
 
 from conftest import REPO
 
-SCENE = ('<mujoco><visual><quality shadowsize="0"/></visual><worldbody><light pos="0 0 3"/>'
-         '<geom type="box" size=".1 .1 .1" rgba="1 0 0 1"/></worldbody></mujoco>')
+SCENE = (
+    '<mujoco><visual><quality shadowsize="0"/></visual><worldbody><light pos="0 0 3"/>'
+    '<geom type="box" size=".1 .1 .1" rgba="1 0 0 1"/></worldbody></mujoco>'
+)
 
 SCRIPT = f"""
 import mujoco
@@ -27,8 +29,13 @@ print("ok")
 
 
 def test_render_then_build_an_optimizer_in_one_process():
-    proc = subprocess.run([sys.executable, "-c", SCRIPT], cwd=REPO, capture_output=True, text=True, timeout=300)
-    assert proc.returncode == 0 and proc.stdout.strip().endswith("ok"), (proc.returncode, proc.stderr[-2000:])
+    proc = subprocess.run(
+        [sys.executable, "-c", SCRIPT], cwd=REPO, capture_output=True, text=True, timeout=300
+    )
+    assert proc.returncode == 0 and proc.stdout.strip().endswith("ok"), (
+        proc.returncode,
+        proc.stderr[-2000:],
+    )
 
 
 def test_no_code_builds_a_gl_context_except_through_the_guarded_helper():

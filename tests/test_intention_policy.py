@@ -6,14 +6,24 @@ import torch
 
 from lightning_modules.intention_policy import IntentionPolicy
 
-TINY_NET = dict(trunk_channels=(4,), trunk_kernel_sizes=(3,), trunk_strides=(2,), attention_hidden=(8,),
-                control_hidden=(8,), buffer_size=16)
+TINY_NET = dict(
+    trunk_channels=(4,),
+    trunk_kernel_sizes=(3,),
+    trunk_strides=(2,),
+    attention_hidden=(8,),
+    control_hidden=(8,),
+    buffer_size=16,
+)
 
 
 def batch(b=6, t=1, size=12, k=3):
     torch.manual_seed(0)
     targets = torch.rand(b, k, 2)
-    return {"image": torch.rand(b, t, 3, size, size), "action": targets[:, :1].expand(b, t, 2).clone(), "targets": targets}
+    return {
+        "image": torch.rand(b, t, 3, size, size),
+        "action": targets[:, :1].expand(b, t, 2).clone(),
+        "targets": targets,
+    }
 
 
 def module(**kw):
@@ -73,7 +83,9 @@ def test_cvae_requires_prior_test_sampling():
 def test_optimistic_buffer_survives_a_checkpoint_round_trip(tmp_path):
     m = module(objective="ids", intention_prior="normal")
     m.buffer.push(torch.randn(10, 5))
-    trainer = pl.Trainer(logger=False, enable_checkpointing=False, enable_progress_bar=False, max_epochs=0)
+    trainer = pl.Trainer(
+        logger=False, enable_checkpointing=False, enable_progress_bar=False, max_epochs=0
+    )
     trainer.strategy.connect(m)
     path = tmp_path / "m.ckpt"
     trainer.save_checkpoint(path)
@@ -89,7 +101,9 @@ def test_optimistic_buffer_survives_a_checkpoint_round_trip(tmp_path):
     keypoints = reloaded.net.encode(batch()["image"])
     drawn = reloaded.sample_test_intentions(keypoints, None, 50).reshape(-1, 5)
     stored = m.buffer.values[:10]
-    assert all((row == stored).all(dim=1).any() for row in drawn)  # every test z comes from the buffer
+    assert all(
+        (row == stored).all(dim=1).any() for row in drawn
+    )  # every test z comes from the buffer
 
 
 class _Windows(torch.utils.data.Dataset):
@@ -105,11 +119,25 @@ def test_cosine_schedule_ends_at_the_final_fraction_and_constant_stays():
     lr_final_fraction * lr; half-way it is the cosine's midpoint."""
     rates = {}
     for schedule in ("constant", "cosine"):
-        m = IntentionPolicy(objective="deterministic", lr=0.01, lr_schedule=schedule, lr_final_fraction=0.2, **TINY_NET)
+        m = IntentionPolicy(
+            objective="deterministic",
+            lr=0.01,
+            lr_schedule=schedule,
+            lr_final_fraction=0.2,
+            **TINY_NET,
+        )
         seen = []
-        m.on_train_batch_start = lambda *a, m=m, seen=seen: seen.append(m.optimizers().param_groups[0]["lr"])
-        trainer = pl.Trainer(logger=False, enable_checkpointing=False, enable_progress_bar=False, max_epochs=4,
-                             limit_val_batches=0, enable_model_summary=False)
+        m.on_train_batch_start = lambda *a, m=m, seen=seen: seen.append(
+            m.optimizers().param_groups[0]["lr"]
+        )
+        trainer = pl.Trainer(
+            logger=False,
+            enable_checkpointing=False,
+            enable_progress_bar=False,
+            max_epochs=4,
+            limit_val_batches=0,
+            enable_model_summary=False,
+        )
         trainer.fit(m, torch.utils.data.DataLoader(_Windows(), batch_size=4))
         rates[schedule] = seen + [m.optimizers().param_groups[0]["lr"]]
     assert rates["constant"] == [0.01] * 9

@@ -16,9 +16,18 @@ MARKINGS = torch.tensor([0.0, 4.0, 8.0, 12.0])
 
 def random_scene(n=6, t=3, seed=0):
     g = torch.Generator().manual_seed(seed)
-    state = torch.stack([torch.rand(t, n, generator=g) * 300, torch.rand(t, n, generator=g) * 12,
-                         25 + torch.randn(t, n, generator=g), 0.3 * torch.randn(t, n, generator=g)], -1)
-    size = torch.stack([4 + torch.rand(n, generator=g), 1.8 + 0.2 * torch.rand(n, generator=g)], -1).expand(t, n, 2)
+    state = torch.stack(
+        [
+            torch.rand(t, n, generator=g) * 300,
+            torch.rand(t, n, generator=g) * 12,
+            25 + torch.randn(t, n, generator=g),
+            0.3 * torch.randn(t, n, generator=g),
+        ],
+        -1,
+    )
+    size = torch.stack(
+        [4 + torch.rand(n, generator=g), 1.8 + 0.2 * torch.rand(n, generator=g)], -1
+    ).expand(t, n, 2)
     return state, size
 
 
@@ -31,8 +40,12 @@ def test_encoder_is_permutation_equivariant_and_ignores_masked_agents():
     context = MARKINGS.expand(3, 4)
     out = encoder(state, state, alive, size, size, context)
     perm = torch.tensor([3, 0, 5, 1, 4, 2])
-    permuted = encoder(state[:, perm], state[:, perm], alive[:, perm], size[:, perm], size[:, perm], context)
-    torch.testing.assert_close(permuted, out[:, perm], atol=1e-5, rtol=1e-5)  # each agent's encoding follows it
+    permuted = encoder(
+        state[:, perm], state[:, perm], alive[:, perm], size[:, perm], size[:, perm], context
+    )
+    torch.testing.assert_close(
+        permuted, out[:, perm], atol=1e-5, rtol=1e-5
+    )  # each agent's encoding follows it
     moved = state.clone()
     moved[:, 5] = torch.tensor([1e4, 1e4, 1e4, 1e4])  # the masked agent's state is irrelevant
     again = encoder(moved, moved, alive, size, size, context)
@@ -40,7 +53,9 @@ def test_encoder_is_permutation_equivariant_and_ignores_masked_agents():
     alone = torch.zeros(3, 6, dtype=torch.bool)
     alone[:, 0] = True
     solo = encoder(state, state, alone, size, size, context)
-    assert torch.isfinite(solo).all() and (solo[:, 0, :16] == 0).all()  # nobody else: empty social embedding
+    assert (
+        torch.isfinite(solo).all() and (solo[:, 0, :16] == 0).all()
+    )  # nobody else: empty social embedding
 
 
 @pytest.mark.parametrize("radius", [None, 60.0])
@@ -67,15 +82,26 @@ def test_the_k_nearest_encoder_equals_the_dense_one_on_a_scene_of_the_k_nearest(
             only[[i, *keep]] = True
             reference = dense(state[t], state[t], only, size[t], size[t], context[t])
             torch.testing.assert_close(out[t, i], reference[i], atol=1e-5, rtol=1e-5)
-    every = SocialEncoder(context_dim=4, hidden=16, neighbours=11)  # k = every other agent: the dense encoder
+    every = SocialEncoder(
+        context_dim=4, hidden=16, neighbours=11
+    )  # k = every other agent: the dense encoder
     every.load_state_dict(dense.state_dict())
-    torch.testing.assert_close(every(state, state, alive, size, size, context),
-                               dense(state, state, alive, size, size, context))
+    torch.testing.assert_close(
+        every(state, state, alive, size, size, context),
+        dense(state, state, alive, size, size, context),
+    )
 
 
 def test_headways_ttc_collisions_and_off_road_match_hand_computed_values():
     # three cars in lane 1 (y = 6) at x = 0, 30, 100 (length 4), one car in lane 0 at x = 10
-    state = torch.tensor([[0.0, 6.0, 30.0, 0.0], [30.0, 6.0, 25.0, 0.0], [100.0, 6.0, 35.0, 0.0], [10.0, 2.0, 20.0, 0.0]])
+    state = torch.tensor(
+        [
+            [0.0, 6.0, 30.0, 0.0],
+            [30.0, 6.0, 25.0, 0.0],
+            [100.0, 6.0, 35.0, 0.0],
+            [10.0, 2.0, 20.0, 0.0],
+        ]
+    )
     alive = torch.tensor([True, True, True, True])
     length = torch.full((4,), 4.0)
     dhw, ttc, preceding = headways(state, alive, length, MARKINGS)
@@ -87,11 +113,20 @@ def test_headways_ttc_collisions_and_off_road_match_hand_computed_values():
     alive[1] = False  # a dead preceding vehicle does not count
     dhw, _, preceding = headways(state, alive, length, MARKINGS)
     assert preceding[0] == 2 and dhw[0] == pytest.approx(96.0)
-    assert lane_index(torch.tensor([-1.0, 1.0, 5.0, 11.0, 13.0]), MARKINGS).tolist() == [-1, 0, 1, 2, 3]
+    assert lane_index(torch.tensor([-1.0, 1.0, 5.0, 11.0, 13.0]), MARKINGS).tolist() == [
+        -1,
+        0,
+        1,
+        2,
+        3,
+    ]
     boxes = torch.tensor([[0.0, 6.0, 0, 0], [3.0, 6.5, 0, 0], [20.0, 6.0, 0, 0]])
     size = torch.tensor([[4.0, 2.0]] * 3)
     assert collisions(boxes, torch.ones(3, dtype=torch.bool), size).tolist() == [True, True, False]
-    assert off_road(torch.tensor([[0.0, -0.5, 0, 0], [0.0, 6.0, 0, 0]]), MARKINGS).tolist() == [True, False]
+    assert off_road(torch.tensor([[0.0, -0.5, 0, 0], [0.0, 6.0, 0, 0]]), MARKINGS).tolist() == [
+        True,
+        False,
+    ]
 
 
 def test_style_r2_is_one_for_a_linear_code_and_near_zero_for_noise():
@@ -106,8 +141,17 @@ def test_style_r2_is_one_for_a_linear_code_and_near_zero_for_noise():
 def tiny_traffic(tmp_path_factory):
     from datamodules.traffic import TrafficDataModule
 
-    dm = TrafficDataModule(recordings=3, duration=12.0, section_length=200.0, flow=1.0, steps=6, frame_step=5,
-                           scene_stride=2, batch_size=4, cache_dir=str(tmp_path_factory.mktemp("traffic")))
+    dm = TrafficDataModule(
+        recordings=3,
+        duration=12.0,
+        section_length=200.0,
+        flow=1.0,
+        steps=6,
+        frame_step=5,
+        scene_stride=2,
+        batch_size=4,
+        cache_dir=str(tmp_path_factory.mktemp("traffic")),
+    )
     dm.prepare_data()
     dm.setup()
     return dm
@@ -121,10 +165,14 @@ def test_rollout_moves_only_the_generated_agents_and_follows_the_transition(tiny
     states, actions, _ = model.rollout(batch, model.prior_sample(batch), sample=False)
     ego = batch["train"]
     others = ~ego[:, None, :].expand_as(batch["alive"]) & batch["alive"]
-    torch.testing.assert_close(states[others], batch["state"][others])  # held at their expert states
+    torch.testing.assert_close(
+        states[others], batch["state"][others]
+    )  # held at their expert states
     step = states[:, 1:] - states[:, :-1]
     e = ego[:, None, :].expand(-1, step.shape[1], -1)
-    physical = model.action_mean + actions * model.action_scale  # the normalised action, de-normalised
+    physical = (
+        model.action_mean + actions * model.action_scale
+    )  # the normalised action, de-normalised
     torch.testing.assert_close(step[e], physical[e])  # s_t+1 = s_t + a_t (section 6.1)
     assert states.requires_grad  # differentiable rollouts
 
@@ -140,7 +188,12 @@ def test_a_tiny_algorithm_1_run_trains_both_players(tiny_traffic):
     history = []
     for _ in range(25):
         out = model.update(batch, optimizers)
-        history.append({k: float(out[k].detach()) for k in ("loss_d", "d_expert", "d_generated", "reconstruction_m")})
+        history.append(
+            {
+                k: float(out[k].detach())
+                for k in ("loss_d", "d_expert", "d_generated", "reconstruction_m")
+            }
+        )
     assert all(math.isfinite(v) for h in history for v in h.values())
     assert sum(h["d_expert"] - h["d_generated"] for h in history) > 0  # D tells them apart
     early = sum(h["reconstruction_m"] for h in history[:5]) / 5
@@ -161,19 +214,30 @@ def test_label_smoothing_lowers_the_expert_target_by_eps(tiny_traffic):
     is eps * mean(l) over the ego agents (BCE(l, y) = softplus(l) - y * l)."""
     torch.manual_seed(0)
     batch = next(iter(b for b in tiny_traffic.train_dataloader() if b["train"].any()))
-    plain = LatentMultiAgentAIRL(latent_dim=2, hidden=16, expert_noise=False)  # the recorded expert: no draw
+    plain = LatentMultiAgentAIRL(
+        latent_dim=2, hidden=16, expert_noise=False
+    )  # the recorded expert: no draw
     plain.adopt_action_statistics(tiny_traffic)
     smooth = LatentMultiAgentAIRL(latent_dim=2, hidden=16, label_smoothing=0.2, expert_noise=False)
     smooth.load_state_dict(plain.state_dict())
     with torch.no_grad():
         gen = plain.generate(batch)
-        logits = plain.discriminator_logits(batch["state"], plain.expert_actions(batch), batch, gen["z_e"])
-        difference = smooth.discriminator_loss(batch, gen)["loss_d"] - plain.discriminator_loss(batch, gen)["loss_d"]
-    assert float(difference) == pytest.approx(0.2 * float(plain.masked_mean(logits, batch["train"])), rel=1e-4, abs=1e-6)
+        logits = plain.discriminator_logits(
+            batch["state"], plain.expert_actions(batch), batch, gen["z_e"]
+        )
+        difference = (
+            smooth.discriminator_loss(batch, gen)["loss_d"]
+            - plain.discriminator_loss(batch, gen)["loss_d"]
+        )
+    assert float(difference) == pytest.approx(
+        0.2 * float(plain.masked_mean(logits, batch["train"])), rel=1e-4, abs=1e-6
+    )
 
 
 @pytest.mark.parametrize("where", ["expert", "generated"])
-def test_r1_and_r2_penalties_are_the_squared_reward_gradient_and_train_the_reward(tiny_traffic, where):
+def test_r1_and_r2_penalties_are_the_squared_reward_gradient_and_train_the_reward(
+    tiny_traffic, where
+):
     torch.manual_seed(0)
     batch = next(iter(b for b in tiny_traffic.train_dataloader() if b["train"].any()))
     key = "gradient_penalty" if where == "expert" else "gradient_penalty_generated"
@@ -188,9 +252,15 @@ def test_r1_and_r2_penalties_are_the_squared_reward_gradient_and_train_the_rewar
     ego = batch["train"][:, None, :].expand_as(reward)
     (grad,) = torch.autograd.grad(reward[ego].sum(), states)
     by_hand = model.masked_mean(grad.square().sum(-1), batch["train"])
-    assert float(out[key].detach()) == pytest.approx(float(by_hand), rel=1e-5) and float(by_hand) > 0
-    penalty_grads = torch.autograd.grad(out[key], list(model.reward.head.parameters()), allow_unused=True)
-    assert any(g is not None and g.abs().sum() > 0 for g in penalty_grads)  # the penalty reaches the reward
+    assert (
+        float(out[key].detach()) == pytest.approx(float(by_hand), rel=1e-5) and float(by_hand) > 0
+    )
+    penalty_grads = torch.autograd.grad(
+        out[key], list(model.reward.head.parameters()), allow_unused=True
+    )
+    assert any(
+        g is not None and g.abs().sum() > 0 for g in penalty_grads
+    )  # the penalty reaches the reward
     with torch.no_grad():
         assert key not in model.discriminator_loss(batch, gen)  # validation: no double backward
 
@@ -203,8 +273,12 @@ def test_free_bits_stop_the_kl_pushing_q_below_lambda(tiny_traffic):
         model = LatentMultiAgentAIRL(latent_dim=2, hidden=16, kl_free_bits=free_bits)
         model.adopt_action_statistics(tiny_traffic)
         out = model.generator_loss(batch, model.generate(batch))
-        assert float(out["loss_q"]) == pytest.approx(max(float(out["kl"]), 2 * free_bits) if free_bits else float(out["kl"]), rel=1e-5)
-        grads = torch.autograd.grad(out["loss_q"], list(model.inference.parameters()), allow_unused=True)
+        assert float(out["loss_q"]) == pytest.approx(
+            max(float(out["kl"]), 2 * free_bits) if free_bits else float(out["kl"]), rel=1e-5
+        )
+        grads = torch.autograd.grad(
+            out["loss_q"], list(model.inference.parameters()), allow_unused=True
+        )
         moved = any(g is not None and g.abs().sum() > 0 for g in grads)
         assert moved == expect_gradient
 
@@ -233,8 +307,12 @@ def test_discriminator_every_n_steps_the_reward_on_every_nth_iteration_only(tiny
         reward_before = [p.detach().clone() for p in model.reward.parameters()]
         policy_before = [p.detach().clone() for p in model.policy.parameters()]
         out = model.update(batch, optimizers)
-        moved.append(any(not torch.equal(a, p) for a, p in zip(reward_before, model.reward.parameters())))
-        assert any(not torch.equal(a, p) for a, p in zip(policy_before, model.policy.parameters()))  # G: every time
+        moved.append(
+            any(not torch.equal(a, p) for a, p in zip(reward_before, model.reward.parameters()))
+        )
+        assert any(
+            not torch.equal(a, p) for a, p in zip(policy_before, model.policy.parameters())
+        )  # G: every time
         assert ("loss_d" in out) == moved[-1]  # L_D is computed (and logged) only when D steps
     assert moved == [True, False, True, False]
 
@@ -262,16 +340,24 @@ def test_the_discriminators_pi_is_the_density_the_rollouts_sample_from(tiny_traf
     ego = batch["train"]
     z = model.prior_sample(batch)
     with torch.no_grad():
-        first = torch.stack([model.rollout(batch, z, sample=True)[1][:, 0] for _ in range(300)])  # [S, B, N, 4]
+        first = torch.stack(
+            [model.rollout(batch, z, sample=True)[1][:, 0] for _ in range(300)]
+        )  # [S, B, N, 4]
         mean = model.rollout(batch, z, sample=False)[1][:, 0]
     draws = first[:, ego]  # [S, agents, 4]
-    torch.testing.assert_close(draws.mean(0), mean[ego], atol=0.3 * 4 / 300 ** 0.5, rtol=0)
+    torch.testing.assert_close(draws.mean(0), mean[ego], atol=0.3 * 4 / 300**0.5, rtol=0)
     assert draws.std(0).mean() == pytest.approx(0.3, rel=0.06)  # the std D uses, not another one
     states, actions, drawn_log_pi = model.rollout(batch, z, sample=True)
-    log_pi = model.log_policy(states, actions, batch, z)  # [B, T-1, N], the policy run again on the states
-    torch.testing.assert_close(drawn_log_pi, log_pi, atol=1e-4, rtol=1e-5)  # the rollout's own log pi is the same
+    log_pi = model.log_policy(
+        states, actions, batch, z
+    )  # [B, T-1, N], the policy run again on the states
+    torch.testing.assert_close(
+        drawn_log_pi, log_pi, atol=1e-4, rtol=1e-5
+    )  # the rollout's own log pi is the same
     teacher = model.policy.sequence(model.encodings(model.policy.encoder, states, batch)[:, :-1], z)
-    expected = torch.distributions.Normal(teacher, torch.full_like(teacher, 0.3)).log_prob(actions).sum(-1)
+    expected = (
+        torch.distributions.Normal(teacher, torch.full_like(teacher, 0.3)).log_prob(actions).sum(-1)
+    )
     torch.testing.assert_close(log_pi, expected)
     out = model.generator_loss(batch, model.generate(batch))
     head_bias = model.policy.head[-1].bias
@@ -291,7 +377,9 @@ def test_actions_are_centred_and_scaled_by_the_experts_statistics(tiny_traffic):
         normalised = model.expert_actions(batch)
         ego = batch["train"][:, None, :].expand(-1, normalised.shape[1], -1)
         both = batch["alive"][:, 1:] & batch["alive"][:, :-1] & ego
-        torch.testing.assert_close(model.physical(normalised)[both], batch["action"][both])  # exact inverse
+        torch.testing.assert_close(
+            model.physical(normalised)[both], batch["action"][both]
+        )  # exact inverse
         seen.append(normalised[both])
     seen = torch.cat(seen)
     assert seen.mean(0).abs().max() < 0.5  # centred: dx alone sat about 6 std off before
@@ -303,9 +391,13 @@ def test_the_papers_reconstruction_is_the_trajectory_norm(tiny_traffic):
     batch = next(iter(b for b in tiny_traffic.train_dataloader() if b["train"].any()))
     shifted = batch["state"] + torch.tensor([1.0, 0.0, 0.0, 0.0])  # every step 1 m ahead
     steps = batch["state"].shape[1]
-    assert float(model.reconstruction_term(shifted, batch)) == pytest.approx(steps ** 0.5, rel=1e-5)  # ||(1,..,1)||
+    assert float(model.reconstruction_term(shifted, batch)) == pytest.approx(
+        steps**0.5, rel=1e-5
+    )  # ||(1,..,1)||
     mean_position = LatentMultiAgentAIRL(latent_dim=0, hidden=16, reconstruction="mean_position")
-    assert float(mean_position.reconstruction_term(shifted, batch)) == pytest.approx(0.1, rel=1e-5)  # 1 m / 10
+    assert float(mean_position.reconstruction_term(shifted, batch)) == pytest.approx(
+        0.1, rel=1e-5
+    )  # 1 m / 10
 
 
 def test_behaviour_cloning_warm_start_steps_the_policy_not_the_reward(tiny_traffic):
@@ -341,7 +433,9 @@ def oracle_discriminator(dm, expert_noise: bool, iterations: int = 120) -> tuple
     """Train D alone against the oracle generator (expert actions + the generator's noise) on the
     training scenes; mean D(expert), D(oracle) on the held-out (validation and test) scenes."""
     torch.manual_seed(0)
-    model = LatentMultiAgentAIRL(latent_dim=0, hidden=16, policy_std=0.1, disc_lr=3e-3, expert_noise=expert_noise)
+    model = LatentMultiAgentAIRL(
+        latent_dim=0, hidden=16, policy_std=0.1, disc_lr=3e-3, expert_noise=expert_noise
+    )
     model.adopt_action_statistics(dm)
     model.policy = OraclePolicy(model.policy.encoder)
     opt = torch.optim.Adam(model.reward.parameters(), lr=3e-3)
@@ -353,7 +447,12 @@ def oracle_discriminator(dm, expert_noise: bool, iterations: int = 120) -> tuple
         opt.zero_grad()
         out["loss_d"].backward()
         opt.step()
-    held = [b for loader in (dm.val_dataloader(), dm.test_dataloader()) for b in loader if b["train"].any()]
+    held = [
+        b
+        for loader in (dm.val_dataloader(), dm.test_dataloader())
+        for b in loader
+        if b["train"].any()
+    ]
     scores = []
     with torch.no_grad():
         for batch in held:
@@ -389,6 +488,8 @@ def test_the_lane_contrast_is_positive_for_a_reward_that_peaks_on_lane_centres(t
     model.reward_of = lane_reward
     lane_width = float(markings[1] - markings[0])
     scene = int(torch.nonzero(batch["train"].any(-1))[0, 0])
-    assert reward_lane_contrast(model, batch, scene) == pytest.approx(lane_width / 2)  # 0 on centres, -w/2 on markings
+    assert reward_lane_contrast(model, batch, scene) == pytest.approx(
+        lane_width / 2
+    )  # 0 on centres, -w/2 on markings
     model.reward_of = lambda states, sub, z: -lane_reward(states, sub, z)
     assert reward_lane_contrast(model, batch, scene) == pytest.approx(-lane_width / 2)

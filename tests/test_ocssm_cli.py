@@ -13,17 +13,41 @@ from mlflow import MlflowClient
 
 OCSSM = REPO / "configs" / "ocssm"
 TINY = {
-    "trainer": {"max_epochs": 1, "max_steps": 3, "limit_val_batches": 1, "limit_test_batches": 2,
-                "val_check_interval": None, "log_every_n_steps": 1, "enable_progress_bar": False, "enable_model_summary": False},
-    "data": {"init_args": {"episodes": 6, "test_episodes": 2, "frames": 6, "image_size": 16, "rollout": 3,
-                           "curriculum": [[0, 1], [2, 3]], "clip_stride": 3, "batch_size": 2}},
-    "model": {"init_args": {"image_size": 16, "latent_dim": 8, "eval_rollouts": 3, "geco_warm_start": 1}},
+    "trainer": {
+        "max_epochs": 1,
+        "max_steps": 3,
+        "limit_val_batches": 1,
+        "limit_test_batches": 2,
+        "val_check_interval": None,
+        "log_every_n_steps": 1,
+        "enable_progress_bar": False,
+        "enable_model_summary": False,
+    },
+    "data": {
+        "init_args": {
+            "episodes": 6,
+            "test_episodes": 2,
+            "frames": 6,
+            "image_size": 16,
+            "rollout": 3,
+            "curriculum": [[0, 1], [2, 3]],
+            "clip_stride": 3,
+            "batch_size": 2,
+        }
+    },
+    "model": {
+        "init_args": {"image_size": 16, "latent_dim": 8, "eval_rollouts": 3, "geco_warm_start": 1}
+    },
 }
 
 
 def model_configs(variant: str) -> list[str]:
     """The base, the model class's own file (ssm.yaml for ours and OP3-style) and the variant."""
-    files = ["base.yaml", "vrnn.yaml"] if variant == "vrnn" else ["base.yaml", "ssm.yaml", f"{variant}.yaml"]
+    files = (
+        ["base.yaml", "vrnn.yaml"]
+        if variant == "vrnn"
+        else ["base.yaml", "ssm.yaml", f"{variant}.yaml"]
+    )
     return [arg for name in files for arg in ("--config", str(OCSSM / name))]
 
 
@@ -42,17 +66,25 @@ def latest_run(workdir):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("variant,extra", [("ours", {"slots": 3, "hidden": 16}), ("vrnn", {"hidden": 16})])
+@pytest.mark.parametrize(
+    "variant,extra", [("ours", {"slots": 3, "hidden": 16}), ("vrnn", {"hidden": 16})]
+)
 def test_fit_logs_table1_metrics_and_figures(workdir, variant, extra):
     tiny = tiny_config(workdir, extra)
-    proc = run_cli(["fit", *model_configs(variant),
-                    "--config", str(tiny)], workdir)
+    proc = run_cli(["fit", *model_configs(variant), "--config", str(tiny)], workdir)
     assert "FVD is NOT computed" in proc.stderr
     client, run = latest_run(workdir)
     assert run.info.status == "FINISHED"
     m = run.data.metrics
-    for key in ("test/ssim_best", "test/psnr_best", "test/diversity_ssim", "val/nll_per_frame", "train/geco_weight",
-                "test/copy_last_ssim", "test/copy_last_psnr"):
+    for key in (
+        "test/ssim_best",
+        "test/psnr_best",
+        "test/diversity_ssim",
+        "val/nll_per_frame",
+        "train/geco_weight",
+        "test/copy_last_ssim",
+        "test/copy_last_psnr",
+    ):
         assert key in m, key
     assert "test/fvd" not in m  # never a number without I3D weights
     assert 0.0 <= m["test/diversity_ssim"] <= 1.0 and m["test/ssim_best"] >= m["test/ssim_worst"]
@@ -66,7 +98,9 @@ def test_fit_logs_table1_metrics_and_figures(workdir, variant, extra):
     for key in ("val/fg_ari", "test/fg_ari", "test/mask_entropy", "train/mask_entropy"):
         assert (key in m) == (variant == "ours"), key
     if variant == "ours":
-        assert -1.0 <= m["test/fg_ari"] <= 1.0 and 0.0 <= m["test/mask_entropy"] <= math.log(3) + 1e-4
+        assert (
+            -1.0 <= m["test/fg_ari"] <= 1.0 and 0.0 <= m["test/mask_entropy"] <= math.log(3) + 1e-4
+        )
 
 
 @pytest.mark.slow
@@ -77,8 +111,18 @@ def test_a_malformed_h5_file_fails_before_training(workdir):
             f.create_dataset(f"{split}/imgs", data=np.zeros((6, 3, 16, 16, 3), np.uint8))
             f.create_dataset(f"{split}/actions", data=np.zeros((6, 3, 5), np.float32))  # 5 != 4
     tiny = tiny_config(workdir, {"slots": 3, "hidden": 16})
-    proc = run_cli(["fit", *model_configs("ours"),
-                    "--config", str(tiny), "--data.init_args.h5_path", str(bad)], workdir, check=False)
+    proc = run_cli(
+        [
+            "fit",
+            *model_configs("ours"),
+            "--config",
+            str(tiny),
+            "--data.init_args.h5_path",
+            str(bad),
+        ],
+        workdir,
+        check=False,
+    )
     assert proc.returncode != 0
     assert "actions" in proc.stderr and "towel_pick_bad.h5" in proc.stderr
     assert not (workdir / "checkpoints" / "ocssm-video").exists()
@@ -87,8 +131,11 @@ def test_a_malformed_h5_file_fails_before_training(workdir):
 @pytest.mark.slow
 def test_inference_mode_is_refused_with_the_fix(workdir):
     tiny = tiny_config(workdir, {"slots": 3, "hidden": 16})
-    proc = run_cli(["fit", *model_configs("ours"),
-                    "--config", str(tiny), "--trainer.inference_mode", "true"], workdir, check=False)
+    proc = run_cli(
+        ["fit", *model_configs("ours"), "--config", str(tiny), "--trainer.inference_mode", "true"],
+        workdir,
+        check=False,
+    )
     assert proc.returncode != 0 and "inference_mode: false" in proc.stderr
 
 
@@ -100,26 +147,51 @@ def write_frames(path, side):
 
 
 @pytest.mark.parametrize("variant, side", [("ours", 24), ("vrnn", 64)])
-def test_frames_of_another_size_than_the_model_fail_before_training_naming_both(workdir, variant, side):
+def test_frames_of_another_size_than_the_model_fail_before_training_naming_both(
+    workdir, variant, side
+):
     from intentlab.cli import IntentlabCLI
 
     path = workdir / f"frames{side}.h5"
     write_frames(path, side)
     tiny = tiny_config(workdir, {"hidden": 16})
-    with pytest.raises(ValueError, match=rf"data.init_args.h5_path={path} gives frames of {side} x {side} but "
-                                         rf"model.init_args.image_size=16 .* set model.init_args.image_size: {side}"):
-        IntentlabCLI(args=["fit", *model_configs(variant),
-                           "--config", str(tiny), "--data.init_args.h5_path", str(path)])
+    with pytest.raises(
+        ValueError,
+        match=rf"data.init_args.h5_path={path} gives frames of {side} x {side} but "
+        rf"model.init_args.image_size=16 .* set model.init_args.image_size: {side}",
+    ):
+        IntentlabCLI(
+            args=[
+                "fit",
+                *model_configs(variant),
+                "--config",
+                str(tiny),
+                "--data.init_args.h5_path",
+                str(path),
+            ]
+        )
     store = MlflowClient(f"sqlite:///{workdir}/mlruns/mlflow.db")
-    assert not store.search_runs([e.experiment_id for e in store.search_experiments()])  # no run was opened
+    assert not store.search_runs(
+        [e.experiment_id for e in store.search_experiments()]
+    )  # no run was opened
     with pytest.raises(ValueError, match=r"data.init_args.image_size=32 gives frames of 32 x 32"):
-        IntentlabCLI(args=["fit", *model_configs(variant),
-                           "--config", str(tiny), "--data.init_args.image_size", "32"])
+        IntentlabCLI(
+            args=[
+                "fit",
+                *model_configs(variant),
+                "--config",
+                str(tiny),
+                "--data.init_args.image_size",
+                "32",
+            ]
+        )
     assert not (workdir / "data").exists()  # refused before generating anything
 
 
 def test_zero_training_rollouts_are_refused_naming_the_field():
     from lightning_modules.object_centric_ssm import ObjectCentricSSM
 
-    with pytest.raises(ValueError, match=r"model.train_rollouts \(J\): every value must be >= 1, got \[0, 0\]"):
+    with pytest.raises(
+        ValueError, match=r"model.train_rollouts \(J\): every value must be >= 1, got \[0, 0\]"
+    ):
         ObjectCentricSSM(slots=2, latent_dim=4, image_size=8, hidden=8, train_rollouts=[[0, 0]])

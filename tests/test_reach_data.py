@@ -11,8 +11,17 @@ from datamodules.reach import ReachDataModule
 def tiny(tmp_path, **kw):
     # exact execution, so that consecutive poses differ by exactly the recorded command (the
     # execution noise itself is tested with the demonstrator)
-    return ReachDataModule(**{"num_configs": 6, "window": 4, "val_fraction": 0.34, "batch_size": 8,
-                              "demo_execution_noise": 0.0, "data_dir": str(tmp_path), **kw})
+    return ReachDataModule(
+        **{
+            "num_configs": 6,
+            "window": 4,
+            "val_fraction": 0.34,
+            "batch_size": 8,
+            "demo_execution_noise": 0.0,
+            "data_dir": str(tmp_path),
+            **kw,
+        }
+    )
 
 
 @pytest.fixture(scope="module")
@@ -28,10 +37,14 @@ def test_three_demonstrations_per_configuration_each_reaching_its_object(prepare
     assert len(arrays["traj_start"]) == 18
     assert np.bincount(arrays["traj_config"]).tolist() == [3] * 6
     assert sorted(arrays["traj_target"][arrays["traj_config"] == 0].tolist()) == [0, 1, 2]
-    for start, length, config, target in zip(arrays["traj_start"], arrays["traj_length"],
-                                             arrays["traj_config"], arrays["traj_target"]):
+    for start, length, config, target in zip(
+        arrays["traj_start"], arrays["traj_length"], arrays["traj_config"], arrays["traj_target"]
+    ):
         final = arrays["poses"][start + length - 1] + arrays["actions"][start + length - 1]
-        assert np.linalg.norm(final - arrays["targets"][config, target]) <= prepared.hparams.tolerance + 1e-6
+        assert (
+            np.linalg.norm(final - arrays["targets"][config, target])
+            <= prepared.hparams.tolerance + 1e-6
+        )
 
 
 def test_split_is_by_configuration(prepared):
@@ -58,7 +71,9 @@ def test_same_seed_same_bytes_and_a_changed_setting_gets_a_new_cache(prepared, t
     a, b = prepared.cache.load(), again.cache.load()
     assert all(a[k].tobytes() == b[k].tobytes() for k in a)
     assert tiny(tmp_path, demo_noise=0.002).cache.folder != again.cache.folder
-    assert tiny(tmp_path, window=6).cache.folder == again.cache.folder  # windowing is not generation
+    assert (
+        tiny(tmp_path, window=6).cache.folder == again.cache.folder
+    )  # windowing is not generation
 
 
 def test_a_scene_edit_that_no_setting_names_still_gets_a_new_cache(tmp_path, monkeypatch):
@@ -66,7 +81,11 @@ def test_a_scene_edit_that_no_setting_names_still_gets_a_new_cache(tmp_path, mon
 
     before = tiny(tmp_path).cache.folder
     original = reach_dataset.scene_xml
-    monkeypatch.setattr(reach_dataset, "scene_xml", lambda settings: original(settings).replace("0.33 0.33 0.35", "0.5 0.5 0.5"))
+    monkeypatch.setattr(
+        reach_dataset,
+        "scene_xml",
+        lambda settings: original(settings).replace("0.33 0.33 0.35", "0.5 0.5 0.5"),
+    )
     assert tiny(tmp_path).cache.folder != before
 
 

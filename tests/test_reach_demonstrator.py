@@ -42,10 +42,15 @@ def test_executed_steps_differ_from_commands_by_the_execution_noise(scene):
             for k in range(3):
                 demo = demonstrate(scene, task, k, rng, settings)
                 executed = np.diff(np.vstack([demo.poses, demo.final_position]), axis=0)
-                inside = np.abs(executed).max(axis=1) < scene.settings.max_step - 1e-4  # not clipped by the scene
+                inside = (
+                    np.abs(executed).max(axis=1) < scene.settings.max_step - 1e-4
+                )  # not clipped by the scene
                 errors.append((executed - demo.actions)[inside])
         errors = np.concatenate(errors)
-        assert abs(errors.std() - noise) < 0.15 * noise + 1e-6 and abs(errors.mean()) < 0.1 * noise + 1e-6
+        assert (
+            abs(errors.std() - noise) < 0.15 * noise + 1e-6
+            and abs(errors.mean()) < 0.1 * noise + 1e-6
+        )
 
 
 def test_holds_at_the_goal_and_ends_inside_the_tolerance(scene):
@@ -55,9 +60,9 @@ def test_holds_at_the_goal_and_ends_inside_the_tolerance(scene):
     task = sample_task(rng, scene.settings)
     demo = demonstrate(scene, task, 1, rng, settings)
     goal = task.targets(scene.settings)[1]
-    hold = demo.poses[-settings.hold_steps:]
+    hold = demo.poses[-settings.hold_steps :]
     assert np.linalg.norm(hold - goal, axis=1).max() < 3 * settings.tolerance
-    towards = np.sum(demo.actions[-settings.hold_steps:] * (goal - hold), axis=1)
+    towards = np.sum(demo.actions[-settings.hold_steps :] * (goal - hold), axis=1)
     assert (towards > 0).mean() >= 0.75
 
 

@@ -7,7 +7,12 @@ import torch
 from datamodules.sims.reach_scene import ReachScene, ReachSceneSettings
 from lightning_modules.intention_policy import IntentionPolicy
 from lightning_modules.metrics.reach import configs_reaching, reach_metrics
-from lightning_modules.reach_evaluation import attention_strip, evaluate, gif_bytes, histogram_figure
+from lightning_modules.reach_evaluation import (
+    attention_strip,
+    evaluate,
+    gif_bytes,
+    histogram_figure,
+)
 
 
 class OraclePolicy(torch.nn.Module):
@@ -37,8 +42,17 @@ class OraclePolicy(torch.nn.Module):
 def test_an_oracle_reaches_exactly_the_object_its_intention_names():
     scene = ReachScene(ReachSceneSettings())
     try:
-        outcomes, steps, _ = evaluate(OraclePolicy(scene), scene, num_configs=3, trials=6, max_steps=100,
-                                      tolerance=0.015, denormalize=lambda u: u, seed=0, progress=False)
+        outcomes, steps, _ = evaluate(
+            OraclePolicy(scene),
+            scene,
+            num_configs=3,
+            trials=6,
+            max_steps=100,
+            tolerance=0.015,
+            denormalize=lambda u: u,
+            seed=0,
+            progress=False,
+        )
     finally:
         scene.close()
     assert outcomes.tolist() == [[0, 1, 2, 0, 1, 2]] * 3
@@ -49,13 +63,32 @@ def test_an_oracle_reaches_exactly_the_object_its_intention_names():
 
 def test_a_tiny_policy_gives_consistent_counts_and_figures():
     torch.manual_seed(0)
-    policy = IntentionPolicy(objective="ids", action_dim=3, pose_dim=3, trunk_channels=(4,), trunk_kernel_sizes=(3,),
-                             trunk_strides=(2,), attention_hidden=(8,), control_hidden=(8,), test_sampling="prior")
+    policy = IntentionPolicy(
+        objective="ids",
+        action_dim=3,
+        pose_dim=3,
+        trunk_channels=(4,),
+        trunk_kernel_sizes=(3,),
+        trunk_strides=(2,),
+        attention_hidden=(8,),
+        control_hidden=(8,),
+        test_sampling="prior",
+    )
     policy.eval()
     scene = ReachScene(ReachSceneSettings())
     try:
-        outcomes, steps, recordings = evaluate(policy, scene, num_configs=2, trials=4, max_steps=12, tolerance=0.015,
-                                               denormalize=lambda u: u * 0.01, seed=1, record=2, progress=False)
+        outcomes, steps, recordings = evaluate(
+            policy,
+            scene,
+            num_configs=2,
+            trials=4,
+            max_steps=12,
+            tolerance=0.015,
+            denormalize=lambda u: u * 0.01,
+            seed=1,
+            record=2,
+            progress=False,
+        )
     finally:
         scene.close()
     assert outcomes.shape == (2, 4) and set(np.unique(outcomes)) <= {-1, 0, 1, 2}

@@ -7,16 +7,20 @@ from intentlab.report import Row, mean_std, table
 
 def test_mean_std_is_the_sample_std_and_undefined_for_one_value():
     mean, std = mean_std([1.0, 2.0, 4.0])
-    assert math.isclose(mean, 7 / 3) and math.isclose(std, math.sqrt(((1 - 7 / 3) ** 2 + (2 - 7 / 3) ** 2 + (4 - 7 / 3) ** 2) / 2))
+    assert math.isclose(mean, 7 / 3) and math.isclose(
+        std, math.sqrt(((1 - 7 / 3) ** 2 + (2 - 7 / 3) ** 2 + (4 - 7 / 3) ** 2) / 2)
+    )
     mean, std = mean_std([0.5])
     assert mean == 0.5 and math.isnan(std)
     assert all(math.isnan(v) for v in mean_std([]))
 
 
 def test_table_shows_a_single_seed_without_a_spread():
-    rows = [Row("two", {"test/a": [0.25, 0.75]}, ["0", "1"], [10.0, 30.0]),
-            Row("one", {"test/a": [0.5]}, ["0"], [12.0]),
-            Row("none", {}, ["0"], [])]
+    rows = [
+        Row("two", {"test/a": [0.25, 0.75]}, ["0", "1"], [10.0, 30.0]),
+        Row("one", {"test/a": [0.5]}, ["0"], [12.0]),
+        Row("none", {}, ["0"], []),
+    ]
     md, cells = table(["test/a"], rows)
     header, two, one, none = cells
     assert header == ["variant", "test/a", "seeds", "wall time / run"]
@@ -31,7 +35,9 @@ def test_bootstrap_interval_brackets_the_mean_and_is_repeatable():
 
     assert bootstrap_interval([2.0, 2.0, 2.0]) == (2.0, 2.0)
     low, high = bootstrap_interval([1.0, 2.0, 3.0, 4.0, 5.0])
-    assert 1.0 <= low < 3.0 < high <= 5.0 and (low, high) == bootstrap_interval([1.0, 2.0, 3.0, 4.0, 5.0])
+    assert 1.0 <= low < 3.0 < high <= 5.0 and (low, high) == bootstrap_interval(
+        [1.0, 2.0, 3.0, 4.0, 5.0]
+    )
     assert all(math.isnan(v) for v in bootstrap_interval([1.0]))
 
 
@@ -48,8 +54,10 @@ def test_welch_test_matches_a_hand_computed_case():
 def test_cells_from_three_seeds_carry_the_interval_and_the_comparison_names_the_reference():
     from intentlab.report import comparison
 
-    rows = [Row("ref", {"test/a": [1.0, 2.0, 3.0]}, ["0", "1", "2"], []),
-            Row("other", {"test/a": [4.0, 5.0, 6.0]}, ["0", "1", "2"], [])]
+    rows = [
+        Row("ref", {"test/a": [1.0, 2.0, 3.0]}, ["0", "1", "2"], []),
+        Row("other", {"test/a": [4.0, 5.0, 6.0]}, ["0", "1", "2"], []),
+    ]
     _, cells = table(["test/a"], rows)
     assert cells[1][1].startswith("2.000 ± 1.000 [") and cells[1][1].endswith("]")
     md, versus = comparison(["test/a"], rows, "ref")
@@ -65,7 +73,12 @@ def test_a_sweep_files_reference_must_be_one_of_its_variants(tmp_path):
 
     from intentlab.sweep import Sweep
 
-    spec = {"name": "s", "base": [str(GOAL / "base.yaml")], "variants": {"nn": {}, "ids": {}}, "metrics": ["test/x"]}
+    spec = {
+        "name": "s",
+        "base": [str(GOAL / "base.yaml")],
+        "variants": {"nn": {}, "ids": {}},
+        "metrics": ["test/x"],
+    }
     path = tmp_path / "s.yaml"
     path.write_text(yaml.safe_dump({**spec, "reference": "nn"}))
     assert Sweep.load(path).reference == "nn"

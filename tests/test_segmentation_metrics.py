@@ -10,7 +10,9 @@ from lightning_modules.metrics.segmentation import adjusted_rand_index, foregrou
 
 def test_ari_is_one_for_the_same_partition_under_renaming_and_matches_a_hand_computed_case():
     true = torch.tensor([[0, 0, 0, 1, 1, 1]])
-    assert float(adjusted_rand_index(true, torch.tensor([[5, 5, 5, 2, 2, 2]]))) == pytest.approx(1.0)
+    assert float(adjusted_rand_index(true, torch.tensor([[5, 5, 5, 2, 2, 2]]))) == pytest.approx(
+        1.0
+    )
     # contingency [[2, 1, 0], [0, 1, 2]]: index 2, rows 6, columns 3, C(6, 2) = 15
     # expected 6 * 3 / 15 = 1.2, max (6 + 3) / 2 = 4.5 -> (2 - 1.2) / (4.5 - 1.2) = 0.2424...
     ari = adjusted_rand_index(true, torch.tensor([[0, 0, 1, 1, 2, 2]]))
@@ -26,7 +28,9 @@ def test_ari_per_row_and_with_a_validity_mask():
     assert float(ari[0]) == pytest.approx(1.0)
     assert float(ari[1]) < 0  # crossed halves: below chance
     valid = torch.tensor([[True, True, True, True], [True, False, False, True]])
-    assert float(adjusted_rand_index(true, pred, valid)[1]) == pytest.approx(1.0)  # two pixels, two clusters, both split
+    assert float(adjusted_rand_index(true, pred, valid)[1]) == pytest.approx(
+        1.0
+    )  # two pixels, two clusters, both split
 
 
 def test_foreground_ari_ignores_how_the_background_is_split():

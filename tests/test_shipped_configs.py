@@ -2,7 +2,6 @@
 generated, nothing trained), so a broken config fails here rather than at a user's first run."""
 
 from dataclasses import replace
-from pathlib import Path
 
 import pytest
 from conftest import REPO
@@ -40,14 +39,22 @@ def single_runs():
 
 def test_every_config_file_is_covered():
     covered = {str(f.relative_to(CONFIGS)) for _, files in single_runs() for f in files}
-    shipped = {str(p.relative_to(CONFIGS)) for p in CONFIGS.rglob("*.yaml") if "sweeps" not in p.parts}
+    shipped = {
+        str(p.relative_to(CONFIGS)) for p in CONFIGS.rglob("*.yaml") if "sweeps" not in p.parts
+    }
     assert shipped == covered, shipped ^ covered
 
 
 @pytest.mark.parametrize("name, files", single_runs(), ids=[name for name, _ in single_runs()])
 def test_a_shipped_config_instantiates(name, files, workdir):
-    sweep = Sweep(name="configs", base=[str(f) for f in files], variants={"run": {}}, seeds=[0],
-                  metrics=["test/x"], overrides={"trainer.logger.init_args.experiment_name": "configs"})
+    sweep = Sweep(
+        name="configs",
+        base=[str(f) for f in files],
+        variants={"run": {}},
+        seeds=[0],
+        metrics=["test/x"],
+        overrides={"trainer.logger.init_args.experiment_name": "configs"},
+    )
     children, errors = resolve(sweep)
     assert not errors, errors
     assert not (workdir / "data").exists()  # instantiating generates nothing

@@ -13,7 +13,7 @@ import urllib.request
 
 import pytest
 import yaml
-from conftest import GOAL, REPO, default_sigint, run_cli
+from conftest import GOAL, default_sigint, run_cli
 from mlflow import MlflowClient
 
 from intentlab.sweep import main as sweep_main
@@ -21,9 +21,14 @@ from intentlab.sweep import main as sweep_main
 pytestmark = pytest.mark.slow  # end-to-end runs through the real CLI
 
 TINY = {
-    "data.init_args.num_train": 96, "data.init_args.num_val": 32, "data.init_args.num_test": 32,
-    "data.init_args.image_size": 16, "data.init_args.batch_size": 32, "data.init_args.data_dir": "data",
-    "trainer.max_epochs": 1, "trainer.enable_model_summary": False,
+    "data.init_args.num_train": 96,
+    "data.init_args.num_val": 32,
+    "data.init_args.num_test": 32,
+    "data.init_args.image_size": 16,
+    "data.init_args.batch_size": 32,
+    "data.init_args.data_dir": "data",
+    "trainer.max_epochs": 1,
+    "trainer.enable_model_summary": False,
 }
 
 
@@ -50,26 +55,43 @@ def children(client, name):
 def test_children_come_seed_major_so_a_stopped_sweep_leaves_whole_seeds(workdir):
     from intentlab.sweep import Sweep
 
-    path = write_sweep(workdir, "order", {"nn": {"configs": [str(GOAL / "nn.yaml")]},
-                                          "ids": {"configs": [str(GOAL / "ids.yaml")]}}, seeds=(0, 1), keep_order=True)
+    path = write_sweep(
+        workdir,
+        "order",
+        {"nn": {"configs": [str(GOAL / "nn.yaml")]}, "ids": {"configs": [str(GOAL / "ids.yaml")]}},
+        seeds=(0, 1),
+        keep_order=True,
+    )
     order = [(c.name, c.seed) for c in Sweep.load(path).children()]
     assert order == [("nn-seed0", 0), ("ids-seed0", 0), ("nn-seed1", 1), ("ids-seed1", 1)]
 
 
 def test_dry_run_lists_children_and_a_typo_fails_before_anything_runs(workdir, capsys):
-    path = write_sweep(workdir, "dry", {"nn": {"configs": [str(GOAL / "nn.yaml")]},
-                                        "ids": {"configs": [str(GOAL / "ids.yaml")]}})
+    path = write_sweep(
+        workdir,
+        "dry",
+        {"nn": {"configs": [str(GOAL / "nn.yaml")]}, "ids": {"configs": [str(GOAL / "ids.yaml")]}},
+    )
     sweep_main([str(path), "--dry-run"])
     out = capsys.readouterr().out
     assert "nn-seed0" in out and "ids-seed1" in out and "4 children, all configs valid" in out
-    bad = write_sweep(workdir, "typo", {"ids": {"configs": [str(GOAL / "ids.yaml")],
-                                                 "overrides": {"model.init_args.num_sampels": 3}}})
+    bad = write_sweep(
+        workdir,
+        "typo",
+        {
+            "ids": {
+                "configs": [str(GOAL / "ids.yaml")],
+                "overrides": {"model.init_args.num_sampels": 3},
+            }
+        },
+    )
     started = time.time()
     with pytest.raises(SystemExit, match="num_sampels"):
         sweep_main([str(bad)])
     assert time.time() - started < 30
     assert not (workdir / "mlruns" / "mlflow.db").exists() or not MlflowClient(
-        os.environ["MLFLOW_TRACKING_URI"]).get_experiment_by_name("typo")
+        os.environ["MLFLOW_TRACKING_URI"]
+    ).get_experiment_by_name("typo")
 
 
 @pytest.fixture(scope="module")
@@ -79,11 +101,21 @@ def killed_and_rerun_sweep(tmp_path_factory):
     folder = tmp_path_factory.mktemp("sweep")
     uri = f"sqlite:///{folder}/mlruns/mlflow.db"
     env = {**os.environ, "MLFLOW_TRACKING_URI": uri}
-    path = write_sweep(folder, "tiny", {"nn": {"configs": [str(GOAL / "nn.yaml")]},
-                                         "ids": {"configs": [str(GOAL / "ids.yaml")]}})
+    path = write_sweep(
+        folder,
+        "tiny",
+        {"nn": {"configs": [str(GOAL / "nn.yaml")]}, "ids": {"configs": [str(GOAL / "ids.yaml")]}},
+    )
     cmd = [sys.executable, "-m", "intentlab", "sweep", str(path), "--workers", "2"]
-    proc = subprocess.Popen(cmd, cwd=folder, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
-                            preexec_fn=default_sigint)
+    proc = subprocess.Popen(
+        cmd,
+        cwd=folder,
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+        preexec_fn=default_sigint,
+    )
     client = MlflowClient(uri)
     deadline = time.time() + 300
     finished_before = []
@@ -91,8 +123,11 @@ def killed_and_rerun_sweep(tmp_path_factory):
         time.sleep(1)
         if client.get_experiment_by_name("tiny") is None:
             continue
-        finished_before = [r for r in children(client, "tiny") if r.info.status == "FINISHED"
-                           and "wall_time_s" in r.data.tags]
+        finished_before = [
+            r
+            for r in children(client, "tiny")
+            if r.info.status == "FINISHED" and "wall_time_s" in r.data.tags
+        ]
         if finished_before:
             break
     assert finished_before, "no child finished in time"
@@ -101,15 +136,25 @@ def killed_and_rerun_sweep(tmp_path_factory):
     after_kill = children(client, "tiny")
     rerun = subprocess.run(cmd, cwd=folder, env=env, capture_output=True, text=True, timeout=600)
     assert rerun.returncode == 0, rerun.stdout[-3000:] + rerun.stderr[-3000:]
-    return {"folder": folder, "uri": uri, "client": client, "finished_before": finished_before,
-            "after_kill": after_kill, "first_out": first_out, "rerun_out": rerun.stdout + rerun.stderr}
+    return {
+        "folder": folder,
+        "uri": uri,
+        "client": client,
+        "finished_before": finished_before,
+        "after_kill": after_kill,
+        "first_out": first_out,
+        "rerun_out": rerun.stdout + rerun.stderr,
+    }
 
 
-def test_interrupt_leaves_nothing_running_and_rerun_completes_only_the_missing(killed_and_rerun_sweep):
+def test_interrupt_leaves_nothing_running_and_rerun_completes_only_the_missing(
+    killed_and_rerun_sweep,
+):
     s = killed_and_rerun_sweep
     # Ctrl-C: the children in flight end KILLED (as the README says), none RUNNING or FAILED
     assert all(r.info.status in ("FINISHED", "KILLED") for r in s["after_kill"]), [
-        (r.info.run_name, r.info.status) for r in s["after_kill"]]
+        (r.info.run_name, r.info.status) for r in s["after_kill"]
+    ]
     runs = children(s["client"], "tiny")
     finished = [r for r in runs if r.info.status == "FINISHED"]
     keys = sorted((r.data.tags["variant"], r.data.tags["seed"]) for r in finished)
@@ -117,7 +162,9 @@ def test_interrupt_leaves_nothing_running_and_rerun_completes_only_the_missing(k
     # every child finished before the interrupt is kept, not run again (with 2 workers a second
     # child may finish between the poll that saw the first one and the Ctrl-C)
     before = {r.info.run_id for r in s["after_kill"] if r.info.status == "FINISHED"}
-    assert {r.info.run_id for r in s["finished_before"]} <= before <= {r.info.run_id for r in finished}
+    assert (
+        {r.info.run_id for r in s["finished_before"]} <= before <= {r.info.run_id for r in finished}
+    )
     assert 1 <= len(before) < 4
     assert f"{len(before)} already finished" in s["rerun_out"]
     for r in finished:
@@ -125,7 +172,11 @@ def test_interrupt_leaves_nothing_running_and_rerun_completes_only_the_missing(k
         assert r.data.params["seed_everything"] == r.data.tags["seed"]
         logs = [a.path for a in s["client"].list_artifacts(r.info.run_id, "logs")]
         assert logs == [f"logs/{r.info.run_name}.log"]
-    parents = [p for p in s["client"].search_runs([finished[0].info.experiment_id]) if "sweep_parent" in p.data.tags]
+    parents = [
+        p
+        for p in s["client"].search_runs([finished[0].info.experiment_id])
+        if "sweep_parent" in p.data.tags
+    ]
     assert len(parents) == 1 and parents[0].info.status == "FINISHED"
     assert {r.data.tags["mlflow.parentRunId"] for r in runs} == {parents[0].info.run_id}
 
@@ -143,9 +194,16 @@ def test_report_numbers_equal_the_mlflow_metrics(killed_and_rerun_sweep):
             mean, std = statistics.mean(values), statistics.stdev(values)
             assert body[variant][col] == f"{mean:.3f} ± {std:.3f}"
         assert body[variant][3].startswith("2 ")
-    parent = [p for p in s["client"].search_runs([finished[0].info.experiment_id]) if "sweep_parent" in p.data.tags][0]
+    parent = [
+        p
+        for p in s["client"].search_runs([finished[0].info.experiment_id])
+        if "sweep_parent" in p.data.tags
+    ][0]
     assert {a.path for a in s["client"].list_artifacts(parent.info.run_id, "report")} == {
-        "report/report.md", "report/report.csv", "report/report.png"}
+        "report/report.md",
+        "report/report.csv",
+        "report/report.png",
+    }
 
 
 def stop_process_group(proc, grace_s=30):
@@ -175,15 +233,31 @@ def test_mlflow_server_serves_the_sweep_over_rest(killed_and_rerun_sweep):
     s = killed_and_rerun_sweep
     port = free_port()
     mlflow_bin = os.path.join(os.path.dirname(sys.executable), "mlflow")
-    server = subprocess.Popen([mlflow_bin, "server", "--backend-store-uri", s["uri"], "--host", "127.0.0.1",
-                               "--port", str(port), "--workers", "1"],
-                              cwd=s["folder"], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-                              start_new_session=True)  # its own group: the server and its workers stop together
+    server = subprocess.Popen(
+        [
+            mlflow_bin,
+            "server",
+            "--backend-store-uri",
+            s["uri"],
+            "--host",
+            "127.0.0.1",
+            "--port",
+            str(port),
+            "--workers",
+            "1",
+        ],
+        cwd=s["folder"],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+        start_new_session=True,
+    )  # its own group: the server and its workers stop together
     base = f"http://127.0.0.1:{port}/api/2.0/mlflow"
 
     def call(path, body=None):
         data = None if body is None else json.dumps(body).encode()
-        req = urllib.request.Request(base + path, data=data, headers={"Content-Type": "application/json"})
+        req = urllib.request.Request(
+            base + path, data=data, headers={"Content-Type": "application/json"}
+        )
         with urllib.request.urlopen(req, timeout=10) as resp:
             return json.loads(resp.read())
 
@@ -196,11 +270,19 @@ def test_mlflow_server_serves_the_sweep_over_rest(killed_and_rerun_sweep):
                 time.sleep(0.5)
         else:
             pytest.fail("mlflow server did not come up")
-        runs = call("/runs/search", {"experiment_ids": [exp["experiment_id"]], "max_results": 100})["runs"]
+        runs = call("/runs/search", {"experiment_ids": [exp["experiment_id"]], "max_results": 100})[
+            "runs"
+        ]
         tags = [{t["key"]: t["value"] for t in r["data"].get("tags", [])} for r in runs]
         parent = [r for r, t in zip(runs, tags) if "sweep_parent" in t]
-        kids = [(r, t) for r, t in zip(runs, tags) if t.get("mlflow.parentRunId") == parent[0]["info"]["run_id"]]
-        assert len(parent) == 1 and len([k for k, t in kids if k["info"]["status"] == "FINISHED"]) == 4
+        kids = [
+            (r, t)
+            for r, t in zip(runs, tags)
+            if t.get("mlflow.parentRunId") == parent[0]["info"]["run_id"]
+        ]
+        assert (
+            len(parent) == 1 and len([k for k, t in kids if k["info"]["status"] == "FINISHED"]) == 4
+        )
         run, _ = next((k, t) for k, t in kids if k["info"]["status"] == "FINISHED")
         params = {p["key"]: p["value"] for p in run["data"]["params"]}
         metrics = {m["key"]: m["value"] for m in run["data"]["metrics"]}
@@ -214,11 +296,19 @@ def test_mlflow_server_serves_the_sweep_over_rest(killed_and_rerun_sweep):
 
 
 def test_failing_variant_is_failed_with_its_error_and_the_others_finish(workdir):
-    path = write_sweep(workdir, "failing", {
-        "ok": {"configs": [str(GOAL / "nn.yaml")]},
-        # valid config, but the data provides 2-D actions: fails in setup, after validation
-        "broken": {"configs": [str(GOAL / "nn.yaml")], "overrides": {"model.init_args.action_dim": 3}},
-    }, seeds=[0])
+    path = write_sweep(
+        workdir,
+        "failing",
+        {
+            "ok": {"configs": [str(GOAL / "nn.yaml")]},
+            # valid config, but the data provides 2-D actions: fails in setup, after validation
+            "broken": {
+                "configs": [str(GOAL / "nn.yaml")],
+                "overrides": {"model.init_args.action_dim": 3},
+            },
+        },
+        seeds=[0],
+    )
     proc = run_cli(["sweep", str(path), "--workers", "2"], workdir, check=False)
     assert proc.returncode == 1
     client = MlflowClient(os.environ["MLFLOW_TRACKING_URI"])
@@ -233,16 +323,26 @@ def test_executors_get_the_requested_time_limit(tmp_path, kind):
     from intentlab.sweep_runner import make_executor
 
     executor = make_executor(kind, tmp_path, timeout_min=600)
-    assert executor._executor.parameters["timeout_min"] == 600  # submitit's local default would be 2
+    assert (
+        executor._executor.parameters["timeout_min"] == 600
+    )  # submitit's local default would be 2
 
 
 def test_a_variant_starts_from_the_checkpoint_of_an_earlier_one(workdir):
     """``checkpoints`` passes the named variant's last.ckpt (same seed) and runs after it."""
-    path = write_sweep(workdir, "chained", {
-        "nn": {"configs": [str(GOAL / "nn.yaml")]},
-        "ids-from-nn": {"configs": [str(GOAL / "ids.yaml")],
-                        "checkpoints": {"model.init_args.init_trunk_from": "nn"}},
-    }, seeds=[0], keep_order=True)
+    path = write_sweep(
+        workdir,
+        "chained",
+        {
+            "nn": {"configs": [str(GOAL / "nn.yaml")]},
+            "ids-from-nn": {
+                "configs": [str(GOAL / "ids.yaml")],
+                "checkpoints": {"model.init_args.init_trunk_from": "nn"},
+            },
+        },
+        seeds=[0],
+        keep_order=True,
+    )
     proc = run_cli(["sweep", str(path), "--workers", "2"], workdir, check=False)
     assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
     client = MlflowClient(os.environ["MLFLOW_TRACKING_URI"])
@@ -253,17 +353,29 @@ def test_a_variant_starts_from_the_checkpoint_of_an_earlier_one(workdir):
 
     nn_dir = next((workdir / "checkpoints" / "chained").glob("nn-seed0-*"))
     ids_dir = next((workdir / "checkpoints" / "chained").glob("ids-from-nn-seed0-*"))
-    hparams = torch.load(ids_dir / "last.ckpt", map_location="cpu", weights_only=False)["hyper_parameters"]
+    hparams = torch.load(ids_dir / "last.ckpt", map_location="cpu", weights_only=False)[
+        "hyper_parameters"
+    ]
     assert hparams["init_trunk_from"] == str(nn_dir.relative_to(workdir) / "last.ckpt")
 
 
 def test_checkpoints_must_name_an_earlier_variant(workdir):
-    path = write_sweep(workdir, "backwards", {
-        "ids-from-nn": {"configs": [str(GOAL / "ids.yaml")], "checkpoints": {"model.init_args.init_trunk_from": "nn"}},
-        "nn": {"configs": [str(GOAL / "nn.yaml")]},
-    }, seeds=[0], keep_order=True)
+    path = write_sweep(
+        workdir,
+        "backwards",
+        {
+            "ids-from-nn": {
+                "configs": [str(GOAL / "ids.yaml")],
+                "checkpoints": {"model.init_args.init_trunk_from": "nn"},
+            },
+            "nn": {"configs": [str(GOAL / "nn.yaml")]},
+        },
+        seeds=[0],
+        keep_order=True,
+    )
     with pytest.raises(ValueError, match="not declared before it"):
         from intentlab.sweep import Sweep
+
         Sweep.load(path)
 
 
@@ -283,12 +395,17 @@ def test_a_changed_sweep_file_reruns_its_children_afresh_under_the_new_parent(wo
     parents = {r.data.tags["mlflow.parentRunId"] for r in runs}
     assert len(parents) == 2
     seed0 = [r for r in runs if r.data.tags["seed"] == "0"]
-    assert len(seed0) == 2 and seed0[0].data.tags["mlflow.parentRunId"] != seed0[1].data.tags["mlflow.parentRunId"]
+    assert (
+        len(seed0) == 2
+        and seed0[0].data.tags["mlflow.parentRunId"] != seed0[1].data.tags["mlflow.parentRunId"]
+    )
     unchanged = client.get_run(first.info.run_id)
     assert unchanged.info.end_time == first.info.end_time  # nothing was logged into the earlier run
     new = next(r for r in seed0 if r.info.run_id != first.info.run_id)
     steps = [m.step for m in client.get_metric_history(new.info.run_id, "epoch")]
-    assert steps == [m.step for m in client.get_metric_history(first.info.run_id, "epoch")]  # trained from 0
+    assert steps == [
+        m.step for m in client.get_metric_history(first.info.run_id, "epoch")
+    ]  # trained from 0
     superseded = list((workdir / "checkpoints" / "grown").glob("nn-seed0-*.superseded-*"))
     assert len(superseded) == 1 and (superseded[0] / "last.ckpt").is_file()
     assert "starts afresh" in proc.stdout + proc.stderr

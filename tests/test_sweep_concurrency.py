@@ -27,13 +27,23 @@ def wait_for_lock(path, timeout=120):
 
 def test_a_second_lock_holder_is_refused_naming_the_first_and_a_killed_holder_frees_it(workdir):
     path = lock_path("locked", os.environ["MLFLOW_TRACKING_URI"])
-    holder = subprocess.Popen([sys.executable, "-c", (
-        "import sys, time; from intentlab.sweep_lock import SweepLock\n"
-        f"lock = SweepLock({str(path)!r}, 'locked'); lock.acquire(); print('held', flush=True); time.sleep(600)")],
-        stdout=subprocess.PIPE, text=True)
+    holder = subprocess.Popen(
+        [
+            sys.executable,
+            "-c",
+            (
+                "import sys, time; from intentlab.sweep_lock import SweepLock\n"
+                f"lock = SweepLock({str(path)!r}, 'locked'); lock.acquire(); print('held', flush=True); time.sleep(600)"
+            ),
+        ],
+        stdout=subprocess.PIPE,
+        text=True,
+    )
     try:
         assert holder.stdout.readline().strip() == "held"
-        with pytest.raises(SweepAlreadyRunning, match=rf"'locked' is already being run by pid {holder.pid} on "):
+        with pytest.raises(
+            SweepAlreadyRunning, match=rf"'locked' is already being run by pid {holder.pid} on "
+        ):
             SweepLock(path, "locked").acquire()
     finally:
         holder.send_signal(signal.SIGKILL)  # a crash: the operating system drops the lock
@@ -45,8 +55,19 @@ def test_a_second_lock_holder_is_refused_naming_the_first_and_a_killed_holder_fr
 @pytest.mark.slow
 def test_two_runners_of_one_sweep_on_a_fresh_store_run_each_child_once(workdir):
     sweep = write_sweep(workdir, "twice", {"nn": {"configs": [str(GOAL / "nn.yaml")]}}, seeds=(0,))
-    command = [sys.executable, "-m", "intentlab", "sweep", str(sweep), "--workers", "1", "--no-report"]
-    first = subprocess.Popen(command, cwd=workdir, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    command = [
+        sys.executable,
+        "-m",
+        "intentlab",
+        "sweep",
+        str(sweep),
+        "--workers",
+        "1",
+        "--no-report",
+    ]
+    first = subprocess.Popen(
+        command, cwd=workdir, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True
+    )
     try:
         wait_for_lock(lock_path("twice", os.environ["MLFLOW_TRACKING_URI"]))
         second = subprocess.run(command, cwd=workdir, capture_output=True, text=True, timeout=300)
@@ -65,8 +86,14 @@ def test_the_report_counts_each_variant_and_seed_once_whatever_the_store_holds(w
     client = MlflowClient(os.environ["MLFLOW_TRACKING_URI"])
     exp = client.create_experiment("dup")
     parent = client.create_run(exp, tags={"sweep_parent": "dup"}).info.run_id
-    for seed, value in (("0", 1.0), ("0", 3.0), ("1", 2.0)):  # seed 0 ran twice (two runners at once)
-        run = client.create_run(exp, tags={"mlflow.parentRunId": parent, "variant": "ids", "seed": seed})
+    for seed, value in (
+        ("0", 1.0),
+        ("0", 3.0),
+        ("1", 2.0),
+    ):  # seed 0 ran twice (two runners at once)
+        run = client.create_run(
+            exp, tags={"mlflow.parentRunId": parent, "variant": "ids", "seed": seed}
+        )
         client.log_metric(run.info.run_id, "test/x", value)
         client.set_terminated(run.info.run_id, "FINISHED")
         time.sleep(0.01)  # distinct end times: the second seed-0 run is the newest

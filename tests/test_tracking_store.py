@@ -29,12 +29,17 @@ def test_only_a_busy_or_unreachable_store_is_waited_for():
             raise RuntimeError("database is locked")
         return "written"
 
-    assert call_with_retry(flaky, "sqlite:///x.db", "a test write", 30) == "written" and len(calls) == 3
+    assert (
+        call_with_retry(flaky, "sqlite:///x.db", "a test write", 30) == "written"
+        and len(calls) == 3
+    )
     with pytest.raises(ValueError, match="Invalid metric"):  # a real error is not retried
         call_with_retry(lambda: (_ for _ in ()).throw(ValueError("Invalid metric")), "s", "w", 30)
 
 
-def test_a_store_that_stays_unavailable_fails_the_run_naming_it_and_keeps_the_values(workdir, monkeypatch):
+def test_a_store_that_stays_unavailable_fails_the_run_naming_it_and_keeps_the_values(
+    workdir, monkeypatch
+):
     # the store answers the first write, then stays locked (what sqlite says after its busy timeout;
     # the end-to-end test below holds a real lock)
     uri = os.environ["MLFLOW_TRACKING_URI"]
@@ -49,7 +54,9 @@ def test_a_store_that_stays_unavailable_fails_the_run_naming_it_and_keeps_the_va
     logger.log_metrics({"train/loss": 0.5}, step=1)  # queued, training goes on at once
     assert time.monotonic() - started < 1 and len(logger._pending.values) == 1
     monkeypatch.setenv("INTENTLAB_STORE_WAIT_S", "2")
-    with pytest.raises(TrackingStoreUnavailable, match=rf"MLflow store {uri} unavailable .* kept in .*unwritten"):
+    with pytest.raises(
+        TrackingStoreUnavailable, match=rf"MLflow store {uri} unavailable .* kept in .*unwritten"
+    ):
         logger.finalize("success")
     saved = (workdir / f"unwritten_metrics-{logger.run_id}.jsonl").read_text()
     assert '"key": "train/loss"' in saved and '"value": 0.5' in saved and '"step": 1' in saved
@@ -60,9 +67,16 @@ def test_a_store_that_stays_unavailable_fails_the_run_naming_it_and_keeps_the_va
 @pytest.mark.slow
 def test_a_store_locked_for_25_s_during_training_does_not_stop_it(workdir):
     # MLflow's sqlite sessions wait 20 s for a lock; a longer one (30 s) made the fit fail before
-    args = ["fit", *goal_configs("ids"), *TINY_GOAL, "--trainer.max_epochs", "6",
-            "--trainer.callbacks+=crash_callback.LockStoreAtEpoch", "--trainer.callbacks.lock_at_epoch=1",
-            "--trainer.callbacks.seconds=25"]
+    args = [
+        "fit",
+        *goal_configs("ids"),
+        *TINY_GOAL,
+        "--trainer.max_epochs",
+        "6",
+        "--trainer.callbacks+=crash_callback.LockStoreAtEpoch",
+        "--trainer.callbacks.lock_at_epoch=1",
+        "--trainer.callbacks.seconds=25",
+    ]
     proc = run_cli(args, workdir, env=CALLBACKS_ENV)
     assert "is unavailable" in proc.stderr and "available again" in proc.stderr
     client = MlflowClient(os.environ["MLFLOW_TRACKING_URI"])
@@ -75,8 +89,14 @@ def test_a_store_locked_for_25_s_during_training_does_not_stop_it(workdir):
 @pytest.mark.slow
 def test_ctrl_c_ends_a_fit_killed_not_failed(workdir):
     args = ["fit", *goal_configs("ids"), *TINY_GOAL, "--trainer.max_epochs", "1000"]
-    proc = subprocess.Popen([sys.executable, "-m", "intentlab", *args], cwd=workdir, stdout=subprocess.PIPE,
-                            stderr=subprocess.STDOUT, text=True, preexec_fn=default_sigint)
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "intentlab", *args],
+        cwd=workdir,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+        preexec_fn=default_sigint,
+    )
     try:
         last = workdir / "checkpoints" / "isnn-goal" / "goal-ids" / "last.ckpt"
         deadline = time.time() + 300

@@ -21,7 +21,14 @@ from datamodules.formats.highd import (
 from datamodules.sims.highway_traffic import TrafficSettings, simulate_recording
 from datamodules.sims.traffic_to_highd import highd_tables
 from datamodules.traffic import TrafficDataModule
-from datamodules.traffic_scenes import ALIVE, DEAD, NULL_VALUE, PRENATAL, scenes_from_recording, shared_frame
+from datamodules.traffic_scenes import (
+    ALIVE,
+    DEAD,
+    NULL_VALUE,
+    PRENATAL,
+    scenes_from_recording,
+    shared_frame,
+)
 from lightning_modules.metrics.traffic import headways
 
 TINY = TrafficSettings(section_length=200.0, warmup=15.0, duration=12.0, flow=1.0, recordings=1)
@@ -39,7 +46,9 @@ def test_generator_is_a_birth_death_process_with_per_driver_styles(recording_fol
     _, recording = recording_folder
     assert recording.alive_per_frame.min() >= 3 and recording.alive_per_frame.std() > 0
     styles = np.array([[v.style[k] for k in sorted(v.style)] for v in recording.vehicles.values()])
-    assert len(recording.vehicles) > 10 and (styles.std(axis=0) > 0).all()  # every style varies by driver
+    assert (
+        len(recording.vehicles) > 10 and (styles.std(axis=0) > 0).all()
+    )  # every style varies by driver
 
 
 def test_written_files_follow_highd_and_round_trip_through_the_reader(recording_folder):
@@ -48,11 +57,22 @@ def test_written_files_follow_highd_and_round_trip_through_the_reader(recording_
     back = read_recording(folder, 1)
     assert list(back.tracks.columns) == list(TRACKS_COLUMNS)
     assert list(back.tracks_meta.columns[: len(TRACKS_META_COLUMNS)]) == list(TRACKS_META_COLUMNS)
-    assert {"styleDesiredSpeed", "styleTimeHeadway", "stylePoliteness", "styleLaneChangeGain", "crashed"} <= set(
-        back.tracks_meta.columns)
-    assert list(pd.read_csv(folder / "01_recordingMeta.csv").columns) == list(RECORDING_META_COLUMNS)
-    pd.testing.assert_frame_equal(back.tracks, tracks.reset_index(drop=True), check_dtype=False, atol=1e-3, rtol=0)
-    pd.testing.assert_frame_equal(back.tracks_meta[meta.columns], meta, check_dtype=False, atol=1e-3, rtol=0)
+    assert {
+        "styleDesiredSpeed",
+        "styleTimeHeadway",
+        "stylePoliteness",
+        "styleLaneChangeGain",
+        "crashed",
+    } <= set(back.tracks_meta.columns)
+    assert list(pd.read_csv(folder / "01_recordingMeta.csv").columns) == list(
+        RECORDING_META_COLUMNS
+    )
+    pd.testing.assert_frame_equal(
+        back.tracks, tracks.reset_index(drop=True), check_dtype=False, atol=1e-3, rtol=0
+    )
+    pd.testing.assert_frame_equal(
+        back.tracks_meta[meta.columns], meta, check_dtype=False, atol=1e-3, rtol=0
+    )
     assert back.tracks["frame"].min() == 1 and back.frame_rate == 25
     np.testing.assert_allclose(back.lane_markings("lower"), [10.0, 14.0, 18.0, 22.0])
     # per-track meta agrees with the per-frame rows
@@ -60,12 +80,24 @@ def test_written_files_follow_highd_and_round_trip_through_the_reader(recording_
     assert (back.tracks_meta.set_index("id").loc[counts.index, "numFrames"] == counts).all()
 
 
-def test_a_hand_written_file_with_a_missing_column_names_the_file_and_the_column(tmp_path, recording_folder):
+def test_a_hand_written_file_with_a_missing_column_names_the_file_and_the_column(
+    tmp_path, recording_folder
+):
     folder, _ = recording_folder
     for name in ("01_tracksMeta.csv", "01_recordingMeta.csv"):
         (tmp_path / name).write_bytes((folder / name).read_bytes())
-    pd.DataFrame({"frame": [1, 2], "id": [1, 1], "x": [0.0, 1.0], "y": [12.0, 12.0], "width": [4.5, 4.5],
-                  "height": [1.8, 1.8], "yVelocity": [0.0, 0.0], "laneId": [2, 2]}).to_csv(tmp_path / "01_tracks.csv", index=False)
+    pd.DataFrame(
+        {
+            "frame": [1, 2],
+            "id": [1, 1],
+            "x": [0.0, 1.0],
+            "y": [12.0, 12.0],
+            "width": [4.5, 4.5],
+            "height": [1.8, 1.8],
+            "yVelocity": [0.0, 0.0],
+            "laneId": [2, 2],
+        }
+    ).to_csv(tmp_path / "01_tracks.csv", index=False)
     with pytest.raises(HighDFormatError, match=r"01_tracks\.csv: missing column\(s\) xVelocity"):
         read_recording(tmp_path, 1)
     bad = pd.read_csv(folder / "01_tracks.csv")
@@ -77,10 +109,17 @@ def test_a_hand_written_file_with_a_missing_column_names_the_file_and_the_column
         read_recording(tmp_path, 2)
 
 
-@pytest.mark.parametrize("value, words", [("nan", "is empty (or NaN) in 1 row(s), first at line 5 (data row 3)"),
-                                          ("inf", "is not finite (inf) in 1 row(s), first at line 5"),
-                                          ("-inf", "is not finite (-inf) in 1 row(s), first at line 5")])
-def test_a_tracks_file_with_a_non_finite_value_names_the_file_column_and_line(tmp_path, recording_folder, value, words):
+@pytest.mark.parametrize(
+    "value, words",
+    [
+        ("nan", "is empty (or NaN) in 1 row(s), first at line 5 (data row 3)"),
+        ("inf", "is not finite (inf) in 1 row(s), first at line 5"),
+        ("-inf", "is not finite (-inf) in 1 row(s), first at line 5"),
+    ],
+)
+def test_a_tracks_file_with_a_non_finite_value_names_the_file_column_and_line(
+    tmp_path, recording_folder, value, words
+):
     folder, _ = recording_folder
     for name in ("01_tracksMeta.csv", "01_recordingMeta.csv"):
         (tmp_path / name).write_bytes((folder / name).read_bytes())
@@ -90,27 +129,42 @@ def test_a_tracks_file_with_a_non_finite_value_names_the_file_column_and_line(tm
     row[header.index("xVelocity")] = value
     lines[4] = ",".join(row)
     (tmp_path / "01_tracks.csv").write_text("\n".join(lines) + "\n")
-    with pytest.raises(HighDFormatError, match=rf"01_tracks\.csv: column xVelocity {re.escape(words)}"):
+    with pytest.raises(
+        HighDFormatError, match=rf"01_tracks\.csv: column xVelocity {re.escape(words)}"
+    ):
         read_recording(tmp_path, 1)
 
 
-def test_a_tracks_file_with_a_repeated_frame_and_id_is_refused_naming_both_lines(tmp_path, recording_folder):
+def test_a_tracks_file_with_a_repeated_frame_and_id_is_refused_naming_both_lines(
+    tmp_path, recording_folder
+):
     folder, _ = recording_folder
     for name in ("01_tracksMeta.csv", "01_recordingMeta.csv"):
         (tmp_path / name).write_bytes((folder / name).read_bytes())
     lines = (folder / "01_tracks.csv").read_text().splitlines()
     frame, vehicle = lines[3].split(",")[:2]
-    (tmp_path / "01_tracks.csv").write_text("\n".join([*lines, lines[3]]) + "\n")  # line 4 again at the end
-    with pytest.raises(HighDFormatError, match=rf"1 repeated \(frame, id\) row\(s\); the first is frame {frame}, id "
-                                               rf"{vehicle} at line {len(lines) + 1}, already given at line 4"):
+    (tmp_path / "01_tracks.csv").write_text(
+        "\n".join([*lines, lines[3]]) + "\n"
+    )  # line 4 again at the end
+    with pytest.raises(
+        HighDFormatError,
+        match=rf"1 repeated \(frame, id\) row\(s\); the first is frame {frame}, id "
+        rf"{vehicle} at line {len(lines) + 1}, already given at line 4",
+    ):
         read_recording(tmp_path, 1)
 
 
 def test_birth_and_death_are_in_the_masks_exactly_where_the_tracks_start_and_end(recording_folder):
     folder, _ = recording_folder
     back = read_recording(folder, 1)
-    scenes = scenes_from_recording(back, steps=10, frame_step=5, stride=3, lane_change_fraction=0.0,
-                                   rng=np.random.default_rng(0))
+    scenes = scenes_from_recording(
+        back,
+        steps=10,
+        frame_step=5,
+        stride=3,
+        lane_change_fraction=0.0,
+        rng=np.random.default_rng(0),
+    )
     meta = back.tracks_meta.set_index("id")
     checked = 0
     for scene in scenes:
@@ -121,7 +175,11 @@ def test_birth_and_death_are_in_the_masks_exactly_where_the_tracks_start_and_end
             np.testing.assert_array_equal(scene.ontology[:, a], expected)
             assert (scene.states[scene.ontology[:, a] != ALIVE, a] == NULL_VALUE).all()
             checked += 1
-    assert checked > 50 and any((s.ontology == PRENATAL).any() for s in scenes) and any((s.ontology == DEAD).any() for s in scenes)
+    assert (
+        checked > 50
+        and any((s.ontology == PRENATAL).any() for s in scenes)
+        and any((s.ontology == DEAD).any() for s in scenes)
+    )
 
 
 def test_project_dhw_and_ttc_agree_with_the_generators_columns(recording_folder):
@@ -133,9 +191,15 @@ def test_project_dhw_and_ttc_agree_with_the_generators_columns(recording_folder)
     t = back.tracks
     for f in frames[::2]:
         rows = np.flatnonzero(cols["frame"] == f)
-        state = torch.tensor(np.stack([cols["x"][rows], cols["y"][rows], cols["vx"][rows], cols["vy"][rows]], -1))
-        dhw, ttc, _ = headways(state, torch.ones(len(rows), dtype=torch.bool), torch.tensor(cols["length"][rows]),
-                               torch.tensor(markings))
+        state = torch.tensor(
+            np.stack([cols["x"][rows], cols["y"][rows], cols["vx"][rows], cols["vy"][rows]], -1)
+        )
+        dhw, ttc, _ = headways(
+            state,
+            torch.ones(len(rows), dtype=torch.bool),
+            torch.tensor(cols["length"][rows]),
+            torch.tensor(markings),
+        )
         ours_dhw.append(dhw.numpy())
         ours_ttc.append(ttc.numpy())
         written = t[t["frame"] == f].set_index("id").loc[cols["id"][rows]]
@@ -171,15 +235,26 @@ def test_file_cache_detects_corruption_regenerates_and_keys_on_settings(tmp_path
         cache.verify()
     cache.ensure(generate)
     assert len(calls) == 2 and cache.is_valid()
-    assert f"cache {cache.folder} is damaged ({cache.folder / '01_tracks.csv'}: checksum does not match" in (
-        capsys.readouterr().err)
+    assert (
+        f"cache {cache.folder} is damaged ({cache.folder / '01_tracks.csv'}: checksum does not match"
+        in (capsys.readouterr().err)
+    )
     assert not any(p.name.endswith(".partial") for p in tmp_path.iterdir())
     assert FileSetCache(tmp_path, "traffic", {"flow": 2.0}).folder != cache.folder
 
 
 def test_datamodule_batches_scenes_with_masks_actions_and_little_padding(tmp_path):
-    dm = TrafficDataModule(recordings=3, duration=12.0, section_length=200.0, flow=1.0, steps=8, frame_step=5,
-                           scene_stride=1, batch_size=4, cache_dir=str(tmp_path))
+    dm = TrafficDataModule(
+        recordings=3,
+        duration=12.0,
+        section_length=200.0,
+        flow=1.0,
+        steps=8,
+        frame_step=5,
+        scene_stride=1,
+        batch_size=4,
+        cache_dir=str(tmp_path),
+    )
     dm.prepare_data()
     dm.setup()
     assert set(dm.scenes) == {"train", "val", "test"}
@@ -194,7 +269,9 @@ def test_datamodule_batches_scenes_with_masks_actions_and_little_padding(tmp_pat
         b, t, n, _ = batch["state"].shape
         assert batch["action"].shape == (b, t - 1, n, 4) and batch["alive"].shape == (b, t, n)
         both = batch["alive"][:, 1:] & batch["alive"][:, :-1]
-        torch.testing.assert_close(batch["action"][both], (batch["state"][:, 1:] - batch["state"][:, :-1])[both])
+        torch.testing.assert_close(
+            batch["action"][both], (batch["state"][:, 1:] - batch["state"][:, :-1])[both]
+        )
         assert (batch["action"][~both] == NULL_VALUE).all()
         assert (batch["state"][~batch["alive"]] == NULL_VALUE).all()
         assert not (batch["train"] & ~batch["alive"].all(1)).any()  # trained trajectories are whole

@@ -7,7 +7,12 @@ import numpy as np
 import pytest
 import torch
 
-from datamodules.formats.towel_pick_h5 import TowelPickFile, TowelPickFormatError, read_towel_pick, write_towel_pick
+from datamodules.formats.towel_pick_h5 import (
+    TowelPickFile,
+    TowelPickFormatError,
+    read_towel_pick,
+    write_towel_pick,
+)
 from datamodules.sims.push_policy import PushPolicySettings
 from datamodules.sims.push_scene import TABLE_HALF, PushSceneSettings, executed_action
 from datamodules.sims.video_dataset import generate_video_episodes
@@ -17,7 +22,9 @@ SCENE = PushSceneSettings(image_size=16)
 
 
 def generate(episodes, frames, seed, scene=SCENE, **kw):
-    return generate_video_episodes(scene, PushPolicySettings(), episodes, frames, seed=seed, progress=False, **kw)
+    return generate_video_episodes(
+        scene, PushPolicySettings(), episodes, frames, seed=seed, progress=False, **kw
+    )
 
 
 @pytest.fixture(scope="module")
@@ -43,14 +50,20 @@ def test_same_seed_same_bytes_per_episode_and_another_seed_differs(episodes):
 
 def test_executed_actions_are_the_commanded_ones_plus_noise_of_the_configured_std(episodes):
     noise = (episodes["executed_actions"] - episodes["actions"]).reshape(-1)
-    assert abs(noise.std() - SCENE.action_noise) < 0.2 * SCENE.action_noise and abs(noise.mean()) < 0.01
+    assert (
+        abs(noise.std() - SCENE.action_noise) < 0.2 * SCENE.action_noise
+        and abs(noise.mean()) < 0.01
+    )
     draws = executed_action(np.zeros((20_000, 4)), 0.05, np.random.default_rng(0)) - 0.0
     assert abs(draws.std() - 0.05) < 0.002 and np.allclose(draws.std(axis=0), 0.05, atol=0.003)
     assert np.array_equal(executed_action(np.ones(4), 0.0, np.random.default_rng(0)), np.ones(4))
 
 
 def test_the_pusher_moves_by_the_executed_not_the_commanded_action(episodes):
-    tip, executed = episodes["tip"].astype(np.float64), episodes["executed_actions"].astype(np.float64)
+    tip, executed = (
+        episodes["tip"].astype(np.float64),
+        episodes["executed_actions"].astype(np.float64),
+    )
     moved = tip[1:] - tip[:-1]
     lo = np.array([-SCENE.workspace[0], -SCENE.workspace[1], SCENE.tip_height[0]])
     hi = np.array([SCENE.workspace[0], SCENE.workspace[1], SCENE.tip_height[1]])
@@ -66,21 +79,28 @@ def test_objects_get_pushed_and_stay_on_the_table():
     data = generate(12, 30, seed=11, record_states=True)
     objects = data["object_positions"]  # [T, N, K, 3], NaN where an episode has fewer objects
     displacement = np.nanmax(np.linalg.norm(objects - objects[:1], axis=-1), axis=(0, 2))  # [N]
-    assert (displacement > 0.005).mean() >= 0.6, displacement  # measured: 11 of these 12 (91.5 % of 200)
+    assert (displacement > 0.005).mean() >= 0.6, (
+        displacement
+    )  # measured: 11 of these 12 (91.5 % of 200)
     assert np.nanmax(np.abs(objects[..., :2])) < TABLE_HALF and np.nanmin(objects[..., 2]) > 0
 
 
 def test_simple_variant_has_two_objects_and_plain_colours():
-    data = generate(3, 2, seed=0, scene=PushSceneSettings(image_size=16, simple=True), record_states=True)
+    data = generate(
+        3, 2, seed=0, scene=PushSceneSettings(image_size=16, simple=True), record_states=True
+    )
     assert (~np.isnan(data["object_positions"][0, :, :, 0])).sum(-1).tolist() == [2, 2, 2]
 
 
 # -- towel_pick HDF5 --------------------------------------------------------------------------------
 
+
 def towel_arrays(frames=7, episodes=5, size=8, seed=0):
     rng = np.random.default_rng(seed)
-    return {"imgs": rng.integers(0, 256, (frames, episodes, size, size, 3), dtype=np.uint8),
-            "actions": rng.normal(size=(frames, episodes, 4)).astype(np.float32)}
+    return {
+        "imgs": rng.integers(0, 256, (frames, episodes, size, size, 3), dtype=np.uint8),
+        "actions": rng.normal(size=(frames, episodes, 4)).astype(np.float32),
+    }
 
 
 def test_towel_pick_round_trip_and_clip_reading(tmp_path):
@@ -139,18 +159,25 @@ def malformed(kind):
     return groups
 
 
-@pytest.mark.parametrize("kind, where, words", [
-    ("missing test group", "/test", "group missing"),
-    ("missing actions", "/train/actions", "dataset missing"),
-    ("action dim 3", "/train/actions", "last dimension 3"),
-    ("float images", "/train/imgs", "dtype float32"),
-    ("4 channels", "/test/imgs", "4 channels"),
-    ("4-d images", "/train/imgs", "4 dimensions"),
-    ("frame count mismatch", "/train", "T (frames) differs"),
-    ("episode count mismatch", "/test", "N (episodes) differs"),
-    ("nan action", "/train/actions", "2 NaN or infinite value(s) (first: nan at frame 4, episode 3, component 2)"),
-    ("infinite action", "/test/actions", "(first: inf at frame 4, episode 3, component 2)"),
-])
+@pytest.mark.parametrize(
+    "kind, where, words",
+    [
+        ("missing test group", "/test", "group missing"),
+        ("missing actions", "/train/actions", "dataset missing"),
+        ("action dim 3", "/train/actions", "last dimension 3"),
+        ("float images", "/train/imgs", "dtype float32"),
+        ("4 channels", "/test/imgs", "4 channels"),
+        ("4-d images", "/train/imgs", "4 dimensions"),
+        ("frame count mismatch", "/train", "T (frames) differs"),
+        ("episode count mismatch", "/test", "N (episodes) differs"),
+        (
+            "nan action",
+            "/train/actions",
+            "2 NaN or infinite value(s) (first: nan at frame 4, episode 3, component 2)",
+        ),
+        ("infinite action", "/test/actions", "(first: inf at frame 4, episode 3, component 2)"),
+    ],
+)
 def test_malformed_files_name_the_dataset_and_the_problem(tmp_path, kind, where, words):
     path = tmp_path / "bad.h5"
     write_raw(path, malformed(kind))
@@ -172,9 +199,22 @@ def test_the_writer_refuses_arrays_outside_the_layout(tmp_path):
 
 # -- DataModule ---------------------------------------------------------------------------------------
 
+
 def tiny(tmp_path, **kw):
-    return VideoDataModule(**{"episodes": 4, "test_episodes": 2, "frames": 8, "image_size": 16, "context": 2,
-                              "rollout": 3, "batch_size": 4, "val_fraction": 0.25, "data_dir": str(tmp_path), **kw})
+    return VideoDataModule(
+        **{
+            "episodes": 4,
+            "test_episodes": 2,
+            "frames": 8,
+            "image_size": 16,
+            "context": 2,
+            "rollout": 3,
+            "batch_size": 4,
+            "val_fraction": 0.25,
+            "data_dir": str(tmp_path),
+            **kw,
+        }
+    )
 
 
 @pytest.fixture(scope="module")
@@ -197,9 +237,9 @@ def test_generated_clips_have_the_right_shapes_and_match_the_file(prepared):
     imgs, actions = read_towel_pick(prepared.h5_file, "test")
     first = next(iter(prepared.test_dataloader()))  # test clips in order: episode 0, starts 0..3
     for k in range(4):
-        expected = torch.from_numpy(imgs[k:k + 5, 0]).permute(0, 3, 1, 2).float() / 255
+        expected = torch.from_numpy(imgs[k : k + 5, 0]).permute(0, 3, 1, 2).float() / 255
         torch.testing.assert_close(first["images"][k], expected)
-        torch.testing.assert_close(first["actions"][k], torch.from_numpy(actions[k:k + 5, 0]))
+        torch.testing.assert_close(first["actions"][k], torch.from_numpy(actions[k : k + 5, 0]))
 
 
 def test_cache_is_reused_verified_and_regenerated_when_corrupt(prepared, tmp_path):
@@ -225,21 +265,43 @@ def test_clips_from_a_hand_written_file(tmp_path, in_memory):
     imgs[..., 0], imgs[..., 1] = (10 * t)[..., None, None], (10 * n)[..., None, None]
     actions = np.stack([t, n, t + n, -t], axis=-1).astype(np.float32)
     path = tmp_path / "real.h5"
-    write_raw(path, {"train": {"imgs": imgs, "actions": actions}, "test": {"imgs": imgs[:, :2], "actions": actions[:, :2]}})
-    dm = VideoDataModule(h5_path=str(path), context=2, rollout=2, clip_stride=2, batch_size=3, val_fraction=0.2,
-                         data_dir=str(tmp_path / "unused"), in_memory=in_memory)
+    write_raw(
+        path,
+        {
+            "train": {"imgs": imgs, "actions": actions},
+            "test": {"imgs": imgs[:, :2], "actions": actions[:, :2]},
+        },
+    )
+    dm = VideoDataModule(
+        h5_path=str(path),
+        context=2,
+        rollout=2,
+        clip_stride=2,
+        batch_size=3,
+        val_fraction=0.2,
+        data_dir=str(tmp_path / "unused"),
+        in_memory=in_memory,
+    )
     dm.prepare_data()
     dm.setup()
     assert dm.fingerprint == f"towel_pick:{path.resolve()}" and not (tmp_path / "unused").exists()
-    assert len(dm.datasets["train"]) == 4 * 2 and len(dm.datasets["val"]) == 1 * 2 and len(dm.datasets["test"]) == 2 * 2
+    assert (
+        len(dm.datasets["train"]) == 4 * 2
+        and len(dm.datasets["val"]) == 1 * 2
+        and len(dm.datasets["test"]) == 2 * 2
+    )
     for batch in dm.train_dataloader():
         assert batch["images"].shape[1:] == (4, 3, 8, 8) and batch["actions"].shape[1:] == (4, 4)
         start, episode = batch["actions"][:, 0, 0], batch["actions"][:, 0, 1]
-        assert set(start.tolist()) <= {0.0, 2.0} and not set(episode.tolist()) & set(dm.split_episodes["val"].tolist())
+        assert set(start.tolist()) <= {0.0, 2.0} and not set(episode.tolist()) & set(
+            dm.split_episodes["val"].tolist()
+        )
         frame = start[:, None] + torch.arange(4)
         torch.testing.assert_close(batch["actions"][..., 0], frame)
         torch.testing.assert_close(batch["images"][:, :, 0, 0, 0], 10 * frame / 255)
-        torch.testing.assert_close(batch["images"][:, :, 1, 0, 0], (10 * episode[:, None] / 255).expand(-1, 4))
+        torch.testing.assert_close(
+            batch["images"][:, :, 1, 0, 0], (10 * episode[:, None] / 255).expand(-1, 4)
+        )
 
 
 def test_a_file_with_too_few_frames_for_the_clip_is_refused(tmp_path):
@@ -250,7 +312,13 @@ def test_a_file_with_too_few_frames_for_the_clip_is_refused(tmp_path):
 
 
 def test_curriculum_rollout_lengths_and_truncation(tmp_path):
-    dm = tiny(tmp_path, frames=30, context=2, rollout=8, curriculum=[[0, 1], [200000, 3], [250000, 5], [300000, 8]])
+    dm = tiny(
+        tmp_path,
+        frames=30,
+        context=2,
+        rollout=8,
+        curriculum=[[0, 1], [200000, 3], [250000, 5], [300000, 8]],
+    )
     steps = [0, 199_999, 200_000, 249_999, 250_000, 299_999, 300_000, 10**7]
     assert [dm.rollout_length(s) for s in steps] == [1, 1, 3, 3, 5, 5, 8, 8]
     batch = {"images": torch.zeros(2, 10, 3, 16, 16), "actions": torch.zeros(2, 10, 4)}
@@ -259,19 +327,22 @@ def test_curriculum_rollout_lengths_and_truncation(tmp_path):
     assert tiny(tmp_path).rollout_length(5) == 3  # no curriculum: always the full rollout
 
 
-@pytest.mark.parametrize("kw, field", [
-    ({"context": 0}, "data.context"),
-    ({"rollout": 0}, "data.rollout"),
-    ({"context": 4, "rollout": 5}, "data.frames"),
-    ({"curriculum": [[0, 1], [100, 4]]}, "data.curriculum"),  # longer than rollout=3
-    ({"curriculum": [[0, 1], [100, 2], [50, 3]]}, "data.curriculum"),  # steps not increasing
-    ({"curriculum": [[0, 2], [100, 1]]}, "data.curriculum"),  # lengths decreasing
-    ({"curriculum": [[10, 1]]}, "data.curriculum"),  # does not start at step 0
-    ({"val_fraction": 1.0}, "data.val_fraction"),
-    ({"val_fraction": 0.9}, "data.val_fraction"),  # 4 episodes: none left for training
-    ({"clip_stride": 0}, "data.clip_stride"),
-    ({"action_noise": -0.1}, "data.action_noise"),
-])
+@pytest.mark.parametrize(
+    "kw, field",
+    [
+        ({"context": 0}, "data.context"),
+        ({"rollout": 0}, "data.rollout"),
+        ({"context": 4, "rollout": 5}, "data.frames"),
+        ({"curriculum": [[0, 1], [100, 4]]}, "data.curriculum"),  # longer than rollout=3
+        ({"curriculum": [[0, 1], [100, 2], [50, 3]]}, "data.curriculum"),  # steps not increasing
+        ({"curriculum": [[0, 2], [100, 1]]}, "data.curriculum"),  # lengths decreasing
+        ({"curriculum": [[10, 1]]}, "data.curriculum"),  # does not start at step 0
+        ({"val_fraction": 1.0}, "data.val_fraction"),
+        ({"val_fraction": 0.9}, "data.val_fraction"),  # 4 episodes: none left for training
+        ({"clip_stride": 0}, "data.clip_stride"),
+        ({"action_noise": -0.1}, "data.action_noise"),
+    ],
+)
 def test_bad_arguments_raise_before_any_generation(tmp_path, kw, field):
     with pytest.raises(ValueError, match=field.replace(".", r"\.")):
         tiny(tmp_path, **kw)
@@ -281,8 +352,25 @@ def test_bad_arguments_raise_before_any_generation(tmp_path, kw, field):
 def test_intentlab_data_video_generates_the_cache(tmp_path, capsys):
     from intentlab.data import main
 
-    main(["video", "--episodes", "2", "--test_episodes", "1", "--frames", "4", "--image_size", "8",
-          "--context", "1", "--rollout", "2", "--data_dir", str(tmp_path)])
+    main(
+        [
+            "video",
+            "--episodes",
+            "2",
+            "--test_episodes",
+            "1",
+            "--frames",
+            "4",
+            "--image_size",
+            "8",
+            "--context",
+            "1",
+            "--rollout",
+            "2",
+            "--data_dir",
+            str(tmp_path),
+        ]
+    )
     out = capsys.readouterr().out
     folders = [p for p in tmp_path.iterdir() if p.name.startswith("video-")]
     assert len(folders) == 1 and str(folders[0]) in out and "fingerprint" in out
@@ -303,8 +391,14 @@ def test_generated_frames_carry_their_ground_truth_segmentation(prepared):
         scene.close()
     assert labels.shape == (32, 32) and labels.dtype == np.uint8
     present = set(np.unique(labels).tolist())
-    assert {0, *(scene.active + 1).tolist()} <= present <= {0, PUSHER_LABEL, *(scene.active + 1).tolist()}
-    for slot in scene.active:  # a plain-coloured object: its pixels share one colour, unlike the background's
+    assert (
+        {0, *(scene.active + 1).tolist()}
+        <= present
+        <= {0, PUSHER_LABEL, *(scene.active + 1).tolist()}
+    )
+    for slot in (
+        scene.active
+    ):  # a plain-coloured object: its pixels share one colour, unlike the background's
         pixels = image[labels == slot + 1].astype(float)
         assert len(pixels) > 4 and pixels.std(0).max() < pixels.mean(0).max() * 0.5
         assert np.abs(pixels.mean(0) - image[labels == 0].astype(float).mean(0)).max() > 20
@@ -322,4 +416,7 @@ def test_masks_of_the_wrong_shape_are_refused_naming_the_dataset(tmp_path):
     arrays["masks"] = np.zeros((7, 5, 8, 8), dtype=np.uint8)
     write_towel_pick(tmp_path / "good.h5", {"train": arrays, "test": towel_arrays()})
     with TowelPickFile(tmp_path / "good.h5") as f:
-        assert f.split("train").clip_masks(1, 2, 3).shape == (3, 8, 8) and f.split("test").masks is None
+        assert (
+            f.split("train").clip_masks(1, 2, 3).shape == (3, 8, 8)
+            and f.split("test").masks is None
+        )

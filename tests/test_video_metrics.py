@@ -11,7 +11,6 @@ import torch
 from lightning_modules.metrics import video as vm
 from lightning_modules.plots import video as vp
 
-
 # ------------------------------------------------------------------------------ Frechet distance
 
 
@@ -20,20 +19,29 @@ def test_frechet_diagonal_closed_form():
     mu1, mu2 = torch.tensor([0.0, 1.0, -2.0], **f64), torch.tensor([1.0, 3.0, 0.5], **f64)
     s1, s2 = torch.tensor([1.0, 4.0, 0.25], **f64), torch.tensor([9.0, 1.0, 2.0], **f64)
     expected = float(((mu1 - mu2) ** 2).sum() + (s1 + s2 - 2 * (s1 * s2).sqrt()).sum())
-    assert vm.frechet_distance(mu1, torch.diag(s1), mu2, torch.diag(s2)) == pytest.approx(expected, rel=1e-10)
+    assert vm.frechet_distance(mu1, torch.diag(s1), mu2, torch.diag(s2)) == pytest.approx(
+        expected, rel=1e-10
+    )
 
 
 def test_frechet_equal_full_covariances_leave_only_the_mean_term():
     a = torch.tensor([[2.0, 0.3, 0.1], [0.0, 1.0, -0.4], [0.5, 0.2, 1.5]])
     sigma = a @ a.T  # non-diagonal, positive definite
     mu1, mu2 = np.array([1.0, 2.0, 3.0]), np.array([0.0, 2.5, 1.0])
-    assert vm.frechet_distance(mu1, sigma.numpy(), mu2, sigma.numpy()) == pytest.approx(1 + 0.25 + 4, abs=1e-9)
+    assert vm.frechet_distance(mu1, sigma.numpy(), mu2, sigma.numpy()) == pytest.approx(
+        1 + 0.25 + 4, abs=1e-9
+    )
     assert vm.frechet_distance(mu1, sigma, mu1, sigma) == pytest.approx(0.0, abs=1e-9)
 
 
 def test_frechet_commuting_non_diagonal_covariances():
-    q, _ = torch.linalg.qr(torch.tensor([[1.0, 2.0, 0.0], [0.5, -1.0, 3.0], [2.0, 0.0, 1.0]], dtype=torch.float64))
-    a, b = torch.tensor([1.0, 4.0, 9.0], dtype=torch.float64), torch.tensor([4.0, 1.0, 0.0], dtype=torch.float64)
+    q, _ = torch.linalg.qr(
+        torch.tensor([[1.0, 2.0, 0.0], [0.5, -1.0, 3.0], [2.0, 0.0, 1.0]], dtype=torch.float64)
+    )
+    a, b = (
+        torch.tensor([1.0, 4.0, 9.0], dtype=torch.float64),
+        torch.tensor([4.0, 1.0, 0.0], dtype=torch.float64),
+    )
     s1, s2 = q @ torch.diag(a) @ q.T, q @ torch.diag(b) @ q.T  # singular S2 included
     expected = float((a + b - 2 * (a * b).sqrt()).sum())  # = 1 + 1 + 9
     assert expected == pytest.approx(11.0)
@@ -42,7 +50,9 @@ def test_frechet_commuting_non_diagonal_covariances():
     delta = 3 * np.finfo(np.float64).eps * float(a.max() * b.max())
     tolerance = 2 * 3 * np.sqrt(delta)  # one such square root per eigenvalue, with margin
     assert tolerance < 1e-5  # still a test of the formula (a wrong term is off by >= 1)
-    assert vm.frechet_distance(torch.zeros(3), s1, torch.zeros(3), s2) == pytest.approx(expected, abs=tolerance)
+    assert vm.frechet_distance(torch.zeros(3), s1, torch.zeros(3), s2) == pytest.approx(
+        expected, abs=tolerance
+    )
 
 
 def test_frechet_matches_scipy_sqrtm_on_random_covariances():
@@ -60,7 +70,10 @@ def test_frechet_from_samples_approaches_closed_form():
     gen = torch.Generator().manual_seed(0)
     l1 = torch.tensor([[1.0, 0.0], [0.8, 0.6]], dtype=torch.float64)
     l2 = torch.tensor([[2.0, 0.0], [-0.5, 0.5]], dtype=torch.float64)
-    mu1, mu2 = torch.tensor([0.0, 0.0], dtype=torch.float64), torch.tensor([1.0, -1.0], dtype=torch.float64)
+    mu1, mu2 = (
+        torch.tensor([0.0, 0.0], dtype=torch.float64),
+        torch.tensor([1.0, -1.0], dtype=torch.float64),
+    )
     n = 200_000
     f1 = mu1 + torch.randn(n, 2, generator=gen, dtype=torch.float64) @ l1.T
     f2 = mu2 + torch.randn(n, 2, generator=gen, dtype=torch.float64) @ l2.T
@@ -95,10 +108,15 @@ def test_rollout_scores_shapes_and_perfect_rollout():
 
 def test_rollout_scores_chunking_is_transparent():
     target = _video(2, 2, 1)
-    rollouts = (target.unsqueeze(1) + 0.05 * torch.randn(2, 4, 2, 3, 16, 16, generator=torch.Generator().manual_seed(2))).clamp(0, 1)
+    rollouts = (
+        target.unsqueeze(1)
+        + 0.05 * torch.randn(2, 4, 2, 3, 16, 16, generator=torch.Generator().manual_seed(2))
+    ).clamp(0, 1)
     whole = vm.rollout_scores(rollouts, target)
     chunked = vm.rollout_scores(rollouts, target, chunk_size=3)
-    assert torch.allclose(whole[0], chunked[0], atol=1e-6) and torch.allclose(whole[1], chunked[1], atol=1e-5)
+    assert torch.allclose(whole[0], chunked[0], atol=1e-6) and torch.allclose(
+        whole[1], chunked[1], atol=1e-5
+    )
 
 
 def test_best_of_k_with_exact_and_black_rollouts():
@@ -129,7 +147,9 @@ def test_select_by_own_vs_ssim():
     psnr = torch.tensor([[[20.0, 20.0], [30.0, 30.0]]])  # rollout 1 best by PSNR
     own = vm.best_of_k_video_metrics(ssim, psnr, select_by="own")
     by_ssim = vm.best_of_k_video_metrics(ssim, psnr, select_by="ssim")
-    assert own["psnr_best"].item() == pytest.approx(30.0) and by_ssim["psnr_best"].item() == pytest.approx(20.0)
+    assert own["psnr_best"].item() == pytest.approx(30.0) and by_ssim[
+        "psnr_best"
+    ].item() == pytest.approx(20.0)
     assert own["ssim_best"].item() == by_ssim["ssim_best"].item() == pytest.approx(0.9)
     with pytest.raises(ValueError):
         vm.best_of_k_video_metrics(ssim, psnr, select_by="frame")
@@ -143,15 +163,21 @@ def test_median_over_sequences_per_frame_then_mean_over_time():
     assert torch.allclose(out["ssim_best_per_frame"], median_per_frame)
     assert out["ssim_best"].item() == pytest.approx(0.3)
     assert out["ssim_best"].item() != pytest.approx(curves.mean().item())  # the mean would be 0.45
-    assert out["ssim_best"].item() != pytest.approx(curves.mean(1).median().item())  # median of time-means: 0.55
+    assert out["ssim_best"].item() != pytest.approx(
+        curves.mean(1).median().item()
+    )  # median of time-means: 0.55
     assert out["psnr_best"].item() == pytest.approx(3.0)
     # an even count averages the middle two, as np.nanquantile
     even = torch.tensor([[0.0], [0.2], [0.6], [1.0]])
-    assert vm.best_of_k_video_metrics(even.unsqueeze(1), even.unsqueeze(1))["ssim_best"].item() == pytest.approx(0.4)
+    assert vm.best_of_k_video_metrics(even.unsqueeze(1), even.unsqueeze(1))[
+        "ssim_best"
+    ].item() == pytest.approx(0.4)
 
 
 def test_diversity_is_the_mean_over_sequences():
-    ssim = torch.tensor([[[1.0, 1.0], [0.0, 0.0]], [[0.5, 0.5], [0.3, 0.3]], [[0.8, 0.8], [0.7, 0.7]]])
+    ssim = torch.tensor(
+        [[[1.0, 1.0], [0.0, 0.0]], [[0.5, 0.5], [0.3, 0.3]], [[0.8, 0.8], [0.7, 0.7]]]
+    )
     out = vm.best_of_k_video_metrics(ssim, ssim)
     assert out["diversity_ssim"].item() == pytest.approx((1.0 + 0.2 + 0.1) / 3)
 
@@ -172,7 +198,9 @@ def test_metric_accumulates_over_updates():
     assert a["num_sequences"].item() == 5
     # the median over the whole set differs from a mean of per-batch medians in general
     ssim, psnr = vm.rollout_scores(rollouts, target)
-    assert torch.allclose(a["ssim_best"], vm.best_of_k_video_metrics(ssim, psnr)["ssim_best"], atol=1e-6)
+    assert torch.allclose(
+        a["ssim_best"], vm.best_of_k_video_metrics(ssim, psnr)["ssim_best"], atol=1e-6
+    )
     scores = vm.BestOfKVideoMetrics()
     scores.update(ssim=ssim, psnr=psnr)
     assert torch.allclose(scores.compute()["psnr_best"], a["psnr_best"])
@@ -187,7 +215,13 @@ class _FakeI3D(torch.nn.Module):
     """Mimics the I3D port's call: ``forward(x [N, 3, T, 224, 224] in [-1, 1], rescale, resize,
     return_features) -> [N, D]``; checks the preprocessing inside the scripted module."""
 
-    def forward(self, x: torch.Tensor, rescale: bool = False, resize: bool = False, return_features: bool = False) -> torch.Tensor:
+    def forward(
+        self,
+        x: torch.Tensor,
+        rescale: bool = False,
+        resize: bool = False,
+        return_features: bool = False,
+    ) -> torch.Tensor:
         assert x.dim() == 5 and x.shape[1] == 3 and x.shape[3] == 224 and x.shape[4] == 224
         assert not rescale and return_features
         assert bool(x.min() >= -1.0) and bool(x.max() <= 1.0)
@@ -259,7 +293,9 @@ def test_fvd_populations_and_small_sample_fallback():
     with pytest.warns(UserWarning, match="not comparable"):
         single = vm.population_fvds(real, fake, populations=5, sample_size=256)
     assert single == [pytest.approx(2.0, abs=1e-9)]
-    metric = vm.FrechetVideoDistance(lambda v: v.flatten(1)[:, :2].double(), populations=2, sample_size=3)
+    metric = vm.FrechetVideoDistance(
+        lambda v: v.flatten(1)[:, :2].double(), populations=2, sample_size=3
+    )
     metric.update(torch.rand(6, 1, 1, 1, 2, generator=g), torch.rand(6, 1, 1, 1, 2, generator=g))
     metric.compute()
     assert len(metric.population_scores) == 2
@@ -286,7 +322,12 @@ def test_slot_decomposition_strip_rows():
     masks2 = torch.zeros(t, k, 1, 8, 8)
     masks2[:, 1], masks2[:, 3] = 0.7, 0.3
     fig2 = vp.slot_decomposition_strip(images, images, masks2, slots, max_slots=2)
-    assert [ax.get_ylabel() for ax in fig2.axes] == ["observed", "reconstruction", "slot 1", "slot 3"]
+    assert [ax.get_ylabel() for ax in fig2.axes] == [
+        "observed",
+        "reconstruction",
+        "slot 1",
+        "slot 3",
+    ]
     width = fig.axes[0].images[0].get_array().shape[1]
     assert width == t * (8 + vp.PAD) + vp.PAD  # one column per time step
     import matplotlib.pyplot as plt
@@ -303,7 +344,9 @@ def test_rollout_strip_rows_and_order():
     scores = torch.tensor([0.1, 0.9, 0.3, 0.2, 0.5, 0.0, 0.4])
     fig2 = vp.rollout_strip(context, target, rollouts, max_rollouts=2, scores=scores)
     assert len(fig2.axes) == 3
-    assert fig2.axes[1].get_ylabel().startswith("rollout 1") and fig2.axes[2].get_ylabel().startswith("rollout 4")
+    assert fig2.axes[1].get_ylabel().startswith("rollout 1") and fig2.axes[
+        2
+    ].get_ylabel().startswith("rollout 4")
     import matplotlib.pyplot as plt
 
     plt.close(fig)
@@ -328,7 +371,12 @@ def test_rollout_gif_tiles_truth_and_rollouts(tmp_path):
     context = torch.rand(2, 3, 32, 32, generator=torch.Generator().manual_seed(0))
     target = torch.rand(3, 3, 32, 32, generator=torch.Generator().manual_seed(1))
     rollouts = torch.rand(4, 3, 3, 32, 32, generator=torch.Generator().manual_seed(2))
-    path = vp.rollout_gif(context, target, rollouts, tmp_path / "out" / "rollouts.gif", max_rollouts=3)
+    path = vp.rollout_gif(
+        context, target, rollouts, tmp_path / "out" / "rollouts.gif", max_rollouts=3
+    )
     with Image.open(path) as gif:
         assert gif.n_frames == 5
-        assert gif.size == (4 * 128 + 5 * 2, 128 + 2 * 2)  # truth + 3 rollouts in one row, 2 px padding
+        assert gif.size == (
+            4 * 128 + 5 * 2,
+            128 + 2 * 2,
+        )  # truth + 3 rollouts in one row, 2 px padding

@@ -12,11 +12,24 @@ from lightning_modules.components.refinement_network import RefinementNetwork, r
 from lightning_modules.conditional_vrnn import ConditionalVRNN
 from lightning_modules.object_centric_ssm import ObjectCentricSSM
 from lightning_modules.objectives.geco import GECO
-from lightning_modules.objectives.image_likelihood import gaussian_mixture_nll, gaussian_nll, slot_log_sigmas
+from lightning_modules.objectives.image_likelihood import (
+    gaussian_mixture_nll,
+    gaussian_nll,
+    slot_log_sigmas,
+)
 from lightning_modules.objectives.schedule import check_schedule, schedule_value
 
-TINY = dict(slots=3, latent_dim=8, image_size=16, decoder_channels=8, refinement_channels=8, hidden=16,
-            refinement_steps=(2, 2), geco_target=[[0, -500.0]], eval_rollouts=3)
+TINY = dict(
+    slots=3,
+    latent_dim=8,
+    image_size=16,
+    decoder_channels=8,
+    refinement_channels=8,
+    hidden=16,
+    refinement_steps=(2, 2),
+    geco_target=[[0, -500.0]],
+    eval_rollouts=3,
+)
 
 
 def test_broadcast_decoder_shapes_ranges_and_first_layer_identity():
@@ -30,9 +43,20 @@ def test_broadcast_decoder_shapes_ranges_and_first_layer_identity():
     from lightning_modules.components.broadcast_decoder import coordinate_grid
 
     size = decoder.grid_size
-    weight = torch.cat([decoder.latent_part.weight[:, :, None, None].expand(-1, -1, 5, 5) / 25,
-                        decoder.coordinate_part.weight], dim=1)
-    tiled = torch.cat([z[:, :, None, None].expand(4, 6, size, size), coordinate_grid(size, size).expand(4, 2, size, size)], 1)
+    weight = torch.cat(
+        [
+            decoder.latent_part.weight[:, :, None, None].expand(-1, -1, 5, 5) / 25,
+            decoder.coordinate_part.weight,
+        ],
+        dim=1,
+    )
+    tiled = torch.cat(
+        [
+            z[:, :, None, None].expand(4, 6, size, size),
+            coordinate_grid(size, size).expand(4, 2, size, size),
+        ],
+        1,
+    )
     direct = torch.nn.functional.conv2d(tiled, weight, decoder.coordinate_part.bias)
     grid = coordinate_grid(size, size).unsqueeze(0)
     factorised = decoder.coordinate_part(grid) + decoder.latent_part(z)[:, :, None, None]
@@ -41,7 +65,9 @@ def test_broadcast_decoder_shapes_ranges_and_first_layer_identity():
 
 def test_interaction_network_is_slot_equivariant():
     torch.manual_seed(0)
-    net = InteractionNetwork(latent_dim=8, action_dim=4, hidden=16, action_hidden=8, pair_hidden=16, combine_hidden=16)
+    net = InteractionNetwork(
+        latent_dim=8, action_dim=4, hidden=16, action_hidden=8, pair_hidden=16, combine_hidden=16
+    )
     z, a = torch.randn(2, 5, 8), torch.randn(2, 4)
     state = torch.randn(2, 5, 16)
     perm = torch.tensor([3, 0, 4, 1, 2])
@@ -65,11 +91,14 @@ def test_refinement_inputs_have_13_channels_stopped_gradients_and_layer_norm():
     logp = torch.log_softmax(torch.randn(b, k, 1, h, h) + lam[..., 1:2, None, None], dim=1)
     images = torch.rand(b, 3, h, h)
     loss = gaussian_mixture_nll(images, means, logp, slot_log_sigmas(k)).mean() + lam.pow(2).sum()
-    image_in, vector_in = refinement_inputs(images, means, logp.exp(), lam, loss, logp, create_graph=True)
+    image_in, vector_in = refinement_inputs(
+        images, means, logp.exp(), lam, loss, logp, create_graph=True
+    )
     assert image_in.shape == (b * k, 13, h, h) and vector_in.shape == (b * k, 4 * d)
     grads = image_in[:, 7:11]  # d means (3) and d mask (1): stopped and layer-normed per slot
-    (through_grads,) = torch.autograd.grad(grads.sum() + vector_in[:, 2 * d :].sum(), lam, allow_unused=True,
-                                           retain_graph=True)
+    (through_grads,) = torch.autograd.grad(
+        grads.sum() + vector_in[:, 2 * d :].sum(), lam, allow_unused=True, retain_graph=True
+    )
     assert through_grads is None or through_grads.abs().max() == 0
     (through_means,) = torch.autograd.grad(image_in[:, 3:6].sum(), lam, retain_graph=True)
     assert through_means.abs().max() > 0  # the means themselves are not stopped
@@ -85,12 +114,17 @@ def test_asymmetric_mixture_likelihood_against_hand_computation():
     sig = slot_log_sigmas(2, 0.09, 0.11)
     assert torch.allclose(sig.exp(), torch.tensor([0.09, 0.11]))
     image = torch.full((1, 3, 1, 1), 0.5)
-    means = torch.stack([torch.full((3, 1, 1), 0.45), torch.full((3, 1, 1), 0.7)]).unsqueeze(0)  # [1, 2, 3, 1, 1]
+    means = torch.stack([torch.full((3, 1, 1), 0.45), torch.full((3, 1, 1), 0.7)]).unsqueeze(
+        0
+    )  # [1, 2, 3, 1, 1]
     pi = torch.tensor([0.3, 0.7])
     logp = pi.log().view(1, 2, 1, 1, 1)
     expected = 0.0
     for _ in range(3):
-        p = sum(pi[k] / s * math.exp(-0.5 * (0.5 - m) ** 2 / s**2) for k, (s, m) in enumerate([(0.09, 0.45), (0.11, 0.7)]))
+        p = sum(
+            pi[k] / s * math.exp(-0.5 * (0.5 - m) ** 2 / s**2)
+            for k, (s, m) in enumerate([(0.09, 0.45), (0.11, 0.7)])
+        )
         expected -= math.log(p)
     assert gaussian_mixture_nll(image, means, logp, sig).item() == pytest.approx(expected, rel=1e-5)
     # swapping the slots changes the likelihood (the sigmas are per slot), symmetric sigmas do not
@@ -98,9 +132,11 @@ def test_asymmetric_mixture_likelihood_against_hand_computation():
     assert swapped != pytest.approx(expected, rel=1e-3)
     same = slot_log_sigmas(2, 0.1, 0.1)
     assert gaussian_mixture_nll(image, means.flip(1), logp.flip(1), same).item() == pytest.approx(
-        gaussian_mixture_nll(image, means, logp, same).item(), rel=1e-6)
+        gaussian_mixture_nll(image, means, logp, same).item(), rel=1e-6
+    )
     assert gaussian_nll(image[0:1], torch.zeros(1, 3, 1, 1), 0.3).item() == pytest.approx(
-        3 * (math.log(0.3) + 0.5 * 0.25 / 0.09), rel=1e-6)
+        3 * (math.log(0.3) + 0.5 * 0.25 / 0.09), rel=1e-6
+    )
 
 
 def test_geco_update_matches_hand_computed_steps():
@@ -122,7 +158,9 @@ def test_geco_update_matches_hand_computed_steps():
     assert nll.grad.item() == pytest.approx(weight, rel=1e-5)  # gradient of softplus(zeta) * NLL
     for _ in range(2000):  # reconstruction better than C: zeta falls to the floor, weight 1
         geco.update(-200.0, step=4)
-    assert float(geco.zeta) == pytest.approx(0.55) and float(geco.weight) == pytest.approx(math.log1p(math.exp(0.55)))
+    assert float(geco.zeta) == pytest.approx(0.55) and float(geco.weight) == pytest.approx(
+        math.log1p(math.exp(0.55))
+    )
     assert float(geco.weight) >= 1.0
 
 
@@ -138,7 +176,14 @@ def test_schedules_validate_and_step():
 @pytest.mark.parametrize("objective", ["best", "mean"])
 def test_bmr_gradient_flows_through_the_best_rollout_only(objective, monkeypatch):
     torch.manual_seed(0)
-    model = ObjectCentricSSM(**{**TINY, "rollout_objective": objective, "train_rollouts": [[0, 4]], "geco_warm_start": 10})
+    model = ObjectCentricSSM(
+        **{
+            **TINY,
+            "rollout_objective": objective,
+            "train_rollouts": [[0, 4]],
+            "geco_warm_start": 10,
+        }
+    )
     model.train()
     captured = {}
     original = model.roll_out
@@ -172,7 +217,7 @@ def test_ssm_variants_losses_rollouts_and_decomposition():
         assert torch.isfinite(out["loss"])
         assert model.dynamics.raw_variance.weight.grad.abs().sum() > 0
 
-        def frame1_kl():
+        def frame1_kl(model=model):
             torch.manual_seed(1)
             frames, _ = model.infer_context(images, actions, step=0)
             return frames[1]["kl"].detach()
@@ -187,7 +232,11 @@ def test_ssm_variants_losses_rollouts_and_decomposition():
     assert rollouts.shape == (2, 4, 3, 3, 16, 16)
     assert not torch.allclose(rollouts[:, 0], rollouts[:, 1])  # stochastic futures
     recon, masks, slots = model.decompose(images[:1], actions[:1])
-    assert recon.shape == (5, 3, 16, 16) and masks.shape == (5, 3, 1, 16, 16) and slots.shape == (5, 3, 3, 16, 16)
+    assert (
+        recon.shape == (5, 3, 16, 16)
+        and masks.shape == (5, 3, 1, 16, 16)
+        and slots.shape == (5, 3, 3, 16, 16)
+    )
     assert torch.allclose(masks.sum(dim=1), torch.ones(5, 1, 16, 16), atol=1e-5)
 
 
@@ -201,14 +250,18 @@ def test_ssm_decoding_and_rollouts_are_slot_equivariant(monkeypatch):
     perm = torch.tensor([0, 3, 1, 2])  # keeps slot 1 in place
     rgb, logp = model.decode(z)
     rgb_p, logp_p = model.decode(z[:, perm])
-    assert torch.allclose(rgb[:, perm], rgb_p, atol=1e-6) and torch.allclose(logp[:, perm], logp_p, atol=1e-5)
+    assert torch.allclose(rgb[:, perm], rgb_p, atol=1e-6) and torch.allclose(
+        logp[:, perm], logp_p, atol=1e-5
+    )
     monkeypatch.setattr(torch, "randn_like", torch.zeros_like)  # rollouts at the dynamics' means
     state = torch.randn(b, k, TINY["hidden"])
     actions, targets = torch.randn(b, 4, 4), torch.rand(b, 2, 3, 16, 16)
 
     def roll(order):
         with torch.no_grad():
-            return model.roll_out(z[:, order], state[:, order], actions, 2, 2, 3, targets=targets)["nll"]
+            return model.roll_out(z[:, order], state[:, order], actions, 2, 2, 3, targets=targets)[
+                "nll"
+            ]
 
     nll = roll(torch.arange(k))
     assert nll.shape == (b, 3, 2)
@@ -222,7 +275,9 @@ def test_ssm_decoding_and_rollouts_are_slot_equivariant(monkeypatch):
 
 def test_vrnn_loss_and_rollouts():
     torch.manual_seed(0)
-    model = ConditionalVRNN(latent_dim=8, hidden=16, image_size=16, decoder_channels=8, geco_target=[[0, -100.0]])
+    model = ConditionalVRNN(
+        latent_dim=8, hidden=16, image_size=16, decoder_channels=8, geco_target=[[0, -100.0]]
+    )
     images, actions = torch.rand(2, 5, 3, 16, 16), torch.randn(2, 5, 4)
     out = model.loss(images, actions, horizon=3, step=0)
     out["loss"].backward()
@@ -257,7 +312,9 @@ def test_small_xavier_init_matches_the_reference_scale_and_starts_from_grey_unif
     default = ObjectCentricSSM(**TINY)
     assert default.refinement.delta.weight.std() > 5 * model.refinement.delta.weight.std()
     xavier_normal_small(default.refinement, gain=1.0)
-    assert default.refinement.delta.weight.std().item() == pytest.approx(math.sqrt(2 / 32), rel=0.25)
+    assert default.refinement.delta.weight.std().item() == pytest.approx(
+        math.sqrt(2 / 32), rel=0.25
+    )
 
 
 def test_the_gpu_benchmark_script_runs_as_a_tiny_smoke_run(capsys):
@@ -267,6 +324,8 @@ def test_the_gpu_benchmark_script_runs_as_a_tiny_smoke_run(capsys):
     sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
     import world_model_gpu
 
-    world_model_gpu.main(["--device", "cpu", "--tiny", "--steps", "1", "--warmup", "0", "--batch", "2"])
+    world_model_gpu.main(
+        ["--device", "cpu", "--tiny", "--steps", "1", "--warmup", "0", "--batch", "2"]
+    )
     out = capsys.readouterr().out
     assert "tiny scale" in out and out.count("s/step") == 4 and "J = 5 / J = 1 =" in out

@@ -73,7 +73,11 @@ def report_repair(folder: Path, problem: str) -> None:
     """One line on stderr when an existing cache folder is found damaged and is regenerated (a
     folder that does not exist yet is simply generated)."""
     if folder.exists():
-        print(f"cache {folder} is damaged ({problem}); generating it again", file=sys.stderr, flush=True)
+        print(
+            f"cache {folder} is damaged ({problem}); generating it again",
+            file=sys.stderr,
+            flush=True,
+        )
 
 
 class DatasetCache:
@@ -102,9 +106,13 @@ class DatasetCache:
             "format": FORMAT_VERSION,
             "settings": self.settings,
             "checksum": checksum,
-            "arrays": {k: {"dtype": v.dtype.str, "shape": list(v.shape)} for k, v in arrays.items()},
+            "arrays": {
+                k: {"dtype": v.dtype.str, "shape": list(v.shape)} for k, v in arrays.items()
+            },
         }
-        atomic_write(self.manifest_path, lambda f: json.dump(manifest, f, indent=2, default=str), mode="w")
+        atomic_write(
+            self.manifest_path, lambda f: json.dump(manifest, f, indent=2, default=str), mode="w"
+        )
         return checksum
 
     def load(self) -> dict[str, np.ndarray]:
@@ -116,7 +124,9 @@ class DatasetCache:
         except Exception as err:  # truncated zip, bad header, missing file, ...
             raise CorruptCacheError(f"{self.arrays_path}: unreadable ({err})") from err
         if arrays_checksum(arrays) != manifest.get("checksum"):
-            raise CorruptCacheError(f"{self.arrays_path}: checksum does not match {self.manifest_path}")
+            raise CorruptCacheError(
+                f"{self.arrays_path}: checksum does not match {self.manifest_path}"
+            )
         return arrays
 
     def problem(self) -> str | None:

@@ -77,7 +77,9 @@ class FileSetCache:
             return self.manifest()
         report_repair(self.folder, problem)
         self.root.mkdir(parents=True, exist_ok=True)
-        partial = Path(tempfile.mkdtemp(dir=self.root, prefix=f".{self.folder.name}.", suffix=".partial"))
+        partial = Path(
+            tempfile.mkdtemp(dir=self.root, prefix=f".{self.folder.name}.", suffix=".partial")
+        )
         try:
             generate(partial)
             files = {p.name: file_sha256(p) for p in sorted(partial.iterdir()) if p.is_file()}

@@ -26,19 +26,65 @@ import numpy as np
 import pandas as pd
 
 TRACKS_COLUMNS = (
-    "frame", "id", "x", "y", "width", "height", "xVelocity", "yVelocity", "xAcceleration", "yAcceleration",
-    "frontSightDistance", "backSightDistance", "dhw", "thw", "ttc", "precedingXVelocity", "precedingId",
-    "followingId", "leftPrecedingId", "leftAlongsideId", "leftFollowingId", "rightPrecedingId",
-    "rightAlongsideId", "rightFollowingId", "laneId",
+    "frame",
+    "id",
+    "x",
+    "y",
+    "width",
+    "height",
+    "xVelocity",
+    "yVelocity",
+    "xAcceleration",
+    "yAcceleration",
+    "frontSightDistance",
+    "backSightDistance",
+    "dhw",
+    "thw",
+    "ttc",
+    "precedingXVelocity",
+    "precedingId",
+    "followingId",
+    "leftPrecedingId",
+    "leftAlongsideId",
+    "leftFollowingId",
+    "rightPrecedingId",
+    "rightAlongsideId",
+    "rightFollowingId",
+    "laneId",
 )
 TRACKS_META_COLUMNS = (
-    "id", "width", "height", "initialFrame", "finalFrame", "numFrames", "class", "drivingDirection",
-    "traveledDistance", "minXVelocity", "maxXVelocity", "meanXVelocity", "minDHW", "minTHW", "minTTC",
+    "id",
+    "width",
+    "height",
+    "initialFrame",
+    "finalFrame",
+    "numFrames",
+    "class",
+    "drivingDirection",
+    "traveledDistance",
+    "minXVelocity",
+    "maxXVelocity",
+    "meanXVelocity",
+    "minDHW",
+    "minTHW",
+    "minTTC",
     "numLaneChanges",
 )
 RECORDING_META_COLUMNS = (
-    "id", "frameRate", "locationId", "speedLimit", "month", "weekDay", "startTime", "duration",
-    "totalDrivenDistance", "totalDrivenTime", "numVehicles", "numCars", "numTrucks", "upperLaneMarkings",
+    "id",
+    "frameRate",
+    "locationId",
+    "speedLimit",
+    "month",
+    "weekDay",
+    "startTime",
+    "duration",
+    "totalDrivenDistance",
+    "totalDrivenTime",
+    "numVehicles",
+    "numCars",
+    "numTrucks",
+    "upperLaneMarkings",
     "lowerLaneMarkings",
 )
 STYLE_COLUMNS = {
@@ -50,10 +96,22 @@ STYLE_COLUMNS = {
 # columns a model needs; the reader checks them (the rest of HighD's columns are optional)
 REQUIRED = {
     "tracks": ("frame", "id", "x", "y", "width", "height", "xVelocity", "yVelocity", "laneId"),
-    "tracksMeta": ("id", "width", "height", "initialFrame", "finalFrame", "class", "drivingDirection"),
+    "tracksMeta": (
+        "id",
+        "width",
+        "height",
+        "initialFrame",
+        "finalFrame",
+        "class",
+        "drivingDirection",
+    ),
     "recordingMeta": ("id", "frameRate", "upperLaneMarkings", "lowerLaneMarkings"),
 }
-FILE_SUFFIX = {"tracks": "_tracks.csv", "tracksMeta": "_tracksMeta.csv", "recordingMeta": "_recordingMeta.csv"}
+FILE_SUFFIX = {
+    "tracks": "_tracks.csv",
+    "tracksMeta": "_tracksMeta.csv",
+    "recordingMeta": "_recordingMeta.csv",
+}
 
 
 class HighDFormatError(ValueError):
@@ -87,33 +145,53 @@ def list_recordings(folder: str | Path) -> list[int]:
     """Indices of the recordings in a HighD ``data/`` folder (those with a ``NN_tracks.csv``)."""
     folder = Path(folder)
     if not folder.is_dir():
-        raise HighDFormatError(f"{folder}: not a directory; point data.data_dir at HighD's data/ folder")
-    found = sorted(int(m.group(1)) for p in folder.iterdir() if (m := re.fullmatch(r"(\d+)_tracks\.csv", p.name)))
+        raise HighDFormatError(
+            f"{folder}: not a directory; point data.data_dir at HighD's data/ folder"
+        )
+    found = sorted(
+        int(m.group(1))
+        for p in folder.iterdir()
+        if (m := re.fullmatch(r"(\d+)_tracks\.csv", p.name))
+    )
     if not found:
-        raise HighDFormatError(f"{folder}: no NN_tracks.csv files; point data.data_dir at HighD's data/ folder")
+        raise HighDFormatError(
+            f"{folder}: no NN_tracks.csv files; point data.data_dir at HighD's data/ folder"
+        )
     return found
 
 
 def _read_csv(path: Path, kind: str) -> pd.DataFrame:
     if not path.is_file():
-        raise HighDFormatError(f"{path}: missing (every recording needs {', '.join(FILE_SUFFIX.values())})")
+        raise HighDFormatError(
+            f"{path}: missing (every recording needs {', '.join(FILE_SUFFIX.values())})"
+        )
     try:
         frame = pd.read_csv(path)
     except Exception as err:  # empty file, bad quoting, ...
         raise HighDFormatError(f"{path}: not a readable CSV ({err})") from err
     missing = [c for c in REQUIRED[kind] if c not in frame.columns]
     if missing:
-        raise HighDFormatError(f"{path}: missing column(s) {', '.join(missing)} (HighD {kind} schema)")
-    numeric = [c for c in REQUIRED[kind] if c not in ("class", "upperLaneMarkings", "lowerLaneMarkings")]
+        raise HighDFormatError(
+            f"{path}: missing column(s) {', '.join(missing)} (HighD {kind} schema)"
+        )
+    numeric = [
+        c for c in REQUIRED[kind] if c not in ("class", "upperLaneMarkings", "lowerLaneMarkings")
+    ]
     for column in numeric:
         if not pd.api.types.is_numeric_dtype(frame[column]):
-            raise HighDFormatError(f"{path}: column {column} must be numeric, found {frame[column].dtype}")
+            raise HighDFormatError(
+                f"{path}: column {column} must be numeric, found {frame[column].dtype}"
+            )
         values = frame[column].to_numpy(dtype=float)
         bad = np.flatnonzero(~np.isfinite(values))
         if len(bad):
-            what = "empty (or NaN)" if np.isnan(values[bad[0]]) else f"not finite ({values[bad[0]]})"
-            raise HighDFormatError(f"{path}: column {column} is {what} in {len(bad)} row(s), first at line "
-                                   f"{bad[0] + 2} (data row {bad[0]}); every value must be a finite number")
+            what = (
+                "empty (or NaN)" if np.isnan(values[bad[0]]) else f"not finite ({values[bad[0]]})"
+            )
+            raise HighDFormatError(
+                f"{path}: column {column} is {what} in {len(bad)} row(s), first at line "
+                f"{bad[0] + 2} (data row {bad[0]}); every value must be a finite number"
+            )
     return frame
 
 
@@ -122,11 +200,14 @@ def check_unique_rows(tracks: pd.DataFrame, path: Path) -> None:
     repeated = np.flatnonzero(tracks.duplicated(["frame", "id"], keep="first").to_numpy())
     if len(repeated):
         row = tracks.iloc[repeated[0]]
-        first = np.flatnonzero(((tracks["frame"] == row["frame"]) & (tracks["id"] == row["id"])).to_numpy())[0]
+        first = np.flatnonzero(
+            ((tracks["frame"] == row["frame"]) & (tracks["id"] == row["id"])).to_numpy()
+        )[0]
         raise HighDFormatError(
             f"{path}: {len(repeated)} repeated (frame, id) row(s); the first is frame {int(row['frame'])}, id "
             f"{int(row['id'])} at line {repeated[0] + 2}, already given at line {first + 2}; keep one row per "
-            "vehicle and frame")
+            "vehicle and frame"
+        )
 
 
 def read_recording(folder: str | Path, index: int) -> HighDRecording:
@@ -137,22 +218,35 @@ def read_recording(folder: str | Path, index: int) -> HighDRecording:
     meta = _read_csv(files["tracksMeta"], "tracksMeta")
     recording = _read_csv(files["recordingMeta"], "recordingMeta")
     if len(recording) != 1:
-        raise HighDFormatError(f"{files['recordingMeta']}: expected one row, found {len(recording)}")
+        raise HighDFormatError(
+            f"{files['recordingMeta']}: expected one row, found {len(recording)}"
+        )
     unknown = set(tracks["id"].unique()) - set(meta["id"])
     if unknown:
-        raise HighDFormatError(f"{files['tracks']}: ids {sorted(unknown)[:5]} have no row in {files['tracksMeta'].name}")
+        raise HighDFormatError(
+            f"{files['tracks']}: ids {sorted(unknown)[:5]} have no row in {files['tracksMeta'].name}"
+        )
     bad_direction = ~meta["drivingDirection"].isin([1, 2])
     if bad_direction.any():
         raise HighDFormatError(f"{files['tracksMeta']}: column drivingDirection must be 1 or 2")
     return HighDRecording(index, tracks, meta, recording.iloc[0])
 
 
-def write_recording(folder: str | Path, index: int, tracks: pd.DataFrame, tracks_meta: pd.DataFrame,
-                    recording_meta: dict) -> dict[str, Path]:
+def write_recording(
+    folder: str | Path,
+    index: int,
+    tracks: pd.DataFrame,
+    tracks_meta: pd.DataFrame,
+    recording_meta: dict,
+) -> dict[str, Path]:
     """Write the three CSV files (columns in HighD's order, extra columns after them)."""
     files = recording_files(Path(folder), index)
     ordered = lambda df, cols: df[[*cols, *[c for c in df.columns if c not in cols]]]  # noqa: E731
     ordered(tracks, TRACKS_COLUMNS).to_csv(files["tracks"], index=False, float_format="%.3f")
-    ordered(tracks_meta, TRACKS_META_COLUMNS).to_csv(files["tracksMeta"], index=False, float_format="%.4f")
-    pd.DataFrame([recording_meta])[list(RECORDING_META_COLUMNS)].to_csv(files["recordingMeta"], index=False)
+    ordered(tracks_meta, TRACKS_META_COLUMNS).to_csv(
+        files["tracksMeta"], index=False, float_format="%.4f"
+    )
+    pd.DataFrame([recording_meta])[list(RECORDING_META_COLUMNS)].to_csv(
+        files["recordingMeta"], index=False
+    )
     return files

@@ -43,7 +43,9 @@ class GoalImageSettings:
         if self.image_size < 8:
             raise ValueError(f"image_size must be >= 8 pixels, got {self.image_size}")
         if not 0 < self.target_radius < 0.25:
-            raise ValueError(f"target_radius must be in (0, 0.25) of the image side, got {self.target_radius}")
+            raise ValueError(
+                f"target_radius must be in (0, 0.25) of the image side, got {self.target_radius}"
+            )
         if self.min_separation < 2 * self.target_radius:
             raise ValueError(
                 f"min_separation ({self.min_separation}) must be >= 2 * target_radius ({2 * self.target_radius}) "
@@ -54,7 +56,9 @@ class GoalImageSettings:
         return asdict(self)
 
 
-def sample_positions(rng: np.random.Generator, settings: GoalImageSettings, count: int) -> np.ndarray:
+def sample_positions(
+    rng: np.random.Generator, settings: GoalImageSettings, count: int
+) -> np.ndarray:
     """``[count, K, 2]`` target centres inside the image and at least ``min_separation`` apart
     (rejection sampling, vectorised over candidate images)."""
     k, r = settings.num_targets, settings.target_radius
@@ -74,7 +78,9 @@ def sample_positions(rng: np.random.Generator, settings: GoalImageSettings, coun
     return np.concatenate(accepted)
 
 
-def render(positions: np.ndarray, settings: GoalImageSettings, rng: np.random.Generator) -> np.ndarray:
+def render(
+    positions: np.ndarray, settings: GoalImageSettings, rng: np.random.Generator
+) -> np.ndarray:
     """Draw discs at ``positions [S, K, 2]`` -> uint8 images ``[S, H, W, 3]``."""
     size = settings.image_size
     centres = (np.arange(size) + 0.5) / size
@@ -87,7 +93,9 @@ def render(positions: np.ndarray, settings: GoalImageSettings, rng: np.random.Ge
     return (np.clip(image, 0.0, 1.0) * 255).round().astype(np.uint8)
 
 
-def generate(settings: GoalImageSettings, count: int, seed: int, chunk: int = 2048, desc: str = "") -> dict[str, np.ndarray]:
+def generate(
+    settings: GoalImageSettings, count: int, seed: int, chunk: int = 2048, desc: str = ""
+) -> dict[str, np.ndarray]:
     """A split of ``count`` examples: ``images`` uint8 [S,H,W,3], ``targets`` float32 [S,K,2],
     ``label_index`` int64 [S] and ``labels`` float32 [S,2] (= targets[s, label_index[s]])."""
     settings.validate()
@@ -95,7 +103,12 @@ def generate(settings: GoalImageSettings, count: int, seed: int, chunk: int = 20
     positions = sample_positions(rng, settings, count)
     label_index = rng.integers(0, settings.num_targets, size=count)
     images = np.empty((count, settings.image_size, settings.image_size, 3), dtype=np.uint8)
-    for start in tqdm(range(0, count, chunk), desc=desc or "rendering goal images", leave=False, disable=count <= chunk):
+    for start in tqdm(
+        range(0, count, chunk),
+        desc=desc or "rendering goal images",
+        leave=False,
+        disable=count <= chunk,
+    ):
         images[start : start + chunk] = render(positions[start : start + chunk], settings, rng)
     targets = positions.astype(np.float32)
     return {

@@ -61,7 +61,9 @@ class TrafficSettings:
         }
         bad = [name for name, ok in checks.items() if not ok]
         if bad:
-            raise ValueError(f"traffic settings out of range: {', '.join(f'{b}={getattr(self, b)}' for b in bad)}")
+            raise ValueError(
+                f"traffic settings out of range: {', '.join(f'{b}={getattr(self, b)}' for b in bad)}"
+            )
 
 
 @dataclass
@@ -93,9 +95,13 @@ class Recording:
 FRAME_COLUMNS = ("frame", "id", "x", "y", "vx", "vy", "lane", "preceding", "gap")
 
 
-def _draw_style(rng: np.random.Generator, ranges: DriverStyleRanges, truck: bool) -> dict[str, float]:
+def _draw_style(
+    rng: np.random.Generator, ranges: DriverStyleRanges, truck: bool
+) -> dict[str, float]:
     return {
-        "desired_speed": float(rng.uniform(*(ranges.truck_speed if truck else ranges.desired_speed))),
+        "desired_speed": float(
+            rng.uniform(*(ranges.truck_speed if truck else ranges.desired_speed))
+        ),
         "time_headway": float(rng.uniform(*ranges.time_headway)),
         "politeness": float(rng.uniform(*ranges.politeness)),
         "lane_change_gain": float(rng.uniform(*ranges.lane_change_gain)),
@@ -116,17 +122,32 @@ class HighwaySection:
         end = settings.section_length + 200.0  # the road goes on past the recorded section
         for lane in range(settings.lanes):
             y = lane * settings.lane_width
-            lines = (LineType.CONTINUOUS_LINE if lane == 0 else LineType.STRIPED,
-                     LineType.CONTINUOUS_LINE if lane == settings.lanes - 1 else LineType.NONE)
-            network.add_lane("0", "1", StraightLane([0.0, y], [end, y], width=settings.lane_width,
-                                                    line_types=lines, speed_limit=settings.speed_limit))
+            lines = (
+                LineType.CONTINUOUS_LINE if lane == 0 else LineType.STRIPED,
+                LineType.CONTINUOUS_LINE if lane == settings.lanes - 1 else LineType.NONE,
+            )
+            network.add_lane(
+                "0",
+                "1",
+                StraightLane(
+                    [0.0, y],
+                    [end, y],
+                    width=settings.lane_width,
+                    line_types=lines,
+                    speed_limit=settings.speed_limit,
+                ),
+            )
         # highway-env's own randomness (IDM's delta, MOBIL timers) from a seeded RandomState
-        self.road = Road(network=network, np_random=np.random.RandomState(seed), record_history=False)
+        self.road = Road(
+            network=network, np_random=np.random.RandomState(seed), record_history=False
+        )
         self.dt = 1.0 / settings.frame_rate
         self.time = 0.0
         self.next_id = 1
         self.records: dict[int, VehicleRecord] = {}
-        self.pending: list[list[float]] = [[] for _ in range(settings.lanes)]  # arrival times waiting per lane
+        self.pending: list[list[float]] = [
+            [] for _ in range(settings.lanes)
+        ]  # arrival times waiting per lane
         self.next_arrival = self._interarrival()
 
     def _interarrival(self) -> float:
@@ -156,8 +177,14 @@ class HighwaySection:
             return False
         speed = min(style["desired_speed"], leader_speed) * float(self.rng.uniform(0.9, 1.0))
         lane_obj = self.road.network.get_lane(("0", "1", lane))
-        vehicle = IDMVehicle(self.road, lane_obj.position(length / 2, 0.0), heading=lane_obj.heading_at(0.0),
-                             speed=speed, target_lane_index=("0", "1", lane), target_speed=style["desired_speed"])
+        vehicle = IDMVehicle(
+            self.road,
+            lane_obj.position(length / 2, 0.0),
+            heading=lane_obj.heading_at(0.0),
+            speed=speed,
+            target_lane_index=("0", "1", lane),
+            target_speed=style["desired_speed"],
+        )
         vehicle.LENGTH, vehicle.WIDTH = length, width  # instance attributes: per-vehicle size
         vehicle.TIME_WANTED = style["time_headway"]
         vehicle.DISTANCE_WANTED = 2.0 + length
@@ -200,9 +227,23 @@ class HighwaySection:
         rows = []
         for v in self.road.vehicles:
             front, _ = self.road.neighbour_vehicles(v)
-            gap = v.lane_distance_to(front) - (v.LENGTH + front.LENGTH) / 2 if front is not None else 0.0
-            rows.append((frame, v.intentlab_id, v.position[0], v.position[1], *v.velocity, v.lane_index[2],
-                         front.intentlab_id if front is not None else 0, gap))
+            gap = (
+                v.lane_distance_to(front) - (v.LENGTH + front.LENGTH) / 2
+                if front is not None
+                else 0.0
+            )
+            rows.append(
+                (
+                    frame,
+                    v.intentlab_id,
+                    v.position[0],
+                    v.position[1],
+                    *v.velocity,
+                    v.lane_index[2],
+                    front.intentlab_id if front is not None else 0,
+                    gap,
+                )
+            )
         return np.asarray(rows, dtype=np.float64).reshape(-1, len(FRAME_COLUMNS))
 
 
@@ -212,7 +253,12 @@ def simulate_recording(settings: TrafficSettings, seed: int, progress: bool = Tr
     warmup_steps = int(round(settings.warmup * settings.frame_rate))
     steps = int(round(settings.duration * settings.frame_rate))
     rows, alive = [], []
-    bar = tqdm(total=warmup_steps + steps, desc=f"traffic recording (seed {seed})", unit="frame", disable=not progress)
+    bar = tqdm(
+        total=warmup_steps + steps,
+        desc=f"traffic recording (seed {seed})",
+        unit="frame",
+        disable=not progress,
+    )
     for _ in range(warmup_steps):
         section.step()
         bar.update()
@@ -226,4 +272,6 @@ def simulate_recording(settings: TrafficSettings, seed: int, progress: bool = Tr
     frames = np.concatenate(rows) if rows else np.zeros((0, len(FRAME_COLUMNS)))
     seen = set(frames[:, 1].astype(int).tolist())
     vehicles = {i: r for i, r in section.records.items() if i in seen}
-    return Recording(frames=frames, vehicles=vehicles, settings=settings, alive_per_frame=np.asarray(alive))
+    return Recording(
+        frames=frames, vehicles=vehicles, settings=settings, alive_per_frame=np.asarray(alive)
+    )

@@ -28,7 +28,10 @@ class PushPolicySettings:
     velocity_noise: float = 0.1  # std of the per-frame jitter added to the desired velocity
     push_height: tuple[float, float] = (0.005, 0.015)  # fingertip height while pushing, metres
     approach_offset: float = 0.04  # approach point: this far behind the object's footprint, metres
-    push_through: tuple[float, float] = (0.03, 0.1)  # distance driven past the object's centre, metres
+    push_through: tuple[float, float] = (
+        0.03,
+        0.1,
+    )  # distance driven past the object's centre, metres
     max_push_turn: float = 1.0  # radians between the pusher->object line and the push direction
     waypoint_tolerance: float = 0.015  # metres
     max_segment_frames: int = 25
@@ -38,8 +41,14 @@ class PushPolicySettings:
 class PushPolicy:
     """Stateful policy for one episode at a time: :meth:`reset`, then :meth:`act` every frame."""
 
-    def __init__(self, settings: PushPolicySettings, action_scale: float, workspace: tuple[float, float],
-                 tip_height: tuple[float, float], rng: np.random.Generator) -> None:
+    def __init__(
+        self,
+        settings: PushPolicySettings,
+        action_scale: float,
+        workspace: tuple[float, float],
+        tip_height: tuple[float, float],
+        rng: np.random.Generator,
+    ) -> None:
         self.settings, self.action_scale, self.rng = settings, action_scale, rng
         self.workspace, self.tip_height = np.asarray(workspace, dtype=np.float64), tip_height
         self.reset()
@@ -59,7 +68,9 @@ class PushPolicy:
             k = rng.integers(len(objects))
             centre = objects[k, :2]
             towards = centre - tip[:2]
-            angle = np.arctan2(towards[1], towards[0]) + rng.uniform(-s.max_push_turn, s.max_push_turn)
+            angle = np.arctan2(towards[1], towards[0]) + rng.uniform(
+                -s.max_push_turn, s.max_push_turn
+            )
             direction = np.array([np.cos(angle), np.sin(angle)])
             z = rng.uniform(*s.push_height)
             approach = centre - direction * (radii[k] + s.approach_offset)

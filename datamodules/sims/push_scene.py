@@ -49,13 +49,30 @@ SLOT_NAMES = tuple(OBJECT_SLOTS)
 PUSHER_LABEL = len(SLOT_NAMES) + 1  # the pusher's label in the segmentation ground truth
 
 # RGB palettes: neither contains the pusher's greys and blacks or the table's colours
-FULL_PALETTE = np.array([
-    (0.85, 0.15, 0.12), (0.1, 0.35, 0.85), (0.15, 0.65, 0.2), (0.95, 0.8, 0.1), (0.6, 0.2, 0.75),
-    (0.1, 0.75, 0.8), (0.95, 0.45, 0.1), (0.95, 0.5, 0.7), (0.45, 0.8, 0.35), (0.2, 0.2, 0.55),
-])
-SIMPLE_PALETTE = np.array([
-    (0.9, 0.1, 0.1), (0.1, 0.3, 0.95), (0.1, 0.8, 0.15), (0.95, 0.85, 0.05), (0.85, 0.1, 0.85), (0.05, 0.85, 0.9),
-])
+FULL_PALETTE = np.array(
+    [
+        (0.85, 0.15, 0.12),
+        (0.1, 0.35, 0.85),
+        (0.15, 0.65, 0.2),
+        (0.95, 0.8, 0.1),
+        (0.6, 0.2, 0.75),
+        (0.1, 0.75, 0.8),
+        (0.95, 0.45, 0.1),
+        (0.95, 0.5, 0.7),
+        (0.45, 0.8, 0.35),
+        (0.2, 0.2, 0.55),
+    ]
+)
+SIMPLE_PALETTE = np.array(
+    [
+        (0.9, 0.1, 0.1),
+        (0.1, 0.3, 0.95),
+        (0.1, 0.8, 0.15),
+        (0.95, 0.85, 0.05),
+        (0.85, 0.1, 0.85),
+        (0.05, 0.85, 0.9),
+    ]
+)
 
 TABLE_HALF = 0.34  # table top half extent (x and y); the rim stands on its edge
 RIM_HEIGHT = 0.025
@@ -86,16 +103,22 @@ class PushSceneSettings:
     settle_time: float = 0.1  # seconds of physics before the first frame (objects come to rest)
     camera_lookat: tuple[float, float, float] | None = None  # full: (0, 0.05, 0); simple: (0, 0, 0)
     camera_distance: float | None = None  # full: 0.6; simple: 0.5 (closer, steeper: larger objects)
-    camera_elevation: float | None = None  # degrees; full: -55 (BAIR-like oblique view); simple: -75
+    camera_elevation: float | None = (
+        None  # degrees; full: -55 (BAIR-like oblique view); simple: -75
+    )
     camera_azimuth: float = 90.0
 
     @property
     def camera(self) -> tuple[tuple[float, float, float], float, float]:
         """(lookat, distance, elevation) with the variant's defaults where unset."""
-        lookat, distance, elevation = ((0.0, 0.0, 0.0), 0.5, -75.0) if self.simple else ((0.0, 0.05, 0.0), 0.6, -55.0)
-        return (tuple(self.camera_lookat) if self.camera_lookat is not None else lookat,
-                self.camera_distance if self.camera_distance is not None else distance,
-                self.camera_elevation if self.camera_elevation is not None else elevation)
+        lookat, distance, elevation = (
+            ((0.0, 0.0, 0.0), 0.5, -75.0) if self.simple else ((0.0, 0.05, 0.0), 0.6, -55.0)
+        )
+        return (
+            tuple(self.camera_lookat) if self.camera_lookat is not None else lookat,
+            self.camera_distance if self.camera_distance is not None else distance,
+            self.camera_elevation if self.camera_elevation is not None else elevation,
+        )
 
     @property
     def object_count_range(self) -> tuple[int, int]:
@@ -136,7 +159,9 @@ def pusher_geometry(simple: bool) -> PusherGeometry:
     return PusherGeometry(0.009, (0.03, 0.012, 0.006), (0.005, 0.011, 0.018), 0.01, 0.016)
 
 
-def executed_action(commanded: np.ndarray, noise_std: float, rng: np.random.Generator) -> np.ndarray:
+def executed_action(
+    commanded: np.ndarray, noise_std: float, rng: np.random.Generator
+) -> np.ndarray:
     """The action the scene executes: ``commanded + N(0, noise_std^2)`` per component."""
     commanded = np.asarray(commanded, dtype=np.float64)
     if noise_std <= 0:
@@ -164,19 +189,26 @@ def scene_xml(settings: PushSceneSettings) -> str:
   <asset>
     <texture name="table" type="2d" builtin="checker" rgb1="0.78 0.66 0.5" rgb2="0.72 0.6 0.45" width="64" height="64"/>
     <material name="table" texture="table" texrepeat="6 6" specular="0" shininess="0"/>
-    <texture name="floor" type="2d" builtin="checker" rgb1="0.32 0.36 0.42" rgb2="0.28 0.31 0.36" width="64" height="64"/>
+    <texture name="floor" type="2d" builtin="checker" rgb1="0.32 0.36 0.42" rgb2="0.28 0.31 0.36"
+             width="64" height="64"/>
     <material name="floor" texture="floor" texrepeat="8 8" specular="0"/>
   </asset>"""
         table_material = 'material="table"'
         floor_material = 'material="floor"'
     h = TABLE_HALF
     rim = []
-    for i, (pos, size) in enumerate([
-        ((0, h, RIM_HEIGHT / 2), (h, 0.008, RIM_HEIGHT / 2)), ((0, -h, RIM_HEIGHT / 2), (h, 0.008, RIM_HEIGHT / 2)),
-        ((h, 0, RIM_HEIGHT / 2), (0.008, h, RIM_HEIGHT / 2)), ((-h, 0, RIM_HEIGHT / 2), (0.008, h, RIM_HEIGHT / 2)),
-    ]):
-        rim.append(f'<geom name="rim{i}" type="box" pos="{_fmt(pos)}" size="{_fmt(size)}" rgba="{_fmt(rim_rgb)} 1"'
-                   ' contype="1" conaffinity="1"/>')
+    for i, (pos, size) in enumerate(
+        [
+            ((0, h, RIM_HEIGHT / 2), (h, 0.008, RIM_HEIGHT / 2)),
+            ((0, -h, RIM_HEIGHT / 2), (h, 0.008, RIM_HEIGHT / 2)),
+            ((h, 0, RIM_HEIGHT / 2), (0.008, h, RIM_HEIGHT / 2)),
+            ((-h, 0, RIM_HEIGHT / 2), (0.008, h, RIM_HEIGHT / 2)),
+        ]
+    ):
+        rim.append(
+            f'<geom name="rim{i}" type="box" pos="{_fmt(pos)}" size="{_fmt(size)}" rgba="{_fmt(rim_rgb)} 1"'
+            ' contype="1" conaffinity="1"/>'
+        )
     objects = []
     for i, name in enumerate(SLOT_NAMES):
         kind, size, euler, _ = OBJECT_SLOTS[name]
@@ -215,8 +247,8 @@ def scene_xml(settings: PushSceneSettings) -> str:
     <geom name="floor" type="plane" pos="0 0 -0.6" size="4 4 0.1" {floor_material} contype="0" conaffinity="0"/>
     <geom name="table" type="box" pos="0 0 -0.02" size="{h:g} {h:g} 0.02" {table_material}
           contype="1" conaffinity="1"/>
-    {''.join(rim)}
-    {''.join(objects)}
+    {"".join(rim)}
+    {"".join(objects)}
     <body name="pusher_target" mocap="true" pos="0 0 0.3"/>
     <body name="pusher" pos="0 0 0.3" gravcomp="1">
       <freejoint name="pusher"/>
@@ -224,7 +256,7 @@ def scene_xml(settings: PushSceneSettings) -> str:
       <geom type="box" size="{_fmt(g.palm)}" rgba="{_fmt(hand_rgb)} 1" contype="2" conaffinity="0"/>
       <geom type="capsule" fromto="0 0 {g.palm[2]:g} 0 0 0.5" size="{g.rod_radius:g}" rgba="{_fmt(rod_rgb)} 1"
             contype="2" conaffinity="0"/>
-      {''.join(fingers)}
+      {"".join(fingers)}
     </body>
   </worldbody>
   <equality><weld body1="pusher_target" body2="pusher" solref="0.02 1"/></equality>
@@ -261,8 +293,12 @@ class PushScene:
         self._pusher_body = body("pusher")
         self._pusher_qpos = self.model.jnt_qposadr[self.model.body_jntadr[self._pusher_body]]
         self._slot_body = np.array([body(n) for n in SLOT_NAMES])
-        self._slot_geom = np.array([mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_GEOM, n) for n in SLOT_NAMES])
-        self._slot_qpos = np.array([self.model.jnt_qposadr[self.model.body_jntadr[b]] for b in self._slot_body])
+        self._slot_geom = np.array(
+            [mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_GEOM, n) for n in SLOT_NAMES]
+        )
+        self._slot_qpos = np.array(
+            [self.model.jnt_qposadr[self.model.body_jntadr[b]] for b in self._slot_body]
+        )
         self._base = {
             "size": self.model.geom_size[self._slot_geom].copy(),
             "rbound": self.model.geom_rbound[self._slot_geom].copy(),
@@ -272,8 +308,12 @@ class PushScene:
             "half_extents": np.array([OBJECT_SLOTS[n][3] for n in SLOT_NAMES]),
         }
         m = self.model
-        self._base["bvh_nodes"] = [slice(m.body_bvhadr[b], m.body_bvhadr[b] + m.body_bvhnum[b]) for b in self._slot_body]
-        self._base["bvh_aabb"] = {b: m.bvh_aabb[n].copy() for b, n in zip(self._slot_body, self._base["bvh_nodes"])}
+        self._base["bvh_nodes"] = [
+            slice(m.body_bvhadr[b], m.body_bvhadr[b] + m.body_bvhnum[b]) for b in self._slot_body
+        ]
+        self._base["bvh_aabb"] = {
+            b: m.bvh_aabb[n].copy() for b, n in zip(self._slot_body, self._base["bvh_nodes"])
+        }
         self.active = np.zeros(0, dtype=np.int64)  # slot indices of this episode's objects
         self.scales = np.ones(len(SLOT_NAMES))
         self.segment_labels = self._segment_labels()
@@ -297,7 +337,9 @@ class PushScene:
         xy, yaw = self._sample_placements(rng, active, scales[active])
         start_xy = rng.uniform(-np.asarray(s.workspace), s.workspace)
         tallest = 2 * (self._base["half_extents"][active, 2] * scales[active]).max()
-        start_z = min(max(rng.uniform(*s.start_height), tallest + 0.01), s.tip_height[1])  # above every object
+        start_z = min(
+            max(rng.uniform(*s.start_height), tallest + 0.01), s.tip_height[1]
+        )  # above every object
 
         self._apply_scales(scales)
         live = np.isin(np.arange(len(SLOT_NAMES)), active)
@@ -307,17 +349,23 @@ class PushScene:
         m.geom_conaffinity[geoms] = m.body_conaffinity[bodies] = np.where(live, 3, 0)
         m.body_gravcomp[bodies] = np.where(live, 0.0, 1.0)  # parked slots float still
         self.model.geom_rgba[self._slot_geom[active], :3] = colours
-        mujoco.mj_setConst(self.model, self.data)  # masses changed; this also resets the state to qpos0
+        mujoco.mj_setConst(
+            self.model, self.data
+        )  # masses changed; this also resets the state to qpos0
         mujoco.mj_resetData(self.model, self.data)
         for k, slot in enumerate(active):
             adr = self._slot_qpos[slot]
             rest = self._base["half_extents"][slot, 2] * scales[slot]
-            self.data.qpos[adr:adr + 3] = (xy[k, 0], xy[k, 1], rest + 0.001)
-            self.data.qpos[adr + 3:adr + 7] = (np.cos(yaw[k] / 2), 0, 0, np.sin(yaw[k] / 2))
+            self.data.qpos[adr : adr + 3] = (xy[k, 0], xy[k, 1], rest + 0.001)
+            self.data.qpos[adr + 3 : adr + 7] = (np.cos(yaw[k] / 2), 0, 0, np.sin(yaw[k] / 2))
         self.active, self.scales = active, scales
         start_tip = np.array([start_xy[0], start_xy[1], start_z])
         self.set_target(start_tip)
-        self.data.qpos[self._pusher_qpos:self._pusher_qpos + 3] = start_tip + (0.0, 0.0, self.geometry.tip_offset)
+        self.data.qpos[self._pusher_qpos : self._pusher_qpos + 3] = start_tip + (
+            0.0,
+            0.0,
+            self.geometry.tip_offset,
+        )
         self.data.ctrl[:] = 0.0
         mujoco.mj_forward(self.model, self.data)
         for _ in range(int(round(s.settle_time / s.timestep))):
@@ -328,7 +376,7 @@ class PushScene:
         self.model.geom_size[geoms] = b["size"] * scales[:, None]
         self.model.geom_rbound[geoms] = b["rbound"] * scales
         self.model.geom_aabb[geoms] = b["aabb"] * scales[:, None]
-        self.model.body_mass[bodies] = b["mass"] * scales ** 3
+        self.model.body_mass[bodies] = b["mass"] * scales**3
         self.model.body_inertia[bodies] = b["inertia"] * scales[:, None] ** 5
         for body, nodes, scale in zip(bodies, b["bvh_nodes"], scales):
             self.model.bvh_aabb[nodes] = b["bvh_aabb"][body] * scale
@@ -343,7 +391,9 @@ class PushScene:
             if len(slots) == 1 or (gap + 1e3 * np.eye(len(slots))).min() >= 0.01:
                 break
         else:
-            raise ValueError("could not place the objects; use fewer or smaller objects or a larger object_area")
+            raise ValueError(
+                "could not place the objects; use fewer or smaller objects or a larger object_area"
+            )
         return xy, rng.uniform(-np.pi, np.pi, size=len(slots))
 
     # -- state -------------------------------------------------------------------------------------
@@ -370,7 +420,7 @@ class PushScene:
 
     def object_positions(self) -> np.ndarray:
         """Centres [K, 3] of this episode's objects (in slot order)."""
-        return np.stack([self.data.qpos[a:a + 3] for a in self._slot_qpos[self.active]]).copy()
+        return np.stack([self.data.qpos[a : a + 3] for a in self._slot_qpos[self.active]]).copy()
 
     def object_radii(self) -> np.ndarray:
         """Footprint radii [K] (metres) of this episode's objects."""
@@ -383,7 +433,9 @@ class PushScene:
         action = np.asarray(action, dtype=np.float64)
         start = self.target.copy()
         target = self.clip_tip(start + action[:3] * s.action_scale)
-        self.data.ctrl[:] = (np.clip(action[3], -1.0, 1.0) + 1.0) / 2.0 * self.geometry.finger_travel
+        self.data.ctrl[:] = (
+            (np.clip(action[3], -1.0, 1.0) + 1.0) / 2.0 * self.geometry.finger_travel
+        )
         for k in range(1, s.substeps + 1):
             self.set_target(start + (target - start) * (k / s.substeps))
             mujoco.mj_step(self.model, self.data)

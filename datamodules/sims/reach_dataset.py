@@ -19,11 +19,14 @@ from tqdm.auto import tqdm
 from datamodules.sims.reach_demonstrator import DemonstratorSettings, demonstrate
 from datamodules.sims.reach_scene import ReachScene, ReachSceneSettings, sample_task, scene_xml
 
+GENERATOR_VERSION = (
+    4  # bump when the demonstrator's or the generator's code changes what they record
+)
 
-GENERATOR_VERSION = 4  # bump when the demonstrator's or the generator's code changes what they record
 
-
-def generation_settings(scene: ReachSceneSettings, demo: DemonstratorSettings, num_configs: int, seed: int) -> dict:
+def generation_settings(
+    scene: ReachSceneSettings, demo: DemonstratorSettings, num_configs: int, seed: int
+) -> dict:
     """Everything the arrays depend on: the cache key. The MJCF's hash covers scene edits that no
     setting names (colours, sizes, lights)."""
     return {
@@ -37,7 +40,10 @@ def generation_settings(scene: ReachSceneSettings, demo: DemonstratorSettings, n
 
 
 def generate_reach_dataset(
-    scene_settings: ReachSceneSettings, demo_settings: DemonstratorSettings, num_configs: int, seed: int,
+    scene_settings: ReachSceneSettings,
+    demo_settings: DemonstratorSettings,
+    num_configs: int,
+    seed: int,
     progress: bool = True,
 ) -> dict[str, np.ndarray]:
     rng = np.random.default_rng(seed)
@@ -47,7 +53,9 @@ def generate_reach_dataset(
     object_xy, start_pos, targets = [], [], []
     offset = 0
     try:
-        for c in tqdm(range(num_configs), desc="reach demonstrations", unit="config", disable=not progress):
+        for c in tqdm(
+            range(num_configs), desc="reach demonstrations", unit="config", disable=not progress
+        ):
             task = sample_task(rng, scene_settings)
             object_xy.append(task.object_xy)
             start_pos.append(task.start)

@@ -35,10 +35,14 @@ class DemonstratorSettings:
     speed: tuple[float, float] = (0.015, 0.017)  # cruise speed along the path, metres per step
     bend: tuple[float, float] = (-0.05, 0.05)  # sideways via-point offset, fraction of the distance
     lift: tuple[float, float] = (0.0, 0.03)  # upward via-point offset, fraction of the distance
-    approach_gain: float = 0.5  # speed near the goal: approach_gain * remaining distance + min_speed
+    approach_gain: float = (
+        0.5  # speed near the goal: approach_gain * remaining distance + min_speed
+    )
     min_speed: float = 0.004
     noise: float = 0.0005  # std of the per-step Gaussian jitter of the command, metres
-    execution_noise: float = 0.003  # std of the per-axis error between command and executed step, metres
+    execution_noise: float = (
+        0.003  # std of the per-axis error between command and executed step, metres
+    )
     tolerance: float = 0.015  # success radius around the target point
     max_steps: int = 120
     hold_steps: int = 8  # recorded steps at the goal after arriving
@@ -62,8 +66,14 @@ class BentPath:
     """A quadratic Bezier curve from ``start`` to ``goal`` through a randomly displaced via-point,
     sampled densely and parameterised by arc length."""
 
-    def __init__(self, start: np.ndarray, goal: np.ndarray, rng: np.random.Generator, settings: DemonstratorSettings,
-                 samples: int = 200) -> None:
+    def __init__(
+        self,
+        start: np.ndarray,
+        goal: np.ndarray,
+        rng: np.random.Generator,
+        settings: DemonstratorSettings,
+        samples: int = 200,
+    ) -> None:
         delta = goal - start
         distance = float(np.linalg.norm(delta))
         side = np.array([-delta[1], delta[0], 0.0])
@@ -72,7 +82,9 @@ class BentPath:
         via[2] += rng.uniform(*settings.lift) * distance
         s = np.linspace(0.0, 1.0, samples)[:, None]
         self.points = (1 - s) ** 2 * start + 2 * (1 - s) * s * via + s**2 * goal
-        self.arc = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(self.points, axis=0), axis=1))])
+        self.arc = np.concatenate(
+            [[0.0], np.cumsum(np.linalg.norm(np.diff(self.points, axis=0), axis=1))]
+        )
 
     @property
     def length(self) -> float:
@@ -83,7 +95,11 @@ class BentPath:
 
 
 def demonstrate(
-    scene: ReachScene, task: TaskConfig, target_index: int, rng: np.random.Generator, settings: DemonstratorSettings
+    scene: ReachScene,
+    task: TaskConfig,
+    target_index: int,
+    rng: np.random.Generator,
+    settings: DemonstratorSettings,
 ) -> Demonstration:
     """Record one demonstration towards object ``target_index`` of ``task``."""
     goal = task.targets(scene.settings)[target_index]
@@ -95,14 +111,19 @@ def demonstrate(
     held = 0
     for _ in range(settings.max_steps + settings.hold_steps):
         arrived = np.linalg.norm(position - goal) <= settings.tolerance
-        if held >= settings.hold_steps and arrived:  # held long enough, and ends inside the tolerance
+        if (
+            held >= settings.hold_steps and arrived
+        ):  # held long enough, and ends inside the tolerance
             break
         if arrived or held:  # holding: servo on the goal
             u = settings.hold_gain * (goal - position) + rng.normal(0.0, settings.noise, size=3)
             held += 1
         else:
             remaining = path.length - travelled
-            travelled = min(path.length, travelled + min(cruise, settings.approach_gain * remaining + settings.min_speed))
+            travelled = min(
+                path.length,
+                travelled + min(cruise, settings.approach_gain * remaining + settings.min_speed),
+            )
             u = path.at(travelled) - position + rng.normal(0.0, settings.noise, size=3)
         u = np.clip(u, -scene.settings.max_step, scene.settings.max_step)
         images.append(scene.render())

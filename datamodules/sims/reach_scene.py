@@ -67,7 +67,9 @@ def sample_task(rng: np.random.Generator, settings: ReachSceneSettings) -> TaskC
         if d.min() >= settings.min_object_distance:
             break
     else:
-        raise ValueError("could not place the objects; lower min_object_distance or enlarge the workspace")
+        raise ValueError(
+            "could not place the objects; lower min_object_distance or enlarge the workspace"
+        )
     start = np.array([*rng.uniform((-wx, -wy), (wx, wy)), rng.uniform(*settings.start_height)])
     return TaskConfig(object_xy=xy, start=start)
 
@@ -94,7 +96,7 @@ def scene_xml(settings: ReachSceneSettings) -> str:
     <light pos="0 -0.3 1.2" dir="0 0.2 -1" diffuse="0.5 0.5 0.5" castshadow="false"/>
     <geom name="bench" type="box" pos="0 0 -0.02" size="0.7 0.6 0.02" rgba="0.33 0.33 0.35 1"
           contype="0" conaffinity="0"/>
-    {''.join(objects)}
+    {"".join(objects)}
     <body name="end_effector" mocap="true" pos="0 0 0.2">
       <geom type="sphere" size="0.018" rgba="0.2 0.2 0.2 1" contype="0" conaffinity="0"/>
       <geom type="capsule" fromto="0 0 0.018 0 0 0.12" size="0.008" rgba="0.6 0.6 0.6 1"
@@ -125,7 +127,9 @@ class ReachScene:
         self.camera.elevation = self.settings.camera_elevation
         self.camera.azimuth = self.settings.camera_azimuth
         self._mocap = {
-            name: self.model.body_mocapid[mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_BODY, name)]
+            name: self.model.body_mocapid[
+                mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_BODY, name)
+            ]
             for name in (*OBJECT_NAMES, "end_effector")
         }
         self.task: TaskConfig | None = None

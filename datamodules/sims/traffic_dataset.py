@@ -18,11 +18,17 @@ def generation_settings(settings: TrafficSettings, seed: int) -> dict:
     """Everything the files depend on: the cache key."""
     import highway_env
 
-    return {"traffic": asdict(settings), "seed": seed, "generator_version": GENERATOR_VERSION,
-            "highway_env": getattr(highway_env, "__version__", "unknown")}
+    return {
+        "traffic": asdict(settings),
+        "seed": seed,
+        "generator_version": GENERATOR_VERSION,
+        "highway_env": getattr(highway_env, "__version__", "unknown"),
+    }
 
 
-def write_traffic_recordings(settings: TrafficSettings, seed: int, folder: Path, progress: bool = True) -> None:
+def write_traffic_recordings(
+    settings: TrafficSettings, seed: int, folder: Path, progress: bool = True
+) -> None:
     """Recording k (from 1, as HighD) is simulated with seed ``seed * 1000 + k``."""
     for k in range(1, settings.recordings + 1):
         recording = simulate_recording(settings, seed * 1000 + k, progress=progress)

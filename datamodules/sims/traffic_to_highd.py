@@ -17,7 +17,9 @@ TOP_MARKING = 10.0  # y of the uppermost lane marking in the written files, metr
 FIRST_LANE_ID = 2
 
 
-def _side_neighbours(x: np.ndarray, half_length: np.ndarray, lane: np.ndarray, ids: np.ndarray, side_lane: int):
+def _side_neighbours(
+    x: np.ndarray, half_length: np.ndarray, lane: np.ndarray, ids: np.ndarray, side_lane: int
+):
     """For every vehicle of one frame: (preceding, alongside, following) ids in ``lane + side_lane`` (0 = none).
 
     Alongside: overlapping longitudinally; preceding / following: the nearest ahead / behind that do not overlap.
@@ -57,15 +59,21 @@ def highd_tables(recording: Recording, index: int) -> tuple[pd.DataFrame, pd.Dat
     left = np.zeros((len(f), 3), dtype=np.int64)
     right = np.zeros((len(f), 3), dtype=np.int64)
     for _, rows in f.groupby("frame").indices.items():
-        x, half, lane, ids = (f["x"].values[rows], f["length"].values[rows] / 2, f["lane"].values[rows],
-                              f["id"].values[rows])
+        x, half, lane, ids = (
+            f["x"].values[rows],
+            f["length"].values[rows] / 2,
+            f["lane"].values[rows],
+            f["id"].values[rows],
+        )
         same = _side_neighbours(x, half, lane, ids, 0)
         following[rows] = same[:, 2]
         left[rows] = _side_neighbours(x, half, lane, ids, -1)
         right[rows] = _side_neighbours(x, half, lane, ids, +1)
 
     speed_of = dict(zip(zip(f["frame"], f["id"]), f["vx"]))
-    preceding_vx = np.array([speed_of.get((fr, p), 0.0) if p else 0.0 for fr, p in zip(f["frame"], f["preceding"])])
+    preceding_vx = np.array(
+        [speed_of.get((fr, p), 0.0) if p else 0.0 for fr, p in zip(f["frame"], f["preceding"])]
+    )
     has_front = f["preceding"].values > 0
     dhw = np.where(has_front, f["gap"].values, 0.0)
     vx = f["vx"].values
@@ -82,47 +90,79 @@ def highd_tables(recording: Recording, index: int) -> tuple[pd.DataFrame, pd.Dat
             ay[rows] = np.gradient(f["vy"].values[rows]) * s.frame_rate
 
     y_centre = f["y"].values + TOP_MARKING + s.lane_width / 2
-    tracks = pd.DataFrame({
-        "frame": f["frame"], "id": f["id"],
-        "x": f["x"] - f["length"] / 2, "y": y_centre - f["vwidth"] / 2,
-        "width": f["length"], "height": f["vwidth"],
-        "xVelocity": vx, "yVelocity": f["vy"], "xAcceleration": ax, "yAcceleration": ay,
-        "frontSightDistance": s.section_length - (f["x"] + f["length"] / 2),
-        "backSightDistance": f["x"] - f["length"] / 2,
-        "dhw": dhw, "thw": thw, "ttc": ttc, "precedingXVelocity": preceding_vx,
-        "precedingId": f["preceding"], "followingId": following,
-        "leftPrecedingId": left[:, 0], "leftAlongsideId": left[:, 1], "leftFollowingId": left[:, 2],
-        "rightPrecedingId": right[:, 0], "rightAlongsideId": right[:, 1], "rightFollowingId": right[:, 2],
-        "laneId": f["lane"] + FIRST_LANE_ID,
-    })
+    tracks = pd.DataFrame(
+        {
+            "frame": f["frame"],
+            "id": f["id"],
+            "x": f["x"] - f["length"] / 2,
+            "y": y_centre - f["vwidth"] / 2,
+            "width": f["length"],
+            "height": f["vwidth"],
+            "xVelocity": vx,
+            "yVelocity": f["vy"],
+            "xAcceleration": ax,
+            "yAcceleration": ay,
+            "frontSightDistance": s.section_length - (f["x"] + f["length"] / 2),
+            "backSightDistance": f["x"] - f["length"] / 2,
+            "dhw": dhw,
+            "thw": thw,
+            "ttc": ttc,
+            "precedingXVelocity": preceding_vx,
+            "precedingId": f["preceding"],
+            "followingId": following,
+            "leftPrecedingId": left[:, 0],
+            "leftAlongsideId": left[:, 1],
+            "leftFollowingId": left[:, 2],
+            "rightPrecedingId": right[:, 0],
+            "rightAlongsideId": right[:, 1],
+            "rightFollowingId": right[:, 2],
+            "laneId": f["lane"] + FIRST_LANE_ID,
+        }
+    )
 
     meta_rows = []
     for vid, rows in tracks.groupby("id"):
         record = veh[vid]
-        positive = lambda col: rows[col][rows[col] > 0]  # noqa: E731
-        meta_rows.append({
-            "id": vid, "width": record.length, "height": record.width,
-            "initialFrame": int(rows["frame"].min()), "finalFrame": int(rows["frame"].max()),
-            "numFrames": len(rows), "class": "Truck" if record.is_truck else "Car", "drivingDirection": 2,
-            "traveledDistance": float(rows["x"].iloc[-1] - rows["x"].iloc[0]),
-            "minXVelocity": float(rows["xVelocity"].min()), "maxXVelocity": float(rows["xVelocity"].max()),
-            "meanXVelocity": float(rows["xVelocity"].mean()),
-            "minDHW": float(positive("dhw").min()) if len(positive("dhw")) else -1.0,
-            "minTHW": float(positive("thw").min()) if len(positive("thw")) else -1.0,
-            "minTTC": float(positive("ttc").min()) if len(positive("ttc")) else -1.0,
-            "numLaneChanges": int((np.diff(rows["laneId"].values) != 0).sum()),
-            **{STYLE_COLUMNS[k]: v for k, v in record.style.items()},
-            "crashed": int(record.crashed),
-        })
+        positive = lambda col, rows=rows: rows[col][rows[col] > 0]  # noqa: E731
+        meta_rows.append(
+            {
+                "id": vid,
+                "width": record.length,
+                "height": record.width,
+                "initialFrame": int(rows["frame"].min()),
+                "finalFrame": int(rows["frame"].max()),
+                "numFrames": len(rows),
+                "class": "Truck" if record.is_truck else "Car",
+                "drivingDirection": 2,
+                "traveledDistance": float(rows["x"].iloc[-1] - rows["x"].iloc[0]),
+                "minXVelocity": float(rows["xVelocity"].min()),
+                "maxXVelocity": float(rows["xVelocity"].max()),
+                "meanXVelocity": float(rows["xVelocity"].mean()),
+                "minDHW": float(positive("dhw").min()) if len(positive("dhw")) else -1.0,
+                "minTHW": float(positive("thw").min()) if len(positive("thw")) else -1.0,
+                "minTTC": float(positive("ttc").min()) if len(positive("ttc")) else -1.0,
+                "numLaneChanges": int((np.diff(rows["laneId"].values) != 0).sum()),
+                **{STYLE_COLUMNS[k]: v for k, v in record.style.items()},
+                "crashed": int(record.crashed),
+            }
+        )
     tracks_meta = pd.DataFrame(meta_rows)
     markings = TOP_MARKING + s.lane_width * np.arange(s.lanes + 1)
     recording_meta = {
-        "id": index, "frameRate": s.frame_rate, "locationId": 0, "speedLimit": s.speed_limit,
-        "month": "", "weekDay": "", "startTime": "", "duration": s.duration,
+        "id": index,
+        "frameRate": s.frame_rate,
+        "locationId": 0,
+        "speedLimit": s.speed_limit,
+        "month": "",
+        "weekDay": "",
+        "startTime": "",
+        "duration": s.duration,
         "totalDrivenDistance": float(tracks_meta["traveledDistance"].sum()),
         "totalDrivenTime": float(tracks_meta["numFrames"].sum() / s.frame_rate),
-        "numVehicles": len(tracks_meta), "numCars": int((tracks_meta["class"] == "Car").sum()),
+        "numVehicles": len(tracks_meta),
+        "numCars": int((tracks_meta["class"] == "Car").sum()),
         "numTrucks": int((tracks_meta["class"] == "Truck").sum()),
-        "upperLaneMarkings": "", "lowerLaneMarkings": ";".join(f"{m:.2f}" for m in markings),
+        "upperLaneMarkings": "",
+        "lowerLaneMarkings": ";".join(f"{m:.2f}" for m in markings),
     }
     return tracks, tracks_meta, recording_meta

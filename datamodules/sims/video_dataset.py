@@ -24,11 +24,19 @@ from tqdm.auto import tqdm
 from datamodules.sims.push_policy import PushPolicy, PushPolicySettings
 from datamodules.sims.push_scene import PushScene, PushSceneSettings, executed_action, scene_xml
 
-GENERATOR_VERSION = 3  # bump when the scene's, policy's or generator's code changes what they record
+GENERATOR_VERSION = (
+    3  # bump when the scene's, policy's or generator's code changes what they record
+)
 
 
-def generation_settings(scene: PushSceneSettings, policy: PushPolicySettings, episodes: int, test_episodes: int,
-                        frames: int, seed: int) -> dict:
+def generation_settings(
+    scene: PushSceneSettings,
+    policy: PushPolicySettings,
+    episodes: int,
+    test_episodes: int,
+    frames: int,
+    seed: int,
+) -> dict:
     """Everything the generated splits depend on: the cache key. The MJCF's hash covers scene
     edits that no setting names (colours, sizes, lights)."""
     return {
@@ -44,8 +52,14 @@ def generation_settings(scene: PushSceneSettings, policy: PushPolicySettings, ep
 
 
 def generate_video_episodes(
-    scene_settings: PushSceneSettings, policy_settings: PushPolicySettings, episodes: int, frames: int = 30,
-    seed: int | tuple[int, ...] = 0, progress: bool = True, record_states: bool = False, desc: str = "pushing videos",
+    scene_settings: PushSceneSettings,
+    policy_settings: PushPolicySettings,
+    episodes: int,
+    frames: int = 30,
+    seed: int | tuple[int, ...] = 0,
+    progress: bool = True,
+    record_states: bool = False,
+    desc: str = "pushing videos",
 ) -> dict[str, np.ndarray]:
     """``imgs`` [T, N, H, W, 3] uint8, ``actions`` [T, N, 4] float32 (commanded) and ``masks``
     [T, N, H, W] uint8 (the ground-truth segmentation of each frame).
@@ -56,7 +70,9 @@ def generate_video_episodes(
     for missing objects, K the most objects an episode may have).
     """
     if episodes < 1 or frames < 1:
-        raise ValueError(f"need at least one episode and one frame, got episodes={episodes}, frames={frames}")
+        raise ValueError(
+            f"need at least one episode and one frame, got episodes={episodes}, frames={frames}"
+        )
     size = scene_settings.image_size
     imgs = np.empty((frames, episodes, size, size, 3), dtype=np.uint8)
     actions = np.empty((frames, episodes, 4), dtype=np.float32)
@@ -72,8 +88,13 @@ def generate_video_episodes(
         for n in tqdm(range(episodes), desc=desc, unit="episode", disable=not progress):
             rng = np.random.default_rng(children[n])
             scene.reset(rng)
-            policy = PushPolicy(policy_settings, scene_settings.action_scale, scene_settings.workspace,
-                                scene_settings.tip_height, rng)
+            policy = PushPolicy(
+                policy_settings,
+                scene_settings.action_scale,
+                scene_settings.workspace,
+                scene_settings.tip_height,
+                rng,
+            )
             radii = scene.object_radii()
             for t in range(frames):
                 imgs[t, n] = scene.render()
@@ -85,7 +106,7 @@ def generate_video_episodes(
                 actions[t, n] = command
                 if record_states:
                     executed[t, n], tips[t, n] = noisy, tip
-                    objects[t, n, :len(positions)] = positions
+                    objects[t, n, : len(positions)] = positions
     finally:
         scene.close()
     out = {"imgs": imgs, "actions": actions, "masks": masks}

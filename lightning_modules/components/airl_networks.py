@@ -34,8 +34,15 @@ def unfold_agents(x: torch.Tensor, b: int, n: int) -> torch.Tensor:
 
 
 class LatentPolicy(nn.Module):
-    def __init__(self, context_dim: int, latent_dim: int, action_dim: int = 4, hidden: int = 64,
-                 recurrent: bool = True, **neighbourhood) -> None:
+    def __init__(
+        self,
+        context_dim: int,
+        latent_dim: int,
+        action_dim: int = 4,
+        hidden: int = 64,
+        recurrent: bool = True,
+        **neighbourhood,
+    ) -> None:
         super().__init__()
         self.encoder = SocialEncoder(context_dim, hidden=hidden, **neighbourhood)
         self.recurrent = recurrent
@@ -69,7 +76,9 @@ class LatentPolicy(nn.Module):
 
 
 class InferenceNetwork(nn.Module):
-    def __init__(self, context_dim: int, latent_dim: int, hidden: int = 64, **neighbourhood) -> None:
+    def __init__(
+        self, context_dim: int, latent_dim: int, hidden: int = 64, **neighbourhood
+    ) -> None:
         super().__init__()
         self.encoder = SocialEncoder(context_dim, hidden=hidden, **neighbourhood)
         self.lstm = nn.LSTM(self.encoder.out_dim, hidden, batch_first=True)
@@ -84,7 +93,9 @@ class InferenceNetwork(nn.Module):
 
 
 class RewardNetwork(nn.Module):
-    def __init__(self, context_dim: int, latent_dim: int, hidden: int = 64, **neighbourhood) -> None:
+    def __init__(
+        self, context_dim: int, latent_dim: int, hidden: int = 64, **neighbourhood
+    ) -> None:
         super().__init__()
         self.encoder = SocialEncoder(context_dim, hidden=hidden, **neighbourhood)
         self.head = mlp(2 * self.encoder.out_dim + latent_dim, (hidden, hidden), 1)

@@ -28,8 +28,15 @@ def coordinate_grid(height: int, width: int, device=None, dtype=None) -> torch.T
 class SpatialBroadcastDecoder(nn.Module):
     """``[N, latent_dim] -> (rgb [N, 3, H, W] in (0, 1), mask_logits [N, 1, H, W])``."""
 
-    def __init__(self, latent_dim: int, image_size: int, channels: int = 32, layers: int = 4,
-                 kernel_size: int = 5, out_channels: int = 4) -> None:
+    def __init__(
+        self,
+        latent_dim: int,
+        image_size: int,
+        channels: int = 32,
+        layers: int = 4,
+        kernel_size: int = 5,
+        out_channels: int = 4,
+    ) -> None:
         super().__init__()
         if kernel_size % 2 == 0 or kernel_size < 3:
             raise ValueError(f"kernel_size must be odd and >= 3, got {kernel_size}")
@@ -38,7 +45,9 @@ class SpatialBroadcastDecoder(nn.Module):
         self.image_size = image_size
         # first layer valid (trims k - 1), the others padding 1 (trim k - 3 each)
         self.grid_size = image_size + (kernel_size - 1) + (layers - 1) * (kernel_size - 3)
-        self.latent_part = nn.Linear(latent_dim, channels, bias=False)  # sum of the kernel over space
+        self.latent_part = nn.Linear(
+            latent_dim, channels, bias=False
+        )  # sum of the kernel over space
         self.coordinate_part = nn.Conv2d(2, channels, kernel_size)
         convs: list[nn.Module] = [nn.ELU()]
         for _ in range(layers - 1):

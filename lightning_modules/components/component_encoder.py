@@ -8,8 +8,13 @@ from torch import nn
 
 
 class ComponentEncoder(nn.Module):
-    def __init__(self, image_size: int, out_features: int = 256, widths: tuple[int, ...] = (32, 32, 64, 64, 64),
-                 strides: tuple[int, ...] = (1, 2, 1, 2, 1)) -> None:
+    def __init__(
+        self,
+        image_size: int,
+        out_features: int = 256,
+        widths: tuple[int, ...] = (32, 32, 64, 64, 64),
+        strides: tuple[int, ...] = (1, 2, 1, 2, 1),
+    ) -> None:
         super().__init__()
         if len(widths) != len(strides):
             raise ValueError("widths and strides must have the same length")

@@ -35,7 +35,11 @@ class ConvTrunk(nn.Module):
         layers: list[nn.Module] = []
         prev = in_channels
         for i, (c, k, s) in enumerate(zip(channels, kernel_sizes, strides)):
-            layers.append(nn.Conv2d(prev, c, kernel_size=k, stride=s, padding=k // 2, padding_mode=padding_mode))
+            layers.append(
+                nn.Conv2d(
+                    prev, c, kernel_size=k, stride=s, padding=k // 2, padding_mode=padding_mode
+                )
+            )
             if i < len(channels) - 1:
                 layers.append(nn.ReLU())
             prev = c

@@ -13,7 +13,9 @@ from lightning_modules.components.mlp import mlp
 
 
 class GaussianEncoder(nn.Module):
-    def __init__(self, in_dim: int, latent_dim: int, hidden: Sequence[int] = (64, 64), min_std: float = 1e-3) -> None:
+    def __init__(
+        self, in_dim: int, latent_dim: int, hidden: Sequence[int] = (64, 64), min_std: float = 1e-3
+    ) -> None:
         super().__init__()
         self.net = mlp(in_dim, hidden, 2 * latent_dim)
         self.min_std = min_std

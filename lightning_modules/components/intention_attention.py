@@ -20,15 +20,24 @@ from lightning_modules.components.mlp import mlp
 
 
 class IntentionAttention(nn.Module):
-    def __init__(self, intention_dim: int, num_keypoints: int, hidden: Sequence[int] = (64,),
-                 gain: str = "one") -> None:
+    def __init__(
+        self,
+        intention_dim: int,
+        num_keypoints: int,
+        hidden: Sequence[int] = (64,),
+        gain: str = "one",
+    ) -> None:
         super().__init__()
         if gain not in ("one", "keypoints"):
-            raise ValueError(f"attention gain must be 'one' (paper) or 'keypoints' (C * softmax), got {gain!r}")
+            raise ValueError(
+                f"attention gain must be 'one' (paper) or 'keypoints' (C * softmax), got {gain!r}"
+            )
         self.logits = mlp(intention_dim, hidden, num_keypoints)
         self.gain = float(num_keypoints) if gain == "keypoints" else 1.0
 
-    def forward(self, keypoints: torch.Tensor, z: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    def forward(
+        self, keypoints: torch.Tensor, z: torch.Tensor
+    ) -> tuple[torch.Tensor, torch.Tensor]:
         """``keypoints [..., C, 2]`` and ``z [..., M]`` (broadcastable leading dims).
 
         Returns the modulated keypoints ``[..., C, 2]`` and the attention weights ``[..., C]``.

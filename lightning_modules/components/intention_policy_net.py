@@ -38,12 +38,16 @@ class IntentionPolicyNet(nn.Module):
         learnable_temperature: bool = True,
     ) -> None:
         super().__init__()
-        self.trunk = ConvTrunk(in_channels, trunk_channels, trunk_kernel_sizes, trunk_strides, trunk_padding_mode)
+        self.trunk = ConvTrunk(
+            in_channels, trunk_channels, trunk_kernel_sizes, trunk_strides, trunk_padding_mode
+        )
         self.keypoints = SpatialSoftmax(learnable_temperature=learnable_temperature)
         self.num_keypoints = self.trunk.out_channels
         self.pose_dim = pose_dim
         self.attention = (
-            IntentionAttention(intention_dim, self.num_keypoints, attention_hidden, attention_gain) if intention_dim else None
+            IntentionAttention(intention_dim, self.num_keypoints, attention_hidden, attention_gain)
+            if intention_dim
+            else None
         )
         self.control = mlp(2 * self.num_keypoints + pose_dim, control_hidden, action_dim)
 
@@ -76,6 +80,8 @@ class IntentionPolicyNet(nn.Module):
         inputs = feats.flatten(-2)  # [B, N, T, 2C]
         if self.pose_dim:
             if pose is None:
-                raise ValueError(f"this network was built with pose_dim={self.pose_dim} but no pose was given")
+                raise ValueError(
+                    f"this network was built with pose_dim={self.pose_dim} but no pose was given"
+                )
             inputs = torch.cat([inputs, pose.unsqueeze(1).expand(b, n, t, self.pose_dim)], dim=-1)
         return self.control(inputs), attention

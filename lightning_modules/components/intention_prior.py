@@ -18,7 +18,9 @@ class IntentionPrior:
             raise ValueError(f"intention prior must be 'multinomial' or 'normal', got {kind!r}")
         self.kind, self.dim, self.num_values = kind, dim, num_values
 
-    def sample(self, shape: tuple[int, ...], device=None, generator: torch.Generator | None = None) -> torch.Tensor:
+    def sample(
+        self, shape: tuple[int, ...], device=None, generator: torch.Generator | None = None
+    ) -> torch.Tensor:
         """Samples of shape ``[*shape, dim]``."""
         full = (*shape, self.dim)
         if self.kind == "normal":

@@ -19,8 +19,15 @@ from torch import nn
 
 
 class InteractionNetwork(nn.Module):
-    def __init__(self, latent_dim: int, action_dim: int = 4, hidden: int = 128, action_hidden: int = 32,
-                 pair_hidden: int = 256, combine_hidden: int = 256) -> None:
+    def __init__(
+        self,
+        latent_dim: int,
+        action_dim: int = 4,
+        hidden: int = 128,
+        action_hidden: int = 32,
+        pair_hidden: int = 256,
+        combine_hidden: int = 256,
+    ) -> None:
         super().__init__()
         self.hidden = hidden
         self.embed = nn.Sequential(nn.Linear(latent_dim, hidden), nn.ELU())
@@ -37,19 +44,26 @@ class InteractionNetwork(nn.Module):
     def initial_state(self, batch: int, slots: int, device=None, dtype=None) -> torch.Tensor:
         return torch.zeros(batch, slots, self.hidden, device=device, dtype=dtype)
 
-    def forward(self, z: torch.Tensor, action: torch.Tensor, state: torch.Tensor
-                ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    def forward(
+        self, z: torch.Tensor, action: torch.Tensor, state: torch.Tensor
+    ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         """z [B, K, D] (slots at t-1), action [B, A] (a_t-1), state [B, K, hidden] ->
         (mean [B, K, D], raw variance [B, K, D], new state)."""
         b, k, _ = z.shape
-        history = self.history(self.embed(z).reshape(b * k, -1), state.reshape(b * k, -1)).view(b, k, -1)
+        history = self.history(self.embed(z).reshape(b * k, -1), state.reshape(b * k, -1)).view(
+            b, k, -1
+        )
         a = self.action(action).unsqueeze(1).expand(b, k, -1)
         effect = self.action_effect(torch.cat([history, a], dim=-1))
         acted = self.action_attention(effect) * effect  # [B, K, hidden]
-        pairs = torch.cat([acted.unsqueeze(1).expand(b, k, k, -1), acted.unsqueeze(2).expand(b, k, k, -1)], dim=-1)
+        pairs = torch.cat(
+            [acted.unsqueeze(1).expand(b, k, k, -1), acted.unsqueeze(2).expand(b, k, k, -1)], dim=-1
+        )
         # pairs[:, k, i] = (s~_act^i, s~_act^k): the effect of slot i on slot k
         pair_effect = self.pair_effect(pairs)
-        weight = self.pair_attention(pair_effect) * (1.0 - torch.eye(k, device=z.device, dtype=z.dtype)).view(1, k, k, 1)
+        weight = self.pair_attention(pair_effect) * (
+            1.0 - torch.eye(k, device=z.device, dtype=z.dtype)
+        ).view(1, k, k, 1)
         interaction = (weight * pair_effect).sum(dim=2)
         combined = self.combine(torch.cat([acted, interaction], dim=-1))
         return self.mean(combined), self.raw_variance(combined), history

@@ -25,8 +25,13 @@ def _layer_norm(x: torch.Tensor, dims: int) -> torch.Tensor:
 
 
 def refinement_inputs(
-    images: torch.Tensor, means: torch.Tensor, masks: torch.Tensor, lam: torch.Tensor,
-    loss: torch.Tensor, mask_logprobs: torch.Tensor, create_graph: bool,
+    images: torch.Tensor,
+    means: torch.Tensor,
+    masks: torch.Tensor,
+    lam: torch.Tensor,
+    loss: torch.Tensor,
+    mask_logprobs: torch.Tensor,
+    create_graph: bool,
 ) -> tuple[torch.Tensor, torch.Tensor]:
     """The refinement network's inputs for every slot.
 
@@ -60,18 +65,31 @@ class RefinementNetwork(nn.Module):
     """3 convolutions, 4 x 4 average pooling, MLP, concat with the vector inputs, MLP, LSTM, linear
     head to delta [N, 2D]."""
 
-    def __init__(self, latent_dim: int, image_size: int, channels: int = 32, hidden: int = 128,
-                 kernel_size: int = 3) -> None:
+    def __init__(
+        self,
+        latent_dim: int,
+        image_size: int,
+        channels: int = 32,
+        hidden: int = 128,
+        kernel_size: int = 3,
+    ) -> None:
         super().__init__()
         if image_size % 4:
-            raise ValueError(f"image_size must be divisible by 4 (average pooling), got {image_size}")
+            raise ValueError(
+                f"image_size must be divisible by 4 (average pooling), got {image_size}"
+            )
         pad = kernel_size // 2
         self.conv = nn.Sequential(
-            nn.Conv2d(IMAGE_INPUT_CHANNELS, channels, kernel_size, padding=pad), nn.ELU(),
-            nn.Conv2d(channels, channels, kernel_size, padding=pad), nn.ELU(),
-            nn.Conv2d(channels, channels, kernel_size, padding=pad), nn.ELU(),
-            nn.AvgPool2d(4), nn.Flatten(),
-            nn.Linear(channels * (image_size // 4) ** 2, hidden), nn.ELU(),
+            nn.Conv2d(IMAGE_INPUT_CHANNELS, channels, kernel_size, padding=pad),
+            nn.ELU(),
+            nn.Conv2d(channels, channels, kernel_size, padding=pad),
+            nn.ELU(),
+            nn.Conv2d(channels, channels, kernel_size, padding=pad),
+            nn.ELU(),
+            nn.AvgPool2d(4),
+            nn.Flatten(),
+            nn.Linear(channels * (image_size // 4) ** 2, hidden),
+            nn.ELU(),
         )
         self.project = nn.Sequential(nn.Linear(hidden + 4 * latent_dim, hidden), nn.ELU())
         self.lstm = nn.LSTMCell(hidden, hidden)
@@ -82,8 +100,12 @@ class RefinementNetwork(nn.Module):
         zeros = torch.zeros(n, self.hidden, device=device, dtype=dtype)
         return zeros, zeros.clone()
 
-    def forward(self, image_inputs: torch.Tensor, vector_inputs: torch.Tensor,
-                state: tuple[torch.Tensor, torch.Tensor]) -> tuple[torch.Tensor, tuple[torch.Tensor, torch.Tensor]]:
+    def forward(
+        self,
+        image_inputs: torch.Tensor,
+        vector_inputs: torch.Tensor,
+        state: tuple[torch.Tensor, torch.Tensor],
+    ) -> tuple[torch.Tensor, tuple[torch.Tensor, torch.Tensor]]:
         x = self.project(torch.cat([self.conv(image_inputs), vector_inputs], dim=1))
         h, c = self.lstm(x, state)
         return self.delta(h), (h, c)

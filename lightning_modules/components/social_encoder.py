@@ -44,11 +44,18 @@ def pair_features(d: torch.Tensor, half_i: torch.Tensor, half_j: torch.Tensor) -
     gap_side = d[..., 1] - half_i[..., 1] - half_j[..., 1]
     gap_other_side = -d[..., 1] - half_i[..., 1] - half_j[..., 1]
     scale = STATE_SCALE.to(d)
-    return torch.cat([d / scale, torch.stack([gap_front, gap_rear, gap_side, gap_other_side], -1) / scale[:2].repeat(2)], -1)
+    return torch.cat(
+        [
+            d / scale,
+            torch.stack([gap_front, gap_rear, gap_side, gap_other_side], -1) / scale[:2].repeat(2),
+        ],
+        -1,
+    )
 
 
-def relative_features(ego: torch.Tensor, others: torch.Tensor, ego_size: torch.Tensor,
-                      others_size: torch.Tensor) -> torch.Tensor:
+def relative_features(
+    ego: torch.Tensor, others: torch.Tensor, ego_size: torch.Tensor, others_size: torch.Tensor
+) -> torch.Tensor:
     """``f(s^i, s^j)`` for all pairs: ``ego [..., N, 4]``, ``others [..., N, 4]`` -> ``[..., N, N, 8]``
     (see :func:`pair_features`)."""
     d = others.unsqueeze(-3) - ego.unsqueeze(-2)  # [..., i, j, 4]: s^j - s^i
@@ -61,8 +68,15 @@ class SocialEncoder(nn.Module):
     ``ego``, ``others [..., N, 4]``; ``alive [..., N]``; sizes ``[..., N, 2]`` (length, width);
     ``context [..., L]`` with ego's leading dimensions (or 1 where it is the same for all)."""
 
-    def __init__(self, context_dim: int, state_dim: int = 4, hidden: int = 64, layers: Sequence[int] = (64,),
-                 neighbours: int | None = None, radius: float | None = None) -> None:
+    def __init__(
+        self,
+        context_dim: int,
+        state_dim: int = 4,
+        hidden: int = 64,
+        layers: Sequence[int] = (64,),
+        neighbours: int | None = None,
+        radius: float | None = None,
+    ) -> None:
         super().__init__()
         if neighbours is not None and neighbours < 1:
             raise ValueError(f"neighbours must be >= 1 (None: every agent), got {neighbours}")
@@ -76,15 +90,26 @@ class SocialEncoder(nn.Module):
         self.out_dim = 2 * hidden
         self.neighbours, self.radius = neighbours, radius
 
-    def forward(self, ego: torch.Tensor, others: torch.Tensor, alive: torch.Tensor, ego_size: torch.Tensor,
-                others_size: torch.Tensor, context: torch.Tensor) -> torch.Tensor:
+    def forward(
+        self,
+        ego: torch.Tensor,
+        others: torch.Tensor,
+        alive: torch.Tensor,
+        ego_size: torch.Tensor,
+        others_size: torch.Tensor,
+        context: torch.Tensor,
+    ) -> torch.Tensor:
         scale = STATE_SCALE.to(ego)
         alive_f = alive.unsqueeze(-1)
-        ego_n = torch.where(alive_f, ego, torch.zeros_like(ego)) / scale  # null states never reach a layer
+        ego_n = (
+            torch.where(alive_f, ego, torch.zeros_like(ego)) / scale
+        )  # null states never reach a layer
         ego_z = torch.where(alive_f, ego, 0.0)
         others_z = torch.where(alive_f, others, 0.0)
         n = ego.shape[-2]
-        valid = alive.unsqueeze(-2) & ~torch.eye(n, dtype=torch.bool, device=ego.device)  # [..., i, j]: alive j != i
+        valid = alive.unsqueeze(-2) & ~torch.eye(
+            n, dtype=torch.bool, device=ego.device
+        )  # [..., i, j]: alive j != i
         if self.neighbours is None or self.neighbours >= n - 1:
             social = self._social_dense(ego_z, others_z, ego_size, others_size, valid, scale)
         else:
@@ -93,8 +118,13 @@ class SocialEncoder(nn.Module):
         h_context = self.context(torch.cat([ego_n, ctx / scale[1]], -1))
         return torch.cat([social, h_context], -1)
 
-    def _attend(self, h_state: torch.Tensor, rel: torch.Tensor, valid: torch.Tensor,
-                nearest: torch.Tensor | None = None) -> torch.Tensor:
+    def _attend(
+        self,
+        h_state: torch.Tensor,
+        rel: torch.Tensor,
+        valid: torch.Tensor,
+        nearest: torch.Tensor | None = None,
+    ) -> torch.Tensor:
         """sum_j softmax_j(g_w(f)) g_h(h_state^j, f) over the candidates j of each i.
 
         ``h_state [..., N, H]`` per agent j; ``rel [..., i, J, 8]`` and ``valid [..., i, J]`` per
@@ -108,9 +138,13 @@ class SocialEncoder(nn.Module):
             from_state = per_agent.unsqueeze(-3)  # broadcast over i
         else:
             from_state = gather_candidates(per_agent, nearest)
-        h_pair = self.relative[1:](from_state + rel @ first.weight[:, width:].T + first.bias)  # [..., i, J, H]
+        h_pair = self.relative[1:](
+            from_state + rel @ first.weight[:, width:].T + first.bias
+        )  # [..., i, J, H]
         logits = self.weight_logits(rel).squeeze(-1).masked_fill(~valid, float("-inf"))
-        weights = torch.nan_to_num(torch.softmax(logits, dim=-1), nan=0.0)  # nobody else: empty social sum
+        weights = torch.nan_to_num(
+            torch.softmax(logits, dim=-1), nan=0.0
+        )  # nobody else: empty social sum
         return (weights.unsqueeze(-1) * h_pair).sum(dim=-2)  # [..., i, H]
 
     def _social_dense(self, ego, others, ego_size, others_size, valid, scale) -> torch.Tensor:
@@ -119,10 +153,18 @@ class SocialEncoder(nn.Module):
 
     def _social_nearest(self, ego, others, ego_size, others_size, valid, scale) -> torch.Tensor:
         k = self.neighbours
-        with torch.no_grad():  # choosing the neighbours is not differentiated: no [..., N, N] graph is kept
-            distance = (others[..., :2].unsqueeze(-3) - ego[..., :2].unsqueeze(-2)).norm(dim=-1)  # [..., i, j]
+        with (
+            torch.no_grad()
+        ):  # choosing the neighbours is not differentiated: no [..., N, N] graph is kept
+            distance = (others[..., :2].unsqueeze(-3) - ego[..., :2].unsqueeze(-2)).norm(
+                dim=-1
+            )  # [..., i, j]
             candidates = valid if self.radius is None else valid & (distance <= self.radius)
-            nearest = distance.masked_fill(~candidates, float("inf")).topk(k, dim=-1, largest=False).indices
+            nearest = (
+                distance.masked_fill(~candidates, float("inf"))
+                .topk(k, dim=-1, largest=False)
+                .indices
+            )
             chosen = candidates.gather(-1, nearest)  # [..., i, k]
         picked = gather_candidates(others, nearest)
         picked_size = gather_candidates(others_size.expand(*others.shape[:-1], 2), nearest)
@@ -133,7 +175,7 @@ class SocialEncoder(nn.Module):
 
 def gather_candidates(x: torch.Tensor, nearest: torch.Tensor) -> torch.Tensor:
     """``x [..., N, F]`` per agent j, ``nearest [..., i, k]`` indices into j -> ``[..., i, k, F]``."""
-    n, f = x.shape[-2], x.shape[-1]
+    f = x.shape[-1]
     flat = nearest.reshape(*nearest.shape[:-2], -1)  # [..., i * k]
     picked = x.gather(-2, flat.unsqueeze(-1).expand(*flat.shape, f))
     return picked.reshape(*nearest.shape, f)

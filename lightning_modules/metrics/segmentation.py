@@ -15,15 +15,18 @@ from __future__ import annotations
 import torch
 
 
-def adjusted_rand_index(true_labels: torch.Tensor, pred_labels: torch.Tensor,
-                        valid: torch.Tensor | None = None) -> torch.Tensor:
+def adjusted_rand_index(
+    true_labels: torch.Tensor, pred_labels: torch.Tensor, valid: torch.Tensor | None = None
+) -> torch.Tensor:
     """ARI per row of ``true_labels``, ``pred_labels`` ``[B, P]`` (integer labels), counting only
     the pixels where ``valid [B, P]`` is true. A row with fewer than two valid pixels, or where
     both labellings put every pixel in one cluster, scores 1 (the partitions agree); NaN is never
     returned."""
     if true_labels.shape != pred_labels.shape or true_labels.ndim != 2:
-        raise ValueError(f"expected labels [B, P] of one shape, got {tuple(true_labels.shape)} and "
-                         f"{tuple(pred_labels.shape)}")
+        raise ValueError(
+            f"expected labels [B, P] of one shape, got {tuple(true_labels.shape)} and "
+            f"{tuple(pred_labels.shape)}"
+        )
     valid = torch.ones_like(true_labels, dtype=torch.bool) if valid is None else valid
     true_ids = torch.unique(true_labels, return_inverse=True)[1]
     pred_ids = torch.unique(pred_labels, return_inverse=True)[1]
@@ -43,17 +46,23 @@ def adjusted_rand_index(true_labels: torch.Tensor, pred_labels: torch.Tensor,
     expected = rows * cols / pairs(n).clamp(min=1)
     maximum = (rows + cols) / 2
     denominator = maximum - expected
-    ari = (index - expected) / torch.where(denominator == 0, torch.ones_like(denominator), denominator)
+    ari = (index - expected) / torch.where(
+        denominator == 0, torch.ones_like(denominator), denominator
+    )
     return torch.where(denominator == 0, torch.ones_like(ari), ari).float()
 
 
-def foreground_ari(true_labels: torch.Tensor, masks: torch.Tensor, background: int = 0) -> torch.Tensor:
+def foreground_ari(
+    true_labels: torch.Tensor, masks: torch.Tensor, background: int = 0
+) -> torch.Tensor:
     """Foreground ARI per image: ``true_labels [B, H, W]`` (``background`` for the scene, one id
     per object), ``masks [B, K, H, W]`` slot masks (probabilities or logits; each pixel goes to
     its arg-max slot)."""
     if masks.ndim != 4 or true_labels.shape != (masks.shape[0], *masks.shape[2:]):
-        raise ValueError(f"expected masks [B, K, H, W] and labels [B, H, W], got {tuple(masks.shape)} "
-                         f"and {tuple(true_labels.shape)}")
+        raise ValueError(
+            f"expected masks [B, K, H, W] and labels [B, H, W], got {tuple(masks.shape)} "
+            f"and {tuple(true_labels.shape)}"
+        )
     predicted = masks.argmax(1)
     flat_true, flat_pred = true_labels.flatten(1), predicted.flatten(1)
     return adjusted_rand_index(flat_true, flat_pred, valid=flat_true != background)

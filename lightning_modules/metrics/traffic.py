@@ -16,7 +16,9 @@ def lane_index(y: torch.Tensor, markings: torch.Tensor) -> torch.Tensor:
     return torch.bucketize(y.contiguous(), markings.to(y), right=True) - 1
 
 
-def headways(state: torch.Tensor, alive: torch.Tensor, length: torch.Tensor, markings: torch.Tensor):
+def headways(
+    state: torch.Tensor, alive: torch.Tensor, length: torch.Tensor, markings: torch.Tensor
+):
     """Distance headway (bumper-to-bumper gap to the preceding vehicle, m) and time-to-collision
     (gap / closing speed, s). Returns ``dhw, ttc, preceding`` with NaN (``-1`` for the index) where
     undefined: no preceding vehicle, or (for TTC) not closing in."""
@@ -24,7 +26,10 @@ def headways(state: torch.Tensor, alive: torch.Tensor, length: torch.Tensor, mar
     lane = lane_index(y, markings)
     dx = x.unsqueeze(-2) - x.unsqueeze(-1)  # [..., i, j]: x_j - x_i
     candidate = (
-        alive.unsqueeze(-1) & alive.unsqueeze(-2) & (lane.unsqueeze(-1) == lane.unsqueeze(-2)) & (dx > 0)
+        alive.unsqueeze(-1)
+        & alive.unsqueeze(-2)
+        & (lane.unsqueeze(-1) == lane.unsqueeze(-2))
+        & (dx > 0)
     )
     distance = torch.where(candidate, dx, torch.full_like(dx, float("inf")))
     nearest, preceding = distance.min(dim=-1)
@@ -49,8 +54,18 @@ def collisions(state: torch.Tensor, alive: torch.Tensor, size: torch.Tensor) -> 
     overlaps another alive agent's."""
     x, y = state[..., 0], state[..., 1]
     half_l, half_w = size[..., 0] / 2, size[..., 1] / 2
-    overlap_x = (x.unsqueeze(-1) - x.unsqueeze(-2)).abs() < half_l.unsqueeze(-1) + half_l.unsqueeze(-2)
-    overlap_y = (y.unsqueeze(-1) - y.unsqueeze(-2)).abs() < half_w.unsqueeze(-1) + half_w.unsqueeze(-2)
+    overlap_x = (x.unsqueeze(-1) - x.unsqueeze(-2)).abs() < half_l.unsqueeze(-1) + half_l.unsqueeze(
+        -2
+    )
+    overlap_y = (y.unsqueeze(-1) - y.unsqueeze(-2)).abs() < half_w.unsqueeze(-1) + half_w.unsqueeze(
+        -2
+    )
     n = x.shape[-1]
-    pair = overlap_x & overlap_y & alive.unsqueeze(-1) & alive.unsqueeze(-2) & ~torch.eye(n, dtype=torch.bool, device=x.device)
+    pair = (
+        overlap_x
+        & overlap_y
+        & alive.unsqueeze(-1)
+        & alive.unsqueeze(-2)
+        & ~torch.eye(n, dtype=torch.bool, device=x.device)
+    )
     return pair.any(dim=-1)

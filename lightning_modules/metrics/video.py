@@ -48,7 +48,10 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 from torchmetrics import Metric
-from torchmetrics.functional.image import peak_signal_noise_ratio, structural_similarity_index_measure
+from torchmetrics.functional.image import (
+    peak_signal_noise_ratio,
+    structural_similarity_index_measure,
+)
 from torchmetrics.utilities import dim_zero_cat
 
 log = logging.getLogger(__name__)
@@ -85,15 +88,21 @@ def rollout_scores(
         )
     b, k, t = rollouts.shape[:3]
     if target.shape[0] != b or target.shape[1:] != rollouts.shape[2:]:
-        raise ValueError(f"target {tuple(target.shape)} does not match rollouts {tuple(rollouts.shape)}")
+        raise ValueError(
+            f"target {tuple(target.shape)} does not match rollouts {tuple(rollouts.shape)}"
+        )
     preds = rollouts.reshape(b * k * t, *rollouts.shape[3:]).float()
     truth = target.unsqueeze(1).expand_as(rollouts).reshape_as(preds).float()
     ssim_range = data_range if ssim_data_range is None else ssim_data_range
     ssim, psnr = [], []
     for start in range(0, preds.shape[0], chunk_size):
         p, q = preds[start : start + chunk_size], truth[start : start + chunk_size]
-        ssim.append(structural_similarity_index_measure(p, q, data_range=ssim_range, reduction="none"))
-        psnr.append(peak_signal_noise_ratio(p, q, data_range=data_range, reduction="none", dim=(1, 2, 3)))
+        ssim.append(
+            structural_similarity_index_measure(p, q, data_range=ssim_range, reduction="none")
+        )
+        psnr.append(
+            peak_signal_noise_ratio(p, q, data_range=data_range, reduction="none", dim=(1, 2, 3))
+        )
     ssim = torch.cat(ssim).reshape(b, k, t)
     psnr = torch.cat(psnr).reshape(b, k, t)
     if max_psnr is not None:
@@ -101,14 +110,18 @@ def rollout_scores(
     return ssim, psnr
 
 
-def select_rollouts(ssim: torch.Tensor, psnr: torch.Tensor, select_by: str = "own") -> dict[str, torch.Tensor]:
+def select_rollouts(
+    ssim: torch.Tensor, psnr: torch.Tensor, select_by: str = "own"
+) -> dict[str, torch.Tensor]:
     """Per-sequence curves ``[B, H_t]`` of the best and worst rollout (``ssim_best``, ``ssim_worst``,
     ``psnr_best``, ``psnr_worst``), chosen per sequence by the time-averaged score (see the module
     docstring), and ``diversity_ssim [B]``: best minus worst time-averaged SSIM."""
     if select_by not in SELECT_BY:
         raise ValueError(f"select_by must be one of {SELECT_BY}, got {select_by!r}")
     if ssim.shape != psnr.shape or ssim.ndim != 3:
-        raise ValueError(f"expected ssim and psnr [B, K, H_t], got {tuple(ssim.shape)} and {tuple(psnr.shape)}")
+        raise ValueError(
+            f"expected ssim and psnr [B, K, H_t], got {tuple(ssim.shape)} and {tuple(psnr.shape)}"
+        )
     ssim_avg, psnr_avg = ssim.mean(-1), psnr.mean(-1)  # [B, K]
     best_s, worst_s = ssim_avg.argmax(1), ssim_avg.argmin(1)
     if select_by == "own":
@@ -126,7 +139,9 @@ def select_rollouts(ssim: torch.Tensor, psnr: torch.Tensor, select_by: str = "ow
     return curves
 
 
-def aggregate_curves(curves: dict[str, torch.Tensor], per_frame: bool = False) -> dict[str, torch.Tensor]:
+def aggregate_curves(
+    curves: dict[str, torch.Tensor], per_frame: bool = False
+) -> dict[str, torch.Tensor]:
     """Table values from the per-sequence curves of ``select_rollouts`` (concatenated over the
     whole test set): per-frame median over sequences averaged over time for the tiers, the mean
     over sequences for ``diversity_ssim``. ``per_frame`` adds the ``[H_t]`` median curves
@@ -177,7 +192,10 @@ class BestOfKVideoMetrics(Metric):
         if select_by not in SELECT_BY:
             raise ValueError(f"select_by must be one of {SELECT_BY}, got {select_by!r}")
         self.data_range, self.ssim_data_range, self.max_psnr, self.select_by = (
-            data_range, ssim_data_range, max_psnr, select_by,
+            data_range,
+            ssim_data_range,
+            max_psnr,
+            select_by,
         )
         for name in (*TIERS, "diversity_ssim"):
             self.add_state(name, default=[], dist_reduce_fx="cat")
@@ -190,12 +208,23 @@ class BestOfKVideoMetrics(Metric):
         ssim: torch.Tensor | None = None,
         psnr: torch.Tensor | None = None,
     ) -> None:
-        frames_given, scores_given = rollouts is not None and target is not None, ssim is not None and psnr is not None
-        if frames_given == scores_given or (rollouts is None) != (target is None) or (ssim is None) != (psnr is None):
+        frames_given, scores_given = (
+            rollouts is not None and target is not None,
+            ssim is not None and psnr is not None,
+        )
+        if (
+            frames_given == scores_given
+            or (rollouts is None) != (target is None)
+            or (ssim is None) != (psnr is None)
+        ):
             raise ValueError("pass either rollouts and target, or ssim and psnr scores")
         if rollouts is not None:
             ssim, psnr = rollout_scores(
-                rollouts, target, self.data_range, ssim_data_range=self.ssim_data_range, max_psnr=self.max_psnr
+                rollouts,
+                target,
+                self.data_range,
+                ssim_data_range=self.ssim_data_range,
+                max_psnr=self.max_psnr,
             )
         for name, value in select_rollouts(ssim.float(), psnr.float(), self.select_by).items():
             getattr(self, name).append(value.detach())
@@ -211,7 +240,12 @@ class BestOfKVideoMetrics(Metric):
 
 
 def _as_float64(x) -> torch.Tensor:
-    return torch.as_tensor(np.asarray(x) if not torch.is_tensor(x) else x).detach().cpu().to(torch.float64)
+    return (
+        torch.as_tensor(np.asarray(x) if not torch.is_tensor(x) else x)
+        .detach()
+        .cpu()
+        .to(torch.float64)
+    )
 
 
 def _psd_sqrt(matrix: torch.Tensor) -> torch.Tensor:
@@ -319,7 +353,9 @@ class I3DFeatureExtractor:
             )
         try:
             with warnings.catch_warnings():
-                warnings.simplefilter("ignore", FutureWarning)  # torch.jit.load's deprecation notice
+                warnings.simplefilter(
+                    "ignore", FutureWarning
+                )  # torch.jit.load's deprecation notice
                 self.net = torch.jit.load(str(self.path), map_location="cpu").eval()
         except Exception as error:  # any unreadable or non-TorchScript file
             raise RuntimeError(
@@ -333,7 +369,9 @@ class I3DFeatureExtractor:
     def preprocess(self, videos: torch.Tensor) -> torch.Tensor:
         """``[N, T, C, H, W]`` in ``[0, 1]`` -> ``[N, 3, T, resolution, resolution]`` in ``[-1, 1]``."""
         if videos.ndim != 5 or videos.shape[2] not in (1, 3):
-            raise ValueError(f"expected videos [N, T, C in (1, 3), H, W], got {tuple(videos.shape)}")
+            raise ValueError(
+                f"expected videos [N, T, C in (1, 3), H, W], got {tuple(videos.shape)}"
+            )
         n, t, c, h, w = videos.shape
         frames = videos.reshape(n * t, c, h, w).float()
         if (h, w) != (self.resolution, self.resolution):
@@ -342,7 +380,11 @@ class I3DFeatureExtractor:
         frames = frames.clamp(0, 1) * 2 - 1
         if c == 1:
             frames = frames.expand(-1, 3, -1, -1)
-        return frames.reshape(n, t, 3, self.resolution, self.resolution).permute(0, 2, 1, 3, 4).contiguous()
+        return (
+            frames.reshape(n, t, 3, self.resolution, self.resolution)
+            .permute(0, 2, 1, 3, 4)
+            .contiguous()
+        )
 
     @torch.no_grad()
     def __call__(self, videos: torch.Tensor) -> torch.Tensor:
@@ -357,7 +399,9 @@ class I3DFeatureExtractor:
         return torch.cat(features) if features else torch.zeros(0, 0, dtype=torch.float64)
 
 
-def population_fvds(real_features, fake_features, populations: int = 5, sample_size: int = 256) -> list[float]:
+def population_fvds(
+    real_features, fake_features, populations: int = 5, sample_size: int = 256
+) -> list[float]:
     """FVD of each population: the paper averages over five populations of 256 videos.
 
     The i-th population pairs real features ``[i*s, (i+1)*s)`` with fake ones of the same range
@@ -378,7 +422,11 @@ def population_fvds(real_features, fake_features, populations: int = 5, sample_s
         return [frechet_distance_from_features(real, fake)]
     if count < populations:
         log.warning(
-            "FVD averaged over %d population(s) of %d, not %d (only %d videos)", count, sample_size, populations, n
+            "FVD averaged over %d population(s) of %d, not %d (only %d videos)",
+            count,
+            sample_size,
+            populations,
+            n,
         )
     spans = [slice(i * sample_size, (i + 1) * sample_size) for i in range(count)]
     return [frechet_distance_from_features(real[span], fake[span]) for span in spans]
@@ -406,16 +454,24 @@ class FrechetVideoDistance(Metric):
     ) -> None:
         super().__init__(**kwargs)
         if extractor is None:
-            raise ValueError("FrechetVideoDistance needs a feature extractor; fvd_metric_or_none makes FVD optional")
-        self.__dict__["extractor"] = extractor  # never a registered submodule: no weights in state dicts
+            raise ValueError(
+                "FrechetVideoDistance needs a feature extractor; fvd_metric_or_none makes FVD optional"
+            )
+        self.__dict__["extractor"] = (
+            extractor  # never a registered submodule: no weights in state dicts
+        )
         self.populations, self.sample_size = populations, sample_size
         self.population_scores: list[float] = []
         self.add_state("real_features", default=[], dist_reduce_fx="cat")
         self.add_state("fake_features", default=[], dist_reduce_fx="cat")
 
     def update(self, real_videos: torch.Tensor, fake_videos: torch.Tensor) -> None:
-        self.real_features.append(torch.as_tensor(self.extractor(real_videos)).to(self.device, torch.float64))
-        self.fake_features.append(torch.as_tensor(self.extractor(fake_videos)).to(self.device, torch.float64))
+        self.real_features.append(
+            torch.as_tensor(self.extractor(real_videos)).to(self.device, torch.float64)
+        )
+        self.fake_features.append(
+            torch.as_tensor(self.extractor(fake_videos)).to(self.device, torch.float64)
+        )
 
     def compute(self) -> torch.Tensor:
         real, fake = dim_zero_cat(self.real_features), dim_zero_cat(self.fake_features)
@@ -437,7 +493,9 @@ def fvd_metric_or_none(
         warn_fvd_not_computed()
         return None
     extractor = I3DFeatureExtractor(i3d_path, batch_size=batch_size)
-    return FrechetVideoDistance(extractor, populations=populations, sample_size=sample_size, **metric_kwargs)
+    return FrechetVideoDistance(
+        extractor, populations=populations, sample_size=sample_size, **metric_kwargs
+    )
 
 
 def fvd_or_none(

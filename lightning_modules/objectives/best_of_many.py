@@ -43,7 +43,10 @@ def kept_count(num_samples: int, alpha: float) -> int:
 
 
 def best_of_many(
-    losses: torch.Tensor, reduction: Reduction = "ids", alpha: float | None = None, temperature: float = 1.0
+    losses: torch.Tensor,
+    reduction: Reduction = "ids",
+    alpha: float | None = None,
+    temperature: float = 1.0,
 ) -> BestOfMany:
     if losses.ndim != 2:
         raise ValueError(f"losses must have shape [batch, N], got {tuple(losses.shape)}")

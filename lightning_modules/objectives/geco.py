@@ -23,7 +23,9 @@ ZETA_FLOOR = 0.55  # softplus(0.55) = 1.0055
 
 
 class GECO(nn.Module):
-    def __init__(self, target: float, ema: float = 0.99, step_size: float = 1e-6, warm_start: int = 0) -> None:
+    def __init__(
+        self, target: float, ema: float = 0.99, step_size: float = 1e-6, warm_start: int = 0
+    ) -> None:
         super().__init__()
         if not 0.0 <= ema < 1.0:
             raise ValueError(f"GECO ema must lie in [0, 1), got {ema}")

@@ -21,12 +21,15 @@ def slot_log_sigmas(slots: int, first: float = 0.09, rest: float = 0.11) -> torc
     return torch.tensor([math.log(first)] + [math.log(rest)] * (slots - 1))
 
 
-def gaussian_mixture_nll(images: torch.Tensor, means: torch.Tensor, mask_logprobs: torch.Tensor,
-                         log_sigmas: torch.Tensor) -> torch.Tensor:
+def gaussian_mixture_nll(
+    images: torch.Tensor, means: torch.Tensor, mask_logprobs: torch.Tensor, log_sigmas: torch.Tensor
+) -> torch.Tensor:
     """images [N, C, H, W], means [N, K, C, H, W], mask_logprobs [N, K, 1, H, W] (log-softmax over
     K), log_sigmas [K] -> NLL [N]."""
     log_sigma = log_sigmas.to(means).view(1, -1, 1, 1, 1)
-    normal_ll = -log_sigma - 0.5 * (images.unsqueeze(1) - means).pow(2) * torch.exp(-2.0 * log_sigma)
+    normal_ll = -log_sigma - 0.5 * (images.unsqueeze(1) - means).pow(2) * torch.exp(
+        -2.0 * log_sigma
+    )
     return -torch.logsumexp(mask_logprobs + normal_ll, dim=1).sum(dim=(1, 2, 3))
 
 

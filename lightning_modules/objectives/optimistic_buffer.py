@@ -34,9 +34,13 @@ class OptimisticBuffer(nn.Module):
         self.next_slot.copy_((self.next_slot + len(z)) % self.capacity)
         self.size.copy_(torch.clamp(self.size + len(z), max=self.capacity))
 
-    def sample(self, shape: tuple[int, ...], generator: torch.Generator | None = None) -> torch.Tensor:
+    def sample(
+        self, shape: tuple[int, ...], generator: torch.Generator | None = None
+    ) -> torch.Tensor:
         """Uniform draws with replacement from the stored values, shape ``[*shape, dim]``."""
         if len(self) == 0:
-            raise RuntimeError("the optimistic buffer is empty: train the model (or load a trained checkpoint) first")
+            raise RuntimeError(
+                "the optimistic buffer is empty: train the model (or load a trained checkpoint) first"
+            )
         idx = torch.randint(0, len(self), shape, generator=generator, device=self.values.device)
         return self.values[idx]

@@ -6,13 +6,16 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 
-def check_schedule(schedule: Sequence[Sequence[float]], name: str,
-                   minimum: float | None = None) -> list[tuple[int, float]]:
+def check_schedule(
+    schedule: Sequence[Sequence[float]], name: str, minimum: float | None = None
+) -> list[tuple[int, float]]:
     """Validate ``[[step, value], ...]`` (first step 0, steps increasing, every value >= ``minimum``
     when given); raises naming ``name``."""
     pairs = [tuple(p) for p in schedule]
     if not pairs or any(len(p) != 2 for p in pairs):
-        raise ValueError(f"{name} must be a non-empty list of [step, value] pairs, got {schedule!r}")
+        raise ValueError(
+            f"{name} must be a non-empty list of [step, value] pairs, got {schedule!r}"
+        )
     steps = [int(p[0]) for p in pairs]
     if steps[0] != 0 or any(b <= a for a, b in zip(steps, steps[1:])):
         raise ValueError(f"{name}: steps must start at 0 and increase, got {steps}")

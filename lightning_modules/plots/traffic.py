@@ -3,7 +3,6 @@ expert trajectory (Figure 3) and the learned reward over a grid of next position
 
 from __future__ import annotations
 
-import numpy as np
 import torch
 
 
@@ -36,21 +35,27 @@ def rollout_density(rollouts: torch.Tensor, batch: dict):
     ax.set_xlabel("x (m)")
     ax.set_ylabel("y (m)")
     ax.invert_yaxis()
-    ax.set_title(f"{len(paths)} rollouts, z ~ p(z), other vehicles at their expert states", fontsize=9)
+    ax.set_title(
+        f"{len(paths)} rollouts, z ~ p(z), other vehicles at their expert states", fontsize=9
+    )
     ax.legend(loc="upper right", fontsize=8)
     fig.tight_layout()
     return fig
 
 
 @torch.no_grad()
-def reward_grid(model, batch: dict, xs: torch.Tensor, ys: torch.Tensor, scene: int = 0) -> torch.Tensor:
+def reward_grid(
+    model, batch: dict, xs: torch.Tensor, ys: torch.Tensor, scene: int = 0
+) -> torch.Tensor:
     """r(s_0, s_1 | z) of the scene's first ego agent ``[len(ys), len(xs)]`` for next positions
     (x_0 + xs, ys), velocity and every other vehicle kept; z = the inferred q-mean (or none)."""
-    one = {k: v[scene:scene + 1] if torch.is_tensor(v) else v for k, v in batch.items()}
+    one = {k: v[scene : scene + 1] if torch.is_tensor(v) else v for k, v in batch.items()}
     i = first_ego(one)
     grid_x, grid_y = torch.meshgrid(xs, ys, indexing="xy")
     g = grid_x.numel()
-    expanded = {k: v.expand(g, *v.shape[1:]).clone() if torch.is_tensor(v) else v for k, v in one.items()}
+    expanded = {
+        k: v.expand(g, *v.shape[1:]).clone() if torch.is_tensor(v) else v for k, v in one.items()
+    }
     states = expanded["state"][:, :2].clone()
     states[:, 1, i, 0] = one["state"][0, 0, i, 0] + grid_x.flatten()
     states[:, 1, i, 1] = grid_y.flatten()
@@ -64,13 +69,13 @@ def reward_grid(model, batch: dict, xs: torch.Tensor, ys: torch.Tensor, scene: i
 def reward_lane_contrast(model, batch: dict, scene: int = 0) -> float:
     """Mean r on the lane centres minus mean r on the inner lane markings, at the expert's next
     advance along the road: > 0 for a reward that encodes the lanes (Figure 5's reading)."""
-    one = {k: v[scene:scene + 1] if torch.is_tensor(v) else v for k, v in batch.items()}
+    one = {k: v[scene : scene + 1] if torch.is_tensor(v) else v for k, v in batch.items()}
     i = first_ego(one)
     markings = one["context"][0]
     advance = (one["state"][0, 1, i, 0] - one["state"][0, 0, i, 0]).reshape(1)
     centres = (markings[1:] + markings[:-1]) / 2
     r = reward_grid(model, one, advance, torch.cat([centres, markings[1:-1]]))[:, 0]
-    return float(r[: len(centres)].mean() - r[len(centres):].mean())
+    return float(r[: len(centres)].mean() - r[len(centres) :].mean())
 
 
 @torch.no_grad()
@@ -87,8 +92,20 @@ def reward_heatmap(model, batch: dict, cells: int = 41):
     ys = torch.linspace(float(markings[0]), float(markings[-1]), cells)
     r = reward_grid(model, batch, xs, ys).cpu().numpy()
     fig, ax = plt.subplots(figsize=(5, 3))
-    image = ax.imshow(r, origin="upper", aspect="auto", extent=[0, float(xs[-1]), float(ys[-1]), float(ys[0])], cmap="viridis")
-    ax.scatter([float(state[0, 1, i, 0] - s0[0])], [float(state[0, 1, i, 1])], c="red", s=20, label="expert next")
+    image = ax.imshow(
+        r,
+        origin="upper",
+        aspect="auto",
+        extent=[0, float(xs[-1]), float(ys[-1]), float(ys[0])],
+        cmap="viridis",
+    )
+    ax.scatter(
+        [float(state[0, 1, i, 0] - s0[0])],
+        [float(state[0, 1, i, 1])],
+        c="red",
+        s=20,
+        label="expert next",
+    )
     for m in markings.cpu().numpy():
         ax.axhline(m, color="white", lw=0.6, ls="--")
     ax.set_xlabel("advance along the road (m)")
@@ -100,7 +117,10 @@ def reward_heatmap(model, batch: dict, cells: int = 41):
 
 
 HEALTH_PANELS = (
-    ("discriminator", ("train/d_expert_epoch", "train/d_generated_epoch", "train/d_expert_hat_epoch")),
+    (
+        "discriminator",
+        ("train/d_expert_epoch", "train/d_generated_epoch", "train/d_expert_hat_epoch"),
+    ),
     ("adversarial term -log D(tau, z)", ("train/adversarial_epoch",)),
     ("KL(q || p) (nats)", ("train/kl_epoch",)),
     ("reward gradient norm at generated states", ("train/reward_grad_norm_epoch",)),
@@ -111,13 +131,17 @@ def training_health(history: dict[str, list[tuple[int, float]]]):
     """Per-epoch health of Algorithm 1 from ``{metric: [(epoch, value), ...]}``: D's outputs with the
     healthy band 0.1-0.9, the adversarial term, KL(q || p) and the reward's gradient norm."""
     plt = _plt()
-    fig, axes = plt.subplots(1, len(HEALTH_PANELS), figsize=(4 * len(HEALTH_PANELS), 3), squeeze=False)
+    fig, axes = plt.subplots(
+        1, len(HEALTH_PANELS), figsize=(4 * len(HEALTH_PANELS), 3), squeeze=False
+    )
     for ax, (title, keys) in zip(axes[0], HEALTH_PANELS):
         for key in keys:
             points = history.get(key) or []
             if points:
                 epochs, values = zip(*points)
-                ax.plot(epochs, values, marker="o", ms=3, label=key.split("/")[1].removesuffix("_epoch"))
+                ax.plot(
+                    epochs, values, marker="o", ms=3, label=key.split("/")[1].removesuffix("_epoch")
+                )
         if title == "discriminator":
             ax.axhspan(0.1, 0.9, color="tab:green", alpha=0.08, label="healthy D(generated)")
             ax.set_ylim(-0.02, 1.02)

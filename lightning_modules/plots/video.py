@@ -28,7 +28,11 @@ def _plt():
 
 def _rgb(frames: torch.Tensor) -> torch.Tensor:
     frames = frames.detach().float().cpu().clamp(0, 1)
-    return frames.expand(*frames.shape[:-3], 3, *frames.shape[-2:]) if frames.shape[-3] == 1 else frames
+    return (
+        frames.expand(*frames.shape[:-3], 3, *frames.shape[-2:])
+        if frames.shape[-3] == 1
+        else frames
+    )
 
 
 def _strip(frames: torch.Tensor, pad_value: float = 1.0) -> np.ndarray:
@@ -37,13 +41,23 @@ def _strip(frames: torch.Tensor, pad_value: float = 1.0) -> np.ndarray:
     return grid.permute(1, 2, 0).numpy()
 
 
-def _rows_figure(rows: list[np.ndarray], labels: list[str], title: str | None = None, separator: float | None = None):
+def _rows_figure(
+    rows: list[np.ndarray],
+    labels: list[str],
+    title: str | None = None,
+    separator: float | None = None,
+):
     """One axis per row image, labelled on the left; ``separator``: x (pixels) of a vertical line."""
     plt = _plt()
     height, width = rows[0].shape[:2]
-    inch = max(0.012, 0.6 / height)  # figure inches per pixel of the strips: frames at least 0.6 in tall
+    inch = max(
+        0.012, 0.6 / height
+    )  # figure inches per pixel of the strips: frames at least 0.6 in tall
     fig, axes = plt.subplots(
-        len(rows), 1, figsize=(max(width * inch + 1.2, 3.0), len(rows) * (height * inch + 0.1) + 0.4), squeeze=False
+        len(rows),
+        1,
+        figsize=(max(width * inch + 1.2, 3.0), len(rows) * (height * inch + 0.1) + 0.4),
+        squeeze=False,
     )
     for ax, row, label in zip(axes[:, 0], rows, labels):
         ax.imshow(row, interpolation="nearest")
@@ -114,13 +128,18 @@ def rollout_strip(
     k = rollouts.shape[0]
     order = list(range(k))
     if scores is not None:
-        order = torch.argsort(torch.as_tensor(scores).detach().cpu().float(), descending=True).tolist()
+        order = torch.argsort(
+            torch.as_tensor(scores).detach().cpu().float(), descending=True
+        ).tolist()
     order = order[:max_rollouts]
     rows = [_strip(torch.cat([context, target]))]
     labels = ["ground truth"]
     for i in order:
         rows.append(_strip(torch.cat([context, rollouts[i].to(context)])))
-        labels.append(f"rollout {i}" + (f"\n{score_name} {float(scores[i]):.3f}" if scores is not None else ""))
+        labels.append(
+            f"rollout {i}"
+            + (f"\n{score_name} {float(scores[i]):.3f}" if scores is not None else "")
+        )
     width = context.shape[-1] + PAD
     separator = PAD / 2 + context.shape[0] * width - 0.5 if context.shape[0] else None
     return _rows_figure(rows, labels, title, separator)
@@ -154,18 +173,27 @@ def write_gif(
     if frames.ndim == 4:
         frames = frames.unsqueeze(0)
     if frames.ndim != 5:
-        raise ValueError(f"expected frames [T, C, H, W] or [N, T, C, H, W], got {tuple(frames.shape)}")
+        raise ValueError(
+            f"expected frames [T, C, H, W] or [N, T, C, H, W], got {tuple(frames.shape)}"
+        )
     videos = _upscale(_rgb(frames), min_size)
     n, t = videos.shape[:2]
     images = []
     for step in range(t):
-        grid = make_grid(videos[:, step], nrow=nrow or n, padding=padding if n > 1 else 0, pad_value=1.0)
+        grid = make_grid(
+            videos[:, step], nrow=nrow or n, padding=padding if n > 1 else 0, pad_value=1.0
+        )
         array = (grid.permute(1, 2, 0).numpy() * 255).round().astype(np.uint8)
         images.append(Image.fromarray(array))
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     images[0].save(
-        path, save_all=True, append_images=images[1:], duration=max(1, round(1000 / fps)), loop=0, optimize=False
+        path,
+        save_all=True,
+        append_images=images[1:],
+        duration=max(1, round(1000 / fps)),
+        loop=0,
+        optimize=False,
     )
     return path
 
