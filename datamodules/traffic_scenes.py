@@ -178,9 +178,3 @@ def _rebalance(scenes: list[Scene], fraction: float, rng: np.random.Generator) -
     for s in scenes:
         drop = s.train & ~s.lane_change & (rng.random(s.num_agents) >= keep_p)
         s.train &= ~drop
-
-
-def lane_change_share(scenes: list[Scene]) -> float:
-    """Fraction of training trajectories that change lanes."""
-    trained = sum(int(s.train.sum()) for s in scenes)
-    return sum(int((s.train & s.lane_change).sum()) for s in scenes) / max(trained, 1)

@@ -10,7 +10,7 @@ to roll out); every such window, every ``clip_stride`` frames, is a sample. Batc
 
 Rollout curriculum (the world-model paper's appendix B.2: roll out 1 frame first, then 3, 5, 8):
 training batches always carry the longest clip; the model asks :meth:`VideoDataModule.rollout_length`
-for the current length and cuts the batch with :meth:`VideoDataModule.truncate_to_curriculum`.
+for the current length (:meth:`VideoWorldModel.horizon`) and rolls out only that many frames.
 This keeps the data loaders (and their worker processes) unaware of the training step.
 Validation and test always use the full rollout.
 """
@@ -32,6 +32,7 @@ from datamodules.formats.towel_pick_h5 import TowelPickFile, write_towel_pick
 from datamodules.sims.push_policy import PushPolicySettings
 from datamodules.sims.push_scene import PushSceneSettings
 from datamodules.sims.video_dataset import generate_video_episodes, generation_settings
+from lightning_modules.objectives.schedule import check_schedule, schedule_value
 
 VIDEO_FILE = "video.h5"
 IN_MEMORY_LIMIT = 4 << 30  # bytes of images up to which in_memory=None loads a split whole
@@ -137,33 +138,13 @@ def check_curriculum(
     curriculum: list[list[int]] | None, rollout: int
 ) -> list[tuple[int, int]] | None:
     """``[[start_step, rollout_length], ...]``: steps from 0, strictly increasing; lengths in
-    [1, rollout], never decreasing. Raises ValueError naming ``data.curriculum``."""
+    [1, rollout], never decreasing (:func:`check_schedule`). Raises ValueError naming
+    ``data.curriculum``."""
     if curriculum is None:
         return None
-    pairs = []
-    for entry in curriculum:
-        if len(entry) != 2:
-            raise ValueError(
-                f"data.curriculum entries must be [start_step, rollout_length], got {entry}"
-            )
-        pairs.append((int(entry[0]), int(entry[1])))
-    if not pairs or pairs[0][0] != 0:
-        raise ValueError(f"data.curriculum must start at step 0, got {curriculum}")
-    for (step_a, len_a), (step_b, len_b) in zip(pairs, pairs[1:]):
-        if step_b <= step_a:
-            raise ValueError(
-                f"data.curriculum start steps must increase, got {step_a} then {step_b}"
-            )
-        if len_b < len_a:
-            raise ValueError(
-                f"data.curriculum rollout lengths must not decrease, got {len_a} then {len_b}"
-            )
-    for _, length in pairs:
-        if not 1 <= length <= rollout:
-            raise ValueError(
-                f"data.curriculum rollout length {length} outside [1, data.rollout={rollout}]"
-            )
-    return pairs
+    return check_schedule(
+        curriculum, "data.curriculum", minimum=1, maximum=rollout, non_decreasing=True, integer=True
+    )
 
 
 class VideoDataModule(pl.LightningDataModule):
@@ -185,8 +166,8 @@ class VideoDataModule(pl.LightningDataModule):
         rollout: H, frames to roll out (the longest; see ``curriculum``).
         curriculum: ``[[start_step, rollout_length], ...]`` (e.g. ``[[0, 1], [200000, 3],
             [250000, 5], [300000, 8]]``): the rollout length from each global step on. None: always
-            ``rollout``. Training batches still carry ``rollout`` frames; the model cuts them with
-            :meth:`truncate_to_curriculum`.
+            ``rollout``. Training batches still carry ``rollout`` frames; the model rolls out
+            :meth:`rollout_length` of them.
         clip_stride: a clip starts every that many frames of an episode.
         batch_size: clips per batch.
         val_fraction: fraction of the ``train`` group's episodes held out for validation.
@@ -305,14 +286,7 @@ class VideoDataModule(pl.LightningDataModule):
         """Frames to roll out at ``global_step`` under the curriculum (``rollout`` without one)."""
         if self.curriculum is None:
             return self.hparams.rollout
-        return [length for start, length in self.curriculum if start <= global_step][-1]
-
-    def truncate_to_curriculum(
-        self, batch: dict[str, torch.Tensor], global_step: int
-    ) -> dict[str, torch.Tensor]:
-        """The batch cut to ``context + rollout_length(global_step)`` frames."""
-        keep = self.hparams.context + self.rollout_length(global_step)
-        return {k: v[:, :keep] for k, v in batch.items()}
+        return schedule_value(self.curriculum, global_step)
 
     # -- preparation -------------------------------------------------------------------------------
     def _generate(self, folder: Path) -> None:

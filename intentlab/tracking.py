@@ -155,12 +155,6 @@ class IntentlabMLFlowLogger(MLFlowLogger):
             status = "KILLED"
         super().finalize(status)
 
-    def log_text(self, text: str, artifact_file: str) -> None:
-        self.experiment.log_text(self.run_id, text, artifact_file)
-
-    def log_figure(self, figure, artifact_file: str) -> None:
-        self.experiment.log_figure(self.run_id, figure, artifact_file)
-
 
 def git_state(cwd: str | Path | None = None) -> dict[str, str]:
     """The commit and dirty flag of the working tree, or 'unknown' outside a git checkout."""

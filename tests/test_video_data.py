@@ -311,7 +311,7 @@ def test_a_file_with_too_few_frames_for_the_clip_is_refused(tmp_path):
         VideoDataModule(h5_path=str(path), context=2, rollout=3).prepare_data()
 
 
-def test_curriculum_rollout_lengths_and_truncation(tmp_path):
+def test_curriculum_rollout_lengths(tmp_path):
     dm = tiny(
         tmp_path,
         frames=30,
@@ -321,9 +321,6 @@ def test_curriculum_rollout_lengths_and_truncation(tmp_path):
     )
     steps = [0, 199_999, 200_000, 249_999, 250_000, 299_999, 300_000, 10**7]
     assert [dm.rollout_length(s) for s in steps] == [1, 1, 3, 3, 5, 5, 8, 8]
-    batch = {"images": torch.zeros(2, 10, 3, 16, 16), "actions": torch.zeros(2, 10, 4)}
-    cut = dm.truncate_to_curriculum(batch, 210_000)
-    assert cut["images"].shape == (2, 5, 3, 16, 16) and cut["actions"].shape == (2, 5, 4)
     assert tiny(tmp_path).rollout_length(5) == 3  # no curriculum: always the full rollout
 
 

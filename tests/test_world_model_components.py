@@ -173,6 +173,26 @@ def test_schedules_validate_and_step():
         ObjectCentricSSM(**{**TINY, "geco_target": [[0, 1.0], [0, 2.0]]})
 
 
+@pytest.mark.parametrize(
+    "schedule, rules, message",
+    [
+        ([[0, 0.5]], {"minimum": 1}, ">= 1"),
+        ([[0, 1], [9, 4]], {"maximum": 3}, "<= 3"),
+        ([[0, 2], [9, 1]], {"non_decreasing": True}, "must not decrease"),
+        ([[0, 1], [9, 1], [5, 2]], {}, "start at 0 and increase"),
+        ([[0, 1, 2]], {}, "pairs"),
+    ],
+)
+def test_schedule_rules_name_the_setting(schedule, rules, message):
+    with pytest.raises(ValueError, match=f"data.curriculum.*{message}"):
+        check_schedule(schedule, "data.curriculum", **rules)
+
+
+def test_integer_schedule_casts_values_and_keeps_equal_ones():
+    sched = check_schedule([[0, 1.0], [4, 1.0], [8, 3.0]], "x", non_decreasing=True, integer=True)
+    assert sched == [(0, 1), (4, 1), (8, 3)] and all(isinstance(v, int) for _, v in sched)
+
+
 @pytest.mark.parametrize("objective", ["best", "mean"])
 def test_bmr_gradient_flows_through_the_best_rollout_only(objective, monkeypatch):
     torch.manual_seed(0)

@@ -132,10 +132,6 @@ class PushSceneSettings:
             return tuple(self.object_scale)
         return (1.5, 1.9) if self.simple else (0.8, 1.25)
 
-    @property
-    def frame_time(self) -> float:
-        return self.timestep * self.substeps
-
 
 @dataclass(frozen=True)
 class PusherGeometry:
