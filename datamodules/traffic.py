@@ -132,6 +132,9 @@ class TrafficDataModule(pl.LightningDataModule):
         cache_dir: cache root of generated traffic (``cache_dir/traffic-<key>/``).
     """
 
+    #: the driver-style parameters of ``batch["style"]``'s last axis, in order
+    style_names = tuple(STYLE_COLUMNS)
+
     def __init__(
         self,
         data_dir: str | None = None,

@@ -18,6 +18,7 @@ import math
 from dataclasses import dataclass
 from pathlib import Path
 
+from intentlab.metric_names import current_metric_name
 from intentlab.sweep import PARENT_TAG, SEED_TAG, VARIANT_TAG, WALL_TAG, Sweep
 
 
@@ -113,9 +114,8 @@ def collect(sweep_name: str, metrics: list[str] | None = None):
         raise SystemExit(f"experiment {sweep_name!r} has no sweep parent run")
     parent = parents[0]
     if metrics is None:
-        logged = logged_sweep(
-            client, parent
-        )  # the sweep file logged to the parent run names the metrics
+        # the sweep file logged to the parent run names the metrics
+        logged = logged_sweep(client, parent)
         metrics = logged.metrics if logged is not None else None
     children = client.search_runs(
         [exp.experiment_id],
@@ -132,9 +132,10 @@ def collect(sweep_name: str, metrics: list[str] | None = None):
             row.wall_s.append(float(child.data.tags[WALL_TAG]))
         elif child.info.end_time and child.info.start_time:
             row.wall_s.append((child.info.end_time - child.info.start_time) / 1000)
-        for key in metrics or sorted(child.data.metrics):
-            if key in child.data.metrics:
-                row.values.setdefault(key, []).append(child.data.metrics[key])
+        logged = {current_metric_name(k): v for k, v in child.data.metrics.items()}
+        for key in metrics or sorted(logged):
+            if key in logged:
+                row.values.setdefault(key, []).append(logged[key])
     if metrics is None:
         metrics = sorted({k for r in rows.values() for k in r.values if k.startswith("test/")})
     return client, parent, metrics, list(rows.values())

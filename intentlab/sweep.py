@@ -37,6 +37,8 @@ from typing import Any
 
 import yaml
 
+from intentlab.metric_names import checked_metric_name
+
 SWEEP_TAG, VARIANT_TAG, SEED_TAG, HASH_TAG = "sweep", "variant", "seed", "config_hash"
 PARENT_TAG, WALL_TAG, SWEEP_HASH_TAG = "sweep_parent", "wall_time_s", "sweep_hash"
 
@@ -128,7 +130,7 @@ class Sweep:
             base=list(base),
             variants=raw["variants"],
             seeds=list(raw.get("seeds") or [0]),
-            metrics=list(raw["metrics"]),
+            metrics=[checked_metric_name(str(m), str(path)) for m in raw["metrics"]],
             grid=dict(raw.get("grid") or {}),
             overrides=dict(raw.get("overrides") or {}),
             path=path,

@@ -24,7 +24,7 @@ from torch.distributions import Normal, kl_divergence
 from lightning_modules.components.broadcast_decoder import SpatialBroadcastDecoder
 from lightning_modules.components.component_encoder import ComponentEncoder
 from lightning_modules.components.mlp import mlp
-from lightning_modules.object_centric_ssm import softplus_std
+from lightning_modules.components.variance import softplus_std
 from lightning_modules.objectives.image_likelihood import gaussian_nll
 from lightning_modules.video_world_model import VideoWorldModel
 

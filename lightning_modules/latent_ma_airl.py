@@ -655,9 +655,9 @@ class LatentMultiAgentAIRL(pl.LightningModule):
         from lightning_modules.metrics.style_recovery import style_r2
 
         metrics = {}
-        names = {
-            "ade": "ade_min{k}",
-            "fde": "fde_min{k}",
+        names = {  # k = eval_samples is a logged parameter, not part of the name
+            "ade": "ade_min",
+            "fde": "fde_min",
             "speed_min": "speed_min",
             "speed_max": "speed_max",
             "bad_final": "bad_final_rate",
@@ -667,21 +667,19 @@ class LatentMultiAgentAIRL(pl.LightningModule):
         for source, prefix in (("model", "test/"), ("expert", "test/expert_")):
             for key, values in self._test[source].items():
                 value = torch.cat(values)
-                name = names[key].format(k=self.hparams.eval_samples)
-                metrics[prefix + name] = float(value.mean()) if value.numel() else float("nan")
+                metrics[prefix + names[key]] = (
+                    float(value.mean()) if value.numel() else float("nan")
+                )
         if self._test["z"]:
-            from datamodules.formats.highd import STYLE_COLUMNS
-
             r2 = style_r2(torch.cat(self._test["z"]), torch.cat(self._test["style"]))
-            for name, value in zip(STYLE_COLUMNS, r2):
+            names = getattr(self.trainer.datamodule, "style_names", None)
+            for name, value in zip(names or [f"style{i}" for i in range(len(r2))], r2):
                 metrics[f"test/style_r2_{name}"] = float(value)
         if self._test.get("lane_contrast"):
             metrics["test/reward_lane_contrast"] = float(
                 sum(self._test["lane_contrast"]) / len(self._test["lane_contrast"])
             )
-        for logger in self.trainer.loggers:
-            logger.log_metrics(metrics, step=self.global_step)
-        self.test_metrics = metrics
+        self.log_dict(metrics)  # trainer.test() returns them
         if "figure_batch" in self._test:
             self._log_figures(self._test["figure_batch"])
 

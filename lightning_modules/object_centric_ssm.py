@@ -43,15 +43,12 @@ from torch.distributions import Normal, kl_divergence
 from lightning_modules.components.broadcast_decoder import SpatialBroadcastDecoder
 from lightning_modules.components.interaction_network import InteractionNetwork
 from lightning_modules.components.refinement_network import RefinementNetwork, refinement_inputs
+from lightning_modules.components.variance import softplus_std
 from lightning_modules.components.weight_init import xavier_normal_small
 from lightning_modules.objectives.best_of_many import best_of_many
 from lightning_modules.objectives.image_likelihood import gaussian_mixture_nll, slot_log_sigmas
 from lightning_modules.objectives.schedule import check_schedule, schedule_value
 from lightning_modules.video_world_model import VideoWorldModel
-
-
-def softplus_std(raw: torch.Tensor) -> torch.Tensor:
-    return torch.sqrt(F.softplus(raw) + 1e-5)
 
 
 class ObjectCentricSSM(VideoWorldModel):

@@ -9,7 +9,6 @@ step, one render per active trial.
 
 from __future__ import annotations
 
-import io
 import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -19,7 +18,8 @@ import numpy as np
 import torch
 from tqdm.auto import tqdm
 
-from lightning_modules.metrics.reach import outcome_histogram, reach_metrics
+from lightning_modules.metrics.reach import reach_metrics
+from lightning_modules.plots.reach import attention_strip, histogram_figure, rollouts_gif
 
 
 @dataclass
@@ -137,77 +137,10 @@ def evaluate(
     return np.stack(outcomes), np.stack(steps), recordings
 
 
-def histogram_figure(outcomes: np.ndarray, title: str):
-    """Figure 3: trials reaching each object, and failures."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    from datamodules.sims.reach_scene import OBJECT_NAMES
-
-    fig, ax = plt.subplots(figsize=(4.5, 3))
-    labels = [name.replace("_", "\n") for name in OBJECT_NAMES] + [
-        "failure"
-    ]  # two lines: no overlap
-    ax.bar(labels, outcome_histogram(outcomes), color=["#e6d37a", "#2f4fd8", "#d8321f", "grey"])
-    ax.tick_params(axis="x", labelsize=8)
-    ax.set_ylabel("trials")
-    ax.set_title(title, fontsize=9)
-    fig.tight_layout()
-    return fig
-
-
-def attention_strip(recording: TrialRecording, snapshots: int = 5):
-    """Figure 5: snapshots of a rollout with every keypoint (small, green) and the most-attended one (large, red)."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    count = len(recording.frames)
-    picks = np.linspace(0, count - 1, min(snapshots, count)).round().astype(int)
-    fig, axes = plt.subplots(1, len(picks), figsize=(2.2 * len(picks), 2.4), squeeze=False)
-    size = recording.frames[0].shape[0]
-    for ax, t in zip(axes[0], picks):
-        ax.imshow(recording.frames[t])
-        pts = (recording.keypoints[t] + 1) / 2 * size - 0.5
-        ax.scatter(pts[:, 0], pts[:, 1], s=8, c="lime")
-        if recording.attention is not None:
-            top = int(recording.attention.argmax())
-            ax.scatter(
-                pts[top, 0], pts[top, 1], s=80, facecolors="none", edgecolors="red", linewidths=1.5
-            )
-        ax.set_title(f"step {t}", fontsize=8)
-        ax.axis("off")
-    fig.tight_layout()
-    return fig
-
-
-def gif_bytes(recordings: list[TrialRecording], scale: int = 3) -> bytes:
-    """The recorded trials side by side as an animated GIF."""
-    from PIL import Image
-
-    length = max(len(r.frames) for r in recordings)
-    size = recordings[0].frames[0].shape[0]
-    frames = []
-    for t in range(length):
-        row = [r.frames[min(t, len(r.frames) - 1)] for r in recordings]
-        frames.append(
-            Image.fromarray(np.concatenate(row, axis=1)).resize(
-                (size * scale * len(row), size * scale)
-            )
-        )
-    buffer = io.BytesIO()
-    frames[0].save(
-        buffer, format="GIF", save_all=True, append_images=frames[1:], duration=80, loop=0
-    )
-    return buffer.getvalue()
-
-
 class ClosedLoopReachEvaluation(pl.Callback):
-    """Runs :func:`evaluate` at the end of ``intentlab test`` (and of ``fit`` with its final test)
-    and logs ``eval/success_rate``, ``eval/configs_reaching_0..3``, Figure 3, Figure 5 and a video.
+    """Runs :func:`evaluate` at the end of the test epoch of ``intentlab test`` (and of ``fit``
+    with its final test) and logs, through ``self.log`` (so ``trainer.test()`` returns them),
+    ``eval/success_rate`` and ``eval/configs_reaching_0..3``, then Figure 3, Figure 5 and a video.
 
     Args:
         num_configs, trials: new task configurations and trials per configuration (paper: 10 x 20).
@@ -241,7 +174,7 @@ class ClosedLoopReachEvaluation(pl.Callback):
             return [None]
         return [own] + ([s for s in ("optimistic", "prior") if s != own] if compare else [])
 
-    def on_test_end(self, trainer: pl.Trainer, pl_module: pl.LightningModule) -> None:
+    def on_test_epoch_end(self, trainer: pl.Trainer, pl_module: pl.LightningModule) -> None:
         from datamodules.sims.reach_scene import ReachScene
 
         dm = trainer.datamodule
@@ -284,8 +217,7 @@ class ClosedLoopReachEvaluation(pl.Callback):
         finally:
             scene.close()
             pl_module.train(was_training)
-        for logger in trainer.loggers:
-            logger.log_metrics(metrics, step=trainer.global_step)
+        pl_module.log_dict(metrics)  # so trainer.test() returns them beside the module's own
         self._log_rollouts(trainer, recordings)
 
     def _log_histogram(self, trainer, pl_module, outcomes, sampling: str | None) -> None:
@@ -307,6 +239,5 @@ class ClosedLoopReachEvaluation(pl.Callback):
         if recordings and recordings[0].frames:
             log_figure(trainer, attention_strip(recordings[0]), "figures/reach_attention.png")
             with tempfile.TemporaryDirectory() as tmp:
-                path = Path(tmp) / "reach_rollouts.gif"
-                path.write_bytes(gif_bytes(recordings))
+                path = rollouts_gif(recordings, Path(tmp) / "reach_rollouts.gif")
                 log_file(trainer, path, "figures")

@@ -3,6 +3,7 @@ computations, style recovery, and a tiny Algorithm 1 run."""
 
 import math
 
+import lightning.pytorch as pl
 import pytest
 import torch
 
@@ -493,3 +494,26 @@ def test_the_lane_contrast_is_positive_for_a_reward_that_peaks_on_lane_centres(t
     )  # 0 on centres, -w/2 on markings
     model.reward_of = lambda states, sub, z: -lane_reward(states, sub, z)
     assert reward_lane_contrast(model, batch, scene) == pytest.approx(-lane_width / 2)
+
+
+def test_trainer_test_returns_the_table_1_metrics_under_names_without_k(tiny_traffic, tmp_path):
+    torch.manual_seed(0)
+    model = LatentMultiAgentAIRL(latent_dim=2, hidden=16, eval_samples=3)
+    model.adopt_action_statistics(tiny_traffic)
+    trainer = pl.Trainer(
+        logger=False,
+        enable_checkpointing=False,
+        enable_progress_bar=False,
+        enable_model_summary=False,
+        default_root_dir=tmp_path,
+    )
+    (results,) = trainer.test(model, datamodule=tiny_traffic)
+    for key in (
+        "test/ade_min",
+        "test/fde_min",
+        "test/expert_speed_min",
+        "test/style_r2_desired_speed",
+    ):
+        assert key in results and math.isfinite(results[key]), key
+    assert not any(k.endswith("min3") for k in results)
+    assert (tmp_path / "figures" / "traffic_rollouts.png").is_file()

@@ -55,8 +55,8 @@ def test_maairl_fit_logs_table1_metrics_and_figures(workdir):
     assert run.info.status == "FINISHED"
     m = run.data.metrics
     for key in (
-        "test/ade_min3",
-        "test/fde_min3",
+        "test/ade_min",
+        "test/fde_min",
         "test/speed_min",
         "test/speed_max",
         "test/bad_final_rate",

@@ -7,12 +7,8 @@ import torch
 from datamodules.sims.reach_scene import ReachScene, ReachSceneSettings
 from lightning_modules.intention_policy import IntentionPolicy
 from lightning_modules.metrics.reach import configs_reaching, reach_metrics
-from lightning_modules.reach_evaluation import (
-    attention_strip,
-    evaluate,
-    gif_bytes,
-    histogram_figure,
-)
+from lightning_modules.plots.reach import attention_strip, histogram_figure, rollouts_gif
+from lightning_modules.reach_evaluation import evaluate
 
 
 class OraclePolicy(torch.nn.Module):
@@ -61,7 +57,7 @@ def test_an_oracle_reaches_exactly_the_object_its_intention_names():
     assert reach_metrics(outcomes)["eval/success_rate"] == 1.0
 
 
-def test_a_tiny_policy_gives_consistent_counts_and_figures():
+def test_a_tiny_policy_gives_consistent_counts_and_figures(tmp_path):
     torch.manual_seed(0)
     policy = IntentionPolicy(
         objective="ids",
@@ -100,4 +96,10 @@ def test_a_tiny_policy_gives_consistent_counts_and_figures():
     assert recordings[0].attention.shape == (4,)
     histogram_figure(outcomes, "t")
     attention_strip(recordings[0])
-    assert gif_bytes(recordings)[:6] == b"GIF89a"
+    gif = rollouts_gif(recordings, tmp_path / "trials.gif")
+    from PIL import Image
+
+    with Image.open(gif) as image:  # two trials side by side, upscaled 3x, the grid's 2 px border
+        size = recordings[0].frames[0].shape[0] * 3
+        assert image.size == (2 * size + 3 * 2, size + 2 * 2)
+        assert image.n_frames <= max(len(r.frames) for r in recordings)

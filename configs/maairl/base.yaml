@@ -3,7 +3,7 @@
 #   intentlab fit --config configs/maairl/base.yaml --config configs/maairl/w_latent.yaml
 # Data: generated with highway-env in the HighD schema (data/traffic-<key>/NN_*.csv); point
 # --data.init_args.data_dir at HighD's data/ folder to train on the real recordings instead.
-# fit ends with a test on the held-out recording: test/ade_min10, test/fde_min10, the emergent
+# fit ends with a test on the held-out recording: test/ade_min, test/fde_min (best of model.eval_samples futures), the emergent
 # statistics (speed, bad final states, DHW, TTC) beside test/expert_*, and test/style_r2_*.
 seed_everything: 0
 trainer:

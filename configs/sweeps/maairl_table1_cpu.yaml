@@ -9,8 +9,8 @@ variants:
 seeds: [0, 1, 2, 3, 4]
 reference: w_latent
 metrics:
-  - test/ade_min10
-  - test/fde_min10
+  - test/ade_min
+  - test/fde_min
   - test/speed_min
   - test/speed_max
   - test/bad_final_rate

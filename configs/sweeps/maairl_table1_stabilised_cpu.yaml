@@ -10,8 +10,8 @@ variants:
   w_latent: {configs: [configs/maairl/w_latent.yaml]}
 seeds: [0, 1, 2]
 metrics:
-  - test/ade_min10
-  - test/fde_min10
+  - test/ade_min
+  - test/fde_min
   - test/speed_min
   - test/speed_max
   - test/bad_final_rate

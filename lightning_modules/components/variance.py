@@ -1,0 +1,13 @@
+"""The video world models' variance parametrisation: a network's raw output is the variance
+through a softplus, sigma^2 = softplus(raw) + 1e-5 (the world-model paper's posterior, priors and
+dynamics, and the VRNN baseline's prior and posterior). The floor keeps sigma above 3e-3."""
+
+from __future__ import annotations
+
+import torch
+from torch.nn import functional as F
+
+
+def softplus_std(raw: torch.Tensor) -> torch.Tensor:
+    """sigma = sqrt(softplus(raw) + 1e-5), elementwise."""
+    return torch.sqrt(F.softplus(raw) + 1e-5)
