@@ -83,7 +83,7 @@ def train_step_worker(agents: int, batch: int, steps: int, repeats: int, neighbo
 
     torch.manual_seed(0)
     model = LatentMultiAgentAIRL(latent_dim=4, hidden=64, neighbours=neighbours)
-    model.action_scale.copy_(torch.tensor([0.7, 0.2, 0.2, 0.4]))
+    model.action_std.copy_(torch.tensor([0.7, 0.2, 0.2, 0.4]))
     optimizers = model.configure_optimizers()
     data = synthetic_batch(agents, batch, steps)
     times = []

@@ -18,6 +18,7 @@ from torch.utils.data import DataLoader
 
 from datamodules.batched_dataset import BatchedTensorDataset, batch_loader
 from datamodules.formats.dataset_cache import DatasetCache
+from datamodules.renamed_options import renamed_option
 from datamodules.sims.goal_images import GoalImageSettings, generate
 
 SPLITS = ("train", "val", "test")
@@ -30,7 +31,7 @@ def to_float_images(batch: dict) -> dict:
 
 
 class PredictTheGoalDataModule(pl.LightningDataModule):
-    """Generates (once, cached under ``data_dir``) and serves the three splits.
+    """Generates (once, cached under ``cache_dir``) and serves the three splits.
 
     Args:
         num_targets: targets per image (N = 2, 3, 5 in Figure 7).
@@ -43,8 +44,9 @@ class PredictTheGoalDataModule(pl.LightningDataModule):
         num_test: test images.
         batch_size: images per batch.
         seed: the data seed; the same settings and seed give byte-identical arrays.
-        data_dir: cache root; the data go to ``data_dir/predict_the_goal-<key>/``.
+        cache_dir: cache root; the data go to ``cache_dir/predict_the_goal-<key>/``.
         num_workers: DataLoader worker processes.
+        data_dir: deprecated name of ``cache_dir``.
     """
 
     action_dim = 2
@@ -62,18 +64,21 @@ class PredictTheGoalDataModule(pl.LightningDataModule):
         num_test: PositiveInt = 2000,
         batch_size: PositiveInt = 128,
         seed: int = 0,
-        data_dir: str = "data",
+        cache_dir: str = "data",
         num_workers: int = 0,
+        data_dir: str | None = None,
     ) -> None:
         super().__init__()
+        cache_dir = renamed_option("data.data_dir", data_dir, "data.cache_dir", cache_dir, "data")
         self.save_hyperparameters(logger=False)
+        self.hparams.update(cache_dir=cache_dir, data_dir=None)
         self.settings = GoalImageSettings(
             num_targets, image_size, target_radius, min_separation, background_noise
         )
         self.settings.validate()  # bad settings fail at config time, before any generation
         self.sizes = {"train": num_train, "val": num_val, "test": num_test}
         self.cache = DatasetCache(
-            Path(data_dir),
+            Path(cache_dir),
             "predict_the_goal",
             {**self.settings.to_dict(), "sizes": self.sizes, "seed": seed},
         )

@@ -21,6 +21,7 @@ from torch.utils.data import DataLoader, Dataset
 
 from datamodules.batched_dataset import batch_loader
 from datamodules.formats.dataset_cache import DatasetCache
+from datamodules.renamed_options import renamed_option
 from datamodules.sims.reach_dataset import generate_reach_dataset, generation_settings
 from datamodules.sims.reach_demonstrator import DemonstratorSettings
 from datamodules.sims.reach_scene import ReachSceneSettings
@@ -52,11 +53,11 @@ class WindowDataset(Dataset):
         steps: dict[str, torch.Tensor],
         window_starts: torch.Tensor,
         window: int,
-        action_scale: Standardizer,
-        pose_scale: Standardizer,
+        action_standardizer: Standardizer,
+        pose_standardizer: Standardizer,
     ) -> None:
         self.steps, self.window_starts, self.window = steps, window_starts, window
-        self.action_scale, self.pose_scale = action_scale, pose_scale
+        self.action_standardizer, self.pose_standardizer = action_standardizer, pose_standardizer
 
     def __len__(self) -> int:
         return len(self.window_starts)
@@ -68,8 +69,8 @@ class WindowDataset(Dataset):
         images = self.steps["images"][rows]  # [B, K, H, W, 3] uint8
         return {
             "image": images.permute(0, 1, 4, 2, 3).float().div_(255.0),
-            "pose": self.pose_scale.normalize(self.steps["poses"][rows]),
-            "action": self.action_scale.normalize(self.steps["actions"][rows]),
+            "pose": self.pose_standardizer.normalize(self.steps["poses"][rows]),
+            "action": self.action_standardizer.normalize(self.steps["actions"][rows]),
         }
 
     def __getitem__(self, index: int) -> dict[str, torch.Tensor]:
@@ -115,8 +116,9 @@ class ReachDataModule(pl.LightningDataModule):
         demo_execution_noise: std of the per-axis error between command and executed step (metres).
         demo_hold_steps: recorded steps at the goal after arriving.
         tolerance: success radius around the target point (metres).
-        data_dir: cache root; the data go to ``data_dir/reach-<key>/``.
+        cache_dir: cache root; the data go to ``cache_dir/reach-<key>/``.
         num_workers: DataLoader worker processes.
+        data_dir: deprecated name of ``cache_dir``.
     """
 
     action_dim = 3
@@ -139,13 +141,16 @@ class ReachDataModule(pl.LightningDataModule):
         demo_execution_noise: float = 0.003,
         demo_hold_steps: int = 8,
         tolerance: float = 0.015,
-        data_dir: str = "data",
+        cache_dir: str = "data",
         num_workers: int = 0,
+        data_dir: str | None = None,
     ) -> None:
         super().__init__()
+        cache_dir = renamed_option("data.data_dir", data_dir, "data.cache_dir", cache_dir, "data")
         if not 0.0 < val_fraction < 1.0:
             raise ValueError(f"data.val_fraction must be in (0, 1), got {val_fraction}")
         self.save_hyperparameters(logger=False)
+        self.hparams.update(cache_dir=cache_dir, data_dir=None)
         self.scene_settings = ReachSceneSettings(image_size=image_size, max_step=max_step)
         self.demo_settings = DemonstratorSettings(
             speed=tuple(demo_speed),
@@ -158,12 +163,12 @@ class ReachDataModule(pl.LightningDataModule):
             hold_steps=demo_hold_steps,
         )
         self.cache = DatasetCache(
-            Path(data_dir),
+            Path(cache_dir),
             "reach",
             generation_settings(self.scene_settings, self.demo_settings, num_configs, seed),
         )
         self.datasets: dict[str, WindowDataset] = {}
-        self.action_scale = self.pose_scale = None
+        self.action_standardizer = self.pose_standardizer = None
 
     @property
     def fingerprint(self) -> str:
@@ -192,22 +197,22 @@ class ReachDataModule(pl.LightningDataModule):
             ]
         )
         train_steps = torch.from_numpy(train_steps)
-        self.action_scale = Standardizer.fit(steps["actions"][train_steps])
-        self.pose_scale = Standardizer.fit(steps["poses"][train_steps])
+        self.action_standardizer = Standardizer.fit(steps["actions"][train_steps])
+        self.pose_standardizer = Standardizer.fit(steps["poses"][train_steps])
         self.split_configs = {"train": train_cfg, "val": val_cfg}
         for split, cfg in self.split_configs.items():
             starts = torch.from_numpy(window_starts(arrays, cfg, h.window))
             self.datasets[split] = WindowDataset(
-                steps, starts, h.window, self.action_scale, self.pose_scale
+                steps, starts, h.window, self.action_standardizer, self.pose_standardizer
             )
 
     def denormalize(self, actions: torch.Tensor) -> torch.Tensor:
         """Network actions -> displacements in metres."""
-        return self.action_scale.denormalize(actions)
+        return self.action_standardizer.denormalize(actions)
 
     def normalize_pose(self, positions: torch.Tensor) -> torch.Tensor:
         """End-effector positions in metres -> network inputs."""
-        return self.pose_scale.normalize(positions)
+        return self.pose_standardizer.normalize(positions)
 
     def _loader(self, split: str, shuffle: bool) -> DataLoader:
         return batch_loader(

@@ -1,7 +1,7 @@
 """Highway traffic scenes for latent multi-agent AIRL (paper sections 3, 6.1, 6.2).
 
 By default the data are generated (highway-env, :mod:`datamodules.sims.highway_traffic`) and
-cached as HighD-style CSVs under ``<cache_dir>/traffic-<key>/``; with ``data_dir`` pointing at
+cached as HighD-style CSVs under ``<cache_dir>/traffic-<key>/``; with ``highd_dir`` pointing at
 the ``data/`` folder of the real HighD release, the same reader and preprocessing load it unchanged.
 
 Batches (see :func:`collate_scenes`), B scenes padded to the batch's largest agent count N:
@@ -25,6 +25,7 @@ from torch.utils.data import DataLoader, Sampler
 
 from datamodules.formats.file_set_cache import FileSetCache
 from datamodules.formats.highd import STYLE_COLUMNS, list_recordings, read_recording
+from datamodules.renamed_options import renamed_option
 from datamodules.sims.highway_traffic import TrafficSettings
 from datamodules.sims.traffic_dataset import generation_settings, write_traffic_recordings
 from datamodules.traffic_scenes import NULL_VALUE, PRENATAL, Scene, scenes_from_recording
@@ -112,7 +113,7 @@ class TrafficDataModule(pl.LightningDataModule):
     """Highway scenes, generated or read from HighD.
 
     Args:
-        data_dir: the ``data/`` folder of a HighD release (``NN_tracks.csv`` ...); None generates
+        highd_dir: the ``data/`` folder of a HighD release (``NN_tracks.csv`` ...); None generates
             traffic into ``cache_dir`` instead.
         recordings: recordings to generate (the generator:
             :class:`~datamodules.sims.highway_traffic.TrafficSettings`).
@@ -130,6 +131,8 @@ class TrafficDataModule(pl.LightningDataModule):
         test_recordings: recordings held out for the test: the last ones.
         batch_size: scenes per batch.
         cache_dir: cache root of generated traffic (``cache_dir/traffic-<key>/``).
+        data_dir: deprecated name of ``highd_dir`` (in the other DataModules ``data_dir`` was the
+            cache root, hence the new names).
     """
 
     #: the driver-style parameters of ``batch["style"]``'s last axis, in order
@@ -137,7 +140,7 @@ class TrafficDataModule(pl.LightningDataModule):
 
     def __init__(
         self,
-        data_dir: str | None = None,
+        highd_dir: str | None = None,
         recordings: PositiveInt = 3,
         duration: float = 60.0,
         flow: float = 1.2,
@@ -152,18 +155,21 @@ class TrafficDataModule(pl.LightningDataModule):
         test_recordings: PositiveInt = 1,
         batch_size: PositiveInt = 8,
         cache_dir: str = "data",
+        data_dir: str | None = None,
     ) -> None:
         super().__init__()
+        highd_dir = renamed_option("data.data_dir", data_dir, "data.highd_dir", highd_dir, None)
         if not 0.0 <= lane_change_fraction < 1.0:
             raise ValueError(
                 f"data.lane_change_fraction must be in [0, 1), got {lane_change_fraction}"
             )
-        if data_dir is None and val_recordings + test_recordings >= recordings:
+        if highd_dir is None and val_recordings + test_recordings >= recordings:
             raise ValueError(
                 f"data.val_recordings + data.test_recordings = {val_recordings} + {test_recordings} "
                 f"must be below data.recordings={recordings} (some must remain for training)"
             )
         self.save_hyperparameters(logger=False)
+        self.hparams.update(highd_dir=highd_dir, data_dir=None)
         self.settings = TrafficSettings(
             lanes=lanes,
             section_length=section_length,
@@ -173,17 +179,17 @@ class TrafficDataModule(pl.LightningDataModule):
         )
         self.cache = (
             None
-            if data_dir
+            if highd_dir
             else FileSetCache(Path(cache_dir), "traffic", generation_settings(self.settings, seed))
         )
         self.scenes: dict[str, list[Scene]] = {}
         self.context: torch.Tensor | None = None
-        self.action_scale: torch.Tensor | None = None  # per-axis std of the expert's (dl, dv)
+        self.action_std: torch.Tensor | None = None  # per-axis std of the expert's (dl, dv)
         self.action_mean: torch.Tensor | None = None  # and their mean
 
     @property
     def data_folder(self) -> Path:
-        return Path(self.hparams.data_dir) if self.hparams.data_dir else self.cache.folder
+        return Path(self.hparams.highd_dir) if self.hparams.highd_dir else self.cache.folder
 
     @property
     def fingerprint(self) -> str:
@@ -248,7 +254,7 @@ class TrafficDataModule(pl.LightningDataModule):
         self.context = torch.tensor(
             np.mean([np.abs(m - m[0]) for m in markings], axis=0), dtype=torch.float32
         )
-        self.action_mean, self.action_scale = self.action_statistics(self.scenes["train"])
+        self.action_mean, self.action_std = self.action_statistics(self.scenes["train"])
 
     @staticmethod
     def action_statistics(scenes: list[Scene]) -> tuple[torch.Tensor, torch.Tensor]:

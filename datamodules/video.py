@@ -3,9 +3,9 @@
 A clip is ``context + rollout`` consecutive frames of one episode (T context frames, then H frames
 to roll out); every such window, every ``clip_stride`` frames, is a sample. Batches:
 
-    images  [B, T + H, 3, H_img, W_img] float32 in [0, 1]
-    actions [B, T + H, 4] float32, as stored (generated data: commanded actions in [-1, 1])
-    masks   [B, T + H, H_img, W_img] int64 ground-truth segmentation (0 background, one id per
+    image   [B, T + H, 3, H_img, W_img] float32 in [0, 1]
+    action  [B, T + H, 4] float32, as stored (generated data: commanded actions in [-1, 1])
+    mask    [B, T + H, H_img, W_img] int64 ground-truth segmentation (0 background, one id per
             object and the pusher), where the file has them (generated data; not the real BAIR file)
 
 Rollout curriculum (the world-model paper's appendix B.2: roll out 1 frame first, then 3, 5, 8):
@@ -29,6 +29,7 @@ from datamodules.batched_dataset import batch_loader
 from datamodules.formats.dataset_cache import CorruptCacheError
 from datamodules.formats.file_set_cache import FileSetCache
 from datamodules.formats.towel_pick_h5 import TowelPickFile, write_towel_pick
+from datamodules.renamed_options import renamed_option
 from datamodules.sims.push_policy import PushPolicySettings
 from datamodules.sims.push_scene import PushSceneSettings
 from datamodules.sims.video_dataset import generate_video_episodes, generation_settings
@@ -104,11 +105,11 @@ class ClipDataset(Dataset):
             self.episodes[idx], self.starts[idx], self.length
         )  # [B, L, H, W, 3]
         batch = {
-            "images": imgs.permute(0, 1, 4, 2, 3).float().div_(255.0),
-            "actions": actions.float(),
+            "image": imgs.permute(0, 1, 4, 2, 3).float().div_(255.0),
+            "action": actions.float(),
         }
         if masks is not None:
-            batch["masks"] = masks.long()  # ground-truth segmentation, generated data only
+            batch["mask"] = masks.long()  # ground-truth segmentation, generated data only
         return batch
 
     def __getitem__(self, index: int) -> dict[str, torch.Tensor]:
@@ -151,7 +152,7 @@ class VideoDataModule(pl.LightningDataModule):
     """BAIR-style pushing videos: clips of ``context + rollout`` frames with their actions.
 
     Args:
-        h5_path: a real file in the towel_pick layout (groups ``train`` / ``test`` with ``imgs``
+        towel_pick_file: a real file in the towel_pick layout (groups ``train`` / ``test`` with ``imgs``
             [T, N, H, W, 3] uint8 and ``actions`` [T, N, 4]); when given nothing is generated and
             ``episodes``, ``test_episodes``, ``frames``, ``image_size``, ``simple`` and
             ``action_noise`` are unused.
@@ -172,17 +173,19 @@ class VideoDataModule(pl.LightningDataModule):
         batch_size: clips per batch.
         val_fraction: fraction of the ``train`` group's episodes held out for validation.
         seed: generation seed (the ``test`` group uses another stream of it) and the split's seed.
-        data_dir: generated data goes to ``data_dir/video-<key>/video.h5`` (with a manifest).
+        cache_dir: generated data goes to ``cache_dir/video-<key>/video.h5`` (with a manifest).
         num_workers: DataLoader worker processes.
         in_memory: load the splits into memory (True), read clips from the file on demand (False),
             or decide by size (None: in memory up to 4 GiB of images per split).
+        h5_path: deprecated name of ``towel_pick_file``.
+        data_dir: deprecated name of ``cache_dir``.
     """
 
     action_dim = 4
 
     def __init__(
         self,
-        h5_path: str | None = None,
+        towel_pick_file: str | None = None,
         episodes: int = 512,
         test_episodes: int = 64,
         frames: int = 30,
@@ -196,11 +199,17 @@ class VideoDataModule(pl.LightningDataModule):
         batch_size: int = 32,
         val_fraction: float = 0.1,
         seed: int = 0,
-        data_dir: str = "data",
+        cache_dir: str = "data",
         num_workers: int = 0,
         in_memory: bool | None = None,
+        h5_path: str | None = None,
+        data_dir: str | None = None,
     ) -> None:
         super().__init__()
+        cache_dir = renamed_option("data.data_dir", data_dir, "data.cache_dir", cache_dir, "data")
+        towel_pick_file = renamed_option(
+            "data.h5_path", h5_path, "data.towel_pick_file", towel_pick_file, None
+        )
         for name, value, least in (
             ("context", context, 1),
             ("rollout", rollout, 1),
@@ -213,7 +222,7 @@ class VideoDataModule(pl.LightningDataModule):
                 raise ValueError(f"data.{name} must be >= {least}, got {value}")
         if not 0.0 < val_fraction < 1.0:
             raise ValueError(f"data.val_fraction must be in (0, 1), got {val_fraction}")
-        if h5_path is None:
+        if towel_pick_file is None:
             for name, value, least in (
                 ("episodes", episodes, 2),
                 ("test_episodes", test_episodes, 1),
@@ -234,14 +243,17 @@ class VideoDataModule(pl.LightningDataModule):
                 raise ValueError(f"data.action_noise must be >= 0, got {action_noise}")
         self.curriculum = check_curriculum(curriculum, rollout)
         self.save_hyperparameters(logger=False)
+        self.hparams.update(
+            cache_dir=cache_dir, towel_pick_file=towel_pick_file, h5_path=None, data_dir=None
+        )
         self.clip_length = context + rollout
-        if h5_path is None:
+        if towel_pick_file is None:
             self.scene_settings = PushSceneSettings(
                 image_size=image_size, simple=simple, action_noise=action_noise
             )
             self.policy_settings = PushPolicySettings()
             self.cache = FileSetCache(
-                Path(data_dir),
+                Path(cache_dir),
                 "video",
                 generation_settings(
                     self.scene_settings, self.policy_settings, episodes, test_episodes, frames, seed
@@ -255,7 +267,11 @@ class VideoDataModule(pl.LightningDataModule):
     # -- where the data lives ----------------------------------------------------------------------
     @property
     def h5_file(self) -> Path:
-        return Path(self.hparams.h5_path) if self.cache is None else self.cache.folder / VIDEO_FILE
+        return (
+            Path(self.hparams.towel_pick_file)
+            if self.cache is None
+            else self.cache.folder / VIDEO_FILE
+        )
 
     @property
     def data_folder(self) -> Path:
@@ -279,7 +295,7 @@ class VideoDataModule(pl.LightningDataModule):
         """The setting that decides the frame size, for error messages."""
         if self.cache is not None:
             return f"data.init_args.image_size={self.hparams.image_size}"
-        return f"data.init_args.h5_path={self.hparams.h5_path}"
+        return f"data.init_args.towel_pick_file={self.hparams.towel_pick_file}"
 
     # -- curriculum --------------------------------------------------------------------------------
     def rollout_length(self, global_step: int) -> int:

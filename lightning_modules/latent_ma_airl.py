@@ -180,7 +180,7 @@ class LatentMultiAgentAIRL(pl.LightningModule):
         self.inference = (
             InferenceNetwork(context_dim, latent_dim, hidden=hidden, **near) if latent_dim else None
         )
-        self.register_buffer("action_scale", torch.ones(4))  # per-axis std of the expert's actions
+        self.register_buffer("action_std", torch.ones(4))  # per-axis std of the expert's actions
         self.register_buffer("action_mean", torch.zeros(4))  # and their mean: actions are centred
         self.log_policy_std = nn.Parameter(
             torch.full((4,), math.log(policy_std)), requires_grad=learn_policy_std
@@ -204,10 +204,16 @@ class LatentMultiAgentAIRL(pl.LightningModule):
 
     def adopt_action_statistics(self, datamodule) -> None:
         """Take the data's per-axis action mean and std (the normalised action's origin and unit)."""
-        if getattr(datamodule, "action_scale", None) is not None:
-            self.action_scale.copy_(datamodule.action_scale)
+        if getattr(datamodule, "action_std", None) is not None:
+            self.action_std.copy_(datamodule.action_std)
         if getattr(datamodule, "action_mean", None) is not None:
             self.action_mean.copy_(datamodule.action_mean)
+
+    def on_load_checkpoint(self, checkpoint: dict) -> None:
+        """Checkpoints written before the buffer ``action_scale`` was renamed ``action_std`` load."""
+        state = checkpoint.get("state_dict", {})
+        if "action_scale" in state and "action_std" not in state:
+            state["action_std"] = state.pop("action_scale")
 
     # ---- pieces -------------------------------------------------------------------------------
     @property
@@ -217,7 +223,7 @@ class LatentMultiAgentAIRL(pl.LightningModule):
 
     def physical(self, action: torch.Tensor) -> torch.Tensor:
         """Normalised action -> (dl, dv) in metres and m/s."""
-        return self.action_mean + action * self.action_scale
+        return self.action_mean + action * self.action_std
 
     @property
     def latent(self) -> bool:
@@ -304,7 +310,7 @@ class LatentMultiAgentAIRL(pl.LightningModule):
 
     def expert_actions(self, batch: dict) -> torch.Tensor:
         ego = batch["train"][:, None, :, None]
-        normalised = (batch["action"] - self.action_mean) / self.action_scale
+        normalised = (batch["action"] - self.action_mean) / self.action_std
         return torch.where(ego, normalised, torch.zeros_like(normalised))
 
     def infer(self, batch: dict):

@@ -160,7 +160,7 @@ class VideoWorldModel(pl.LightningModule):
 
     def training_step(self, batch: dict, batch_idx: int) -> torch.Tensor:
         self.geco.target = float(schedule_value(self.geco_schedule, self.global_step))
-        images, actions = batch["images"], batch["actions"]
+        images, actions = batch["image"], batch["action"]
         horizon = self.horizon(images.shape[1])
         out = self.loss(images, actions, horizon, self.global_step)
         self._last_nll = out["nll_per_frame"].detach()
@@ -196,7 +196,7 @@ class VideoWorldModel(pl.LightningModule):
         )  # global_step counts the step just taken
 
     def validation_step(self, batch: dict, batch_idx: int) -> None:
-        images, actions = batch["images"], batch["actions"]
+        images, actions = batch["image"], batch["action"]
         with torch.enable_grad():
             out = self.loss(
                 images, actions, images.shape[1] - self.hparams.context, self.global_step
@@ -220,8 +220,8 @@ class VideoWorldModel(pl.LightningModule):
         b, t = slot_masks.shape[:2]
         flat = slot_masks.flatten(0, 1)
         self.log(f"{stage}/mask_entropy", mask_entropy(flat).mean(), batch_size=b)
-        if "masks" in batch:
-            truth = batch["masks"][:, :t].flatten(0, 1)
+        if "mask" in batch:
+            truth = batch["mask"][:, :t].flatten(0, 1)
             self.log(f"{stage}/fg_ari", foreground_ari(truth, flat).mean(), batch_size=b)
 
     def configure_optimizers(self):
@@ -243,7 +243,7 @@ class VideoWorldModel(pl.LightningModule):
     def test_step(self, batch: dict, batch_idx: int) -> None:
         from lightning_modules.metrics.video import rollout_scores
 
-        images, actions = batch["images"], batch["actions"]
+        images, actions = batch["image"], batch["action"]
         context = self.hparams.context
         horizon = images.shape[1] - context
         rollouts = self.sample_rollouts(images, actions, horizon, self.hparams.eval_rollouts)

@@ -20,7 +20,7 @@ TINY_GOAL = [
     "16",
     "--data.init_args.batch_size",
     "32",
-    "--data.init_args.data_dir",
+    "--data.init_args.cache_dir",
     "data",
     "--trainer.max_epochs",
     "1",

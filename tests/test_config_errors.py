@@ -89,7 +89,7 @@ def test_a_variant_config_without_its_base_says_which_file_and_that_the_base_goe
         ("goal", "--num_targets"),
         ("reach", "--num_configs"),
         ("traffic", "--recordings"),
-        ("video", "--h5_path"),
+        ("video", "--towel_pick_file"),
     ],
 )
 def test_intentlab_data_help_lists_the_options_with_their_descriptions(name, option, capsys):

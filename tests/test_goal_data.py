@@ -17,7 +17,7 @@ def tiny(tmp_path, **overrides):
         num_val=8,
         num_test=8,
         batch_size=16,
-        data_dir=str(tmp_path),
+        cache_dir=str(tmp_path),
         target_radius=0.1,
         min_separation=0.25,
     )
@@ -150,7 +150,7 @@ def test_data_subcommand_generates_the_cache_and_names_bad_fields(tmp_path, caps
             "4",
             "--num_test",
             "4",
-            "--data_dir",
+            "--cache_dir",
             str(tmp_path),
         ]
     )

@@ -172,7 +172,7 @@ def test_rollout_moves_only_the_generated_agents_and_follows_the_transition(tiny
     step = states[:, 1:] - states[:, :-1]
     e = ego[:, None, :].expand(-1, step.shape[1], -1)
     physical = (
-        model.action_mean + actions * model.action_scale
+        model.action_mean + actions * model.action_std
     )  # the normalised action, de-normalised
     torch.testing.assert_close(step[e], physical[e])  # s_t+1 = s_t + a_t (section 6.1)
     assert states.requires_grad  # differentiable rollouts
@@ -517,3 +517,15 @@ def test_trainer_test_returns_the_table_1_metrics_under_names_without_k(tiny_tra
         assert key in results and math.isfinite(results[key]), key
     assert not any(k.endswith("min3") for k in results)
     assert (tmp_path / "figures" / "traffic_rollouts.png").is_file()
+
+
+def test_a_checkpoint_with_the_old_action_scale_buffer_loads_as_action_std(tmp_path):
+    model = LatentMultiAgentAIRL(latent_dim=2, hidden=16)
+    model.action_std.copy_(torch.tensor([0.7, 0.2, 0.2, 0.4]))
+    state = dict(model.state_dict())
+    state["action_scale"] = state.pop("action_std")
+    checkpoint = {"state_dict": state}
+    fresh = LatentMultiAgentAIRL(latent_dim=2, hidden=16)
+    fresh.on_load_checkpoint(checkpoint)
+    fresh.load_state_dict(checkpoint["state_dict"])
+    torch.testing.assert_close(fresh.action_std, torch.tensor([0.7, 0.2, 0.2, 0.4]))

@@ -95,7 +95,7 @@ def test_a_broken_highd_folder_fails_before_training(workdir):
             str(MAAIRL / "w_latent.yaml"),
             "--config",
             str(tiny),
-            "--data.init_args.data_dir",
+            "--data.init_args.highd_dir",
             str(highd),
         ],
         workdir,

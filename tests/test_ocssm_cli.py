@@ -117,7 +117,7 @@ def test_a_malformed_h5_file_fails_before_training(workdir):
             *model_configs("ours"),
             "--config",
             str(tiny),
-            "--data.init_args.h5_path",
+            "--data.init_args.towel_pick_file",
             str(bad),
         ],
         workdir,
@@ -157,7 +157,7 @@ def test_frames_of_another_size_than_the_model_fail_before_training_naming_both(
     tiny = tiny_config(workdir, {"hidden": 16})
     with pytest.raises(
         ValueError,
-        match=rf"data.init_args.h5_path={path} gives frames of {side} x {side} but "
+        match=rf"data.init_args.towel_pick_file={path} gives frames of {side} x {side} but "
         rf"model.init_args.image_size=16 .* set model.init_args.image_size: {side}",
     ):
         IntentlabCLI(
@@ -166,7 +166,7 @@ def test_frames_of_another_size_than_the_model_fail_before_training_naming_both(
                 *model_configs(variant),
                 "--config",
                 str(tiny),
-                "--data.init_args.h5_path",
+                "--data.init_args.towel_pick_file",
                 str(path),
             ]
         )

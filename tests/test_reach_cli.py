@@ -39,7 +39,7 @@ def tiny_config(folder):
                         "window": 4,
                         "batch_size": 8,
                         "val_fraction": 0.25,
-                        "data_dir": "data",
+                        "cache_dir": "data",
                     }
                 },
                 "model": {"init_args": {"trunk_channels": [4, 4, 4]}},

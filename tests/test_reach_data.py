@@ -18,7 +18,7 @@ def tiny(tmp_path, **kw):
             "val_fraction": 0.34,
             "batch_size": 8,
             "demo_execution_noise": 0.0,
-            "data_dir": str(tmp_path),
+            "cache_dir": str(tmp_path),
             **kw,
         }
     )
@@ -56,7 +56,7 @@ def test_windows_stay_inside_one_trajectory_and_actions_and_poses_are_normalised
     batch = next(iter(prepared.train_dataloader()))
     assert batch["image"].shape == (8, 4, 3, 64, 64) and batch["pose"].shape == (8, 4, 3)
     actions = prepared.denormalize(batch["action"])
-    poses = prepared.pose_scale.denormalize(batch["pose"])
+    poses = prepared.pose_standardizer.denormalize(batch["pose"])
     torch.testing.assert_close(prepared.normalize_pose(poses), batch["pose"], atol=1e-5, rtol=0)
     # consecutive poses of a window differ by the recorded displacement: one trajectory
     torch.testing.assert_close(poses[:, 1:], poses[:, :-1] + actions[:, :-1], atol=1e-5, rtol=0)

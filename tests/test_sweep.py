@@ -26,7 +26,7 @@ TINY = {
     "data.init_args.num_test": 32,
     "data.init_args.image_size": 16,
     "data.init_args.batch_size": 32,
-    "data.init_args.data_dir": "data",
+    "data.init_args.cache_dir": "data",
     "trainer.max_epochs": 1,
     "trainer.enable_model_summary": False,
 }

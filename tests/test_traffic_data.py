@@ -282,6 +282,6 @@ def test_datamodule_batches_scenes_with_masks_actions_and_little_padding(tmp_pat
 
 
 def test_a_missing_highd_folder_fails_before_any_work(tmp_path):
-    dm = TrafficDataModule(data_dir=str(tmp_path / "nowhere"))
-    with pytest.raises(HighDFormatError, match="not a directory; point data.data_dir"):
+    dm = TrafficDataModule(highd_dir=str(tmp_path / "nowhere"))
+    with pytest.raises(HighDFormatError, match="not a directory; point data.highd_dir"):
         dm.prepare_data()

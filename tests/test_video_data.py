@@ -69,9 +69,9 @@ def test_the_pusher_moves_by_the_executed_not_the_commanded_action(episodes):
     hi = np.array([SCENE.workspace[0], SCENE.workspace[1], SCENE.tip_height[1]])
     inside = ((tip[1:] > lo + 1e-4) & (tip[1:] < hi - 1e-4)).all(-1)
     assert inside.mean() > 0.5
-    expected = executed[:-1, :, :3] * SCENE.action_scale
+    expected = executed[:-1, :, :3] * SCENE.metres_per_action
     np.testing.assert_allclose(moved[inside], expected[inside], atol=1e-5)
-    commanded = episodes["actions"][:-1, :, :3] * SCENE.action_scale
+    commanded = episodes["actions"][:-1, :, :3] * SCENE.metres_per_action
     assert np.abs(moved[inside] - commanded[inside]).max() > 1e-3
 
 
@@ -186,7 +186,7 @@ def test_malformed_files_name_the_dataset_and_the_problem(tmp_path, kind, where,
     message = str(err.value)
     assert str(path) in message and f"{where}:" in message and words in message, message
     with pytest.raises(TowelPickFormatError):
-        VideoDataModule(h5_path=str(path), context=2, rollout=3).prepare_data()
+        VideoDataModule(towel_pick_file=str(path), context=2, rollout=3).prepare_data()
 
 
 def test_the_writer_refuses_arrays_outside_the_layout(tmp_path):
@@ -211,7 +211,7 @@ def tiny(tmp_path, **kw):
             "rollout": 3,
             "batch_size": 4,
             "val_fraction": 0.25,
-            "data_dir": str(tmp_path),
+            "cache_dir": str(tmp_path),
             **kw,
         }
     )
@@ -231,15 +231,15 @@ def test_generated_clips_have_the_right_shapes_and_match_the_file(prepared):
     assert len(prepared.split_episodes["train"]) == 3 and len(prepared.split_episodes["val"]) == 1
     assert [len(prepared.datasets[s]) for s in ("train", "val", "test")] == [3 * 4, 1 * 4, 2 * 4]
     batch = next(iter(prepared.train_dataloader()))
-    assert batch["images"].shape == (4, 5, 3, 16, 16) and batch["images"].dtype == torch.float32
-    assert batch["actions"].shape == (4, 5, 4) and batch["actions"].dtype == torch.float32
-    assert 0.0 <= batch["images"].min() and batch["images"].max() <= 1.0
+    assert batch["image"].shape == (4, 5, 3, 16, 16) and batch["image"].dtype == torch.float32
+    assert batch["action"].shape == (4, 5, 4) and batch["action"].dtype == torch.float32
+    assert 0.0 <= batch["image"].min() and batch["image"].max() <= 1.0
     imgs, actions = read_towel_pick(prepared.h5_file, "test")
     first = next(iter(prepared.test_dataloader()))  # test clips in order: episode 0, starts 0..3
     for k in range(4):
         expected = torch.from_numpy(imgs[k : k + 5, 0]).permute(0, 3, 1, 2).float() / 255
-        torch.testing.assert_close(first["images"][k], expected)
-        torch.testing.assert_close(first["actions"][k], torch.from_numpy(actions[k : k + 5, 0]))
+        torch.testing.assert_close(first["image"][k], expected)
+        torch.testing.assert_close(first["action"][k], torch.from_numpy(actions[k : k + 5, 0]))
 
 
 def test_cache_is_reused_verified_and_regenerated_when_corrupt(prepared, tmp_path):
@@ -273,13 +273,13 @@ def test_clips_from_a_hand_written_file(tmp_path, in_memory):
         },
     )
     dm = VideoDataModule(
-        h5_path=str(path),
+        towel_pick_file=str(path),
         context=2,
         rollout=2,
         clip_stride=2,
         batch_size=3,
         val_fraction=0.2,
-        data_dir=str(tmp_path / "unused"),
+        cache_dir=str(tmp_path / "unused"),
         in_memory=in_memory,
     )
     dm.prepare_data()
@@ -291,16 +291,16 @@ def test_clips_from_a_hand_written_file(tmp_path, in_memory):
         and len(dm.datasets["test"]) == 2 * 2
     )
     for batch in dm.train_dataloader():
-        assert batch["images"].shape[1:] == (4, 3, 8, 8) and batch["actions"].shape[1:] == (4, 4)
-        start, episode = batch["actions"][:, 0, 0], batch["actions"][:, 0, 1]
+        assert batch["image"].shape[1:] == (4, 3, 8, 8) and batch["action"].shape[1:] == (4, 4)
+        start, episode = batch["action"][:, 0, 0], batch["action"][:, 0, 1]
         assert set(start.tolist()) <= {0.0, 2.0} and not set(episode.tolist()) & set(
             dm.split_episodes["val"].tolist()
         )
         frame = start[:, None] + torch.arange(4)
-        torch.testing.assert_close(batch["actions"][..., 0], frame)
-        torch.testing.assert_close(batch["images"][:, :, 0, 0, 0], 10 * frame / 255)
+        torch.testing.assert_close(batch["action"][..., 0], frame)
+        torch.testing.assert_close(batch["image"][:, :, 0, 0, 0], 10 * frame / 255)
         torch.testing.assert_close(
-            batch["images"][:, :, 1, 0, 0], (10 * episode[:, None] / 255).expand(-1, 4)
+            batch["image"][:, :, 1, 0, 0], (10 * episode[:, None] / 255).expand(-1, 4)
         )
 
 
@@ -308,7 +308,7 @@ def test_a_file_with_too_few_frames_for_the_clip_is_refused(tmp_path):
     path = tmp_path / "short.h5"
     write_towel_pick(path, {"train": towel_arrays(frames=4), "test": towel_arrays(frames=4)})
     with pytest.raises(ValueError, match="data.context"):
-        VideoDataModule(h5_path=str(path), context=2, rollout=3).prepare_data()
+        VideoDataModule(towel_pick_file=str(path), context=2, rollout=3).prepare_data()
 
 
 def test_curriculum_rollout_lengths(tmp_path):
@@ -364,7 +364,7 @@ def test_intentlab_data_video_generates_the_cache(tmp_path, capsys):
             "1",
             "--rollout",
             "2",
-            "--data_dir",
+            "--cache_dir",
             str(tmp_path),
         ]
     )
@@ -400,7 +400,7 @@ def test_generated_frames_carry_their_ground_truth_segmentation(prepared):
         assert len(pixels) > 4 and pixels.std(0).max() < pixels.mean(0).max() * 0.5
         assert np.abs(pixels.mean(0) - image[labels == 0].astype(float).mean(0)).max() > 20
     batch = next(iter(prepared.train_dataloader()))
-    assert batch["masks"].shape == (4, 5, 16, 16) and batch["masks"].dtype == torch.long
+    assert batch["mask"].shape == (4, 5, 16, 16) and batch["mask"].dtype == torch.long
     with h5py.File(prepared.h5_file) as f:
         assert f["train/masks"].shape == f["train/imgs"].shape[:4]
 

@@ -2,7 +2,7 @@
 # goes on top:
 #   intentlab fit --config configs/maairl/base.yaml --config configs/maairl/w_latent.yaml
 # Data: generated with highway-env in the HighD schema (data/traffic-<key>/NN_*.csv); point
-# --data.init_args.data_dir at HighD's data/ folder to train on the real recordings instead.
+# --data.init_args.highd_dir at HighD's data/ folder to train on the real recordings instead.
 # fit ends with a test on the held-out recording: test/ade_min, test/fde_min (best of model.eval_samples futures), the emergent
 # statistics (speed, bad final states, DHW, TTC) beside test/expert_*, and test/style_r2_*.
 seed_everything: 0

@@ -4,7 +4,7 @@
 #   intentlab fit --config configs/ocssm/base.yaml --config configs/ocssm/ssm.yaml --config configs/ocssm/ours.yaml
 #   intentlab fit --config configs/ocssm/base.yaml --config configs/ocssm/vrnn.yaml
 # Data: generated with MuJoCo in the towel_pick HDF5 layout (data/video-<key>/video.h5); point
-# --data.init_args.h5_path at towel_pick_30k_64x64.h5 (with configs/ocssm/paper_scale.yaml) to
+# --data.init_args.towel_pick_file at towel_pick_30k_64x64.h5 (with configs/ocssm/paper_scale.yaml) to
 # train on BAIR. fit ends with a test: test/ssim_best, test/psnr_best, test/diversity_ssim (best
 # of model.eval_rollouts futures) and test/fvd when --model.init_args.i3d_path is given.
 #

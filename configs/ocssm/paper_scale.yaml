@@ -5,7 +5,7 @@
 #   intentlab fit --config configs/ocssm/base.yaml --config configs/ocssm/ssm.yaml --config configs/ocssm/ours.yaml \
 #     --config configs/ocssm/paper_scale.yaml --config configs/ocssm/ssm_paper_scale.yaml
 # (VRNN: vrnn.yaml ... vrnn_paper_scale.yaml). With a real towel_pick file add
-# --data.init_args.h5_path towel_pick_30k_64x64.h5.
+# --data.init_args.towel_pick_file towel_pick_30k_64x64.h5.
 trainer:
   max_steps: 350000
   max_epochs: null

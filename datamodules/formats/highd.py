@@ -146,7 +146,7 @@ def list_recordings(folder: str | Path) -> list[int]:
     folder = Path(folder)
     if not folder.is_dir():
         raise HighDFormatError(
-            f"{folder}: not a directory; point data.data_dir at HighD's data/ folder"
+            f"{folder}: not a directory; point data.highd_dir at HighD's data/ folder"
         )
     found = sorted(
         int(m.group(1))
@@ -155,7 +155,7 @@ def list_recordings(folder: str | Path) -> list[int]:
     )
     if not found:
         raise HighDFormatError(
-            f"{folder}: no NN_tracks.csv files; point data.data_dir at HighD's data/ folder"
+            f"{folder}: no NN_tracks.csv files; point data.highd_dir at HighD's data/ folder"
         )
     return found
 

@@ -9,7 +9,7 @@ A segment ends when its last waypoint is reached or after ``max_segment_frames``
 Commands are smooth: a velocity towards the current waypoint (speed drawn per segment, plus small
 noise) blended with the previous command by ``momentum``. The grip target flips between closed
 (-1) and open (+1) with probability ``grip_flip_probability`` per frame and is smoothed the same
-way. Outputs are in action units (a unit of (dx, dy, dz) moves ``action_scale`` metres), clipped
+way. Outputs are in action units (a unit of (dx, dy, dz) moves ``metres_per_action`` metres), clipped
 to [-1, 1]. numpy only; all randomness comes from the Generator passed in.
 """
 
@@ -44,12 +44,12 @@ class PushPolicy:
     def __init__(
         self,
         settings: PushPolicySettings,
-        action_scale: float,
+        metres_per_action: float,
         workspace: tuple[float, float],
         tip_height: tuple[float, float],
         rng: np.random.Generator,
     ) -> None:
-        self.settings, self.action_scale, self.rng = settings, action_scale, rng
+        self.settings, self.metres_per_action, self.rng = settings, metres_per_action, rng
         self.workspace, self.tip_height = np.asarray(workspace, dtype=np.float64), tip_height
         self.reset()
 
@@ -94,7 +94,7 @@ class PushPolicy:
         if not self.waypoints or self.segment_frames >= s.max_segment_frames:
             self._plan(tip, objects, radii)
         self.segment_frames += 1
-        offset = (self.waypoints[0] - tip) / self.action_scale  # action units to the waypoint
+        offset = (self.waypoints[0] - tip) / self.metres_per_action  # action units to the waypoint
         distance = np.linalg.norm(offset)
         desired = offset * min(1.0, self.speed / max(distance, 1e-9))
         desired = desired + rng.normal(0.0, s.velocity_noise, size=3)

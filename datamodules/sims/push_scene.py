@@ -10,7 +10,7 @@ shadows off.
 Coordinates are metres: x to the right, y away from the camera, z up; the table top is z = 0.
 The pusher (a vertical rod, a palm and two fingers) is a gravity-compensated free body welded
 (soft equality constraint) to a mocap target. Each frame the target's fingertip point moves by
-``action[:3] * action_scale``, clipped to the workspace and above the table, interpolated over the
+``action[:3] * metres_per_action``, clipped to the workspace and above the table, interpolated over the
 frame's physics substeps. The soft weld and the light pusher (0.2 kg) keep contact forces
 bounded: a kinematic pusher, or a stiff weld to a heavy one, that presses an object into the table
 launches it (measured: objects thrown off the table). ``grip`` in [-1, 1] really moves the fingers:
@@ -94,7 +94,7 @@ class PushSceneSettings:
     object_scale: tuple[float, float] | None = None  # full: (0.8, 1.25); simple: (1.5, 1.9)
     timestep: float = 0.002  # physics step, seconds
     substeps: int = 25  # physics steps per frame (frame skip): 20 frames per second
-    action_scale: float = 0.03  # metres of pusher motion per frame for a unit (dx, dy, dz)
+    metres_per_action: float = 0.03  # metres of pusher motion per frame for a unit (dx, dy, dz)
     action_noise: float = 0.05  # std of the executed action's noise, in action units
     workspace: tuple[float, float] = (0.2, 0.2)  # half extents (x, y) of where the pusher may go
     object_area: tuple[float, float] = (0.15, 0.15)  # half extents of where objects start
@@ -428,7 +428,7 @@ class PushScene:
         mujoco, s = self._mujoco, self.settings
         action = np.asarray(action, dtype=np.float64)
         start = self.target.copy()
-        target = self.clip_tip(start + action[:3] * s.action_scale)
+        target = self.clip_tip(start + action[:3] * s.metres_per_action)
         self.data.ctrl[:] = (
             (np.clip(action[3], -1.0, 1.0) + 1.0) / 2.0 * self.geometry.finger_travel
         )

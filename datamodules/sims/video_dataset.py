@@ -90,7 +90,7 @@ def generate_video_episodes(
             scene.reset(rng)
             policy = PushPolicy(
                 policy_settings,
-                scene_settings.action_scale,
+                scene_settings.metres_per_action,
                 scene_settings.workspace,
                 scene_settings.tip_height,
                 rng,
