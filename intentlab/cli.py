@@ -208,6 +208,9 @@ class IntentlabCLI(LightningCLI):
 
     def before_fit(self) -> None:
         self._check_data()
+        prepare = getattr(self.model, "load_pretrained", None)
+        if prepare is not None:
+            prepare()  # a pretrained part is read (and checked) before any data is generated
 
     def before_validate(self) -> None:
         self._check_data()

@@ -160,10 +160,8 @@ class IntentionPolicy(pl.LightningModule):
         return self.hparams.objective
 
     def setup(self, stage: str) -> None:
-        if stage == "fit" and self.hparams.init_trunk_from:
-            self.load_trunk(
-                self.hparams.init_trunk_from
-            )  # a resumed fit restores its own weights afterwards
+        if stage == "fit":
+            self.load_pretrained()  # a resumed fit restores its own weights afterwards
         dm = getattr(self.trainer, "datamodule", None)
         if dm is not None:
             self.check_data(dm)
@@ -177,6 +175,14 @@ class IntentionPolicy(pl.LightningModule):
                     f"model.init_args.{field}={self.hparams[field]} but the data provides {field}="
                     f"{getattr(datamodule, field)}; set model.init_args.{field}: {getattr(datamodule, field)}"
                 )
+
+    def load_pretrained(self) -> None:
+        """Load ``init_trunk_from`` once per fit (the CLI calls it before any data is generated,
+        so a missing or mismatched checkpoint fails first; ``setup`` skips it then)."""
+        path = self.hparams.init_trunk_from
+        if path and getattr(self, "_trunk_loaded_from", None) != path:
+            self.load_trunk(path)
+            self._trunk_loaded_from = path
 
     def load_trunk(self, path: str) -> None:
         """Copy ``net.trunk.*`` and ``net.keypoints.*`` from a Lightning checkpoint."""

@@ -135,3 +135,12 @@ def test_a_checkpoint_whose_run_is_not_in_the_store_resumes_into_a_new_run(
     assert run.data.tags["resumed_from_run_id"] == old_run.info.run_id
     # the training state was resumed: only epoch 1 was trained here
     assert len(client.get_metric_history(run.info.run_id, "train/loss_epoch")) == 1
+
+
+@pytest.mark.parametrize("variant", ["ids_pretrained", "snn_pretrained"])
+def test_a_pretrained_variant_without_its_checkpoint_stops_before_any_data(workdir, variant):
+    reach = REPO / "configs" / "isnn" / "reach"
+    args = ["fit", "--config", str(reach / "base.yaml"), "--config", str(reach / f"{variant}.yaml")]
+    with pytest.raises(FileNotFoundError, match=r"model.init_args.init_trunk_from=required-set"):
+        IntentlabCLI(args=[*args, "--data.init_args.cache_dir", str(workdir / "data")])
+    assert not (workdir / "data").exists()  # nothing was generated

@@ -1,4 +1,8 @@
-# IDS with the conv trunk initialised from the deterministic network (run nn.yaml first).
+# IDS with the conv trunk initialised from the deterministic network. The checkpoint is an input
+# of this variant, not a fixed path: the sweep (configs/sweeps/reach_table1_cpu.yaml) passes the
+# nn child's last.ckpt; by hand, run nn.yaml first and add
+#   --model.init_args.init_trunk_from checkpoints/isnn-reach/reach-nn/last.ckpt
+# Without it the run stops before any data is generated, naming this option.
 trainer:
   logger:
     init_args:
@@ -6,4 +10,4 @@ trainer:
 model:
   init_args:
     objective: ids
-    init_trunk_from: checkpoints/isnn-reach/reach-nn/last.ckpt
+    init_trunk_from: required-set-model.init_args.init_trunk_from

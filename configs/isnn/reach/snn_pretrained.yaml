@@ -1,5 +1,7 @@
-# SNN with the conv trunk initialised from the deterministic network (run nn.yaml first), as the
-# paper did for both I-SNN training algorithms (section 5.2); prior sampling, as for snn.yaml.
+# SNN with the conv trunk initialised from the deterministic network, as the paper did for both
+# I-SNN training algorithms (section 5.2); prior sampling, as for snn.yaml. The checkpoint is an
+# input (see ids_pretrained.yaml): the sweep passes the nn child's last.ckpt; by hand, add
+#   --model.init_args.init_trunk_from checkpoints/isnn-reach/reach-nn/last.ckpt
 trainer:
   logger:
     init_args:
@@ -8,4 +10,4 @@ model:
   init_args:
     objective: snn
     test_sampling: prior
-    init_trunk_from: checkpoints/isnn-reach/reach-nn/last.ckpt
+    init_trunk_from: required-set-model.init_args.init_trunk_from
