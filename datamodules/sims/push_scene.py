@@ -19,14 +19,15 @@ two position-controlled slide joints close (-1) or open (+1) them, and they touc
 Stochasticity as in the paper: the policy's (commanded) action is what the data set stores; the
 scene executes ``commanded + N(0, action_noise^2)`` per component (:func:`executed_action`).
 
-The object set varies per episode without recompiling the model (a new renderer would cost about
-35 ms, a 30-frame episode about 100 ms): the MJCF holds a pool of object slots of different
-shapes and proportions; an episode activates a few, scales each uniformly (geometry, bounding
-volumes, mass and inertia) and recolours it, and parks the rest far away without collisions.
+The object set varies per episode without recompiling the model (a new renderer per episode
+would cost about a third of the episode's time; docs/results/ocssm_video.md, "Scene design"):
+the MJCF holds a pool of object slots of different shapes and proportions; an episode activates
+a few, scales each uniformly (geometry, bounding volumes, mass and inertia) and recolours it,
+and parks the rest far away without collisions.
 
-No cloth: a 9 x 9 towel as a MuJoCo flex (``benchmarks/video_throughput.py --cloth``) took about
-9x the frame time of the rigid scene (48 against 5.5 ms per 64 x 64 frame, physics 42 of them),
-far over a 2x budget, so it is left out.
+No cloth: a towel as a MuJoCo flex (``benchmarks/video_throughput.py --cloth``) costs several
+times the frame time of the rigid scene, far over a 2x budget, so it is left out (measured in
+docs/results/ocssm_video.md, "Scene design").
 """
 
 from __future__ import annotations

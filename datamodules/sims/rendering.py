@@ -30,8 +30,8 @@ def prepare_headless_gl() -> None:
 def offscreen_renderer(model, height: int, width: int):
     """A ``mujoco.Renderer`` for ``model``, created after :func:`prepare_headless_gl`.
 
-    Scenes should turn shadows off (``<quality shadowsize="0"/>``): about 1.4 ms instead of
-    30 ms for a 64 x 64 frame here.
+    Scenes should turn shadows off (``<quality shadowsize="0"/>``): shadows cost about 20x the
+    render time of a small frame (docs/results/ocssm_video.md, "Scene design").
     """
     prepare_headless_gl()
     import mujoco
