@@ -15,6 +15,7 @@ from __future__ import annotations
 import argparse
 import csv
 import math
+import sys
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -133,12 +134,28 @@ def collect(sweep_name: str, metrics: list[str] | None = None):
         elif child.info.end_time and child.info.start_time:
             row.wall_s.append((child.info.end_time - child.info.start_time) / 1000)
         logged = {current_metric_name(k): v for k, v in child.data.metrics.items()}
-        for key in metrics or sorted(logged):
-            if key in logged:
-                row.values.setdefault(key, []).append(logged[key])
+        for key, value in sorted(logged.items()):  # all of them: the report names what it lacks
+            row.values.setdefault(key, []).append(value)
     if metrics is None:
         metrics = sorted({k for r in rows.values() for k in r.values if k.startswith("test/")})
     return client, parent, metrics, list(rows.values())
+
+
+def unlogged_metrics(metrics: list[str], rows: list[Row]) -> list[str]:
+    """The report's metrics that no finished run logged (a typo in the sweep file, a renamed
+    metric): their column would be n/a throughout."""
+    return [m for m in metrics if rows and not any(row.values.get(m) for row in rows)]
+
+
+def warn_unlogged(metrics: list[str], rows: list[Row]) -> None:
+    missing = unlogged_metrics(metrics, rows)
+    if missing:
+        logged = sorted({k for row in rows for k in row.values} - set(metrics))
+        print(
+            f"warning: no run logged {', '.join(missing)}; their columns are n/a. Check the sweep "
+            f"file's metrics (the children logged {', '.join(logged) or 'nothing else asked for'})",
+            file=sys.stderr,
+        )
 
 
 def table(metrics: list[str], rows: list[Row]) -> tuple[str, list[list[str]]]:
@@ -219,6 +236,7 @@ def main(argv: list[str] | None = None) -> None:
             reference or sweep.reference,
         )
     client, parent, metrics, rows = collect(name, metrics)
+    warn_unlogged(metrics, rows)
     if reference is None:
         logged = logged_sweep(client, parent)
         reference = logged.reference if logged is not None else None

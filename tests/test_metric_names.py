@@ -60,3 +60,11 @@ def test_runs_logged_under_the_old_name_report_under_the_new(tmp_path, monkeypat
     _, _, metrics, rows = collect("renamed", ["test/ade_min"])
     assert metrics == ["test/ade_min"] and [r.variant for r in rows] == ["w_latent"]
     assert sorted(rows[0].values["test/ade_min"]) == [2.0, 4.0]
+
+
+def test_the_report_names_a_metric_no_run_logged_and_what_they_did_log():
+    from intentlab.report import Row, unlogged_metrics
+
+    rows = [Row("a", {"test/ade_min": [1.0], "test/fde_min": [2.0]}, ["0"], [1.0])]
+    assert unlogged_metrics(["test/ade_min", "test/ade_mni"], rows) == ["test/ade_mni"]
+    assert unlogged_metrics(["test/ade_min"], []) == []  # no runs: nothing to say yet
