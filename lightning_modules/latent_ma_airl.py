@@ -645,12 +645,15 @@ class LatentMultiAgentAIRL(pl.LightningModule):
             q = self.infer(batch)
             self._test["z"].append(q.loc[batch["train"]].cpu())
             self._test["style"].append(batch["style"][batch["train"]].cpu())
-        from lightning_modules.plots.traffic import reward_lane_contrast
+        from lightning_modules.plots.traffic import reward_lane_contrast, reward_leader_contrast
 
         for scene in torch.nonzero(batch["train"].any(-1))[:, 0].tolist():
             self._test.setdefault("lane_contrast", []).append(
                 reward_lane_contrast(self, batch, scene)
             )
+            leader = reward_leader_contrast(self, batch, scene)
+            if leader is not None:
+                self._test.setdefault("leader_contrast", []).append(leader)
         if "figure_batch" not in self._test:
             scene = int(
                 torch.nonzero(batch["train"].any(-1))[0, 0]
@@ -681,10 +684,9 @@ class LatentMultiAgentAIRL(pl.LightningModule):
             names = getattr(self.trainer.datamodule, "style_names", None)
             for name, value in zip(names or [f"style{i}" for i in range(len(r2))], r2):
                 metrics[f"test/style_r2_{name}"] = float(value)
-        if self._test.get("lane_contrast"):
-            metrics["test/reward_lane_contrast"] = float(
-                sum(self._test["lane_contrast"]) / len(self._test["lane_contrast"])
-            )
+        for key in ("lane_contrast", "leader_contrast"):
+            if self._test.get(key):
+                metrics[f"test/reward_{key}"] = float(sum(self._test[key]) / len(self._test[key]))
         self.log_dict(metrics)  # trainer.test() returns them
         if "figure_batch" in self._test:
             self._log_figures(self._test["figure_batch"])

@@ -529,3 +529,43 @@ def test_a_checkpoint_with_the_old_action_scale_buffer_loads_as_action_std(tmp_p
     fresh.on_load_checkpoint(checkpoint)
     fresh.load_state_dict(checkpoint["state_dict"])
     torch.testing.assert_close(fresh.action_std, torch.tensor([0.7, 0.2, 0.2, 0.4]))
+
+
+def hand_scene():
+    """One scene, two steps: agent 0 (trained) with agent 1 12 m ahead in its lane; agent 2
+    (trained) alone in the next lane. Lane markings at y = 0, 4, 8."""
+    state = torch.tensor(
+        [
+            [[0.0, 2.0, 20.0, 0.0], [12.0, 2.1, 18.0, 0.0], [5.0, 6.0, 20.0, 0.0]],
+            [[4.0, 2.0, 20.0, 0.0], [15.6, 2.1, 18.0, 0.0], [9.0, 6.0, 20.0, 0.0]],
+        ]
+    )[None]
+    return {
+        "state": state,
+        "alive": torch.ones(1, 2, 3, dtype=torch.bool),
+        "train": torch.tensor([[True, False, True]]),
+        "context": torch.tensor([[0.0, 4.0, 8.0]]),
+        "size": torch.tensor([[[4.5, 2.0], [5.0, 2.0], [4.0, 2.0]]]),
+    }
+
+
+def test_close_leaders_are_the_nearest_vehicle_ahead_in_the_lane():
+    from lightning_modules.plots.traffic import close_leaders
+
+    batch = hand_scene()
+    assert close_leaders(batch, 0) == [(0, 1)]
+    assert close_leaders(batch, 0, within=10.0) == []  # 12 m ahead is not within 10 m
+
+
+def test_the_leader_contrast_is_the_rewards_drop_from_behind_to_in_front_of_the_leader():
+    from lightning_modules.plots.traffic import reward_leader_contrast
+
+    model = LatentMultiAgentAIRL(latent_dim=0, hidden=16)
+    model.reward_of = lambda states, sub, z: -states[:, 1:, :, 0]  # r = -(next x)
+    # behind: 15.6 - 5.0 - 1; in front: 15.6 + 4.5 + 1; r_behind - r_front = 5.0 + 4.5 + 2
+    assert reward_leader_contrast(model, hand_scene(), 0) == pytest.approx(11.5)
+    model.reward_of = lambda states, sub, z: states[:, 1:, :, 0]
+    assert reward_leader_contrast(model, hand_scene(), 0) == pytest.approx(-11.5)
+    alone = hand_scene()
+    alone["train"] = torch.tensor([[False, False, True]])
+    assert reward_leader_contrast(model, alone, 0) is None

@@ -45,12 +45,13 @@ def rollout_density(rollouts: torch.Tensor, batch: dict):
 
 @torch.no_grad()
 def reward_grid(
-    model, batch: dict, xs: torch.Tensor, ys: torch.Tensor, scene: int = 0
+    model, batch: dict, xs: torch.Tensor, ys: torch.Tensor, scene: int = 0, agent: int | None = None
 ) -> torch.Tensor:
-    """r(s_0, s_1 | z) of the scene's first ego agent ``[len(ys), len(xs)]`` for next positions
-    (x_0 + xs, ys), velocity and every other vehicle kept; z = the inferred q-mean (or none)."""
+    """r(s_0, s_1 | z) of one ego agent (default: the scene's first) ``[len(ys), len(xs)]`` for
+    next positions (x_0 + xs, ys), velocity and every other vehicle kept; z = the inferred q-mean
+    (or none)."""
     one = {k: v[scene : scene + 1] if torch.is_tensor(v) else v for k, v in batch.items()}
-    i = first_ego(one)
+    i = first_ego(one) if agent is None else agent
     grid_x, grid_y = torch.meshgrid(xs, ys, indexing="xy")
     g = grid_x.numel()
     expanded = {
@@ -76,6 +77,42 @@ def reward_lane_contrast(model, batch: dict, scene: int = 0) -> float:
     centres = (markings[1:] + markings[:-1]) / 2
     r = reward_grid(model, one, advance, torch.cat([centres, markings[1:-1]]))[:, 0]
     return float(r[: len(centres)].mean() - r[len(centres) :].mean())
+
+
+def close_leaders(batch: dict, scene: int, within: float = 40.0) -> list[tuple[int, int]]:
+    """(ego, leader) pairs of the scene: every trained agent alive at steps 0 and 1 whose nearest
+    vehicle ahead in its lane (|dy| below half a lane) is at most ``within`` metres ahead at step 0."""
+    state, alive = batch["state"][scene], batch["alive"][scene]
+    half_lane = float((batch["context"][scene][1:] - batch["context"][scene][:-1]).min()) / 2
+    pairs = []
+    for i in torch.nonzero(batch["train"][scene])[:, 0].tolist():
+        if not (alive[0, i] and alive[1, i]):
+            continue
+        dx = state[0, :, 0] - state[0, i, 0]
+        same_lane = (state[0, :, 1] - state[0, i, 1]).abs() < half_lane
+        ahead = alive[0] & alive[1] & same_lane & (dx > 0) & (dx <= within)
+        if ahead.any():
+            j = int(torch.where(ahead, dx, torch.full_like(dx, float("inf"))).argmin())
+            pairs.append((i, j))
+    return pairs
+
+
+def reward_leader_contrast(model, batch: dict, scene: int = 0, margin: float = 1.0) -> float | None:
+    """Mean over the scene's egos with a close leader (:func:`close_leaders`) of r with the ego's
+    next position just behind the leader's next position (its length plus ``margin`` back) minus r
+    just in front of it (the ego's length plus ``margin`` ahead), in the leader's lane: > 0 for a
+    reward that keeps a car behind its leader rather than through it (Figure 5's reading). None
+    when no ego has a close leader."""
+    size, state = batch["size"][scene], batch["state"][scene]
+    values = []
+    for i, j in close_leaders(batch, scene):
+        leader_x = float(state[1, j, 0] - state[0, i, 0])  # offsets from the ego's x at step 0
+        behind = leader_x - float(size[j, 0]) - margin
+        front = leader_x + float(size[i, 0]) + margin
+        xs = torch.tensor([behind, front], dtype=state.dtype)
+        r = reward_grid(model, batch, xs, state[1, j, 1].reshape(1), scene=scene, agent=i)[0]
+        values.append(float(r[0] - r[1]))
+    return sum(values) / len(values) if values else None
 
 
 @torch.no_grad()
