@@ -6,7 +6,8 @@
 * training: time of one Algorithm 1 step (rollouts, L_D, L_G + L_Q, three optimiser steps) on a
   batch of scenes with 10, 50, 100 and 200 agents each, and the peak resident memory of a fresh
   process doing it, for the dense encoder (every agent attends to every other: O(N^2)) and the
-  neighbourhood encoder (the k nearest, ``--neighbours``, default 8: linear in N), in one run.
+  neighbourhood encoder (the k nearest, ``--neighbours``, default 8: linear in N), and the same
+  with the encoders' activations recomputed in backward (``recompute_encodings``), in one run.
   The dense encoder is not run where its memory, its growth over the smallest size extrapolated as
   N^2 from the largest size measured, would pass ``--max-gib``.
 
@@ -78,11 +79,15 @@ def synthetic_batch(agents: int, batch: int, steps: int) -> dict:
     }
 
 
-def train_step_worker(agents: int, batch: int, steps: int, repeats: int, neighbours, queue) -> None:
+def train_step_worker(
+    agents: int, batch: int, steps: int, repeats: int, neighbours, recompute: bool, queue
+) -> None:
     from lightning_modules.latent_ma_airl import LatentMultiAgentAIRL
 
     torch.manual_seed(0)
-    model = LatentMultiAgentAIRL(latent_dim=4, hidden=64, neighbours=neighbours)
+    model = LatentMultiAgentAIRL(
+        latent_dim=4, hidden=64, neighbours=neighbours, recompute_encodings=recompute
+    )
     model.action_std.copy_(torch.tensor([0.7, 0.2, 0.2, 0.4]))
     optimizers = model.configure_optimizers()
     data = synthetic_batch(agents, batch, steps)
@@ -116,8 +121,11 @@ def main() -> None:
     print(f"ratio full/raw = {full / raw:.2f}")
     ctx = mp.get_context("spawn")
     results: dict = {}
-    for neighbours in (None, args.neighbours):
-        name = "dense" if neighbours is None else f"{neighbours} nearest"
+    k = args.neighbours
+    for neighbours, recompute in ((None, False), (k, False), (k, True)):
+        name = (
+            "dense" if neighbours is None else f"{k} nearest" + (", recomp." if recompute else "")
+        )
         for agents in (10, 50, 100, 200):
             measured = results.get(name)
             if neighbours is None and measured:
@@ -126,21 +134,21 @@ def main() -> None:
                 estimate = (base + (measured[largest][1] - base) * (agents / largest) ** 2) / 1024
                 if estimate > args.max_gib:
                     print(
-                        f"training step, {name:>10}, {agents:3d} agents: not run (about {estimate:.0f} GiB, "
+                        f"training step, {name:>19}, {agents:3d} agents: not run (about {estimate:.0f} GiB, "
                         f"over --max-gib {args.max_gib:g})"
                     )
                     continue
             queue = ctx.Queue()
             worker = ctx.Process(
                 target=train_step_worker,
-                args=(agents, args.batch, args.steps, args.repeats, neighbours, queue),
+                args=(agents, args.batch, args.steps, args.repeats, neighbours, recompute, queue),
             )
             worker.start()
             seconds, peak_mb = queue.get()
             worker.join()
             results.setdefault(name, {})[agents] = (seconds, peak_mb)
             print(
-                f"training step, {name:>10}, {args.batch} scenes x {agents:3d} agents x {args.steps} steps: "
+                f"training step, {name:>19}, {args.batch} scenes x {agents:3d} agents x {args.steps} steps: "
                 f"{seconds * 1000:7.0f} ms, peak RSS {peak_mb:6.0f} MiB",
                 flush=True,
             )
@@ -152,11 +160,13 @@ def main() -> None:
                 f"{results['dense'][agents][0] / near[agents][0]:.1f}x time, "
                 f"{results['dense'][agents][1] / near[agents][1]:.1f}x memory"
             )
-    print(
-        f"{args.neighbours} nearest, 200 vs 100 agents: {near[200][0] / near[100][0]:.2f}x time "
-        f"(linear: 2), target at 100 agents <= 2 s and <= 1.5 GiB: "
-        f"{near[100][0]:.2f} s, {near[100][1] / 1024:.2f} GiB"
-    )
+    for name in (f"{k} nearest", f"{k} nearest, recomp."):
+        near = results[name]
+        print(
+            f"{name}, 200 vs 100 agents: {near[200][0] / near[100][0]:.2f}x time "
+            f"(linear: 2), target at 100 agents <= 2 s and <= 1.5 GiB: "
+            f"{near[100][0]:.2f} s, {near[100][1] / 1024:.2f} GiB"
+        )
 
 
 if __name__ == "__main__":

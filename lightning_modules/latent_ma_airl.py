@@ -114,6 +114,9 @@ class LatentMultiAgentAIRL(pl.LightningModule):
         neighbours: agents each encoder attends to, the nearest first (None: every agent, the
             paper's O(N^2) encoder; 8 matches HighD's neighbour columns and is linear in N).
         neighbour_radius: only agents within this many metres count as neighbours (None: any).
+        recompute_encodings: recompute the encoders' pair activations in backward instead of
+            keeping them (activation checkpointing: the same gradients, less memory, about one
+            more encoder forward pass per backward); for scenes of HighD density.
     """
 
     def __init__(
@@ -141,6 +144,7 @@ class LatentMultiAgentAIRL(pl.LightningModule):
         discriminator_every: PositiveInt = 1,
         neighbours: PositiveInt | None = None,
         neighbour_radius: PositiveFloat | None = None,
+        recompute_encodings: bool = False,
     ) -> None:
         super().__init__()
         if not 0.0 <= label_smoothing < 0.5:
@@ -172,7 +176,11 @@ class LatentMultiAgentAIRL(pl.LightningModule):
         self.save_hyperparameters(logger=False)
         self.hparams.policy_std = float(policy_std)
         self.automatic_optimization = False
-        near = {"neighbours": neighbours, "radius": neighbour_radius}
+        near = {
+            "neighbours": neighbours,
+            "radius": neighbour_radius,
+            "recompute": recompute_encodings,
+        }
         self.policy = LatentPolicy(
             context_dim, latent_dim, hidden=hidden, recurrent=recurrent, **near
         )

@@ -59,6 +59,27 @@ def test_encoder_is_permutation_equivariant_and_ignores_masked_agents():
     )  # nobody else: empty social embedding
 
 
+@pytest.mark.parametrize("neighbours", [None, 3])
+def test_recomputed_encodings_have_the_same_values_and_gradients(neighbours):
+    torch.manual_seed(0)
+    kept = SocialEncoder(context_dim=4, hidden=16, neighbours=neighbours)
+    recomputed = SocialEncoder(context_dim=4, hidden=16, neighbours=neighbours, recompute=True)
+    recomputed.load_state_dict(kept.state_dict())
+    state, size = random_scene()
+    alive = torch.ones(3, 6, dtype=torch.bool)
+    context = MARKINGS.expand(3, 4)
+    grads = []
+    for encoder in (kept, recomputed):
+        x = state.clone().requires_grad_()
+        out = encoder(x, x, alive, size, size, context)
+        (out * torch.linspace(-1, 1, out.shape[-1])).sum().backward()
+        grads.append((out.detach(), x.grad, [p.grad.clone() for p in encoder.parameters()]))
+    torch.testing.assert_close(grads[0][0], grads[1][0])
+    torch.testing.assert_close(grads[0][1], grads[1][1])
+    for a, b in zip(grads[0][2], grads[1][2]):
+        torch.testing.assert_close(a, b)
+
+
 @pytest.mark.parametrize("radius", [None, 60.0])
 def test_the_k_nearest_encoder_equals_the_dense_one_on_a_scene_of_the_k_nearest(radius):
     torch.manual_seed(0)

@@ -8,7 +8,8 @@ its own :class:`~lightning_modules.components.social_encoder.SocialEncoder`.
   final state to the mean and log standard deviation of a Gaussian over z.
 * reward r(s_t, s_t+1 | z): a feed-forward net on [encoding_t, encoding_t+1, z].
 
-``**neighbourhood`` (``neighbours``, ``radius``) goes to each encoder: None attends to every agent.
+``**neighbourhood`` (``neighbours``, ``radius``, ``recompute``) goes to each encoder: None
+attends to every agent.
 Encodings are per agent: the LSTMs run over time for every agent of every scene at once
 (``[B, T, N, E]`` is folded to ``B * N`` sequences).
 """

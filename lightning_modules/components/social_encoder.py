@@ -76,6 +76,7 @@ class SocialEncoder(nn.Module):
         layers: Sequence[int] = (64,),
         neighbours: int | None = None,
         radius: float | None = None,
+        recompute: bool = False,
     ) -> None:
         super().__init__()
         if neighbours is not None and neighbours < 1:
@@ -88,9 +89,19 @@ class SocialEncoder(nn.Module):
         self.weight_logits = mlp(rel_dim, layers, 1)  # g_w
         self.context = mlp(state_dim + context_dim, layers, hidden)  # g_c
         self.out_dim = 2 * hidden
-        self.neighbours, self.radius = neighbours, radius
+        self.neighbours, self.radius, self.recompute = neighbours, radius, recompute
 
-    def forward(
+    def forward(self, *inputs: torch.Tensor) -> torch.Tensor:
+        """The encodings; with ``recompute`` the pair activations are not kept for backward but
+        recomputed there (activation checkpointing: the same values and gradients, less memory,
+        one more forward pass of the encoder in backward)."""
+        if self.recompute and torch.is_grad_enabled():
+            from torch.utils.checkpoint import checkpoint
+
+            return checkpoint(self.encode, *inputs, use_reentrant=False)
+        return self.encode(*inputs)
+
+    def encode(
         self,
         ego: torch.Tensor,
         others: torch.Tensor,
