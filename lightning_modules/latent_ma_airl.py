@@ -72,7 +72,7 @@ from jsonargparse.typing import NonNegativeInt, PositiveFloat, PositiveInt
 from torch import nn
 
 from lightning_modules.components.airl_networks import InferenceNetwork, LatentPolicy, RewardNetwork
-from lightning_modules.metrics.traffic import collisions, headways, off_road
+from lightning_modules.metrics.traffic import collisions, headways, lane_index, off_road
 
 
 def gaussian_log_density(
@@ -602,7 +602,10 @@ class LatentMultiAgentAIRL(pl.LightningModule):
 
     @torch.no_grad()
     def emergent(self, states: torch.Tensor, batch: dict) -> dict[str, torch.Tensor]:
-        """Emergent statistics of ego trajectories ``states [K, B, T, N, 4]`` among the expert others."""
+        """Emergent statistics of ego trajectories ``states [K, B, T, N, 4]`` among the expert others:
+        speed min / max, bad final state, DHW, TTC, whether the trajectory ends in another lane
+        than it starts, and (K > 1) whether an agent's K futures hold both a lane change and a
+        lane keep (the paper's Figure 3 reading)."""
         ego = batch["train"]
         markings = batch["context"][0]
         k = states.shape[0]
@@ -616,13 +619,22 @@ class LatentMultiAgentAIRL(pl.LightningModule):
         bad = off_road(final, markings) | collisions(final, alive[:, :, -1], size[:, :, -1])
         dhw, ttc, _ = headways(combined, alive, size[..., 0], markings)
         ego_t = ego[None, :, None, :].expand_as(dhw)
-        return {
+        through = ego_k & alive[:, :, 0] & alive[:, :, -1]  # [K, B, N]
+        changed = lane_index(combined[:, :, -1, :, 1], markings) != lane_index(
+            combined[:, :, 0, :, 1], markings
+        )
+        stats = {
             "speed_min": speed.min(2).values[ego_k],
             "speed_max": speed.max(2).values[ego_k],
             "bad_final": bad[ego_k].float(),
             "dhw": dhw[ego_t & torch.isfinite(dhw)],
             "ttc": ttc[ego_t & torch.isfinite(ttc)],
+            "lane_change": changed[through].float(),
         }
+        if k > 1:  # Figure 3's reading: do the K futures of one agent hold both modes?
+            share = changed.float().mean(0)[through[0]]
+            stats["lane_change_modes"] = ((share > 0) & (share < 1)).float()
+        return stats
 
     def validation_step(self, batch: dict, batch_idx: int) -> None:
         if not batch["train"].any():
@@ -680,6 +692,8 @@ class LatentMultiAgentAIRL(pl.LightningModule):
             "bad_final": "bad_final_rate",
             "dhw": "dhw_mean",
             "ttc": "ttc_mean",
+            "lane_change": "lane_change_rate",
+            "lane_change_modes": "lane_change_both_modes",
         }
         for source, prefix in (("model", "test/"), ("expert", "test/expert_")):
             for key, values in self._test[source].items():

@@ -590,3 +590,15 @@ def test_the_leader_contrast_is_the_rewards_drop_from_behind_to_in_front_of_the_
     alone = hand_scene()
     alone["train"] = torch.tensor([[False, False, True]])
     assert reward_leader_contrast(model, alone, 0) is None
+
+
+def test_lane_change_statistics_of_k_futures_match_a_hand_count():
+    model = LatentMultiAgentAIRL(latent_dim=0, hidden=16)
+    batch = hand_scene()
+    futures = batch["state"].unsqueeze(0).repeat(2, 1, 1, 1, 1)  # [K=2, B, T, N, 4]
+    futures[0, 0, 1, 0, 1] = 6.0  # future 0: agent 0 ends in the next lane; future 1 keeps it
+    stats = model.emergent(futures, batch)
+    # trained agents 0 and 2 in both futures: only agent 0 in future 0 changed lane
+    assert sorted(stats["lane_change"].tolist()) == [0.0, 0.0, 0.0, 1.0]
+    assert stats["lane_change_modes"].tolist() == [1.0, 0.0]  # agent 0 has both modes, agent 2 not
+    assert "lane_change_modes" not in model.emergent(futures[:1], batch)  # one future: no modes
