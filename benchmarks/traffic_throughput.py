@@ -45,9 +45,8 @@ def full_generation(settings: TrafficSettings, seed: int) -> tuple[float, int]:
     recording = simulate_recording(settings, seed, progress=False)
     highd_tables(recording, 1)
     elapsed = time.perf_counter() - t0
-    warm = settings.warmup / (
-        settings.warmup + settings.duration
-    )  # warm-up steps are generated too
+    # warm-up steps are generated too
+    warm = settings.warmup / (settings.warmup + settings.duration)
     vehicle_steps = recording.alive_per_frame.sum() / (1 - warm)
     return vehicle_steps / elapsed, int(recording.alive_per_frame.mean())
 

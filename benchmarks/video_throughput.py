@@ -35,9 +35,8 @@ def raw_render_fps(scene: PushScene, frames: int) -> float:
     start = scene.target.copy()
     t0 = time.perf_counter()
     for i in range(frames):
-        scene.set_target(
-            start + (0.001 * (-1) ** i, 0.0, 0.0)
-        )  # a changing state, as in generation
+        # a changing state, as in generation
+        scene.set_target(start + (0.001 * (-1) ** i, 0.0, 0.0))
         scene.render()
     return frames / (time.perf_counter() - t0)
 

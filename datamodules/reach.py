@@ -63,9 +63,8 @@ class WindowDataset(Dataset):
         return len(self.window_starts)
 
     def __getitems__(self, indices: list[int]) -> dict[str, torch.Tensor]:
-        rows = self.window_starts[torch.as_tensor(indices)][:, None] + torch.arange(
-            self.window
-        )  # [B, K]
+        # [B, K]
+        rows = self.window_starts[torch.as_tensor(indices)][:, None] + torch.arange(self.window)
         images = self.steps["images"][rows]  # [B, K, H, W, 3] uint8
         return {
             "image": images.permute(0, 1, 4, 2, 3).float().div_(255.0),

@@ -203,9 +203,8 @@ class TrafficDataModule(pl.LightningDataModule):
                 lambda folder: write_traffic_recordings(self.settings, self.hparams.seed, folder)
             )
         else:
-            list_recordings(
-                self.data_folder
-            )  # a wrong folder fails here; setup checks every file and column
+            # a wrong folder fails here; setup checks every file and column
+            list_recordings(self.data_folder)
 
     def setup(self, stage: str | None = None) -> None:
         if self.scenes:

@@ -101,9 +101,8 @@ class ClipDataset(Dataset):
 
     def __getitems__(self, indices: list[int]) -> dict[str, torch.Tensor]:
         idx = torch.as_tensor(indices, dtype=torch.long)
-        imgs, actions, masks = self.source.gather(
-            self.episodes[idx], self.starts[idx], self.length
-        )  # [B, L, H, W, 3]
+        # [B, L, H, W, 3]
+        imgs, actions, masks = self.source.gather(self.episodes[idx], self.starts[idx], self.length)
         batch = {
             "image": imgs.permute(0, 1, 4, 2, 3).float().div_(255.0),
             "action": actions.float(),

@@ -116,9 +116,8 @@ class IntentlabCLI(LightningCLI):
         if args is None or isinstance(args, list):
             problem = config_file_problem(list(sys.argv[1:] if args is None else args))
             if problem:
-                parser.error(
-                    problem
-                )  # names the file, before jsonargparse's own message that does not
+                # names the file, before jsonargparse's own message that does not
+                parser.error(problem)
         super().parse_arguments(parser, args)
         subcommand = self.config.get("subcommand")
         if (
@@ -141,10 +140,11 @@ class IntentlabCLI(LightningCLI):
 
     def instantiate_trainer(self, **kwargs: Any) -> pl.Trainer:
         trainer = super().instantiate_trainer(**kwargs)
+        # always on, whatever callbacks the config lists
         trainer.callbacks += [
             RunRecorder(),
             EpochSummary(),
-        ]  # always on, whatever callbacks the config lists
+        ]
         return trainer
 
     # ---- run naming, checkpoint folder, resume --------------------------------------------------

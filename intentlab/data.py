@@ -32,9 +32,8 @@ def main(argv: list[str] | None = None) -> None:
     parser = ArgumentParser(
         prog=f"intentlab data {argv[0]}", description=(cls.__doc__ or "").split("\n\n")[0]
     )
-    parser.add_class_arguments(
-        cls
-    )  # the constructor's arguments as top-level options: --field value
+    # the constructor's arguments as top-level options: --field value
+    parser.add_class_arguments(cls)
     config = parser.parse_args(argv[1:])  # --help lists them with their descriptions
     datamodule = cls(**config.as_dict())
     datamodule.prepare_data()

@@ -53,9 +53,8 @@ class Child:
     configs: tuple[str, ...]
     overrides: dict[str, Any] = field(default_factory=dict)
     config_hash: str = ""
-    needs: dict[str, str] = field(
-        default_factory=dict
-    )  # override key -> name of the child whose checkpoint it gets
+    # override key -> name of the child whose checkpoint it gets
+    needs: dict[str, str] = field(default_factory=dict)
 
     @property
     def name(self) -> str:

@@ -288,10 +288,11 @@ class SweepRunner:
             "false",
         ]
         if (ckpt_dir / "last.ckpt").is_file():
+            # a killed attempt got this far: resume it, same MLflow run
             cmd += [
                 "--ckpt_path",
                 "last",
-            ]  # a killed attempt got this far: resume it, same MLflow run
+            ]
         return cmd
 
     def set_aside_foreign_checkpoint(self, child: Child) -> None:

@@ -372,9 +372,8 @@ class LatentMultiAgentAIRL(pl.LightningModule):
         r2 = self.hparams.gradient_penalty_generated > 0 and grad_on
         shown_states, shown_actions = self.expert_for_discriminator(batch)
         expert_states = shown_states.detach().requires_grad_(r1)
-        generated_states = (
-            gen["tau"].detach().requires_grad_(grad_on)
-        )  # for R2 and the health measure
+        # for R2 and the health measure
+        generated_states = gen["tau"].detach().requires_grad_(grad_on)
         # log pi is a constant of L_D (D steps the reward only): no graph for it; the rewards are kept
         # apart from the logits because the penalties differentiate them
         with torch.no_grad():
@@ -405,9 +404,8 @@ class LatentMultiAgentAIRL(pl.LightningModule):
             if on:
                 out[name] = self.reward_gradient_penalty(reward, states, batch)
                 loss = loss + 0.5 * weight * out[name]
-        if (
-            grad_on and not r2
-        ):  # health: how steeply the reward falls off around the generated states
+        # health: how steeply the reward falls off around the generated states
+        if grad_on and not r2:
             (grad,) = torch.autograd.grad(
                 reward_gen[ego[:, None, :].expand_as(reward_gen)].sum(),
                 generated_states,
@@ -443,9 +441,8 @@ class LatentMultiAgentAIRL(pl.LightningModule):
         """L_G = -log D(tau, z) + reconstruction (eqs. 15-16) and L_Q = KL(q || p) (eq. 10);
         ``reconstruction_m`` is the mean position error in metres, logged whatever the term."""
         ego = batch["train"]
-        logits = (
-            self.reward_of(gen["tau"], batch, gen["z"]) - gen["tau_log_pi"]
-        )  # eq. 11 at the drawn actions
+        # eq. 11 at the drawn actions
+        logits = self.reward_of(gen["tau"], batch, gen["z"]) - gen["tau_log_pi"]
         adversarial = self.bce(logits, 1.0, ego)
         position_error = self.masked_mean(
             self.position_error(gen["tau_e_hat"], batch["state"]), ego
@@ -479,9 +476,8 @@ class LatentMultiAgentAIRL(pl.LightningModule):
             prior = torch.distributions.Normal(torch.zeros_like(q.loc), torch.ones_like(q.scale))
             kl = torch.distributions.kl_divergence(q, prior)  # [B, N, latent]
             weights = ego[..., None].to(kl)
-            kl_per_dim = (kl * weights).sum((0, 1)) / weights.sum().clamp(
-                min=1
-            )  # mean over ego agents
+            # mean over ego agents
+            kl_per_dim = (kl * weights).sum((0, 1)) / weights.sum().clamp(min=1)
             loss_q = kl_per_dim.clamp(min=self.hparams.kl_free_bits).sum()
             kl_total = kl_per_dim.sum().detach()
         else:
@@ -675,9 +671,8 @@ class LatentMultiAgentAIRL(pl.LightningModule):
             if leader is not None:
                 self._test.setdefault("leader_contrast", []).append(leader)
         if "figure_batch" not in self._test:
-            scene = int(
-                torch.nonzero(batch["train"].any(-1))[0, 0]
-            )  # a scene with a generated agent
+            # a scene with a generated agent
+            scene = int(torch.nonzero(batch["train"].any(-1))[0, 0])
             self._test["figure_batch"] = {k: v[scene : scene + 1] for k, v in batch.items()}
 
     def on_test_epoch_end(self) -> None:

@@ -191,9 +191,8 @@ class VideoWorldModel(pl.LightningModule):
         return out["loss"]
 
     def on_train_batch_end(self, outputs, batch, batch_idx: int) -> None:
-        self.geco.update(
-            self._last_nll, self.global_step - 1
-        )  # global_step counts the step just taken
+        # global_step counts the step just taken
+        self.geco.update(self._last_nll, self.global_step - 1)
 
     def validation_step(self, batch: dict, batch_idx: int) -> None:
         images, actions = batch["image"], batch["action"]

@@ -40,9 +40,8 @@ def test_fit_writes_an_mlflow_run_with_params_metrics_config_and_figure(workdir)
     params = run.data.params
     assert params["model.objective"] == "ids" and params["model.alpha"] == "0.4"
     assert params["model.num_samples"] == "5" and params["data.num_targets"] == "5"
-    assert (
-        params["model.hit_radius"] == params["data.target_radius"] == "0.07"
-    )  # ${...} was resolved
+    # ${...} was resolved
+    assert params["model.hit_radius"] == params["data.target_radius"] == "0.07"
     for key in (
         "train/loss_epoch",
         "val/min_dist",
@@ -83,9 +82,8 @@ def test_print_config_shows_the_resolved_config(workdir):
     ).stdout
     config = yaml.safe_load(out)
     assert config["model"]["init_args"]["objective"] == "snn"
-    assert (
-        config["data"]["init_args"]["num_targets"] == 3
-    )  # the short form of --data.init_args.num_targets
+    # the short form of --data.init_args.num_targets
+    assert config["data"]["init_args"]["num_targets"] == 3
     assert config["model"]["init_args"]["hit_radius"] == 0.07
 
 

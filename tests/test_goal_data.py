@@ -103,9 +103,8 @@ def test_manifest_records_settings_and_checksum(tmp_path):
     checksum = cache.write({"v": np.arange(4)})
     umask = os.umask(0)
     os.umask(umask)
-    assert (
-        cache.arrays_path.stat().st_mode & 0o777 == 0o666 & ~umask
-    )  # readable like any other file
+    # readable like any other file
+    assert cache.arrays_path.stat().st_mode & 0o777 == 0o666 & ~umask
     manifest = json.loads(cache.manifest_path.read_text())
     assert manifest["settings"] == {"a": 1} and manifest["checksum"] == checksum
     assert manifest["arrays"]["v"]["shape"] == [4]

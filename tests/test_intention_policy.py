@@ -101,9 +101,8 @@ def test_optimistic_buffer_survives_a_checkpoint_round_trip(tmp_path):
     keypoints = reloaded.net.encode(batch()["image"])
     drawn = reloaded.sample_test_intentions(keypoints, None, 50).reshape(-1, 5)
     stored = m.buffer.values[:10]
-    assert all(
-        (row == stored).all(dim=1).any() for row in drawn
-    )  # every test z comes from the buffer
+    # every test z comes from the buffer
+    assert all((row == stored).all(dim=1).any() for row in drawn)
 
 
 class _Windows(torch.utils.data.Dataset):

@@ -44,9 +44,8 @@ def test_encoder_is_permutation_equivariant_and_ignores_masked_agents():
     permuted = encoder(
         state[:, perm], state[:, perm], alive[:, perm], size[:, perm], size[:, perm], context
     )
-    torch.testing.assert_close(
-        permuted, out[:, perm], atol=1e-5, rtol=1e-5
-    )  # each agent's encoding follows it
+    # each agent's encoding follows it
+    torch.testing.assert_close(permuted, out[:, perm], atol=1e-5, rtol=1e-5)
     moved = state.clone()
     moved[:, 5] = torch.tensor([1e4, 1e4, 1e4, 1e4])  # the masked agent's state is irrelevant
     again = encoder(moved, moved, alive, size, size, context)
@@ -54,9 +53,8 @@ def test_encoder_is_permutation_equivariant_and_ignores_masked_agents():
     alone = torch.zeros(3, 6, dtype=torch.bool)
     alone[:, 0] = True
     solo = encoder(state, state, alone, size, size, context)
-    assert (
-        torch.isfinite(solo).all() and (solo[:, 0, :16] == 0).all()
-    )  # nobody else: empty social embedding
+    # nobody else: empty social embedding
+    assert torch.isfinite(solo).all() and (solo[:, 0, :16] == 0).all()
 
 
 @pytest.mark.parametrize("neighbours", [None, 3])
@@ -104,9 +102,8 @@ def test_the_k_nearest_encoder_equals_the_dense_one_on_a_scene_of_the_k_nearest(
             only[[i, *keep]] = True
             reference = dense(state[t], state[t], only, size[t], size[t], context[t])
             torch.testing.assert_close(out[t, i], reference[i], atol=1e-5, rtol=1e-5)
-    every = SocialEncoder(
-        context_dim=4, hidden=16, neighbours=11
-    )  # k = every other agent: the dense encoder
+    # k = every other agent: the dense encoder
+    every = SocialEncoder(context_dim=4, hidden=16, neighbours=11)
     every.load_state_dict(dense.state_dict())
     torch.testing.assert_close(
         every(state, state, alive, size, size, context),
@@ -187,14 +184,12 @@ def test_rollout_moves_only_the_generated_agents_and_follows_the_transition(tiny
     states, actions, _ = model.rollout(batch, model.prior_sample(batch), sample=False)
     ego = batch["train"]
     others = ~ego[:, None, :].expand_as(batch["alive"]) & batch["alive"]
-    torch.testing.assert_close(
-        states[others], batch["state"][others]
-    )  # held at their expert states
+    # held at their expert states
+    torch.testing.assert_close(states[others], batch["state"][others])
     step = states[:, 1:] - states[:, :-1]
     e = ego[:, None, :].expand(-1, step.shape[1], -1)
-    physical = (
-        model.action_mean + actions * model.action_std
-    )  # the normalised action, de-normalised
+    # the normalised action, de-normalised
+    physical = model.action_mean + actions * model.action_std
     torch.testing.assert_close(step[e], physical[e])  # s_t+1 = s_t + a_t (section 6.1)
     assert states.requires_grad  # differentiable rollouts
 
@@ -236,9 +231,8 @@ def test_label_smoothing_lowers_the_expert_target_by_eps(tiny_traffic):
     is eps * mean(l) over the ego agents (BCE(l, y) = softplus(l) - y * l)."""
     torch.manual_seed(0)
     batch = next(iter(b for b in tiny_traffic.train_dataloader() if b["train"].any()))
-    plain = LatentMultiAgentAIRL(
-        latent_dim=2, hidden=16, expert_noise=False
-    )  # the recorded expert: no draw
+    # the recorded expert: no draw
+    plain = LatentMultiAgentAIRL(latent_dim=2, hidden=16, expert_noise=False)
     plain.adopt_action_statistics(tiny_traffic)
     smooth = LatentMultiAgentAIRL(latent_dim=2, hidden=16, label_smoothing=0.2, expert_noise=False)
     smooth.load_state_dict(plain.state_dict())
@@ -280,9 +274,8 @@ def test_r1_and_r2_penalties_are_the_squared_reward_gradient_and_train_the_rewar
     penalty_grads = torch.autograd.grad(
         out[key], list(model.reward.head.parameters()), allow_unused=True
     )
-    assert any(
-        g is not None and g.abs().sum() > 0 for g in penalty_grads
-    )  # the penalty reaches the reward
+    # the penalty reaches the reward
+    assert any(g is not None and g.abs().sum() > 0 for g in penalty_grads)
     with torch.no_grad():
         assert key not in model.discriminator_loss(batch, gen)  # validation: no double backward
 
@@ -332,9 +325,8 @@ def test_discriminator_every_n_steps_the_reward_on_every_nth_iteration_only(tiny
         moved.append(
             any(not torch.equal(a, p) for a, p in zip(reward_before, model.reward.parameters()))
         )
-        assert any(
-            not torch.equal(a, p) for a, p in zip(policy_before, model.policy.parameters())
-        )  # G: every time
+        # G: every time
+        assert any(not torch.equal(a, p) for a, p in zip(policy_before, model.policy.parameters()))
         assert ("loss_d" in out) == moved[-1]  # L_D is computed (and logged) only when D steps
     assert moved == [True, False, True, False]
 
@@ -362,20 +354,17 @@ def test_the_discriminators_pi_is_the_density_the_rollouts_sample_from(tiny_traf
     ego = batch["train"]
     z = model.prior_sample(batch)
     with torch.no_grad():
-        first = torch.stack(
-            [model.rollout(batch, z, sample=True)[1][:, 0] for _ in range(300)]
-        )  # [S, B, N, 4]
+        # [S, B, N, 4]
+        first = torch.stack([model.rollout(batch, z, sample=True)[1][:, 0] for _ in range(300)])
         mean = model.rollout(batch, z, sample=False)[1][:, 0]
     draws = first[:, ego]  # [S, agents, 4]
     torch.testing.assert_close(draws.mean(0), mean[ego], atol=0.3 * 4 / 300**0.5, rtol=0)
     assert draws.std(0).mean() == pytest.approx(0.3, rel=0.06)  # the std D uses, not another one
     states, actions, drawn_log_pi = model.rollout(batch, z, sample=True)
-    log_pi = model.log_policy(
-        states, actions, batch, z
-    )  # [B, T-1, N], the policy run again on the states
-    torch.testing.assert_close(
-        drawn_log_pi, log_pi, atol=1e-4, rtol=1e-5
-    )  # the rollout's own log pi is the same
+    # [B, T-1, N], the policy run again on the states
+    log_pi = model.log_policy(states, actions, batch, z)
+    # the rollout's own log pi is the same
+    torch.testing.assert_close(drawn_log_pi, log_pi, atol=1e-4, rtol=1e-5)
     teacher = model.policy.sequence(model.encodings(model.policy.encoder, states, batch)[:, :-1], z)
     expected = (
         torch.distributions.Normal(teacher, torch.full_like(teacher, 0.3)).log_prob(actions).sum(-1)
@@ -399,9 +388,8 @@ def test_actions_are_centred_and_scaled_by_the_experts_statistics(tiny_traffic):
         normalised = model.expert_actions(batch)
         ego = batch["train"][:, None, :].expand(-1, normalised.shape[1], -1)
         both = batch["alive"][:, 1:] & batch["alive"][:, :-1] & ego
-        torch.testing.assert_close(
-            model.physical(normalised)[both], batch["action"][both]
-        )  # exact inverse
+        # exact inverse
+        torch.testing.assert_close(model.physical(normalised)[both], batch["action"][both])
         seen.append(normalised[both])
     seen = torch.cat(seen)
     assert seen.mean(0).abs().max() < 0.5  # centred: dx alone sat about 6 std off before
@@ -413,13 +401,11 @@ def test_the_papers_reconstruction_is_the_trajectory_norm(tiny_traffic):
     batch = next(iter(b for b in tiny_traffic.train_dataloader() if b["train"].any()))
     shifted = batch["state"] + torch.tensor([1.0, 0.0, 0.0, 0.0])  # every step 1 m ahead
     steps = batch["state"].shape[1]
-    assert float(model.reconstruction_term(shifted, batch)) == pytest.approx(
-        steps**0.5, rel=1e-5
-    )  # ||(1,..,1)||
+    # ||(1,..,1)||
+    assert float(model.reconstruction_term(shifted, batch)) == pytest.approx(steps**0.5, rel=1e-5)
     mean_position = LatentMultiAgentAIRL(latent_dim=0, hidden=16, reconstruction="mean_position")
-    assert float(mean_position.reconstruction_term(shifted, batch)) == pytest.approx(
-        0.1, rel=1e-5
-    )  # 1 m / 10
+    # 1 m / 10
+    assert float(mean_position.reconstruction_term(shifted, batch)) == pytest.approx(0.1, rel=1e-5)
 
 
 def test_behaviour_cloning_warm_start_steps_the_policy_not_the_reward(tiny_traffic):
@@ -510,9 +496,8 @@ def test_the_lane_contrast_is_positive_for_a_reward_that_peaks_on_lane_centres(t
     model.reward_of = lane_reward
     lane_width = float(markings[1] - markings[0])
     scene = int(torch.nonzero(batch["train"].any(-1))[0, 0])
-    assert reward_lane_contrast(model, batch, scene) == pytest.approx(
-        lane_width / 2
-    )  # 0 on centres, -w/2 on markings
+    # 0 on centres, -w/2 on markings
+    assert reward_lane_contrast(model, batch, scene) == pytest.approx(lane_width / 2)
     model.reward_of = lambda states, sub, z: -lane_reward(states, sub, z)
     assert reward_lane_contrast(model, batch, scene) == pytest.approx(-lane_width / 2)
 

@@ -171,9 +171,8 @@ def test_frames_of_another_size_than_the_model_fail_before_training_naming_both(
             ]
         )
     store = MlflowClient(f"sqlite:///{workdir}/mlruns/mlflow.db")
-    assert not store.search_runs(
-        [e.experiment_id for e in store.search_experiments()]
-    )  # no run was opened
+    # no run was opened
+    assert not store.search_runs([e.experiment_id for e in store.search_experiments()])
     with pytest.raises(ValueError, match=r"data.init_args.image_size=32 gives frames of 32 x 32"):
         IntentlabCLI(
             args=[

@@ -100,6 +100,7 @@ def test_reach_fit_evaluates_in_closed_loop_and_trunk_init_works(workdir):
     from lightning_modules.intention_policy import IntentionPolicy
 
     nn_state = torch.load(nn_ckpt, map_location="cpu", weights_only=False)["state_dict"]
+    # base.yaml's trunk
     ids = IntentionPolicy(
         objective="ids",
         action_dim=3,
@@ -107,7 +108,7 @@ def test_reach_fit_evaluates_in_closed_loop_and_trunk_init_works(workdir):
         trunk_channels=(4, 4, 4),
         trunk_kernel_sizes=(5, 5, 3),
         trunk_strides=(2, 2, 1),
-    )  # base.yaml's trunk
+    )
     ids.load_trunk(str(nn_ckpt))
     for key, value in ids.net.trunk.state_dict().items():
         assert torch.equal(value, nn_state[f"net.trunk.{key}"])

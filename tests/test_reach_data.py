@@ -71,9 +71,8 @@ def test_same_seed_same_bytes_and_a_changed_setting_gets_a_new_cache(prepared, t
     a, b = prepared.cache.load(), again.cache.load()
     assert all(a[k].tobytes() == b[k].tobytes() for k in a)
     assert tiny(tmp_path, demo_noise=0.002).cache.folder != again.cache.folder
-    assert (
-        tiny(tmp_path, window=6).cache.folder == again.cache.folder
-    )  # windowing is not generation
+    # windowing is not generation
+    assert tiny(tmp_path, window=6).cache.folder == again.cache.folder
 
 
 def test_a_scene_edit_that_no_setting_names_still_gets_a_new_cache(tmp_path, monkeypatch):

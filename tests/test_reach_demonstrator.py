@@ -42,9 +42,8 @@ def test_executed_steps_differ_from_commands_by_the_execution_noise(scene):
             for k in range(3):
                 demo = demonstrate(scene, task, k, rng, settings)
                 executed = np.diff(np.vstack([demo.poses, demo.final_position]), axis=0)
-                inside = (
-                    np.abs(executed).max(axis=1) < scene.settings.max_step - 1e-4
-                )  # not clipped by the scene
+                # not clipped by the scene
+                inside = np.abs(executed).max(axis=1) < scene.settings.max_step - 1e-4
                 errors.append((executed - demo.actions)[inside])
         errors = np.concatenate(errors)
         assert (

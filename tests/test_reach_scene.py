@@ -34,9 +34,8 @@ def test_each_object_colour_appears_at_its_projected_position(scene, seed):
     for name, (col, row) in zip(OBJECT_NAMES, scene.project(centres)):
         assert 0 <= col < 64 and 0 <= row < 64, (name, col, row)
         c, r = int(round(col)), int(round(row))
-        window = image[max(r - 2, 0) : r + 3, max(c - 2, 0) : c + 3].reshape(
-            -1, 3
-        )  # within 2 pixels
+        # within 2 pixels
+        window = image[max(r - 2, 0) : r + 3, max(c - 2, 0) : c + 3].reshape(-1, 3)
         assert looks_like[name](*window.T).any(), (name, window.tolist())
 
 

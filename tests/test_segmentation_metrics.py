@@ -28,9 +28,8 @@ def test_ari_per_row_and_with_a_validity_mask():
     assert float(ari[0]) == pytest.approx(1.0)
     assert float(ari[1]) < 0  # crossed halves: below chance
     valid = torch.tensor([[True, True, True, True], [True, False, False, True]])
-    assert float(adjusted_rand_index(true, pred, valid)[1]) == pytest.approx(
-        1.0
-    )  # two pixels, two clusters, both split
+    # two pixels, two clusters, both split
+    assert float(adjusted_rand_index(true, pred, valid)[1]) == pytest.approx(1.0)
 
 
 def test_foreground_ari_ignores_how_the_background_is_split():

@@ -233,6 +233,7 @@ def test_mlflow_server_serves_the_sweep_over_rest(killed_and_rerun_sweep):
     s = killed_and_rerun_sweep
     port = free_port()
     mlflow_bin = os.path.join(os.path.dirname(sys.executable), "mlflow")
+    # its own group: the server and its workers stop together
     server = subprocess.Popen(
         [
             mlflow_bin,
@@ -250,7 +251,7 @@ def test_mlflow_server_serves_the_sweep_over_rest(killed_and_rerun_sweep):
         stdout=subprocess.DEVNULL,
         stderr=subprocess.DEVNULL,
         start_new_session=True,
-    )  # its own group: the server and its workers stop together
+    )
     base = f"http://127.0.0.1:{port}/api/2.0/mlflow"
 
     def call(path, body=None):
@@ -323,9 +324,8 @@ def test_executors_get_the_requested_time_limit(tmp_path, kind):
     from intentlab.sweep_runner import make_executor
 
     executor = make_executor(kind, tmp_path, timeout_min=600)
-    assert (
-        executor._executor.parameters["timeout_min"] == 600
-    )  # submitit's local default would be 2
+    # submitit's local default would be 2
+    assert executor._executor.parameters["timeout_min"] == 600
 
 
 def test_a_variant_starts_from_the_checkpoint_of_an_earlier_one(workdir):
@@ -403,9 +403,8 @@ def test_a_changed_sweep_file_reruns_its_children_afresh_under_the_new_parent(wo
     assert unchanged.info.end_time == first.info.end_time  # nothing was logged into the earlier run
     new = next(r for r in seed0 if r.info.run_id != first.info.run_id)
     steps = [m.step for m in client.get_metric_history(new.info.run_id, "epoch")]
-    assert steps == [
-        m.step for m in client.get_metric_history(first.info.run_id, "epoch")
-    ]  # trained from 0
+    # trained from 0
+    assert steps == [m.step for m in client.get_metric_history(first.info.run_id, "epoch")]
     superseded = list((workdir / "checkpoints" / "grown").glob("nn-seed0-*.superseded-*"))
     assert len(superseded) == 1 and (superseded[0] / "last.ckpt").is_file()
     assert "starts afresh" in proc.stdout + proc.stderr

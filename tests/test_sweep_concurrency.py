@@ -86,11 +86,12 @@ def test_the_report_counts_each_variant_and_seed_once_whatever_the_store_holds(w
     client = MlflowClient(os.environ["MLFLOW_TRACKING_URI"])
     exp = client.create_experiment("dup")
     parent = client.create_run(exp, tags={"sweep_parent": "dup"}).info.run_id
+    # seed 0 ran twice (two runners at once)
     for seed, value in (
         ("0", 1.0),
         ("0", 3.0),
         ("1", 2.0),
-    ):  # seed 0 ran twice (two runners at once)
+    ):
         run = client.create_run(
             exp, tags={"mlflow.parentRunId": parent, "variant": "ids", "seed": seed}
         )

@@ -46,9 +46,8 @@ def test_generator_is_a_birth_death_process_with_per_driver_styles(recording_fol
     _, recording = recording_folder
     assert recording.alive_per_frame.min() >= 3 and recording.alive_per_frame.std() > 0
     styles = np.array([[v.style[k] for k in sorted(v.style)] for v in recording.vehicles.values()])
-    assert (
-        len(recording.vehicles) > 10 and (styles.std(axis=0) > 0).all()
-    )  # every style varies by driver
+    # every style varies by driver
+    assert len(recording.vehicles) > 10 and (styles.std(axis=0) > 0).all()
 
 
 def test_written_files_follow_highd_and_round_trip_through_the_reader(recording_folder):
@@ -143,9 +142,8 @@ def test_a_tracks_file_with_a_repeated_frame_and_id_is_refused_naming_both_lines
         (tmp_path / name).write_bytes((folder / name).read_bytes())
     lines = (folder / "01_tracks.csv").read_text().splitlines()
     frame, vehicle = lines[3].split(",")[:2]
-    (tmp_path / "01_tracks.csv").write_text(
-        "\n".join([*lines, lines[3]]) + "\n"
-    )  # line 4 again at the end
+    # line 4 again at the end
+    (tmp_path / "01_tracks.csv").write_text("\n".join([*lines, lines[3]]) + "\n")
     with pytest.raises(
         HighDFormatError,
         match=rf"1 repeated \(frame, id\) row\(s\); the first is frame {frame}, id "

@@ -79,9 +79,8 @@ def test_objects_get_pushed_and_stay_on_the_table():
     data = generate(12, 30, seed=11, record_states=True)
     objects = data["object_positions"]  # [T, N, K, 3], NaN where an episode has fewer objects
     displacement = np.nanmax(np.linalg.norm(objects - objects[:1], axis=-1), axis=(0, 2))  # [N]
-    assert (displacement > 0.005).mean() >= 0.6, (
-        displacement
-    )  # measured: 11 of these 12 (91.5 % of 200)
+    # measured: 11 of these 12 (91.5 % of 200)
+    assert (displacement > 0.005).mean() >= 0.6, displacement
     assert np.nanmax(np.abs(objects[..., :2])) < TABLE_HALF and np.nanmin(objects[..., 2]) > 0
 
 
@@ -393,9 +392,8 @@ def test_generated_frames_carry_their_ground_truth_segmentation(prepared):
         <= present
         <= {0, PUSHER_LABEL, *(scene.active + 1).tolist()}
     )
-    for slot in (
-        scene.active
-    ):  # a plain-coloured object: its pixels share one colour, unlike the background's
+    # a plain-coloured object: its pixels share one colour, unlike the background's
+    for slot in scene.active:
         pixels = image[labels == slot + 1].astype(float)
         assert len(pixels) > 4 and pixels.std(0).max() < pixels.mean(0).max() * 0.5
         assert np.abs(pixels.mean(0) - image[labels == 0].astype(float).mean(0)).max() > 20

@@ -163,9 +163,8 @@ def test_median_over_sequences_per_frame_then_mean_over_time():
     assert torch.allclose(out["ssim_best_per_frame"], median_per_frame)
     assert out["ssim_best"].item() == pytest.approx(0.3)
     assert out["ssim_best"].item() != pytest.approx(curves.mean().item())  # the mean would be 0.45
-    assert out["ssim_best"].item() != pytest.approx(
-        curves.mean(1).median().item()
-    )  # median of time-means: 0.55
+    # median of time-means: 0.55
+    assert out["ssim_best"].item() != pytest.approx(curves.mean(1).median().item())
     assert out["psnr_best"].item() == pytest.approx(3.0)
     # an even count averages the middle two, as np.nanquantile
     even = torch.tensor([[0.0], [0.2], [0.6], [1.0]])
@@ -376,7 +375,8 @@ def test_rollout_gif_tiles_truth_and_rollouts(tmp_path):
     )
     with Image.open(path) as gif:
         assert gif.n_frames == 5
+        # truth + 3 rollouts in one row, 2 px padding
         assert gif.size == (
             4 * 128 + 5 * 2,
             128 + 2 * 2,
-        )  # truth + 3 rollouts in one row, 2 px padding
+        )

@@ -114,9 +114,8 @@ def test_asymmetric_mixture_likelihood_against_hand_computation():
     sig = slot_log_sigmas(2, 0.09, 0.11)
     assert torch.allclose(sig.exp(), torch.tensor([0.09, 0.11]))
     image = torch.full((1, 3, 1, 1), 0.5)
-    means = torch.stack([torch.full((3, 1, 1), 0.45), torch.full((3, 1, 1), 0.7)]).unsqueeze(
-        0
-    )  # [1, 2, 3, 1, 1]
+    # [1, 2, 3, 1, 1]
+    means = torch.stack([torch.full((3, 1, 1), 0.45), torch.full((3, 1, 1), 0.7)]).unsqueeze(0)
     pi = torch.tensor([0.3, 0.7])
     logp = pi.log().view(1, 2, 1, 1, 1)
     expected = 0.0

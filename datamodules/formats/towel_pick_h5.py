@@ -180,9 +180,8 @@ class TowelPickSplit:
     def __init__(self, path: Path, name: str, group) -> None:
         self.path, self.name = path, name
         self.imgs, self.actions = group["imgs"], group["actions"]
-        self.masks = (
-            group["masks"] if "masks" in group else None
-        )  # ground truth, generated data only
+        # ground truth, generated data only
+        self.masks = group["masks"] if "masks" in group else None
         self.frames, self.num_episodes = self.imgs.shape[:2]
         self.image_shape = tuple(self.imgs.shape[2:])  # (H, W, 3)
 

@@ -145,9 +145,8 @@ class HighwaySection:
         self.time = 0.0
         self.next_id = 1
         self.records: dict[int, VehicleRecord] = {}
-        self.pending: list[list[float]] = [
-            [] for _ in range(settings.lanes)
-        ]  # arrival times waiting per lane
+        # arrival times waiting per lane
+        self.pending: list[list[float]] = [[] for _ in range(settings.lanes)]
         self.next_arrival = self._interarrival()
 
     def _interarrival(self) -> float:

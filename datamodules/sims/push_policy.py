@@ -28,10 +28,11 @@ class PushPolicySettings:
     velocity_noise: float = 0.1  # std of the per-frame jitter added to the desired velocity
     push_height: tuple[float, float] = (0.005, 0.015)  # fingertip height while pushing, metres
     approach_offset: float = 0.04  # approach point: this far behind the object's footprint, metres
+    # distance driven past the object's centre, metres
     push_through: tuple[float, float] = (
         0.03,
         0.1,
-    )  # distance driven past the object's centre, metres
+    )
     max_push_turn: float = 1.0  # radians between the pusher->object line and the push direction
     waypoint_tolerance: float = 0.015  # metres
     max_segment_frames: int = 25

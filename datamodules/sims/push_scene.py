@@ -334,9 +334,8 @@ class PushScene:
         xy, yaw = self._sample_placements(rng, active, scales[active])
         start_xy = rng.uniform(-np.asarray(s.workspace), s.workspace)
         tallest = 2 * (self._base["half_extents"][active, 2] * scales[active]).max()
-        start_z = min(
-            max(rng.uniform(*s.start_height), tallest + 0.01), s.tip_height[1]
-        )  # above every object
+        # above every object
+        start_z = min(max(rng.uniform(*s.start_height), tallest + 0.01), s.tip_height[1])
 
         self._apply_scales(scales)
         live = np.isin(np.arange(len(SLOT_NAMES)), active)
@@ -346,9 +345,8 @@ class PushScene:
         m.geom_conaffinity[geoms] = m.body_conaffinity[bodies] = np.where(live, 3, 0)
         m.body_gravcomp[bodies] = np.where(live, 0.0, 1.0)  # parked slots float still
         self.model.geom_rgba[self._slot_geom[active], :3] = colours
-        mujoco.mj_setConst(
-            self.model, self.data
-        )  # masses changed; this also resets the state to qpos0
+        # masses changed; this also resets the state to qpos0
+        mujoco.mj_setConst(self.model, self.data)
         mujoco.mj_resetData(self.model, self.data)
         for k, slot in enumerate(active):
             adr = self._slot_qpos[slot]

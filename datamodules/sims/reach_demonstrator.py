@@ -111,9 +111,8 @@ def demonstrate(
     held = 0
     for _ in range(settings.max_steps + settings.hold_steps):
         arrived = np.linalg.norm(position - goal) <= settings.tolerance
-        if (
-            held >= settings.hold_steps and arrived
-        ):  # held long enough, and ends inside the tolerance
+        # held long enough, and ends inside the tolerance
+        if held >= settings.hold_steps and arrived:
             break
         if arrived or held:  # holding: servo on the goal
             u = settings.hold_gain * (goal - position) + rng.normal(0.0, settings.noise, size=3)

@@ -45,9 +45,8 @@ class SpatialBroadcastDecoder(nn.Module):
         self.image_size = image_size
         # first layer valid (trims k - 1), the others padding 1 (trim k - 3 each)
         self.grid_size = image_size + (kernel_size - 1) + (layers - 1) * (kernel_size - 3)
-        self.latent_part = nn.Linear(
-            latent_dim, channels, bias=False
-        )  # sum of the kernel over space
+        # sum of the kernel over space
+        self.latent_part = nn.Linear(latent_dim, channels, bias=False)
         self.coordinate_part = nn.Conv2d(2, channels, kernel_size)
         convs: list[nn.Module] = [nn.ELU()]
         for _ in range(layers - 1):

@@ -112,15 +112,13 @@ class SocialEncoder(nn.Module):
     ) -> torch.Tensor:
         scale = STATE_SCALE.to(ego)
         alive_f = alive.unsqueeze(-1)
-        ego_n = (
-            torch.where(alive_f, ego, torch.zeros_like(ego)) / scale
-        )  # null states never reach a layer
+        # null states never reach a layer
+        ego_n = torch.where(alive_f, ego, torch.zeros_like(ego)) / scale
         ego_z = torch.where(alive_f, ego, 0.0)
         others_z = torch.where(alive_f, others, 0.0)
         n = ego.shape[-2]
-        valid = alive.unsqueeze(-2) & ~torch.eye(
-            n, dtype=torch.bool, device=ego.device
-        )  # [..., i, j]: alive j != i
+        # [..., i, j]: alive j != i
+        valid = alive.unsqueeze(-2) & ~torch.eye(n, dtype=torch.bool, device=ego.device)
         if self.neighbours is None or self.neighbours >= n - 1:
             social = self._social_dense(ego_z, others_z, ego_size, others_size, valid, scale)
         else:
@@ -149,13 +147,11 @@ class SocialEncoder(nn.Module):
             from_state = per_agent.unsqueeze(-3)  # broadcast over i
         else:
             from_state = gather_candidates(per_agent, nearest)
-        h_pair = self.relative[1:](
-            from_state + rel @ first.weight[:, width:].T + first.bias
-        )  # [..., i, J, H]
+        # [..., i, J, H]
+        h_pair = self.relative[1:](from_state + rel @ first.weight[:, width:].T + first.bias)
         logits = self.weight_logits(rel).squeeze(-1).masked_fill(~valid, float("-inf"))
-        weights = torch.nan_to_num(
-            torch.softmax(logits, dim=-1), nan=0.0
-        )  # nobody else: empty social sum
+        # nobody else: empty social sum
+        weights = torch.nan_to_num(torch.softmax(logits, dim=-1), nan=0.0)
         return (weights.unsqueeze(-1) * h_pair).sum(dim=-2)  # [..., i, H]
 
     def _social_dense(self, ego, others, ego_size, others_size, valid, scale) -> torch.Tensor:
@@ -164,12 +160,10 @@ class SocialEncoder(nn.Module):
 
     def _social_nearest(self, ego, others, ego_size, others_size, valid, scale) -> torch.Tensor:
         k = self.neighbours
-        with (
-            torch.no_grad()
-        ):  # choosing the neighbours is not differentiated: no [..., N, N] graph is kept
-            distance = (others[..., :2].unsqueeze(-3) - ego[..., :2].unsqueeze(-2)).norm(
-                dim=-1
-            )  # [..., i, j]
+        # choosing the neighbours is not differentiated: no [..., N, N] graph is kept
+        with torch.no_grad():
+            # [..., i, j]
+            distance = (others[..., :2].unsqueeze(-3) - ego[..., :2].unsqueeze(-2)).norm(dim=-1)
             candidates = valid if self.radius is None else valid & (distance <= self.radius)
             nearest = (
                 distance.masked_fill(~candidates, float("inf"))

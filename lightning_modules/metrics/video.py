@@ -353,9 +353,8 @@ class I3DFeatureExtractor:
             )
         try:
             with warnings.catch_warnings():
-                warnings.simplefilter(
-                    "ignore", FutureWarning
-                )  # torch.jit.load's deprecation notice
+                # torch.jit.load's deprecation notice
+                warnings.simplefilter("ignore", FutureWarning)
                 self.net = torch.jit.load(str(self.path), map_location="cpu").eval()
         except Exception as error:  # any unreadable or non-TorchScript file
             raise RuntimeError(

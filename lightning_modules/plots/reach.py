@@ -25,9 +25,8 @@ def histogram_figure(outcomes: np.ndarray, title: str):
     from datamodules.sims.reach_scene import OBJECT_NAMES
 
     fig, ax = plt.subplots(figsize=(4.5, 3))
-    labels = [name.replace("_", "\n") for name in OBJECT_NAMES] + [
-        "failure"
-    ]  # two lines: no overlap
+    # two lines: no overlap
+    labels = [name.replace("_", "\n") for name in OBJECT_NAMES] + ["failure"]
     ax.bar(labels, outcome_histogram(outcomes), color=["#e6d37a", "#2f4fd8", "#d8321f", "grey"])
     ax.tick_params(axis="x", labelsize=8)
     ax.set_ylabel("trials")

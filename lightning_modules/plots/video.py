@@ -50,9 +50,8 @@ def _rows_figure(
     """One axis per row image, labelled on the left; ``separator``: x (pixels) of a vertical line."""
     plt = _plt()
     height, width = rows[0].shape[:2]
-    inch = max(
-        0.012, 0.6 / height
-    )  # figure inches per pixel of the strips: frames at least 0.6 in tall
+    # figure inches per pixel of the strips: frames at least 0.6 in tall
+    inch = max(0.012, 0.6 / height)
     fig, axes = plt.subplots(
         len(rows),
         1,
