@@ -186,6 +186,10 @@ class TrafficDataModule(pl.LightningDataModule):
         self.context: torch.Tensor | None = None
         self.action_std: torch.Tensor | None = None  # per-axis std of the expert's (dl, dv)
         self.action_mean: torch.Tensor | None = None  # and their mean
+        self.style_mean: torch.Tensor | None = (
+            None  # the trained agents' true styles (NaN: unknown)
+        )
+        self.style_std: torch.Tensor | None = None
 
     @property
     def data_folder(self) -> Path:
@@ -254,6 +258,18 @@ class TrafficDataModule(pl.LightningDataModule):
             np.mean([np.abs(m - m[0]) for m in markings], axis=0), dtype=torch.float32
         )
         self.action_mean, self.action_std = self.action_statistics(self.scenes["train"])
+        self.style_mean, self.style_std = self.style_statistics(self.scenes["train"])
+
+    @staticmethod
+    def style_statistics(scenes: list[Scene]) -> tuple[torch.Tensor, torch.Tensor]:
+        """Per-column mean and std of the trained agents' true driver styles (NaN where the data
+        have none, as real HighD): the oracle latent's standardisation."""
+        styles = np.concatenate([s.style[s.train] for s in scenes])
+        if not np.isfinite(styles).all():
+            nan = torch.full((styles.shape[1],), float("nan"))
+            return nan, nan
+        std = torch.from_numpy(styles.std(axis=0)).float().clamp(min=1e-6)
+        return torch.from_numpy(styles.mean(axis=0)).float(), std
 
     @staticmethod
     def action_statistics(scenes: list[Scene]) -> tuple[torch.Tensor, torch.Tensor]:

@@ -100,6 +100,10 @@ class LatentMultiAgentAIRL(pl.LightningModule):
             ``mean_position`` (mean position error in metres / 10, the earlier default).
         reconstruction_weight: weight of the reconstruction term in L_G.
         bc_warmup_steps: iterations of behaviour cloning before the adversarial phase (0: none).
+        latent_source: where the expert's z_E comes from: ``inferred`` (q(z | tau_E), the paper)
+            or ``oracle``, the agents' true driver styles standardised by the training data's
+            statistics (generated data only; ``latent_dim`` must equal the number of style
+            columns). A diagnostic: can the policy use a z that carries the style at all?
         expert_noise: show D the expert's actions with the generator's sampling noise (instance
             noise; see the module doc). False: the recorded, noise-free expert.
         eval_samples: z samples per trajectory for the min-over-samples metrics (paper: 10).
@@ -132,6 +136,7 @@ class LatentMultiAgentAIRL(pl.LightningModule):
         reconstruction: Literal["paper", "mean_position"] = "paper",
         reconstruction_weight: float = 1.0,
         bc_warmup_steps: NonNegativeInt = 0,
+        latent_source: Literal["inferred", "oracle"] = "inferred",
         expert_noise: bool = True,
         eval_samples: PositiveInt = 10,
         val_samples: PositiveInt = 3,
@@ -190,6 +195,9 @@ class LatentMultiAgentAIRL(pl.LightningModule):
         )
         self.register_buffer("action_std", torch.ones(4))  # per-axis std of the expert's actions
         self.register_buffer("action_mean", torch.zeros(4))  # and their mean: actions are centred
+        # the oracle latent's standardisation (the training data's driver styles)
+        self.register_buffer("style_mean", torch.zeros(latent_dim))
+        self.register_buffer("style_std", torch.ones(latent_dim))
         self.log_policy_std = nn.Parameter(
             torch.full((4,), math.log(policy_std)), requires_grad=learn_policy_std
         )
@@ -211,11 +219,26 @@ class LatentMultiAgentAIRL(pl.LightningModule):
             )
 
     def adopt_action_statistics(self, datamodule) -> None:
-        """Take the data's per-axis action mean and std (the normalised action's origin and unit)."""
+        """Take the data's per-axis action mean and std (the normalised action's origin and unit)
+        and, for the oracle latent, its driver styles' mean and std."""
         if getattr(datamodule, "action_std", None) is not None:
             self.action_std.copy_(datamodule.action_std)
         if getattr(datamodule, "action_mean", None) is not None:
             self.action_mean.copy_(datamodule.action_mean)
+        if self.hparams.latent_source == "oracle":
+            mean, std = (
+                getattr(datamodule, "style_mean", None),
+                getattr(datamodule, "style_std", None),
+            )
+            if mean is None or mean.numel() != self.hparams.latent_dim or not mean.isfinite().all():
+                raise ValueError(
+                    "model.init_args.latent_source=oracle needs the data's true driver styles "
+                    f"(generated traffic) with one per z dimension: latent_dim={self.hparams.latent_dim}, "
+                    f"style columns: {None if mean is None else mean.numel()} "
+                    f"({'known' if mean is not None and mean.isfinite().all() else 'unknown'})"
+                )
+            self.style_mean.copy_(mean)
+            self.style_std.copy_(std)
 
     def on_load_checkpoint(self, checkpoint: dict) -> None:
         """Checkpoints written before the buffer ``action_scale`` was renamed ``action_std`` load."""
@@ -326,6 +349,20 @@ class LatentMultiAgentAIRL(pl.LightningModule):
             return None
         return self.inference(self.encodings(self.inference.encoder, batch["state"], batch))
 
+    def expert_latent(self, batch: dict, q) -> torch.Tensor | None:
+        """z_E: a reparameterised draw from q(z | tau_E), or with ``latent_source=oracle`` the
+        agents' standardised true styles (NaN, for agents without one, becomes 0)."""
+        if self.hparams.latent_source == "oracle":
+            return torch.nan_to_num((batch["style"] - self.style_mean) / self.style_std)
+        return q.rsample() if q is not None else None
+
+    def posterior_latent(self, batch: dict) -> torch.Tensor | None:
+        """The expert's own z for evaluation: q's mean, or the standardised true style (oracle)."""
+        if self.hparams.latent_source == "oracle":
+            return self.expert_latent(batch, None)
+        q = self.infer(batch)
+        return q.loc if q is not None else None
+
     @staticmethod
     def masked_mean(values: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
         """Mean of ``values [B, T, N]`` over the ego agents ``mask [B, N]``."""
@@ -341,7 +378,7 @@ class LatentMultiAgentAIRL(pl.LightningModule):
     def generate(self, batch: dict) -> dict:
         """Steps 1-2: z, z_E ~ q(z | tau_E), and the rollouts tau (from z) and tau_hat_E (from z_E)."""
         q = self.infer(batch)
-        z_e = q.rsample() if q is not None else None
+        z_e = self.expert_latent(batch, q)
         z = self.prior_sample(batch)
         tau, tau_a, tau_log_pi = self.rollout(batch, z, sample=True)
         hat = self.rollout(batch, z_e, sample=True) if self.latent else (tau, tau_a, tau_log_pi)
@@ -489,7 +526,7 @@ class LatentMultiAgentAIRL(pl.LightningModule):
         expert's states, z_E ~ q(z | tau_E) reparameterised) and L_Q."""
         ego = batch["train"]
         q = self.infer(batch)
-        z_e = q.rsample() if q is not None else None
+        z_e = self.expert_latent(batch, q)
         nll = -self.log_policy(batch["state"], self.expert_actions(batch), batch, z_e)
         alive = (batch["alive"][:, 1:] & batch["alive"][:, :-1]).to(nll)
         weights = alive * ego[:, None, :].to(nll)
@@ -657,7 +694,10 @@ class LatentMultiAgentAIRL(pl.LightningModule):
             self._test["model"].setdefault(key, []).append(value.cpu())
         for key, value in self.emergent(batch["state"].unsqueeze(0), batch).items():
             self._test["expert"].setdefault(key, []).append(value.cpu())
-        if self.latent:
+        if self.latent:  # the expert's own z: how much of the trajectory does z carry?
+            own = self.rollout(batch, self.posterior_latent(batch), sample=False)[0]
+            error = self.position_error(own, batch["state"]).mean(1)[batch["train"]]
+            self._test["model"].setdefault("ade_posterior", []).append(error.cpu())
             q = self.infer(batch)
             self._test["z"].append(q.loc[batch["train"]].cpu())
             self._test["style"].append(batch["style"][batch["train"]].cpu())
@@ -688,6 +728,7 @@ class LatentMultiAgentAIRL(pl.LightningModule):
             "dhw": "dhw_mean",
             "ttc": "ttc_mean",
             "lane_change": "lane_change_rate",
+            "ade_posterior": "ade_posterior",
             "lane_change_modes": "lane_change_both_modes",
         }
         for source, prefix in (("model", "test/"), ("expert", "test/expert_")):

@@ -587,3 +587,23 @@ def test_lane_change_statistics_of_k_futures_match_a_hand_count():
     assert sorted(stats["lane_change"].tolist()) == [0.0, 0.0, 0.0, 1.0]
     assert stats["lane_change_modes"].tolist() == [1.0, 0.0]  # agent 0 has both modes, agent 2 not
     assert "lane_change_modes" not in model.emergent(futures[:1], batch)  # one future: no modes
+
+
+def test_the_oracle_latent_is_the_standardised_true_style(tiny_traffic):
+    import numpy as np
+
+    model = LatentMultiAgentAIRL(latent_dim=4, hidden=16, latent_source="oracle")
+    model.adopt_action_statistics(tiny_traffic)
+    styles = np.concatenate([s.style[s.train] for s in tiny_traffic.scenes["train"]])
+    torch.testing.assert_close(model.style_mean, torch.from_numpy(styles.mean(0)).float())
+    torch.testing.assert_close(model.style_std, torch.from_numpy(styles.std(0)).float())
+    batch = next(iter(b for b in tiny_traffic.train_dataloader() if b["train"].any()))
+    z = model.expert_latent(batch, model.infer(batch))
+    ego = batch["train"]
+    expected = (batch["style"][ego] - model.style_mean) / model.style_std
+    torch.testing.assert_close(z[ego], expected)
+    torch.testing.assert_close(model.posterior_latent(batch), z)
+    with pytest.raises(ValueError, match="latent_source=oracle.*latent_dim=2"):
+        LatentMultiAgentAIRL(latent_dim=2, latent_source="oracle").adopt_action_statistics(
+            tiny_traffic
+        )
