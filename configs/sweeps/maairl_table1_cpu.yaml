@@ -1,5 +1,6 @@
 # Table 1 of the latent MA-AIRL paper on generated highway traffic, CPU scale: the two ablations
 # and the full model, with the expert data's statistics logged beside each (test/expert_*).
+# Takes 75 min on 2 cores (15 runs of 4-7 min, one after another); resumable (run it again).
 name: maairl-table1-cpu
 base: [configs/maairl/base.yaml]
 variants:
