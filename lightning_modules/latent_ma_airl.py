@@ -241,10 +241,13 @@ class LatentMultiAgentAIRL(pl.LightningModule):
             self.style_std.copy_(std)
 
     def on_load_checkpoint(self, checkpoint: dict) -> None:
-        """Checkpoints written before the buffer ``action_scale`` was renamed ``action_std`` load."""
+        """Checkpoints of earlier versions load: the buffer ``action_scale`` is now ``action_std``,
+        and one without the oracle latent's style statistics keeps the defaults (0 and 1)."""
         state = checkpoint.get("state_dict", {})
         if "action_scale" in state and "action_std" not in state:
             state["action_std"] = state.pop("action_scale")
+        for name in ("style_mean", "style_std"):
+            state.setdefault(name, getattr(self, name).detach().clone())
 
     # ---- pieces -------------------------------------------------------------------------------
     @property

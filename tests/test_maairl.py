@@ -525,11 +525,12 @@ def test_trainer_test_returns_the_table_1_metrics_under_names_without_k(tiny_tra
     assert (tmp_path / "figures" / "traffic_rollouts.png").is_file()
 
 
-def test_a_checkpoint_with_the_old_action_scale_buffer_loads_as_action_std(tmp_path):
+def test_a_checkpoint_of_an_earlier_version_loads(tmp_path):
     model = LatentMultiAgentAIRL(latent_dim=2, hidden=16)
     model.action_std.copy_(torch.tensor([0.7, 0.2, 0.2, 0.4]))
     state = dict(model.state_dict())
     state["action_scale"] = state.pop("action_std")
+    del state["style_mean"], state["style_std"]  # written before the oracle latent existed
     checkpoint = {"state_dict": state}
     fresh = LatentMultiAgentAIRL(latent_dim=2, hidden=16)
     fresh.on_load_checkpoint(checkpoint)
