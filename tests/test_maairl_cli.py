@@ -66,7 +66,7 @@ def test_maairl_fit_logs_table1_metrics_and_figures(workdir):
         "train/loss_d_epoch",
     ):
         assert key in m, key
-    assert m["test/expert_bad_final_rate"] == 0.0 and m["test/fde_min3"] >= 0.0
+    assert m["test/expert_bad_final_rate"] == 0.0 and m["test/fde_min"] >= 0.0
     figures = {a.path for a in client.list_artifacts(run.info.run_id, "figures")}
     assert {"figures/traffic_rollouts.png", "figures/traffic_reward.png"} <= figures
     assert run.data.tags.get("data_fingerprint", "").startswith(tuple("0123456789abcdef"))
