@@ -153,6 +153,7 @@ class IntentionPolicy(pl.LightningModule):
             }
         )
         self._figure_batch: dict | None = None
+        self._trunk_loaded_from: str | None = None  # init_trunk_from, once loaded
 
     # ---- pieces -------------------------------------------------------------------------------
     @property
@@ -180,7 +181,7 @@ class IntentionPolicy(pl.LightningModule):
         """Load ``init_trunk_from`` once per fit (the CLI calls it before any data is generated,
         so a missing or mismatched checkpoint fails first; ``setup`` skips it then)."""
         path = self.hparams.init_trunk_from
-        if path and getattr(self, "_trunk_loaded_from", None) != path:
+        if path and self._trunk_loaded_from != path:
             self.load_trunk(path)
             self._trunk_loaded_from = path
 

@@ -359,11 +359,12 @@ class LatentMultiAgentAIRL(pl.LightningModule):
             return torch.nan_to_num((batch["style"] - self.style_mean) / self.style_std)
         return q.rsample() if q is not None else None
 
-    def posterior_latent(self, batch: dict) -> torch.Tensor | None:
-        """The expert's own z for evaluation: q's mean, or the standardised true style (oracle)."""
+    def posterior_latent(self, batch: dict, q=None) -> torch.Tensor | None:
+        """The expert's own z for evaluation: q's mean (``q`` when already inferred), or the
+        standardised true style (oracle)."""
         if self.hparams.latent_source == "oracle":
             return self.expert_latent(batch, None)
-        q = self.infer(batch)
+        q = self.infer(batch) if q is None else q
         return q.loc if q is not None else None
 
     @staticmethod
@@ -698,10 +699,10 @@ class LatentMultiAgentAIRL(pl.LightningModule):
         for key, value in self.emergent(batch["state"].unsqueeze(0), batch).items():
             self._test["expert"].setdefault(key, []).append(value.cpu())
         if self.latent:  # the expert's own z: how much of the trajectory does z carry?
-            own = self.rollout(batch, self.posterior_latent(batch), sample=False)[0]
+            q = self.infer(batch)
+            own = self.rollout(batch, self.posterior_latent(batch, q), sample=False)[0]
             error = self.position_error(own, batch["state"]).mean(1)[batch["train"]]
             self._test["model"].setdefault("ade_posterior", []).append(error.cpu())
-            q = self.infer(batch)
             self._test["z"].append(q.loc[batch["train"]].cpu())
             self._test["style"].append(batch["style"][batch["train"]].cpu())
         from lightning_modules.plots.traffic import reward_lane_contrast, reward_leader_contrast

@@ -48,8 +48,8 @@ def reward_grid(
     model, batch: dict, xs: torch.Tensor, ys: torch.Tensor, scene: int = 0, agent: int | None = None
 ) -> torch.Tensor:
     """r(s_0, s_1 | z) of one ego agent (default: the scene's first) ``[len(ys), len(xs)]`` for
-    next positions (x_0 + xs, ys), velocity and every other vehicle kept; z = the inferred q-mean
-    (or none)."""
+    next positions (x_0 + xs, ys), velocity and every other vehicle kept; z = the expert's own
+    (:meth:`posterior_latent`: q's mean, or none), inferred once for the scene."""
     one = {k: v[scene : scene + 1] if torch.is_tensor(v) else v for k, v in batch.items()}
     i = first_ego(one) if agent is None else agent
     grid_x, grid_y = torch.meshgrid(xs, ys, indexing="xy")
@@ -61,8 +61,8 @@ def reward_grid(
     states[:, 1, i, 0] = one["state"][0, 0, i, 0] + grid_x.flatten()
     states[:, 1, i, 1] = grid_y.flatten()
     sub = {**expanded, "state": expanded["state"][:, :2], "alive": expanded["alive"][:, :2]}
-    q = model.infer({**expanded}) if model.latent else None
-    z = q.loc if q is not None else None
+    z = model.posterior_latent(one)
+    z = z.expand(g, *z.shape[1:]) if z is not None else None
     return model.reward_of(states, sub, z)[:, 0, i].reshape(len(ys), len(xs))
 
 
