@@ -121,6 +121,8 @@ class TrafficDataModule(pl.LightningDataModule):
         flow: vehicles per second entering the section, all lanes together.
         lanes: lanes of the generated road (and of the scenes kept from real HighD).
         section_length: length of the recorded stretch in metres.
+        entry_speed: (low, high) m/s a generated car enters at, whatever its desired speed, so
+            that its style shows in how it accelerates; None: at 90-100 % of its desired speed.
         seed: generation seed, and the seed of the lane-change rebalancing and batching.
         steps: frames per scene after downsampling.
         frame_step: keep every k-th frame (25 Hz / k).
@@ -146,6 +148,7 @@ class TrafficDataModule(pl.LightningDataModule):
         flow: float = 1.2,
         lanes: PositiveInt = 3,
         section_length: float = 400.0,
+        entry_speed: tuple[float, float] | None = None,
         seed: int = 0,
         steps: PositiveInt = 20,
         frame_step: PositiveInt = 5,
@@ -174,6 +177,7 @@ class TrafficDataModule(pl.LightningDataModule):
             lanes=lanes,
             section_length=section_length,
             flow=flow,
+            entry_speed=tuple(entry_speed) if entry_speed is not None else None,
             duration=duration,
             recordings=recordings,
         )

@@ -72,6 +72,7 @@ from jsonargparse.typing import NonNegativeInt, PositiveFloat, PositiveInt
 from torch import nn
 
 from lightning_modules.components.airl_networks import InferenceNetwork, LatentPolicy, RewardNetwork
+from lightning_modules.metrics.style_recovery import initial_features, trajectory_features
 from lightning_modules.metrics.traffic import collisions, headways, lane_index, off_road
 
 
@@ -688,7 +689,14 @@ class LatentMultiAgentAIRL(pl.LightningModule):
         self.log("val/fde_min", stats["fde"].mean(), on_epoch=True, batch_size=b)
 
     def on_test_epoch_start(self) -> None:
-        self._test = {"model": {}, "expert": {}, "z": [], "style": []}
+        self._test = {
+            "model": {},
+            "expert": {},
+            "z": [],
+            "style": [],
+            "trajectory": [],
+            "initial": [],
+        }
 
     def test_step(self, batch: dict, batch_idx: int) -> None:
         if not batch["train"].any():
@@ -704,7 +712,14 @@ class LatentMultiAgentAIRL(pl.LightningModule):
             error = self.position_error(own, batch["state"]).mean(1)[batch["train"]]
             self._test["model"].setdefault("ade_posterior", []).append(error.cpu())
             self._test["z"].append(q.loc[batch["train"]].cpu())
-            self._test["style"].append(batch["style"][batch["train"]].cpu())
+        # the data's side of the style measurement, whatever the model: the true styles, and the
+        # references of style_r2 (what the recorded trajectory shows, and its first state)
+        ego = batch["train"]
+        self._test["style"].append(batch["style"][ego].cpu())
+        self._test["trajectory"].append(
+            trajectory_features(batch["state"], batch["alive"])[ego].cpu()
+        )
+        self._test["initial"].append(initial_features(batch["state"])[ego].cpu())
         from lightning_modules.plots.traffic import reward_lane_contrast, reward_leader_contrast
 
         for scene in torch.nonzero(batch["train"].any(-1))[:, 0].tolist():
@@ -741,11 +756,19 @@ class LatentMultiAgentAIRL(pl.LightningModule):
                 metrics[prefix + names[key]] = (
                     float(value.mean()) if value.numel() else float("nan")
                 )
-        if self._test["z"]:
-            r2 = style_r2(torch.cat(self._test["z"]), torch.cat(self._test["style"]))
+        if self._test["style"]:
+            style = torch.cat(self._test["style"])
             names = getattr(self.trainer.datamodule, "style_names", None)
-            for name, value in zip(names or [f"style{i}" for i in range(len(r2))], r2):
-                metrics[f"test/style_r2_{name}"] = float(value)
+            names = names or [f"style{i}" for i in range(style.shape[1])]
+            for source, suffix in (
+                ("z", ""),
+                ("trajectory", "_trajectory"),
+                ("initial", "_initial"),
+            ):
+                if self._test[source]:
+                    r2 = style_r2(torch.cat(self._test[source]), style)
+                    for name, value in zip(names, r2):
+                        metrics[f"test/style_r2{suffix}_{name}"] = float(value)
         for key in ("lane_contrast", "leader_contrast"):
             if self._test.get(key):
                 metrics[f"test/reward_{key}"] = float(sum(self._test[key]) / len(self._test[key]))

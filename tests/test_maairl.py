@@ -608,3 +608,19 @@ def test_the_oracle_latent_is_the_standardised_true_style(tiny_traffic):
         LatentMultiAgentAIRL(latent_dim=2, latent_source="oracle").adopt_action_statistics(
             tiny_traffic
         )
+
+
+def test_trajectory_features_summarise_each_agents_alive_steps_and_initial_features_its_first_state():
+    from lightning_modules.metrics.style_recovery import initial_features, trajectory_features
+
+    states = torch.zeros(1, 4, 2, 4)
+    states[0, :, 0, 2] = torch.tensor([20.0, 21.0, 23.0, 22.0])  # vx of agent 0
+    states[0, :, 0, 3] = torch.tensor([0.0, -1.0, 1.0, 0.0])  # vy
+    states[0, :, 0, 1] = torch.tensor([2.0, 2.5, 3.0, 6.0])  # y
+    states[0, :, 1, 2] = torch.tensor([9.0, 30.0, 31.0, 9.0])  # agent 1, alive at t = 1, 2 only
+    alive = torch.tensor([[[True, False], [True, True], [True, True], [True, False]]])
+    f = trajectory_features(states, alive)
+    assert f[0, 0].tolist() == pytest.approx([21.5, 2.0, 23.0, 20.0, 0.5, 4.0])
+    assert f[0, 1, :4].tolist() == pytest.approx([30.5, 1.0, 31.0, 30.0])
+    assert torch.isnan(trajectory_features(states, torch.zeros_like(alive))).all()
+    assert initial_features(states)[0, 0].tolist() == [20.0, 0.0]

@@ -283,3 +283,31 @@ def test_a_missing_highd_folder_fails_before_any_work(tmp_path):
     dm = TrafficDataModule(highd_dir=str(tmp_path / "nowhere"))
     with pytest.raises(HighDFormatError, match="not a directory; point data.highd_dir"):
         dm.prepare_data()
+
+
+def test_entry_speed_sets_the_speed_a_car_is_born_at_and_enters_the_cache_key_only_when_set():
+    from datamodules.sims.traffic_dataset import generation_settings
+
+    slow = TrafficSettings(
+        section_length=200.0,
+        warmup=5.0,
+        duration=10.0,
+        flow=1.0,
+        recordings=1,
+        entry_speed=(15, 16),
+    )
+    recording = simulate_recording(slow, seed=3, progress=False)
+    frames = recording.frames
+    births = [frames[frames[:, 1] == i][0] for i in np.unique(frames[:, 1])]
+    born_in_view = [
+        row for row in births if row[0] > frames[:, 0].min()
+    ]  # first frame: warm-up cars
+    assert len(born_in_view) >= 5
+    # at most one 25 Hz step of IDM acceleration (<= 6 m/s^2) above the range's top
+    assert max(row[4] for row in born_in_view) <= 16.0 + 6.0 / 25 + 1e-6
+    # while the drivers' desired speeds are all above it
+    assert min(v.style["desired_speed"] for v in recording.vehicles.values()) > 16.0
+    assert "entry_speed" not in generation_settings(TINY, 0)["traffic"]  # older caches stay valid
+    assert generation_settings(slow, 0)["traffic"]["entry_speed"] == (15, 16)
+    with pytest.raises(ValueError, match="entry_speed"):
+        TrafficSettings(entry_speed=(20.0, 10.0)).validate()

@@ -45,6 +45,10 @@ class TrafficSettings:
     duration: float = 60.0  # s recorded per recording
     recordings: int = 2
     styles: DriverStyleRanges = field(default_factory=DriverStyleRanges)
+    #: (low, high) m/s: a car enters at a speed drawn from this range, whatever its desired speed
+    #: (as behind an on-ramp or a work zone: the style then shows in how it accelerates); None:
+    #: at 90-100 % of its desired speed, as in a recorded section far from any entrance
+    entry_speed: tuple[float, float] | None = None
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -58,6 +62,8 @@ class TrafficSettings:
             "frame_rate": self.frame_rate > 0,
             "duration": self.duration > 0,
             "recordings": self.recordings >= 1,
+            "entry_speed": self.entry_speed is None
+            or (len(self.entry_speed) == 2 and 0 < self.entry_speed[0] <= self.entry_speed[1]),
         }
         bad = [name for name, ok in checks.items() if not ok]
         if bad:
@@ -171,10 +177,17 @@ class HighwaySection:
         length = float(self.rng.uniform(12.0, 17.0) if truck else self.rng.uniform(4.0, 5.2))
         width = float(self.rng.uniform(2.4, 2.6) if truck else self.rng.uniform(1.7, 2.0))
         style = _draw_style(self.rng, s.styles, truck)
-        room, leader_speed = self._lane_has_room(lane, length, style["desired_speed"])
+        wanted = (
+            style["desired_speed"]
+            if s.entry_speed is None
+            else float(self.rng.uniform(*s.entry_speed))
+        )
+        room, leader_speed = self._lane_has_room(lane, length, wanted)
         if not room:
             return False
-        speed = min(style["desired_speed"], leader_speed) * float(self.rng.uniform(0.9, 1.0))
+        speed = min(wanted, leader_speed)
+        if s.entry_speed is None:
+            speed *= float(self.rng.uniform(0.9, 1.0))
         lane_obj = self.road.network.get_lane(("0", "1", lane))
         vehicle = IDMVehicle(
             self.road,

@@ -18,8 +18,11 @@ def generation_settings(settings: TrafficSettings, seed: int) -> dict:
     """Everything the files depend on: the cache key."""
     import highway_env
 
+    traffic = asdict(settings)
+    if traffic["entry_speed"] is None:  # the key of caches written before the option existed
+        del traffic["entry_speed"]
     return {
-        "traffic": asdict(settings),
+        "traffic": traffic,
         "seed": seed,
         "generator_version": GENERATOR_VERSION,
         "highway_env": getattr(highway_env, "__version__", "unknown"),
