@@ -100,8 +100,9 @@ def collect(sweep_name: str, metrics: list[str] | None = None):
     """The latest parent run of the sweep, its metric list and one Row per variant (FINISHED children)."""
     from mlflow import MlflowClient
 
-    from intentlab.tracking import active_tracking_uri
+    from intentlab.tracking import active_tracking_uri, ensure_store
 
+    ensure_store(active_tracking_uri())
     client = MlflowClient(active_tracking_uri())
     exp = client.get_experiment_by_name(sweep_name)
     if exp is None:

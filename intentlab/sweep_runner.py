@@ -152,6 +152,9 @@ class SweepRunner:
         if self._client is None:
             from mlflow import MlflowClient
 
+            from intentlab.tracking import ensure_store
+
+            ensure_store(self.tracking_uri)
             self._client = MlflowClient(self.tracking_uri)
         return self._client
 

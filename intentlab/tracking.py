@@ -52,6 +52,30 @@ def sqlite_store_dir(uri: str) -> Path | None:
     return folder.resolve()
 
 
+_READY_STORES: set[str] = set()
+
+
+def ensure_store(uri: str) -> None:
+    """Create a ``sqlite:///`` store's schema under an exclusive lock, once per process.
+
+    Two processes opening a fresh store at once (two ``intentlab fit`` started together) would
+    both run MLflow's schema migrations and one would fail ("duplicate column name"); with the
+    lock the second waits and finds the schema made. Other stores are left to their server."""
+    folder = sqlite_store_dir(uri)
+    if folder is None or uri in _READY_STORES:
+        return
+    import fcntl
+
+    from mlflow.tracking import MlflowClient
+
+    lock = folder / "locks" / "store-schema.lock"
+    lock.parent.mkdir(parents=True, exist_ok=True)
+    with open(lock, "a+") as handle:
+        fcntl.flock(handle.fileno(), fcntl.LOCK_EX)  # released when the file closes
+        MlflowClient(uri).search_experiments(max_results=1)
+    _READY_STORES.add(uri)
+
+
 def default_artifact_location(uri: str, experiment_name: str) -> str | None:
     """Artifacts of a local sqlite store live beside it, in ``artifacts/<experiment>``."""
     folder = sqlite_store_dir(uri)
@@ -75,6 +99,7 @@ class IntentlabMLFlowLogger(MLFlowLogger):
         parent_run_id: str | None = None,
     ) -> None:
         uri = tracking_uri or active_tracking_uri()
+        ensure_store(uri)
         tags = dict(tags or {})
         if parent_run_id:
             tags["mlflow.parentRunId"] = parent_run_id

@@ -103,3 +103,27 @@ def test_the_report_counts_each_variant_and_seed_once_whatever_the_store_holds(w
     assert sorted(row.seeds) == ["0", "1"]
     assert sorted(row.values["test/x"]) == [2.0, 3.0]
     assert "2 finished runs of ids seed 0" in capsys.readouterr().out
+
+
+def test_processes_opening_a_fresh_store_together_all_find_its_schema(tmp_path):
+    """Without the schema lock, two of these would run MLflow's migrations at once and one fail
+    with "duplicate column name" (checked: it does)."""
+    uri = f"sqlite:///{tmp_path}/mlruns/mlflow.db"
+    code = (
+        "import sys; from intentlab.tracking import ensure_store; ensure_store(sys.argv[1]);"
+        "from mlflow import MlflowClient; c = MlflowClient(sys.argv[1]);"
+        "c.create_run(c.create_experiment(sys.argv[2])); print('ok')"
+    )
+    procs = [
+        subprocess.Popen(
+            [sys.executable, "-c", code, uri, f"exp{i}"],
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+        )
+        for i in range(4)
+    ]
+    results = [p.communicate(timeout=300) for p in procs]
+    assert [p.returncode for p in procs] == [0] * 4, [err[-500:] for _, err in results]
+    names = {e.name for e in MlflowClient(uri).search_experiments()}
+    assert {f"exp{i}" for i in range(4)} <= names
