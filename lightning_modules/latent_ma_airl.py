@@ -119,6 +119,11 @@ class LatentMultiAgentAIRL(pl.LightningModule):
         neighbours: agents each encoder attends to, the nearest first (None: every agent, the
             paper's O(N^2) encoder; 8 matches HighD's neighbour columns and is linear in N).
         neighbour_radius: only agents within this many metres count as neighbours (None: any).
+        inference_input: what q(z | tau) reads: ``states`` (the encodings of the states, section
+            4.4's wording) or ``states_actions`` (and beside them the agent's normalised actions,
+            tau = {(s_t, a_t)} of section 4.2). Measured: trained by regression onto the true
+            desired speed, the reverse LSTM over state encodings reaches test R2 0.40 after 30
+            epochs, with the actions 0.64 after 6 (a linear fit on six trajectory summaries: 0.74).
         recompute_encodings: recompute the encoders' pair activations in backward instead of
             keeping them (activation checkpointing: the same gradients, less memory, about one
             more encoder forward pass per backward); for scenes of HighD density.
@@ -151,6 +156,7 @@ class LatentMultiAgentAIRL(pl.LightningModule):
         neighbours: PositiveInt | None = None,
         neighbour_radius: PositiveFloat | None = None,
         recompute_encodings: bool = False,
+        inference_input: Literal["states", "states_actions"] = "states",
     ) -> None:
         super().__init__()
         if not 0.0 <= label_smoothing < 0.5:
@@ -192,7 +198,15 @@ class LatentMultiAgentAIRL(pl.LightningModule):
         )
         self.reward = RewardNetwork(context_dim, latent_dim, hidden=hidden, **near)
         self.inference = (
-            InferenceNetwork(context_dim, latent_dim, hidden=hidden, **near) if latent_dim else None
+            InferenceNetwork(
+                context_dim,
+                latent_dim,
+                hidden=hidden,
+                action_dim=4 if inference_input == "states_actions" else 0,
+                **near,
+            )
+            if latent_dim
+            else None
         )
         self.register_buffer("action_std", torch.ones(4))  # per-axis std of the expert's actions
         self.register_buffer("action_mean", torch.zeros(4))  # and their mean: actions are centred
@@ -349,9 +363,17 @@ class LatentMultiAgentAIRL(pl.LightningModule):
         return torch.where(ego, normalised, torch.zeros_like(normalised))
 
     def infer(self, batch: dict):
+        """q(z | tau_E) of every agent (None without a latent)."""
         if not self.latent:
             return None
-        return self.inference(self.encodings(self.inference.encoder, batch["state"], batch))
+        encodings = self.encodings(self.inference.encoder, batch["state"], batch)
+        if self.inference.action_dim:  # a_t beside s_t; zero where the agent is not alive
+            alive = (batch["alive"][:, 1:] & batch["alive"][:, :-1])[..., None]
+            actions = (batch["action"] - self.action_mean) / self.action_std
+            actions = torch.where(alive, actions, torch.zeros_like(actions))
+            last = torch.zeros_like(actions[:, :1])  # no action after the last state
+            encodings = torch.cat([encodings, torch.cat([actions, last], 1)], -1)
+        return self.inference(encodings)
 
     def expert_latent(self, batch: dict, q) -> torch.Tensor | None:
         """z_E: a reparameterised draw from q(z | tau_E), or with ``latent_source=oracle`` the

@@ -77,16 +77,26 @@ class LatentPolicy(nn.Module):
 
 
 class InferenceNetwork(nn.Module):
+    """q(z | tau): a reverse LSTM over each agent's encodings (section 4.4), optionally with the
+    agent's normalised actions beside them (``action_dim`` > 0: tau = {(s_t, a_t)}, section 4.2)."""
+
     def __init__(
-        self, context_dim: int, latent_dim: int, hidden: int = 64, **neighbourhood
+        self,
+        context_dim: int,
+        latent_dim: int,
+        hidden: int = 64,
+        action_dim: int = 0,
+        **neighbourhood,
     ) -> None:
         super().__init__()
         self.encoder = SocialEncoder(context_dim, hidden=hidden, **neighbourhood)
-        self.lstm = nn.LSTM(self.encoder.out_dim, hidden, batch_first=True)
+        self.action_dim = action_dim
+        self.lstm = nn.LSTM(self.encoder.out_dim + action_dim, hidden, batch_first=True)
         self.head = mlp(hidden, (hidden,), 2 * latent_dim)
 
     def forward(self, encodings: torch.Tensor) -> torch.distributions.Normal:
-        """``encodings [B, T, N, E]`` of whole trajectories -> q(z | tau) with batch shape ``[B, N]``."""
+        """``encodings [B, T, N, E (+ A)]`` of whole trajectories (with the actions concatenated
+        when ``action_dim`` > 0) -> q(z | tau) with batch shape ``[B, N]``."""
         b, t, n, _ = encodings.shape
         _, (h, _) = self.lstm(fold_agents(encodings).flip(1))  # reverse in time
         mean, log_std = self.head(h[-1]).reshape(b, n, -1).chunk(2, dim=-1)
