@@ -624,3 +624,23 @@ def test_trajectory_features_summarise_each_agents_alive_steps_and_initial_featu
     assert f[0, 1, :4].tolist() == pytest.approx([30.5, 1.0, 31.0, 30.0])
     assert torch.isnan(trajectory_features(states, torch.zeros_like(alive))).all()
     assert initial_features(states)[0, 0].tolist() == [20.0, 0.0]
+
+
+def test_inference_from_states_and_actions_reads_the_normalised_actions(tiny_traffic):
+    torch.manual_seed(0)
+    batch = next(iter(tiny_traffic.train_dataloader()))
+    states_only = LatentMultiAgentAIRL(latent_dim=2, hidden=16)
+    with_actions = LatentMultiAgentAIRL(latent_dim=2, hidden=16, inference_input="states_actions")
+    e = states_only.inference.encoder.out_dim
+    assert states_only.inference.lstm.input_size == e
+    assert with_actions.inference.lstm.input_size == e + 4
+    with_actions.adopt_action_statistics(tiny_traffic)
+    action = batch["action"].clone().requires_grad_(True)
+    q = with_actions.infer({**batch, "action": action})
+    q.loc[batch["train"]].sum().backward()
+    alive = batch["alive"][:, 1:] & batch["alive"][:, :-1]
+    grad = action.grad.abs().sum(-1)
+    # q reads every alive step's action, and nothing where the agent is not alive (null action)
+    assert (grad[alive & batch["train"][:, None, :]] > 0).float().mean() > 0.9
+    assert (grad[~alive] == 0).all()
+    assert q.loc.shape == (*batch["train"].shape, 2)
