@@ -21,7 +21,12 @@ from typing import Literal
 
 import lightning.pytorch as pl
 import torch
-from jsonargparse.typing import PositiveFloat, PositiveInt, restricted_number_type
+from jsonargparse.typing import (
+    NonNegativeInt,
+    PositiveFloat,
+    PositiveInt,
+    restricted_number_type,
+)
 from torch import nn
 
 from lightning_modules.checkpoint_file import read_checkpoint
@@ -30,6 +35,7 @@ from lightning_modules.components.intention_policy_net import IntentionPolicyNet
 from lightning_modules.components.intention_prior import IntentionPrior
 from lightning_modules.logging_utils import log_figure
 from lightning_modules.metrics.goal import Coverage, MinDistance
+from lightning_modules.metrics.mode_allocation import ModeAllocation
 from lightning_modules.objectives.best_of_many import best_of_many
 from lightning_modules.objectives.optimistic_buffer import OptimisticBuffer
 
@@ -51,7 +57,11 @@ class IntentionPolicy(pl.LightningModule):
         likelihood_scale: b in log r(z) = -L(z) / b; the SNN softmax temperature and the scale of
             the reported marginal negative log-likelihood. IDS and MC do not depend on it.
         test_sampling: ``optimistic`` (z from the buffer of recent best training z) or ``prior``.
-        buffer_size: K of the optimistic buffer.
+        buffer_size: K of the optimistic buffer: the most recent best z it keeps (at 13 windows a
+            batch, K = 1000 spans the last ~77 optimiser steps).
+        allocation_codes: C fixed codes whose objects are counted at validation and test (the
+            mode-allocation diagnostic, :mod:`lightning_modules.metrics.mode_allocation`; data
+            with ``targets`` only; 0: off).
         eval_samples: intention samples per example at validation/test (coverage uses them all).
         hit_radius: coverage radius in units of the image side (the data's target radius).
         action_dim: size of the action u; must match the data.
@@ -88,6 +98,7 @@ class IntentionPolicy(pl.LightningModule):
         likelihood_scale: PositiveFloat = 1.0,
         test_sampling: Literal["optimistic", "prior"] = "optimistic",
         buffer_size: PositiveInt = 1000,
+        allocation_codes: NonNegativeInt = 32,
         eval_samples: PositiveInt = 10,
         hit_radius: PositiveFloat = 0.07,
         action_dim: PositiveInt = 2,
@@ -153,6 +164,7 @@ class IntentionPolicy(pl.LightningModule):
             }
         )
         self._figure_batch: dict | None = None
+        self._allocation: dict[str, ModeAllocation] = {}  # per stage, made at the first batch
         self._trunk_loaded_from: str | None = None  # init_trunk_from, once loaded
 
     # ---- pieces -------------------------------------------------------------------------------
@@ -238,6 +250,55 @@ class IntentionPolicy(pl.LightningModule):
         if (sampling or self.hparams.test_sampling) == "optimistic" and len(self.buffer) > 0:
             return self.buffer.sample((b, count))
         return self.prior.sample((b, count), device=keypoints.device)
+
+    def allocation_intentions(
+        self, keypoints: torch.Tensor, pose: torch.Tensor | None, count: int
+    ) -> torch.Tensor:
+        """``count`` codes that are the same for every input, ``[B, count, M]``: entries of the
+        optimistic buffer (optimistic test sampling) or prior draws, chosen with a fixed seed; for
+        the CVAE the same standard-normal noise through each input's p(z | x)."""
+        b, m = keypoints.shape[0], self.hparams.intention_dim
+        generator = torch.Generator().manual_seed(0)
+        if self.objective == "cvae":
+            noise = torch.randn(count, m, generator=generator).to(keypoints)
+            p = self.conditional_prior(self.conditioning(keypoints, pose))
+            return p.loc.unsqueeze(1) + p.scale.unsqueeze(1) * noise
+        if self.hparams.test_sampling == "optimistic" and len(self.buffer) > 0:
+            idx = torch.randperm(len(self.buffer), generator=generator)[:count]
+            codes = self.buffer.values[: len(self.buffer)][idx.to(self.buffer.values.device)]
+            codes = codes[torch.arange(count) % len(codes)]  # a buffer smaller than count repeats
+        else:
+            codes = self.prior.sample((count,), generator=generator).to(keypoints)
+        return codes.unsqueeze(0).expand(b, -1, -1)
+
+    def update_allocation(self, batch: dict, stage: str) -> None:
+        """The mode-allocation counts of this batch (Predict-the-Goal style data: ``targets``)."""
+        count = self.hparams.allocation_codes
+        if not count or self.objective == "deterministic" or "targets" not in batch:
+            return
+        targets = batch["targets"]
+        if stage not in self._allocation:
+            self._allocation[stage] = ModeAllocation(
+                count, targets.shape[1], self.hparams.hit_radius
+            ).to(self.device)
+        keypoints = self.net.encode(batch["image"])
+        z = self.allocation_intentions(keypoints, batch.get("pose"), count)
+        actions, _ = self.net.head(keypoints, z, batch.get("pose"))
+        self._allocation[stage].update(actions[:, :, 0], targets)
+
+    def log_allocation(self, stage: str) -> None:
+        """``{stage}/codes_reaching_none``, ``objects_without_code``, ``code_purity`` and
+        ``codes_per_object_min`` / ``_max``, then reset the counts."""
+        metric = self._allocation.pop(stage, None)
+        if metric is None:
+            return
+        result = metric.compute()
+        per_object = result.pop("codes_per_object")
+        result["codes_per_object_min"], result["codes_per_object_max"] = per_object.aminmax()
+        self.log_dict({f"{stage}/{k}": float(v) for k, v in result.items()})
+
+    def on_validation_epoch_end(self) -> None:
+        self.log_allocation("val")
 
     @torch.no_grad()
     def predict_actions(self, batch: dict, count: int) -> torch.Tensor:
@@ -345,13 +406,16 @@ class IntentionPolicy(pl.LightningModule):
 
     def validation_step(self, batch: dict, batch_idx: int) -> None:
         self._evaluate(batch, "val")
+        self.update_allocation(batch, "val")
 
     def test_step(self, batch: dict, batch_idx: int) -> None:
         predictions = self._evaluate(batch, "test")
+        self.update_allocation(batch, "test")
         if batch_idx == 0:
             self._figure_batch = {"batch": batch, "predictions": predictions}
 
     def on_test_epoch_end(self) -> None:
+        self.log_allocation("test")
         if self._figure_batch is None or "targets" not in self._figure_batch["batch"]:
             return
         from lightning_modules.plots.goal_predictions import goal_prediction_grid

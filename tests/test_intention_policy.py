@@ -149,3 +149,38 @@ def test_cosine_schedule_ends_at_the_final_fraction_and_constant_stays():
 def test_lr_final_fraction_is_checked():
     with pytest.raises(ValueError, match="lr_final_fraction"):
         IntentionPolicy(lr_schedule="cosine", lr_final_fraction=1.5)
+
+
+@pytest.mark.parametrize("objective", ["ids", "cvae"])
+def test_allocation_codes_are_the_same_for_every_input_and_their_counts_are_logged(objective):
+    extra = {"test_sampling": "prior"} if objective == "cvae" else {}
+    m = module(objective=objective, allocation_codes=5, **extra)
+    logged = {}
+    m.log_dict = lambda values, **k: logged.update(values)
+    m.training_step(batch(), 0)  # fills the buffer (ids: optimistic codes)
+    b = batch()
+    keypoints = m.net.encode(b["image"])
+    z = m.allocation_intentions(keypoints, None, 5)
+    assert z.shape == (6, 5, m.hparams.intention_dim)
+    torch.testing.assert_close(z, m.allocation_intentions(keypoints, None, 5))  # fixed codes
+    if objective == "ids":  # buffer entries, the same for every image
+        torch.testing.assert_close(z[0], z[5])
+        assert all((row == m.buffer.values[:6]).all(-1).any() for row in z[0])
+    else:  # the same noise through each image's p(z | x)
+        p = m.conditional_prior(m.conditioning(keypoints, None))
+        noise = (z - p.loc.unsqueeze(1)) / p.scale.unsqueeze(1)
+        torch.testing.assert_close(noise[0], noise[5])
+    with torch.no_grad():
+        m.update_allocation(b, "val")
+        m.update_allocation(b, "val")
+    assert m._allocation["val"].counts.sum() == 2 * 6 * 5  # every (image, code) counted once
+    logged.clear()  # the training step's values
+    m.on_validation_epoch_end()
+    assert set(logged) == {
+        "val/codes_reaching_none",
+        "val/objects_without_code",
+        "val/code_purity",
+        "val/codes_per_object_min",
+        "val/codes_per_object_max",
+    }
+    assert "val" not in m._allocation  # reset for the next epoch
