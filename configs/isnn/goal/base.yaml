@@ -30,6 +30,8 @@ model:
     intention_dim: 5
     num_samples: 5
     loss: l1
+    # b, SNN's temperature: log r(z) = -L(z) / b with L the L1 error of the predicted position in
+    # units of the image side (targets have radius 0.07); IDS, MC and the NN do not depend on it
     likelihood_scale: 0.05
     hit_radius: ${data.init_args.target_radius}
     trunk_channels: [32]
