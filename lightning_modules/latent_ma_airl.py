@@ -718,6 +718,7 @@ class LatentMultiAgentAIRL(pl.LightningModule):
             "style": [],
             "trajectory": [],
             "initial": [],
+            "lane_change": [],
         }
 
     def test_step(self, batch: dict, batch_idx: int) -> None:
@@ -738,6 +739,7 @@ class LatentMultiAgentAIRL(pl.LightningModule):
         # references of style_r2 (what the recorded trajectory shows, and its first state)
         ego = batch["train"]
         self._test["style"].append(batch["style"][ego].cpu())
+        self._test["lane_change"].append(batch["lane_change"][ego].cpu())
         self._test["trajectory"].append(
             trajectory_features(batch["state"], batch["alive"])[ego].cpu()
         )
@@ -757,7 +759,7 @@ class LatentMultiAgentAIRL(pl.LightningModule):
             self._test["figure_batch"] = {k: v[scene : scene + 1] for k, v in batch.items()}
 
     def on_test_epoch_end(self) -> None:
-        from lightning_modules.metrics.style_recovery import style_r2
+        from lightning_modules.metrics.style_recovery import linear_auc, style_r2
 
         metrics = {}
         names = {  # k = eval_samples is a logged parameter, not part of the name
@@ -791,6 +793,12 @@ class LatentMultiAgentAIRL(pl.LightningModule):
                     r2 = style_r2(torch.cat(self._test[source]), style)
                     for name, value in zip(names, r2):
                         metrics[f"test/style_r2{suffix}_{name}"] = float(value)
+            # does z tell a lane-changing driver from a lane keeper? (the paper's Figure 3 reading)
+            lane_change = torch.cat(self._test["lane_change"])
+            for source, suffix in (("z", ""), ("initial", "_initial")):
+                if self._test[source]:
+                    auc = linear_auc(torch.cat(self._test[source]), lane_change)
+                    metrics[f"test/lane_change_auc{suffix}"] = float(auc)
         for key in ("lane_contrast", "leader_contrast"):
             if self._test.get(key):
                 metrics[f"test/reward_{key}"] = float(sum(self._test[key]) / len(self._test[key]))

@@ -519,8 +519,11 @@ def test_trainer_test_returns_the_table_1_metrics_under_names_without_k(tiny_tra
         "test/fde_min",
         "test/expert_speed_min",
         "test/style_r2_desired_speed",
+        "test/style_r2_trajectory_desired_speed",
+        "test/style_r2_initial_desired_speed",
     ):
         assert key in results and math.isfinite(results[key]), key
+    assert "test/lane_change_auc" in results and "test/lane_change_auc_initial" in results
     assert not any(k.endswith("min3") for k in results)
     assert (tmp_path / "figures" / "traffic_rollouts.png").is_file()
 
@@ -644,3 +647,16 @@ def test_inference_from_states_and_actions_reads_the_normalised_actions(tiny_tra
     assert (grad[alive & batch["train"][:, None, :]] > 0).float().mean() > 0.9
     assert (grad[~alive] == 0).all()
     assert q.loc.shape == (*batch["train"].shape, 2)
+
+
+def test_linear_auc_is_one_for_a_separating_feature_and_half_for_noise():
+    from lightning_modules.metrics.style_recovery import linear_auc
+
+    g = torch.Generator().manual_seed(0)
+    label = torch.arange(2000) % 2
+    separating = torch.stack([label * 2.0 - 1 + 0.1 * torch.randn(2000, generator=g)], -1)
+    noise = torch.randn(2000, 4, generator=g)
+    assert float(linear_auc(separating, label)) == pytest.approx(1.0)
+    # held-out scoring: four noise features do not separate (in-sample they would look better)
+    assert abs(float(linear_auc(noise, label)) - 0.5) < 0.05
+    assert math.isnan(float(linear_auc(noise, torch.zeros(2000))))  # one class only

@@ -60,3 +60,24 @@ def trajectory_features(states: torch.Tensor, alive: torch.Tensor) -> torch.Tens
 def initial_features(states: torch.Tensor) -> torch.Tensor:
     """What the policy sees of the style before it acts: (vx, vy) at t = 0, ``[B, N, 2]``."""
     return states[:, 0, :, 2:4]
+
+
+def linear_auc(features: torch.Tensor, label: torch.Tensor) -> torch.Tensor:
+    """How well a linear read-out of ``features [M, F]`` separates a binary ``label [M]`` (e.g.
+    "this driver changes lanes"): the AUROC of least-squares fits ``label ~ [features, 1]``,
+    two-fold on a fixed random split (each half scored by the fit on the other half, so a read-out of noise scores 0.5,
+    not the in-sample fit's optimism). 0.5: no information, 1: separated; NaN when a class is
+    absent or a half too small to fit."""
+    from torchmetrics.functional.classification import binary_auroc
+
+    label = label.long()
+    design = torch.cat([features.double(), torch.ones(len(label), 1, dtype=torch.double)], -1)
+    folds = torch.randperm(len(label), generator=torch.Generator().manual_seed(0)) % 2
+    if label.min() == label.max() or int((folds == 1).sum()) <= design.shape[1]:
+        return torch.tensor(float("nan"))
+    score = torch.empty(len(label), dtype=torch.double)
+    for k in (0, 1):
+        fit, held = folds != k, folds == k
+        coef = torch.linalg.lstsq(design[fit], label[fit].double().unsqueeze(-1)).solution
+        score[held] = (design[held] @ coef).squeeze(-1)
+    return binary_auroc(score.float(), label)
