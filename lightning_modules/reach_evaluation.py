@@ -18,7 +18,7 @@ import numpy as np
 import torch
 from tqdm.auto import tqdm
 
-from lightning_modules.metrics.reach import reach_metrics
+from lightning_modules.metrics.reach import NUM_OBJECTS, reach_metrics
 from lightning_modules.plots.reach import attention_strip, histogram_figure, rollouts_gif
 
 
@@ -41,9 +41,11 @@ def rollout_config(
     record: int = 0,
     sampling: str | None = None,
     normalize_pose=None,
+    codes: torch.Tensor | None = None,
 ) -> tuple[np.ndarray, np.ndarray, list[TrialRecording]]:
     """Run ``trials`` trials on one task; returns outcomes [T] (object index or -1), steps [T],
-    and recordings of the first ``record`` trials."""
+    and recordings of the first ``record`` trials. ``codes [T, M]``: trial i holds z = codes[i]
+    instead of a draw (the mode-allocation diagnostic)."""
     device = policy.device
     targets = task.targets(scene.settings)
     scene.reset(task)
@@ -52,7 +54,7 @@ def rollout_config(
     steps = np.full(trials, max_steps, dtype=np.int64)
     active = np.ones(trials, dtype=bool)
     recordings = [TrialRecording() for _ in range(record)]
-    z = None
+    z = None if codes is None else codes.to(device).unsqueeze(1)  # [T, 1, M]
     bound = scene.settings.max_step
     for step in range(max_steps):
         idx = np.flatnonzero(active)
@@ -108,10 +110,12 @@ def evaluate(
     progress: bool = True,
     sampling: str | None = None,
     normalize_pose=None,
+    codes: torch.Tensor | None = None,
 ):
     """Outcomes ``[C, T]``, steps ``[C, T]`` and the recordings of the first configuration.
     ``sampling`` (``optimistic`` / ``prior``) overrides the policy's ``test_sampling``;
-    ``denormalize`` maps the policy's actions to metres, ``normalize_pose`` metres to its pose input."""
+    ``denormalize`` maps the policy's actions to metres, ``normalize_pose`` metres to its pose input;
+    ``codes [T, M]``: the same z per trial in every configuration instead of draws."""
     from datamodules.sims.reach_scene import sample_task
 
     rng = np.random.default_rng(seed)
@@ -130,6 +134,7 @@ def evaluate(
             record=record if c == 0 else 0,
             sampling=sampling,
             normalize_pose=normalize_pose,
+            codes=codes,
         )
         outcomes.append(out)
         steps.append(st)
@@ -151,6 +156,11 @@ class ClosedLoopReachEvaluation(pl.Callback):
             buffer vs prior; Table 1 compares them) on the same configurations. Each sampling's
             metrics go to ``eval/<sampling>/...``; ``eval/...`` is always the policy's own
             ``test_sampling``.
+        allocation_codes: I-SNN policies only: that many fixed codes (the policy's
+            :meth:`allocation_intentions`: buffer entries or prior draws), each held by one trial
+            in every configuration, and ``eval/codes_per_object_min`` / ``_max``,
+            ``eval/codes_reaching_none``, ``eval/objects_without_code``, ``eval/code_purity``
+            (:mod:`lightning_modules.metrics.mode_allocation`; 0: off).
     """
 
     def __init__(
@@ -161,7 +171,11 @@ class ClosedLoopReachEvaluation(pl.Callback):
         seed: int = 10_000,
         video_trials: int = 3,
         compare_sampling: bool = True,
+        allocation_codes: int = 8,
     ) -> None:
+        if allocation_codes < 0:
+            raise ValueError(f"allocation_codes must be >= 0 (0: off), got {allocation_codes}")
+        self.allocation_codes = allocation_codes
         self.num_configs, self.trials, self.max_steps = num_configs, trials, max_steps
         self.seed, self.video_trials, self.compare_sampling = seed, video_trials, compare_sampling
         self.outcomes: dict[str, np.ndarray] = {}
@@ -214,11 +228,38 @@ class ClosedLoopReachEvaluation(pl.Callback):
                     )
                 self._log_histogram(trainer, pl_module, outcomes, sampling)
                 recordings = recordings or rec
+            if self.allocation_codes and self.samplings(pl_module, False) != [None]:
+                metrics.update(self.mode_allocation(pl_module, scene, dm))
         finally:
             scene.close()
             pl_module.train(was_training)
         pl_module.log_dict(metrics)  # so trainer.test() returns them beside the module's own
         self._log_rollouts(trainer, recordings)
+
+    def mode_allocation(self, pl_module, scene, dm) -> dict[str, float]:
+        """Which object each of ``allocation_codes`` fixed codes reaches, over the same
+        configurations: ``eval/codes_*`` (see the class doc)."""
+        from lightning_modules.metrics.mode_allocation import allocation_summary, outcome_counts
+
+        dummy = torch.zeros(1, 1, 1, 2, device=pl_module.device)  # only the batch size is read
+        codes = pl_module.allocation_intentions(dummy, None, self.allocation_codes)[0]
+        outcomes, _, _ = evaluate(
+            pl_module,
+            scene,
+            self.num_configs,
+            self.allocation_codes,
+            self.max_steps,
+            dm.demo_settings.tolerance,
+            dm.denormalize,
+            self.seed,
+            normalize_pose=dm.normalize_pose,
+            codes=codes,
+        )
+        self.outcomes["allocation"] = outcomes
+        result = allocation_summary(outcome_counts(torch.from_numpy(outcomes), NUM_OBJECTS))
+        per_object = result.pop("codes_per_object")
+        result["codes_per_object_min"], result["codes_per_object_max"] = per_object.aminmax()
+        return {f"eval/{k}": float(v) for k, v in result.items()}
 
     def _log_histogram(self, trainer, pl_module, outcomes, sampling: str | None) -> None:
         from lightning_modules.logging_utils import log_figure

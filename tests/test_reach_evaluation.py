@@ -103,3 +103,31 @@ def test_a_tiny_policy_gives_consistent_counts_and_figures(tmp_path):
         size = recordings[0].frames[0].shape[0] * 3
         assert image.size == (2 * size + 3 * 2, size + 2 * 2)
         assert image.n_frames <= max(len(r.frames) for r in recordings)
+
+
+def test_fixed_codes_are_held_by_their_trial_in_every_configuration_and_counted_per_object():
+    from lightning_modules.metrics.mode_allocation import allocation_summary, outcome_counts
+
+    scene = ReachScene(ReachSceneSettings())
+    codes = torch.tensor([[2.0], [0.0], [2.0], [1.0]])  # the oracle reaches object z
+    try:
+        outcomes, _, _ = evaluate(
+            OraclePolicy(scene),
+            scene,
+            num_configs=3,
+            trials=4,
+            max_steps=100,
+            tolerance=0.015,
+            denormalize=lambda u: u,
+            seed=0,
+            progress=False,
+            codes=codes,
+        )
+    finally:
+        scene.close()
+    assert outcomes.tolist() == [[2, 0, 2, 1]] * 3
+    summary = allocation_summary(outcome_counts(torch.from_numpy(outcomes), 3))
+    assert summary["codes_per_object"].tolist() == [1, 1, 2]
+    assert float(summary["codes_reaching_none"]) == 0 and float(summary["code_purity"]) == 1
+    counts = outcome_counts(torch.tensor([[0, -1], [0, 2]]), 3)
+    assert counts.tolist() == [[2, 0, 0, 0], [0, 0, 1, 1]]  # none is the last column

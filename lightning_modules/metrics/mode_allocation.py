@@ -66,14 +66,27 @@ class ModeAllocation(Metric):
         self.counts += one_hot.sum(0)
 
     def compute(self) -> dict[str, torch.Tensor]:
-        counts = self.counts
-        objects = counts.shape[1] - 1
-        mode = counts.argmax(dim=1)  # [C]
-        per_object = torch.bincount(mode, minlength=objects + 1).to(counts)
-        total = counts.sum(1).clamp(min=1)
-        return {
-            "codes_per_object": per_object[:objects],
-            "codes_reaching_none": per_object[objects] / counts.shape[0],
-            "objects_without_code": (per_object[:objects] == 0).sum().to(counts),
-            "code_purity": (counts.max(dim=1).values / total).mean(),
-        }
+        return allocation_summary(self.counts)
+
+
+def allocation_summary(counts: torch.Tensor) -> dict[str, torch.Tensor]:
+    """The module doc's numbers from ``counts [C, K + 1]`` (code c reached object k, or none in
+    the last column, that many times)."""
+    counts = counts.float()
+    objects = counts.shape[1] - 1
+    mode = counts.argmax(dim=1)  # [C]
+    per_object = torch.bincount(mode, minlength=objects + 1).to(counts)
+    total = counts.sum(1).clamp(min=1)
+    return {
+        "codes_per_object": per_object[:objects],
+        "codes_reaching_none": per_object[objects] / counts.shape[0],
+        "objects_without_code": (per_object[:objects] == 0).sum().to(counts),
+        "code_purity": (counts.max(dim=1).values / total).mean(),
+    }
+
+
+def outcome_counts(outcomes: torch.Tensor, objects: int) -> torch.Tensor:
+    """``outcomes [inputs, C]`` (the object code c reached on each input, -1 for none) ->
+    ``counts [C, objects + 1]`` for :func:`allocation_summary`."""
+    index = torch.where(outcomes < 0, objects, outcomes).long()
+    return torch.nn.functional.one_hot(index, objects + 1).sum(0).float()

@@ -44,6 +44,11 @@ model:
     intention_dim: 5
     num_samples: 5
     loss: l1
+    # b, SNN's temperature: log r(z) = -L(z) / b with L the L1 error summed over the window's 10
+    # steps and 3 axes of *standardised* actions (units of the demonstrations' per-axis std); at
+    # b = 1 a z heading for the wrong object gets weight about 0.001 (nearly IDS's argmin), at
+    # b = 10 about 0.08. IDS, MC and the NN do not depend on it.
+    likelihood_scale: 1.0
     action_dim: 3
     pose_dim: 3
     trunk_channels: [16, 32, 32]
