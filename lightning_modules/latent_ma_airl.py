@@ -727,13 +727,20 @@ class LatentMultiAgentAIRL(pl.LightningModule):
         rollouts = self.sample_rollouts(batch, self.hparams.eval_samples)
         for key, value in self.rollout_statistics(rollouts, batch).items():
             self._test["model"].setdefault(key, []).append(value.cpu())
-        for key, value in self.emergent(batch["state"].unsqueeze(0), batch).items():
+        expert_stats = self.emergent(batch["state"].unsqueeze(0), batch)
+        for key, value in expert_stats.items():
             self._test["expert"].setdefault(key, []).append(value.cpu())
         if self.latent:  # the expert's own z: how much of the trajectory does z carry?
             q = self.infer(batch)
             own = self.rollout(batch, self.posterior_latent(batch, q), sample=False)[0]
             error = self.position_error(own, batch["state"]).mean(1)[batch["train"]]
             self._test["model"].setdefault("ade_posterior", []).append(error.cpu())
+            # does the policy act on what z knows? the lane changes of the rollouts from the
+            # expert's own z, among the drivers who changed lanes (same agents, same order)
+            changed = self.emergent(own.unsqueeze(0), batch)["lane_change"]
+            recall = changed[expert_stats["lane_change"] > 0]
+            self._test["model"].setdefault("lane_change_posterior", []).append(changed.cpu())
+            self._test["model"].setdefault("lane_change_recall", []).append(recall.cpu())
             self._test["z"].append(q.loc[batch["train"]].cpu())
         # the data's side of the style measurement, whatever the model: the true styles, and the
         # references of style_r2 (what the recorded trajectory shows, and its first state)
@@ -773,6 +780,8 @@ class LatentMultiAgentAIRL(pl.LightningModule):
             "lane_change": "lane_change_rate",
             "ade_posterior": "ade_posterior",
             "lane_change_modes": "lane_change_both_modes",
+            "lane_change_posterior": "lane_change_rate_posterior",
+            "lane_change_recall": "lane_change_recall_posterior",
         }
         for source, prefix in (("model", "test/"), ("expert", "test/expert_")):
             for key, values in self._test[source].items():

@@ -524,6 +524,7 @@ def test_trainer_test_returns_the_table_1_metrics_under_names_without_k(tiny_tra
     ):
         assert key in results and math.isfinite(results[key]), key
     assert "test/lane_change_auc" in results and "test/lane_change_auc_initial" in results
+    assert 0 <= results["test/lane_change_rate_posterior"] <= 1
     assert not any(k.endswith("min3") for k in results)
     assert (tmp_path / "figures" / "traffic_rollouts.png").is_file()
 
