@@ -301,10 +301,11 @@ class IntentionPolicy(pl.LightningModule):
         self.log_allocation("val")
 
     @torch.no_grad()
-    def predict_actions(self, batch: dict, count: int) -> torch.Tensor:
-        """``count`` predictions per example, one z each: ``[B, count, T, D]``."""
+    def predict_actions(self, batch: dict, count: int, sampling: str | None = None) -> torch.Tensor:
+        """``count`` predictions per example, one z each: ``[B, count, T, D]``; ``sampling``
+        overrides ``test_sampling`` (see :meth:`sample_test_intentions`)."""
         keypoints = self.net.encode(batch["image"])
-        z = self.sample_test_intentions(keypoints, batch.get("pose"), count)
+        z = self.sample_test_intentions(keypoints, batch.get("pose"), count, sampling)
         actions, _ = self.net.head(keypoints, z, batch.get("pose"))
         return actions.expand(-1, count, -1, -1) if actions.shape[1] == 1 else actions
 
@@ -398,6 +399,18 @@ class IntentionPolicy(pl.LightningModule):
         self.log(
             f"{stage}/best_loss",
             label_error,
+            on_epoch=True,
+            batch_size=predictions.shape[0],
+            sync_dist=True,
+        )
+        # the same number with z from the prior for every method (the CVAE's is p(z | x)): one
+        # z distribution for all, so it can select checkpoints across methods
+        prior_predictions = predictions
+        if self.objective in ("ids", "snn", "mc") and self.hparams.test_sampling != "prior":
+            prior_predictions = self.predict_actions(batch, self.hparams.eval_samples, "prior")
+        self.log(
+            f"{stage}/best_loss_prior",
+            self.window_losses(prior_predictions, batch["action"]).min(dim=1).values.mean(),
             on_epoch=True,
             batch_size=predictions.shape[0],
             sync_dist=True,

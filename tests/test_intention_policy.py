@@ -184,3 +184,26 @@ def test_allocation_codes_are_the_same_for_every_input_and_their_counts_are_logg
         "val/codes_per_object_max",
     }
     assert "val" not in m._allocation  # reset for the next epoch
+
+
+def test_best_loss_prior_scores_every_method_with_prior_z():
+    m = module(objective="ids", test_sampling="optimistic")
+    m.training_step(batch(), 0)  # fills the optimistic buffer
+    logged, samplings = {}, []
+    m.log = lambda name, value, **k: logged.update({name: value})
+    original = m.predict_actions
+    m.predict_actions = lambda b, count, sampling=None: (
+        samplings.append(sampling) or original(b, count, sampling)
+    )
+    m._evaluate(batch(), "val")
+    assert samplings == [None, "prior"]  # its own (optimistic) z, then the prior's
+    assert {"val/best_loss", "val/best_loss_prior"} <= set(logged)
+    snn = module(objective="snn", test_sampling="prior")
+    snn.log = lambda name, value, **k: logged.update({name: value})
+    snn.predict_actions = lambda b, count, sampling=None: (
+        samplings.append(sampling) or (torch.zeros(b["image"].shape[0], count, 1, 2))
+    )
+    samplings.clear()
+    snn._evaluate(batch(), "val")
+    assert samplings == [None]  # prior z already: one pass, the same number twice
+    assert float(logged["val/best_loss"]) == float(logged["val/best_loss_prior"])

@@ -62,5 +62,7 @@ model:
     lr_schedule: cosine
     lr_final_fraction: 0.1
 checkpoint:
-  monitor: val/best_loss
+  # best-of-N validation loss with z from the prior for every method (val/best_loss uses each
+  # method's own test sampling: optimistic z for IDS, prior z for SNN, not comparable)
+  monitor: val/best_loss_prior
   mode: min
