@@ -6,7 +6,9 @@ base: [configs/maairl/base.yaml]
 variants:
   wo_lstm_latent: {configs: [configs/maairl/wo_lstm_latent.yaml]}
   wo_latent: {configs: [configs/maairl/wo_latent.yaml]}
-  w_latent: {configs: [configs/maairl/w_latent.yaml]}
+  w_latent:  # as recorded in docs/results/maairl_traffic.md: q from the state encodings only
+    configs: [configs/maairl/w_latent.yaml]
+    overrides: {model.init_args.inference_input: states}
 seeds: [0, 1, 2, 3, 4]
 reference: w_latent
 metrics:
