@@ -25,6 +25,9 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from datamodules.formats.table_checks import check_unique_rows as unique_rows
+from datamodules.formats.table_checks import read_table
+
 TRACKS_COLUMNS = (
     "frame",
     "id",
@@ -161,53 +164,19 @@ def list_recordings(folder: str | Path) -> list[int]:
 
 
 def _read_csv(path: Path, kind: str) -> pd.DataFrame:
-    if not path.is_file():
-        raise HighDFormatError(
-            f"{path}: missing (every recording needs {', '.join(FILE_SUFFIX.values())})"
-        )
-    try:
-        frame = pd.read_csv(path)
-    except Exception as err:  # empty file, bad quoting, ...
-        raise HighDFormatError(f"{path}: not a readable CSV ({err})") from err
-    missing = [c for c in REQUIRED[kind] if c not in frame.columns]
-    if missing:
-        raise HighDFormatError(
-            f"{path}: missing column(s) {', '.join(missing)} (HighD {kind} schema)"
-        )
-    numeric = [
-        c for c in REQUIRED[kind] if c not in ("class", "upperLaneMarkings", "lowerLaneMarkings")
-    ]
-    for column in numeric:
-        if not pd.api.types.is_numeric_dtype(frame[column]):
-            raise HighDFormatError(
-                f"{path}: column {column} must be numeric, found {frame[column].dtype}"
-            )
-        values = frame[column].to_numpy(dtype=float)
-        bad = np.flatnonzero(~np.isfinite(values))
-        if len(bad):
-            what = (
-                "empty (or NaN)" if np.isnan(values[bad[0]]) else f"not finite ({values[bad[0]]})"
-            )
-            raise HighDFormatError(
-                f"{path}: column {column} is {what} in {len(bad)} row(s), first at line "
-                f"{bad[0] + 2} (data row {bad[0]}); every value must be a finite number"
-            )
-    return frame
+    return read_table(
+        path,
+        REQUIRED[kind],
+        HighDFormatError,
+        f"HighD {kind}",
+        text_columns=("class", "upperLaneMarkings", "lowerLaneMarkings"),
+        missing_hint=f"every recording needs {', '.join(FILE_SUFFIX.values())}",
+    )
 
 
 def check_unique_rows(tracks: pd.DataFrame, path: Path) -> None:
     """One row per (frame, id) in a tracks file: a repeated pair would give a vehicle two states."""
-    repeated = np.flatnonzero(tracks.duplicated(["frame", "id"], keep="first").to_numpy())
-    if len(repeated):
-        row = tracks.iloc[repeated[0]]
-        first = np.flatnonzero(
-            ((tracks["frame"] == row["frame"]) & (tracks["id"] == row["id"])).to_numpy()
-        )[0]
-        raise HighDFormatError(
-            f"{path}: {len(repeated)} repeated (frame, id) row(s); the first is frame {int(row['frame'])}, id "
-            f"{int(row['id'])} at line {repeated[0] + 2}, already given at line {first + 2}; keep one row per "
-            "vehicle and frame"
-        )
+    unique_rows(tracks, ("frame", "id"), path, HighDFormatError)
 
 
 def read_recording(folder: str | Path, index: int) -> HighDRecording:
