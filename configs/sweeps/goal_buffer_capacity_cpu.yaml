@@ -2,7 +2,8 @@
 # pushes the best z of each of the 64 images of a batch, so K = 1,000 holds the best z of the last
 # ~16 optimiser steps, K = 100 of the last 1.6, K = 10,000 of the last ~156 (of 3,130). The
 # ids-prior row is the same training evaluated with z from the prior (no buffer).
-# Takes about 12 min on 2 cores (12 runs of 50-70 s, one after another); resumable (run it again).
+# Takes about 10 min on 2 cores (12 runs of 42-55 s, one after another; measured: 9.7 min alone);
+# resumable (run it again).
 name: goal-buffer-capacity-cpu
 base: [configs/isnn/goal/base.yaml, configs/isnn/goal/ids.yaml]
 variants:

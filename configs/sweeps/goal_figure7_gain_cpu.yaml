@@ -3,7 +3,8 @@
 # attention weights that sum to 1 over the C keypoints) and gain C (model.init_args.attention_gain:
 # keypoints, the reach configs' setting). The paper does not state its gain; the comparison
 # depends on it, so both panels are reported. CPU scale of configs/isnn/goal/base.yaml.
-# Takes about 45 min on 2 cores (36 runs of 50-90 s, one after another); resumable (run it again).
+# Takes about 35 min alone on 2 cores (36 runs of 50-60 s, one after another; measured: 42.5 min with
+# the test suite beside part of it); resumable (run it again).
 name: goal-figure7-gain-cpu
 base: [configs/isnn/goal/base.yaml]
 variants:

@@ -2,7 +2,8 @@
 # L the L1 error of the predicted goal position in units of the image side (targets have radius
 # 0.07). SNN's E-step weights the N = 5 samples by softmax(-L / b): small b is nearly IDS's argmin,
 # large b nearly plain Monte Carlo's average. IDS does not depend on b (one row beside them).
-# Takes about 12 min on 2 cores (12 runs of 50-70 s, one after another); resumable (run it again).
+# Takes about 10 min alone on 2 cores (12 runs of 40-90 s, one after another; measured: 12.6 min for
+# 11 runs beside other jobs); resumable (run it again).
 name: goal-snn-temperature-cpu
 base: [configs/isnn/goal/base.yaml]
 variants:
