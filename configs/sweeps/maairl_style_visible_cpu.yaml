@@ -4,8 +4,8 @@
 # default) and the states with the actions (tau = {(s_t, a_t)}). test/style_r2_trajectory_* is
 # what the recorded trajectories show of each style (the ceiling for z), test/style_r2_initial_*
 # what the first state already shows (what the policy knows without z).
-# Takes about 30 min alone on 2 cores (12 runs of 1.5-2.5 min, one after another; measured: 41 min
-# (38.3 min by the runner's clock) with other jobs beside the first runs); resumable (run it again).
+# Takes about 30 min alone on 2 cores (12 runs of 1.5-2.5 min, one after another; measured: 38 min
+# with other jobs beside the first runs); resumable (run it again).
 name: maairl-style-visible-cpu
 base: [configs/maairl/base.yaml, configs/maairl/style_visible.yaml]
 variants:
