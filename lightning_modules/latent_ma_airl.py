@@ -121,9 +121,10 @@ class LatentMultiAgentAIRL(pl.LightningModule):
         neighbour_radius: only agents within this many metres count as neighbours (None: any).
         inference_input: what q(z | tau) reads: ``states`` (the encodings of the states, section
             4.4's wording) or ``states_actions`` (and beside them the agent's normalised actions,
-            tau = {(s_t, a_t)} of section 4.2). Measured: trained by regression onto the true
-            desired speed, the reverse LSTM over state encodings reaches test R2 0.40 after 30
-            epochs, with the actions 0.64 after 6 (a linear fit on six trajectory summaries: 0.74).
+            tau = {(s_t, a_t)} of section 4.2). Measured (``scripts/inference_probe.py``):
+            trained by regression onto the true desired speed, the reverse LSTM over state
+            encodings reaches test R2 0.09 after 10 epochs, with the actions 0.60 (a linear fit
+            on six trajectory summaries: 0.74).
         recompute_encodings: recompute the encoders' pair activations in backward instead of
             keeping them (activation checkpointing: the same gradients, less memory, about one
             more encoder forward pass per backward); for scenes of HighD density.
