@@ -35,7 +35,7 @@ from lightning_modules.components.intention_policy_net import IntentionPolicyNet
 from lightning_modules.components.intention_prior import IntentionPrior
 from lightning_modules.logging_utils import log_figure
 from lightning_modules.metrics.goal import Coverage, MinDistance
-from lightning_modules.metrics.mode_allocation import ModeAllocation
+from lightning_modules.metrics.mode_allocation import ModeAllocation, scalar_summary
 from lightning_modules.objectives.best_of_many import best_of_many
 from lightning_modules.objectives.optimistic_buffer import OptimisticBuffer
 
@@ -271,8 +271,9 @@ class IntentionPolicy(pl.LightningModule):
             codes = self.prior.sample((count,), generator=generator).to(keypoints)
         return codes.unsqueeze(0).expand(b, -1, -1)
 
-    def update_allocation(self, batch: dict, stage: str) -> None:
-        """The mode-allocation counts of this batch (Predict-the-Goal style data: ``targets``)."""
+    def update_allocation(self, batch: dict, stage: str, keypoints: torch.Tensor) -> None:
+        """The mode-allocation counts of this batch (Predict-the-Goal style data: ``targets``),
+        from the batch's ``keypoints`` (the trunk's output, computed once per batch)."""
         count = self.hparams.allocation_codes
         if not count or self.objective == "deterministic" or "targets" not in batch:
             return
@@ -281,7 +282,6 @@ class IntentionPolicy(pl.LightningModule):
             self._allocation[stage] = ModeAllocation(
                 count, targets.shape[1], self.hparams.hit_radius
             ).to(self.device)
-        keypoints = self.net.encode(batch["image"])
         z = self.allocation_intentions(keypoints, batch.get("pose"), count)
         actions, _ = self.net.head(keypoints, z, batch.get("pose"))
         self._allocation[stage].update(actions[:, :, 0], targets)
@@ -292,19 +292,24 @@ class IntentionPolicy(pl.LightningModule):
         metric = self._allocation.pop(stage, None)
         if metric is None:
             return
-        result = metric.compute()
-        per_object = result.pop("codes_per_object")
-        result["codes_per_object_min"], result["codes_per_object_max"] = per_object.aminmax()
-        self.log_dict({f"{stage}/{k}": float(v) for k, v in result.items()})
+        self.log_dict({f"{stage}/{k}": v for k, v in scalar_summary(metric.compute()).items()})
 
     def on_validation_epoch_end(self) -> None:
         self.log_allocation("val")
 
     @torch.no_grad()
-    def predict_actions(self, batch: dict, count: int, sampling: str | None = None) -> torch.Tensor:
+    def predict_actions(
+        self,
+        batch: dict,
+        count: int,
+        sampling: str | None = None,
+        keypoints: torch.Tensor | None = None,
+    ) -> torch.Tensor:
         """``count`` predictions per example, one z each: ``[B, count, T, D]``; ``sampling``
-        overrides ``test_sampling`` (see :meth:`sample_test_intentions`)."""
-        keypoints = self.net.encode(batch["image"])
+        overrides ``test_sampling`` (see :meth:`sample_test_intentions`); ``keypoints``: the
+        trunk's output for the batch when already computed."""
+        if keypoints is None:
+            keypoints = self.net.encode(batch["image"])
         z = self.sample_test_intentions(keypoints, batch.get("pose"), count, sampling)
         actions, _ = self.net.head(keypoints, z, batch.get("pose"))
         return actions.expand(-1, count, -1, -1) if actions.shape[1] == 1 else actions
@@ -387,7 +392,10 @@ class IntentionPolicy(pl.LightningModule):
 
     # ---- evaluation ---------------------------------------------------------------------------
     def _evaluate(self, batch: dict, stage: str) -> torch.Tensor:
-        predictions = self.predict_actions(batch, self.hparams.eval_samples)  # [B, S, T, D]
+        """The stage's metrics of one batch; the trunk runs once for all of them."""
+        keypoints = self.net.encode(batch["image"])
+        count = self.hparams.eval_samples
+        predictions = self.predict_actions(batch, count, keypoints=keypoints)  # [B, S, T, D]
         first_step = predictions[:, :, 0]  # [B, S, 2]: a single-step task
         metrics = self.metrics[stage]
         if "targets" in batch:
@@ -407,7 +415,7 @@ class IntentionPolicy(pl.LightningModule):
         # z distribution for all, so it can select checkpoints across methods
         prior_predictions = predictions
         if self.objective in ("ids", "snn", "mc") and self.hparams.test_sampling != "prior":
-            prior_predictions = self.predict_actions(batch, self.hparams.eval_samples, "prior")
+            prior_predictions = self.predict_actions(batch, count, "prior", keypoints=keypoints)
         self.log(
             f"{stage}/best_loss_prior",
             self.window_losses(prior_predictions, batch["action"]).min(dim=1).values.mean(),
@@ -415,15 +423,14 @@ class IntentionPolicy(pl.LightningModule):
             batch_size=predictions.shape[0],
             sync_dist=True,
         )
+        self.update_allocation(batch, stage, keypoints)
         return predictions
 
     def validation_step(self, batch: dict, batch_idx: int) -> None:
         self._evaluate(batch, "val")
-        self.update_allocation(batch, "val")
 
     def test_step(self, batch: dict, batch_idx: int) -> None:
         predictions = self._evaluate(batch, "test")
-        self.update_allocation(batch, "test")
         if batch_idx == 0:
             self._figure_batch = {"batch": batch, "predictions": predictions}
 

@@ -680,10 +680,7 @@ class LatentMultiAgentAIRL(pl.LightningModule):
         bad = off_road(final, markings) | collisions(final, alive[:, :, -1], size[:, :, -1])
         dhw, ttc, _ = headways(combined, alive, size[..., 0], markings)
         ego_t = ego[None, :, None, :].expand_as(dhw)
-        through = ego_k & alive[:, :, 0] & alive[:, :, -1]  # [K, B, N]
-        changed = lane_index(combined[:, :, -1, :, 1], markings) != lane_index(
-            combined[:, :, 0, :, 1], markings
-        )
+        changed, through = self.lane_changes(states, batch)
         stats = {
             "speed_min": speed.min(2).values[ego_k],
             "speed_max": speed.max(2).values[ego_k],
@@ -696,6 +693,17 @@ class LatentMultiAgentAIRL(pl.LightningModule):
             share = changed.float().mean(0)[through[0]]
             stats["lane_change_modes"] = ((share > 0) & (share < 1)).float()
         return stats
+
+    @staticmethod
+    def lane_changes(states: torch.Tensor, batch: dict) -> tuple[torch.Tensor, torch.Tensor]:
+        """Whether each ego trajectory of ``states [K, B, T, N, 4]`` ends in another lane than it
+        starts, ``[K, B, N]``, and which of them count: ego agents alive from the first to the
+        last step (``through``, ``[K, B, N]``)."""
+        ego, alive, markings = batch["train"], batch["alive"], batch["context"][0]
+        through = (ego & alive[:, 0] & alive[:, -1]).unsqueeze(0).expand(states.shape[0], -1, -1)
+        y = torch.where(ego[None, :, None], states[..., 1], batch["state"][None, ..., 1])
+        changed = lane_index(y[:, :, -1], markings) != lane_index(y[:, :, 0], markings)
+        return changed, through
 
     def validation_step(self, batch: dict, batch_idx: int) -> None:
         if not batch["train"].any():
@@ -738,7 +746,8 @@ class LatentMultiAgentAIRL(pl.LightningModule):
             self._test["model"].setdefault("ade_posterior", []).append(error.cpu())
             # does the policy act on what z knows? the lane changes of the rollouts from the
             # expert's own z, among the drivers who changed lanes (same agents, same order)
-            changed = self.emergent(own.unsqueeze(0), batch)["lane_change"]
+            changed, through = self.lane_changes(own.unsqueeze(0), batch)
+            changed = changed[through].float()
             recall = changed[expert_stats["lane_change"] > 0]
             self._test["model"].setdefault("lane_change_posterior", []).append(changed.cpu())
             self._test["model"].setdefault("lane_change_recall", []).append(recall.cpu())

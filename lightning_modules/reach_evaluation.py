@@ -239,7 +239,11 @@ class ClosedLoopReachEvaluation(pl.Callback):
     def mode_allocation(self, pl_module, scene, dm) -> dict[str, float]:
         """Which object each of ``allocation_codes`` fixed codes reaches, over the same
         configurations: ``eval/codes_*`` (see the class doc)."""
-        from lightning_modules.metrics.mode_allocation import allocation_summary, outcome_counts
+        from lightning_modules.metrics.mode_allocation import (
+            allocation_summary,
+            outcome_counts,
+            scalar_summary,
+        )
 
         dummy = torch.zeros(1, 1, 1, 2, device=pl_module.device)  # only the batch size is read
         codes = pl_module.allocation_intentions(dummy, None, self.allocation_codes)[0]
@@ -256,10 +260,8 @@ class ClosedLoopReachEvaluation(pl.Callback):
             codes=codes,
         )
         self.outcomes["allocation"] = outcomes
-        result = allocation_summary(outcome_counts(torch.from_numpy(outcomes), NUM_OBJECTS))
-        per_object = result.pop("codes_per_object")
-        result["codes_per_object_min"], result["codes_per_object_max"] = per_object.aminmax()
-        return {f"eval/{k}": float(v) for k, v in result.items()}
+        summary = allocation_summary(outcome_counts(torch.from_numpy(outcomes), NUM_OBJECTS))
+        return {f"eval/{k}": v for k, v in scalar_summary(summary).items()}
 
     def _log_histogram(self, trainer, pl_module, outcomes, sampling: str | None) -> None:
         from lightning_modules.logging_utils import log_figure

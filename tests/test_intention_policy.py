@@ -171,8 +171,8 @@ def test_allocation_codes_are_the_same_for_every_input_and_their_counts_are_logg
         noise = (z - p.loc.unsqueeze(1)) / p.scale.unsqueeze(1)
         torch.testing.assert_close(noise[0], noise[5])
     with torch.no_grad():
-        m.update_allocation(b, "val")
-        m.update_allocation(b, "val")
+        m.update_allocation(b, "val", keypoints)
+        m.update_allocation(b, "val", keypoints)
     assert m._allocation["val"].counts.sum() == 2 * 6 * 5  # every (image, code) counted once
     logged.clear()  # the training step's values
     m.on_validation_epoch_end()
@@ -192,15 +192,15 @@ def test_best_loss_prior_scores_every_method_with_prior_z():
     logged, samplings = {}, []
     m.log = lambda name, value, **k: logged.update({name: value})
     original = m.predict_actions
-    m.predict_actions = lambda b, count, sampling=None: (
-        samplings.append(sampling) or original(b, count, sampling)
+    m.predict_actions = lambda b, count, sampling=None, **kw: (
+        samplings.append(sampling) or original(b, count, sampling, **kw)
     )
     m._evaluate(batch(), "val")
     assert samplings == [None, "prior"]  # its own (optimistic) z, then the prior's
     assert {"val/best_loss", "val/best_loss_prior"} <= set(logged)
     snn = module(objective="snn", test_sampling="prior")
     snn.log = lambda name, value, **k: logged.update({name: value})
-    snn.predict_actions = lambda b, count, sampling=None: (
+    snn.predict_actions = lambda b, count, sampling=None, **kw: (
         samplings.append(sampling) or (torch.zeros(b["image"].shape[0], count, 1, 2))
     )
     samplings.clear()

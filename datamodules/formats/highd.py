@@ -25,8 +25,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from datamodules.formats.table_checks import check_unique_rows as unique_rows
-from datamodules.formats.table_checks import read_table
+from datamodules.formats.table_checks import check_unique_rows, read_table
 
 TRACKS_COLUMNS = (
     "frame",
@@ -174,16 +173,11 @@ def _read_csv(path: Path, kind: str) -> pd.DataFrame:
     )
 
 
-def check_unique_rows(tracks: pd.DataFrame, path: Path) -> None:
-    """One row per (frame, id) in a tracks file: a repeated pair would give a vehicle two states."""
-    unique_rows(tracks, ("frame", "id"), path, HighDFormatError)
-
-
 def read_recording(folder: str | Path, index: int) -> HighDRecording:
     """Read and check one recording; errors name the file and the column."""
     files = recording_files(Path(folder), index)
     tracks = _read_csv(files["tracks"], "tracks")
-    check_unique_rows(tracks, files["tracks"])
+    check_unique_rows(tracks, ("frame", "id"), files["tracks"], HighDFormatError)
     meta = _read_csv(files["tracksMeta"], "tracksMeta")
     recording = _read_csv(files["recordingMeta"], "recordingMeta")
     if len(recording) != 1:

@@ -85,6 +85,14 @@ def allocation_summary(counts: torch.Tensor) -> dict[str, torch.Tensor]:
     }
 
 
+def scalar_summary(summary: dict[str, torch.Tensor]) -> dict[str, float]:
+    """:func:`allocation_summary` as the logged scalars: ``codes_per_object`` becomes its
+    ``codes_per_object_min`` and ``_max``."""
+    scalars = {k: float(v) for k, v in summary.items() if k != "codes_per_object"}
+    low, high = summary["codes_per_object"].aminmax()
+    return {**scalars, "codes_per_object_min": float(low), "codes_per_object_max": float(high)}
+
+
 def outcome_counts(outcomes: torch.Tensor, objects: int) -> torch.Tensor:
     """``outcomes [inputs, C]`` (the object code c reached on each input, -1 for none) ->
     ``counts [C, objects + 1]`` for :func:`allocation_summary`."""

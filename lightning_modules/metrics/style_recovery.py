@@ -65,9 +65,9 @@ def initial_features(states: torch.Tensor) -> torch.Tensor:
 def linear_auc(features: torch.Tensor, label: torch.Tensor) -> torch.Tensor:
     """How well a linear read-out of ``features [M, F]`` separates a binary ``label [M]`` (e.g.
     "this driver changes lanes"): the AUROC of least-squares fits ``label ~ [features, 1]``,
-    two-fold on a fixed random split (each half scored by the fit on the other half, so a read-out of noise scores 0.5,
-    not the in-sample fit's optimism). 0.5: no information, 1: separated; NaN when a class is
-    absent or a half too small to fit."""
+    two-fold on a fixed random split (each half scored by the fit on the other half, so a
+    read-out of noise scores 0.5, not the in-sample fit's optimism). 0.5: no information, 1:
+    separated; NaN when a class is absent or a half too small to fit."""
     from torchmetrics.functional.classification import binary_auroc
 
     label = label.long()
