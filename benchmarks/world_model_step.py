@@ -26,28 +26,8 @@ import statistics
 import time
 
 import torch
-from torch import nn
 
-from lightning_modules.components.broadcast_decoder import SpatialBroadcastDecoder, coordinate_grid
-
-
-class TiledDecoder(nn.Module):
-    """The textbook broadcast decoder: concatenate the tiled latent with coordinates, convolve."""
-
-    def __init__(
-        self, reference: SpatialBroadcastDecoder, latent_dim: int, channels: int, kernel: int
-    ) -> None:
-        super().__init__()
-        self.size = reference.grid_size
-        self.first = nn.Conv2d(latent_dim + 2, channels, kernel)
-        self.rest = reference.net
-
-    def forward(self, z):
-        n, d = z.shape
-        grid = coordinate_grid(self.size, self.size).expand(n, 2, self.size, self.size)
-        return self.rest(
-            self.first(torch.cat([z.view(n, d, 1, 1).expand(n, d, self.size, self.size), grid], 1))
-        )
+from lightning_modules.components.broadcast_decoder import SpatialBroadcastDecoder
 
 
 def median_seconds(fn, repeats: int) -> float:
@@ -176,13 +156,17 @@ def main() -> None:
     print(f"torch threads: {torch.get_num_threads()}")
 
     latent, n = 32, 128
-    decoder = SpatialBroadcastDecoder(
-        latent, args.image_size, args.channels, kernel_size=args.kernel
-    )
-    tiled = TiledDecoder(decoder, latent, args.channels, args.kernel)
+    decoders = {
+        layer: SpatialBroadcastDecoder(
+            latent, args.image_size, args.channels, kernel_size=args.kernel, first_layer=layer
+        )
+        for layer in ("factorised", "tiled")
+    }
     z = torch.randn(n, latent, requires_grad=True)
-    factorised_ms = median_seconds(lambda: sum(o.sum() for o in decoder(z)).backward(), 3) / n * 1e3
-    tiled_ms = median_seconds(lambda: tiled(z).sum().backward(), 3) / n * 1e3
+    factorised_ms, tiled_ms = (
+        median_seconds(lambda d=d: sum(o.sum() for o in d(z)).backward(), 3) / n * 1e3
+        for d in decoders.values()
+    )
     print(
         f"decoder {args.image_size}x{args.image_size}, {args.channels} ch, {args.kernel}x{args.kernel}: "
         f"factorised {factorised_ms:.2f} ms / slot-frame, tiled {tiled_ms:.2f} ms, ratio {tiled_ms / factorised_ms:.2f}"

@@ -64,6 +64,10 @@ class ObjectCentricSSM(VideoWorldModel):
         refinement_steps: [I at t = 0, I at 0 < t < T] (authors' code: [4, 2]).
         decoder_channels: the broadcast decoder's conv width (paper: 32).
         decoder_kernel: the decoder's convolution size (paper: 5).
+        decoder_first_layer: ``tiled`` (one convolution over [tiled z, coordinates], the authors'
+            parametrisation) or ``factorised`` (the same function as Linear(z) + conv(coordinates),
+            cheaper, but slower to start using z under Adam; see
+            :mod:`lightning_modules.components.broadcast_decoder`).
         refinement_channels: the refinement network's conv width (paper: 32).
         refinement_kernel: the refinement convolutions' size (appendix table: 3; authors' code: 5).
         hidden: refinement LSTM and interaction-network width (paper: 128).
@@ -86,6 +90,7 @@ class ObjectCentricSSM(VideoWorldModel):
         refinement_steps: tuple[int, int] = (4, 2),
         decoder_channels: PositiveInt = 32,
         decoder_kernel: PositiveInt = 5,
+        decoder_first_layer: Literal["factorised", "tiled"] = "factorised",
         refinement_channels: PositiveInt = 32,
         refinement_kernel: PositiveInt = 3,
         hidden: PositiveInt = 128,
@@ -119,7 +124,11 @@ class ObjectCentricSSM(VideoWorldModel):
             train_rollouts or [[0, 5]], "model.train_rollouts (J)", minimum=1
         )
         self.decoder = SpatialBroadcastDecoder(
-            latent_dim, image_size, decoder_channels, kernel_size=decoder_kernel
+            latent_dim,
+            image_size,
+            decoder_channels,
+            kernel_size=decoder_kernel,
+            first_layer=decoder_first_layer,
         )
         self.refinement = RefinementNetwork(
             latent_dim, image_size, refinement_channels, hidden, refinement_kernel

@@ -63,6 +63,24 @@ def test_broadcast_decoder_shapes_ranges_and_first_layer_identity():
     assert torch.allclose(direct, factorised, atol=1e-5)
 
 
+def test_tiled_first_layer_is_the_factorised_function_with_k2_separate_taps():
+    torch.manual_seed(0)
+    tiled = SpatialBroadcastDecoder(6, 16, channels=8, kernel_size=3, first_layer="tiled")
+    factorised = SpatialBroadcastDecoder(6, 16, channels=8, kernel_size=3)
+    factorised.net.load_state_dict(tiled.net.state_dict())
+    with torch.no_grad():  # the tiled kernel's z taps summed over space, its coordinate taps as is
+        factorised.latent_part.weight.copy_(tiled.first.weight[:, :6].sum(dim=(2, 3)))
+        factorised.coordinate_part.weight.copy_(tiled.first.weight[:, 6:])
+        factorised.coordinate_part.bias.copy_(tiled.first.bias)
+    z = torch.randn(5, 6)
+    for a, b in zip(tiled(z), factorised(z)):
+        assert torch.allclose(a, b, atol=1e-5)
+    # the two parametrisations hold different numbers of z weights: 9 taps against their sum
+    assert tiled.first.weight[:, :6].numel() == 9 * factorised.latent_part.weight.numel()
+    with pytest.raises(ValueError, match="first_layer"):
+        SpatialBroadcastDecoder(6, 16, first_layer="dense")
+
+
 def test_interaction_network_is_slot_equivariant():
     torch.manual_seed(0)
     net = InteractionNetwork(

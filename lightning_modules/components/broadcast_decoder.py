@@ -4,11 +4,17 @@ Broadcast Decoder"): a slot latent is tiled over a grid with two coordinate chan
 
 As in the authors' code the grid is broadcast a few pixels larger than the image, so no zero
 padding reaches the image border (border artefacts would otherwise be a free feature). The first
-layer is a valid convolution, and since the latent is constant over the grid it is computed
-exactly as ``Linear(z) + conv(coordinates)``: the coordinate part is the same for every slot, so
-the layer costs one matrix product per slot instead of a 34-channel convolution (the decoder's
-most expensive layer, forward and backward). Later layers use padding 1 (each 5 x 5 layer trims 2
-pixels).
+layer is a valid convolution over [tiled z, coordinates]; ``first_layer`` chooses how:
+
+* ``tiled`` (the authors' parametrisation): one convolution over the D + 2 channels.
+* ``factorised``: since the latent is constant over the grid, the same function is
+  ``Linear(z) + conv(coordinates)``; the coordinate part is the same for every slot, so the layer
+  costs one matrix product per slot instead of a (D + 2)-channel convolution. It is the same
+  function but not the same under Adam: the Linear holds the k x k taps' sum as one weight, which
+  takes one Adam step where the tiled kernel's k^2 taps take k^2 (the z map moves about k^2 times
+  faster there), and that slows the decoder's start on using z.
+
+Later layers use padding 1 (each k x k layer trims k - 3 pixels).
 """
 
 from __future__ import annotations
@@ -36,18 +42,25 @@ class SpatialBroadcastDecoder(nn.Module):
         layers: int = 4,
         kernel_size: int = 5,
         out_channels: int = 4,
+        first_layer: str = "factorised",
     ) -> None:
         super().__init__()
         if kernel_size % 2 == 0 or kernel_size < 3:
             raise ValueError(f"kernel_size must be odd and >= 3, got {kernel_size}")
+        if first_layer not in ("factorised", "tiled"):
+            raise ValueError(f"first_layer must be 'factorised' or 'tiled', got {first_layer!r}")
         if layers < 1:
             raise ValueError(f"layers must be >= 1, got {layers}")
         self.image_size = image_size
         # first layer valid (trims k - 1), the others padding 1 (trim k - 3 each)
         self.grid_size = image_size + (kernel_size - 1) + (layers - 1) * (kernel_size - 3)
-        # sum of the kernel over space
-        self.latent_part = nn.Linear(latent_dim, channels, bias=False)
-        self.coordinate_part = nn.Conv2d(2, channels, kernel_size)
+        self.first_layer = first_layer
+        if first_layer == "tiled":
+            self.first = nn.Conv2d(latent_dim + 2, channels, kernel_size)
+        else:
+            # the latent's kernel summed over space, and the coordinates' kernel
+            self.latent_part = nn.Linear(latent_dim, channels, bias=False)
+            self.coordinate_part = nn.Conv2d(2, channels, kernel_size)
         convs: list[nn.Module] = [nn.ELU()]
         for _ in range(layers - 1):
             convs += [nn.Conv2d(channels, channels, kernel_size, padding=1), nn.ELU()]
@@ -57,6 +70,11 @@ class SpatialBroadcastDecoder(nn.Module):
     def forward(self, z: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         size = self.grid_size
         grid = coordinate_grid(size, size, z.device, z.dtype).unsqueeze(0)
-        first = self.coordinate_part(grid) + self.latent_part(z)[:, :, None, None]
+        if self.first_layer == "tiled":
+            n, d = z.shape
+            tiled = z[:, :, None, None].expand(n, d, size, size)
+            first = self.first(torch.cat([tiled, grid.expand(n, 2, size, size)], dim=1))
+        else:
+            first = self.coordinate_part(grid) + self.latent_part(z)[:, :, None, None]
         out = self.net(first)
         return torch.sigmoid(out[:, :-1]), out[:, -1:]

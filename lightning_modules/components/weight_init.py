@@ -25,6 +25,8 @@ def xavier_normal_small(module: nn.Module, gain: float = 0.02) -> None:
             if layer.bias is not None:
                 nn.init.zeros_(layer.bias)
     for decoder in (m for m in module.modules() if isinstance(m, SpatialBroadcastDecoder)):
+        if decoder.first_layer == "tiled":
+            continue  # a plain convolution over [tiled z, coordinates]: done above
         conv = decoder.coordinate_part
         k2 = conv.kernel_size[0] * conv.kernel_size[1]
         latent_dim, channels = decoder.latent_part.in_features, conv.out_channels

@@ -1,0 +1,157 @@
+"""Does the object-centric SSM's discovery segment the scene at all, at a given scale?
+
+Discovery alone, outside the video model: the model's iterative amortized inference of one frame
+(eq. 2 with the t = 0 prior N(0, 1) and guess lambda_0, refined ``--iterations`` times, i / I
+weighted, GECO on the NLL) trained on single frames of the generated video, with no dynamics and no
+rollouts. Every ``--eval-every`` steps it reports the foreground ARI of the slot masks on held-out
+test frames against MuJoCo's ground-truth segmentation, the mask entropy, the NLL and the KL, and
+logs them as an MLflow run (experiment ``ocssm-discovery-probe``) with every argument as a
+parameter. Discovery is where slots have to take the objects; if it does not segment here, no
+rollout objective will make the full model segment.
+
+    .venv/bin/intentlab data video --episodes 192 --test_episodes 16 --image_size 32 --simple true
+    .venv/bin/python scripts/discovery_probe.py --video data/video-<key>/video.h5 \\
+        --decoder-first-layer tiled --weight-init xavier_small --steps 3000
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from pathlib import Path
+
+import mlflow
+import numpy as np
+import torch
+from torch.distributions import Normal
+
+from datamodules.formats.towel_pick_h5 import TowelPickFile
+from intentlab.tracking import active_tracking_uri, ensure_store
+from lightning_modules.metrics.segmentation import foreground_ari, mask_entropy
+from lightning_modules.object_centric_ssm import ObjectCentricSSM
+
+
+def frames_of(video: TowelPickFile, split: str, limit: int | None, rng: np.random.Generator):
+    """Frames [N, 3, H, W] in [0, 1] and labels [N, H, W] of a split (``limit`` at random)."""
+    imgs, _ = video.split(split).load()  # [T, E, H, W, 3] uint8
+    masks = video.split(split).load_masks()
+    t, e = imgs.shape[:2]
+    index = np.arange(t * e)
+    if limit is not None and limit < len(index):
+        index = np.sort(rng.choice(index, limit, replace=False))
+    imgs = np.asarray(imgs).reshape(t * e, *imgs.shape[2:])[index]
+    labels = None if masks is None else np.asarray(masks).reshape(t * e, *masks.shape[2:])[index]
+    frames = torch.from_numpy(imgs).permute(0, 3, 1, 2).float() / 255.0
+    return frames, None if labels is None else torch.from_numpy(labels.astype(np.int64))
+
+
+def discover(model: ObjectCentricSSM, images: torch.Tensor, steps: int, step: int) -> dict:
+    """Eq. 2 at t = 0 on a batch of frames (the model's own discovery)."""
+    b = images.shape[0]
+    k, d = model.hparams.slots, model.hparams.latent_dim
+    raw = model.discovery_raw_variance.expand(b, k, d)
+    prior = Normal(torch.zeros_like(raw), torch.ones_like(raw))
+    guess = torch.cat([model.initial_mean.expand(b, k, d), raw], dim=-1)
+    return model.discover(images, prior, guess, steps, step)
+
+
+def evaluate(model, frames, labels, iterations: int, step: int, batch: int) -> dict[str, float]:
+    aris, entropies, nlls, kls = [], [], [], []
+    for start in range(0, len(frames), batch):
+        out = discover(model, frames[start : start + batch], iterations, step)
+        masks = out["mask_logprobs"].detach().exp()[:, :, 0]
+        aris.append(foreground_ari(labels[start : start + batch], masks))
+        entropies.append(mask_entropy(masks))
+        nlls.append(out["nll"].detach())
+        kls.append(out["kl"].detach())
+    return {
+        "fg_ari": torch.cat(aris).mean().item(),
+        "mask_entropy": torch.cat(entropies).mean().item(),
+        "nll": torch.cat(nlls).mean().item(),
+        "kl": torch.cat(kls).mean().item(),
+    }
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--video", type=Path, required=True, help="generated video.h5 with masks")
+    parser.add_argument("--steps", type=int, default=3000)
+    parser.add_argument("--batch", type=int, default=16)
+    parser.add_argument("--slots", type=int, default=4)
+    parser.add_argument("--latent-dim", type=int, default=32)
+    parser.add_argument("--iterations", type=int, default=3, help="refinement steps I")
+    parser.add_argument("--decoder-channels", type=int, default=16)
+    parser.add_argument("--decoder-kernel", type=int, default=3)
+    parser.add_argument("--decoder-first-layer", choices=["factorised", "tiled"], default="tiled")
+    parser.add_argument("--refinement-channels", type=int, default=16)
+    parser.add_argument("--refinement-kernel", type=int, default=3)
+    parser.add_argument("--hidden", type=int, default=64)
+    parser.add_argument(
+        "--weight-init", choices=["pytorch", "xavier_small"], default="xavier_small"
+    )
+    parser.add_argument("--geco-target", type=float, default=-6500.0, help="C per frame")
+    parser.add_argument("--geco-warm-start", type=int, default=100)
+    parser.add_argument("--geco-step-size", type=float, default=1e-6)
+    parser.add_argument("--lr", type=float, default=3e-4)
+    parser.add_argument("--eval-every", type=int, default=250)
+    parser.add_argument("--eval-frames", type=int, default=128)
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--run-name", default=None)
+    args = parser.parse_args()
+
+    torch.manual_seed(args.seed)
+    rng = np.random.default_rng(args.seed)
+    video = TowelPickFile(args.video)
+    train, _ = frames_of(video, "train", None, rng)
+    test, labels = frames_of(video, "test", args.eval_frames, np.random.default_rng(1234))
+    if labels is None:
+        raise SystemExit(
+            f"{args.video}: no 'masks' dataset; generate the video with intentlab data video"
+        )
+    model = ObjectCentricSSM(
+        slots=args.slots,
+        latent_dim=args.latent_dim,
+        image_size=train.shape[-1],
+        refinement_steps=(args.iterations, 1),
+        decoder_channels=args.decoder_channels,
+        decoder_kernel=args.decoder_kernel,
+        decoder_first_layer=args.decoder_first_layer,
+        refinement_channels=args.refinement_channels,
+        refinement_kernel=args.refinement_kernel,
+        hidden=args.hidden,
+        weight_init=args.weight_init,
+        geco_target=[[0, args.geco_target]],
+        geco_warm_start=args.geco_warm_start,
+        geco_step_size=args.geco_step_size,
+    )
+    optimiser = torch.optim.Adam(model.parameters(), lr=args.lr)
+    uri = active_tracking_uri()
+    ensure_store(uri)
+    mlflow.set_tracking_uri(uri)
+    mlflow.set_experiment("ocssm-discovery-probe")
+    started = time.perf_counter()
+    with mlflow.start_run(run_name=args.run_name):
+        mlflow.log_params({k: str(v) for k, v in vars(args).items()})
+        for step in range(1, args.steps + 1):
+            index = torch.from_numpy(rng.integers(0, len(train), args.batch))
+            out = discover(model, train[index], args.iterations, step)
+            optimiser.zero_grad(set_to_none=True)
+            out["loss"].backward()
+            torch.nn.utils.clip_grad_norm_(model.parameters(), 5.0)
+            optimiser.step()
+            model.geco.update(out["nll"].mean().detach(), step)
+            if step % args.eval_every == 0 or step == args.steps:
+                metrics = evaluate(model, test, labels, args.iterations, step, 32)
+                metrics["geco_weight"] = float(model.geco.weight)
+                metrics["seconds"] = time.perf_counter() - started
+                mlflow.log_metrics(metrics, step=step)
+                print(
+                    f"step {step:6d}  {metrics['seconds']:7.0f} s  fg-ARI {metrics['fg_ari']:.3f}  "
+                    f"mask entropy {metrics['mask_entropy']:.3f}  NLL {metrics['nll']:8.0f}  "
+                    f"KL {metrics['kl']:6.1f}  GECO weight {metrics['geco_weight']:.2f}",
+                    flush=True,
+                )
+
+
+if __name__ == "__main__":
+    main()
