@@ -5,7 +5,9 @@
   convolves the tiled latent, at the given image size / width / kernel;
 * training step (forward + backward of the whole loss) of ours with J = 5 and J = 1 rollouts,
   OP3-style and the VRNN at the CPU scale of ``configs/ocssm/base.yaml``, for rollout lengths 1
-  (the first curriculum stage) and ``--rollout``, with the process's peak resident memory;
+  (the first curriculum stage) and ``--rollout``, with the process's peak resident memory; ours
+  also with NCHW convolutions (``channels_last: false``, the code before channels-last), the same
+  maths, for the step time before and after;
 * the J rollouts batched (one ``roll_out`` over B x J) against a loop of J single rollouts;
 * sampling ``--futures`` test rollouts per clip.
 
@@ -45,7 +47,8 @@ def peak_rss_mib() -> float:
 
 
 REFINEMENT_STEPS = (3, 2)  # I at t = 0, I at 0 < t < T (configs/ocssm/base.yaml)
-SSM_ROLLOUTS = {"ours J=5": 5, "ours J=1": 1, "op3": 1}  # J of each SSM configuration
+# J of each SSM configuration; "NCHW" is ours before channels-last convolutions (the same maths)
+SSM_ROLLOUTS = {"ours J=5": 5, "ours J=5 NCHW": 5, "ours J=1": 1, "op3": 1}
 
 
 def build(name: str, args):
@@ -72,7 +75,7 @@ def build(name: str, args):
     )
     if name == "op3":
         return ObjectCentricSSM(**ssm, discovery_prior="dynamics", rollout_objective="mean")
-    return ObjectCentricSSM(**ssm)
+    return ObjectCentricSSM(**ssm, channels_last="NCHW" not in name)
 
 
 def step_worker(name: str, rollout: int, args, queue) -> None:
@@ -177,12 +180,12 @@ def main() -> None:
     )
     steps = {}
     for rollout in sorted({1, args.rollout}):
-        for name in ("ours J=5", "ours J=1", "op3", "vrnn"):
+        for name in ("ours J=5 NCHW", "ours J=5", "ours J=1", "op3", "vrnn"):
             seconds, before, peak, sample = in_fresh_process(step_worker, name, rollout, args)
             steps[name, rollout] = seconds
             frames = decoded_slot_frames(name, rollout, args)
             line = (
-                f"  {name:8s} rollout {rollout}: {seconds:5.2f} s/step, peak RSS {peak:5.0f} MiB "
+                f"  {name:13s} rollout {rollout}: {seconds:5.2f} s/step, peak RSS {peak:5.0f} MiB "
                 f"({peak - before:+.0f} MiB over the built model)"
             )
             if frames:
@@ -196,7 +199,8 @@ def main() -> None:
         )
         print(
             f"  rollout {rollout}: J = 5 / J = 1 step time {ratio:.2f}x "
-            f"(target <= 1.5x; decoded slot-frames {work:.2f}x)"
+            f"(target <= 1.5x; decoded slot-frames {work:.2f}x); channels-last against NCHW "
+            f"{steps['ours J=5 NCHW', rollout] / steps['ours J=5', rollout]:.2f}x faster"
         )
     batched, looped = in_fresh_process(rollout_worker, args)
     print(

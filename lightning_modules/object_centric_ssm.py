@@ -76,6 +76,8 @@ class ObjectCentricSSM(VideoWorldModel):
         rollout_objective: ``best`` (BMR) or ``mean`` (OP3-style).
         train_rollouts: J as a schedule [[step, J], ...] (paper: 5, then 10 for the last 25k steps).
         eval_chunk: futures decoded at once at test time (memory).
+        channels_last: run the decoder's and refinement network's convolutions on NHWC tensors:
+            the same values, faster on CPU (``benchmarks/world_model_step.py``).
         weight_init: ``pytorch`` (each layer's default) or ``xavier_small`` (normal Xavier with
             gain 0.02 and zero biases on the decoder, refinement and dynamics layers, as the
             authors' code initialises them; :mod:`lightning_modules.components.weight_init`).
@@ -100,6 +102,7 @@ class ObjectCentricSSM(VideoWorldModel):
         train_rollouts: list[list[int]] | None = None,
         eval_chunk: PositiveInt = 25,
         weight_init: Literal["pytorch", "xavier_small"] = "pytorch",
+        channels_last: bool = True,
         **shared,
     ) -> None:
         super().__init__(**shared)
@@ -129,14 +132,23 @@ class ObjectCentricSSM(VideoWorldModel):
             decoder_channels,
             kernel_size=decoder_kernel,
             first_layer=decoder_first_layer,
+            channels_last=channels_last,
         )
         self.refinement = RefinementNetwork(
-            latent_dim, image_size, refinement_channels, hidden, refinement_kernel
+            latent_dim,
+            image_size,
+            refinement_channels,
+            hidden,
+            refinement_kernel,
+            channels_last=channels_last,
         )
         self.dynamics = InteractionNetwork(latent_dim, action_dim, hidden)
         if weight_init == "xavier_small":
             for net in (self.decoder, self.refinement, self.dynamics):
                 xavier_normal_small(net)
+        if channels_last:
+            self.decoder.to(memory_format=torch.channels_last)
+            self.refinement.to(memory_format=torch.channels_last)
         # lambda_0 = (mu_0, raw sigma_O^2): the t = 0 guess; its variance is the static sigma_O^2
         self.initial_mean = nn.Parameter(torch.zeros(latent_dim))
         self.discovery_raw_variance = nn.Parameter(torch.ones(latent_dim))

@@ -20,6 +20,7 @@ import argparse
 import time
 from pathlib import Path
 
+import matplotlib.pyplot as plt
 import mlflow
 import numpy as np
 import torch
@@ -29,6 +30,7 @@ from datamodules.formats.towel_pick_h5 import TowelPickFile
 from intentlab.tracking import active_tracking_uri, ensure_store
 from lightning_modules.metrics.segmentation import foreground_ari, mask_entropy
 from lightning_modules.object_centric_ssm import ObjectCentricSSM
+from lightning_modules.plots.video import slot_decomposition_strip
 
 
 def frames_of(video: TowelPickFile, split: str, limit: int | None, rng: np.random.Generator):
@@ -72,6 +74,13 @@ def evaluate(model, frames, labels, iterations: int, step: int, batch: int) -> d
     }
 
 
+def decomposition_figure(model, frames, iterations: int, step: int, title: str):
+    """Columns: 8 test frames; rows: frame, reconstruction, each slot's mask x RGB."""
+    out = discover(model, frames[:8], iterations, step)
+    masks, rgb = out["mask_logprobs"].detach().exp(), out["rgb"].detach()
+    return slot_decomposition_strip(frames[:8], (masks * rgb).sum(1), masks, rgb, title=title)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--video", type=Path, required=True, help="generated video.h5 with masks")
@@ -97,6 +106,7 @@ def main() -> None:
     parser.add_argument("--eval-frames", type=int, default=128)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--run-name", default=None)
+    parser.add_argument("--figure", type=Path, default=None, help="also write the figure here")
     args = parser.parse_args()
 
     torch.manual_seed(args.seed)
@@ -151,6 +161,13 @@ def main() -> None:
                     f"KL {metrics['kl']:6.1f}  GECO weight {metrics['geco_weight']:.2f}",
                     flush=True,
                 )
+                figure = decomposition_figure(
+                    model, test, args.iterations, step, f"discovery after {step} steps"
+                )
+                mlflow.log_figure(figure, f"slots_step{step:06d}.png")
+                if args.figure is not None:
+                    figure.savefig(args.figure, dpi=120, bbox_inches="tight")
+                plt.close(figure)
 
 
 if __name__ == "__main__":

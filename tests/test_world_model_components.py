@@ -366,3 +366,29 @@ def test_the_gpu_benchmark_script_runs_as_a_tiny_smoke_run(capsys):
     )
     out = capsys.readouterr().out
     assert "tiny scale" in out and out.count("s/step") == 4 and "J = 5 / J = 1 =" in out
+
+
+@pytest.mark.parametrize("first_layer", ["factorised", "tiled"])
+def test_channels_last_gives_the_same_loss_and_gradients(first_layer):
+    images, actions = torch.rand(2, 4, 3, 16, 16), torch.randn(2, 4, 4)
+    results = []
+    for channels_last in (False, True):
+        torch.manual_seed(0)
+        model = ObjectCentricSSM(
+            **TINY, channels_last=channels_last, decoder_first_layer=first_layer
+        )
+        torch.manual_seed(1)
+        out = model.loss(images, actions, horizon=2, step=0)
+        out["loss"].backward()
+        grads = {n: p.grad for n, p in model.named_parameters() if p.grad is not None}
+        results.append((out["loss"].detach(), out["nll_per_frame"].detach(), grads))
+    (loss_a, nll_a, grad_a), (loss_b, nll_b, grad_b) = results
+    assert torch.allclose(loss_a, loss_b, rtol=1e-5) and torch.allclose(nll_a, nll_b, rtol=1e-5)
+    assert grad_a.keys() == grad_b.keys() and len(grad_a) > 10
+    assert sum(g.abs().sum() for g in grad_a.values()) > 0
+    for (
+        name,
+        grad,
+    ) in grad_a.items():  # summation order differs: equal to 1e-3 of each tensor's scale
+        scale = grad.abs().max()
+        assert (grad - grad_b[name]).abs().max() <= 1e-3 * scale, name

@@ -14,7 +14,9 @@ layer is a valid convolution over [tiled z, coordinates]; ``first_layer`` choose
   takes one Adam step where the tiled kernel's k^2 taps take k^2 (the z map moves about k^2 times
   faster there), and that slows the decoder's start on using z.
 
-Later layers use padding 1 (each k x k layer trims k - 3 pixels).
+Later layers use padding 1 (each k x k layer trims k - 3 pixels). ``channels_last`` runs the
+convolutions on NHWC tensors (the same values; on CPU about 1.4x faster, see
+``benchmarks/world_model_step.py``).
 """
 
 from __future__ import annotations
@@ -43,6 +45,7 @@ class SpatialBroadcastDecoder(nn.Module):
         kernel_size: int = 5,
         out_channels: int = 4,
         first_layer: str = "factorised",
+        channels_last: bool = False,
     ) -> None:
         super().__init__()
         if kernel_size % 2 == 0 or kernel_size < 3:
@@ -55,6 +58,7 @@ class SpatialBroadcastDecoder(nn.Module):
         # first layer valid (trims k - 1), the others padding 1 (trim k - 3 each)
         self.grid_size = image_size + (kernel_size - 1) + (layers - 1) * (kernel_size - 3)
         self.first_layer = first_layer
+        self.memory_format = torch.channels_last if channels_last else torch.contiguous_format
         if first_layer == "tiled":
             self.first = nn.Conv2d(latent_dim + 2, channels, kernel_size)
         else:
@@ -73,8 +77,9 @@ class SpatialBroadcastDecoder(nn.Module):
         if self.first_layer == "tiled":
             n, d = z.shape
             tiled = z[:, :, None, None].expand(n, d, size, size)
-            first = self.first(torch.cat([tiled, grid.expand(n, 2, size, size)], dim=1))
+            inputs = torch.cat([tiled, grid.expand(n, 2, size, size)], dim=1)
+            first = self.first(inputs.contiguous(memory_format=self.memory_format))
         else:
             first = self.coordinate_part(grid) + self.latent_part(z)[:, :, None, None]
-        out = self.net(first)
+        out = self.net(first.contiguous(memory_format=self.memory_format))
         return torch.sigmoid(out[:, :-1]), out[:, -1:]

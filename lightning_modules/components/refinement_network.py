@@ -63,7 +63,7 @@ def refinement_inputs(
 
 class RefinementNetwork(nn.Module):
     """3 convolutions, 4 x 4 average pooling, MLP, concat with the vector inputs, MLP, LSTM, linear
-    head to delta [N, 2D]."""
+    head to delta [N, 2D]. ``channels_last`` runs the convolutions on NHWC tensors (same values)."""
 
     def __init__(
         self,
@@ -72,8 +72,10 @@ class RefinementNetwork(nn.Module):
         channels: int = 32,
         hidden: int = 128,
         kernel_size: int = 3,
+        channels_last: bool = False,
     ) -> None:
         super().__init__()
+        self.memory_format = torch.channels_last if channels_last else torch.contiguous_format
         if image_size % 4:
             raise ValueError(
                 f"image_size must be divisible by 4 (average pooling), got {image_size}"
@@ -106,6 +108,7 @@ class RefinementNetwork(nn.Module):
         vector_inputs: torch.Tensor,
         state: tuple[torch.Tensor, torch.Tensor],
     ) -> tuple[torch.Tensor, tuple[torch.Tensor, torch.Tensor]]:
+        image_inputs = image_inputs.contiguous(memory_format=self.memory_format)
         x = self.project(torch.cat([self.conv(image_inputs), vector_inputs], dim=1))
         h, c = self.lstm(x, state)
         return self.delta(h), (h, c)
