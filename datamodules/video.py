@@ -153,8 +153,8 @@ class VideoDataModule(pl.LightningDataModule):
     Args:
         towel_pick_file: a real file in the towel_pick layout (groups ``train`` / ``test`` with ``imgs``
             [T, N, H, W, 3] uint8 and ``actions`` [T, N, 4]); when given nothing is generated and
-            ``episodes``, ``test_episodes``, ``frames``, ``image_size``, ``simple`` and
-            ``action_noise`` are unused.
+            ``episodes``, ``test_episodes``, ``frames``, ``image_size``, ``simple``,
+            ``action_noise``, ``object_scale`` and ``camera_distance`` are unused.
         episodes: training episodes to generate (the ``train`` group; validation is carved from it).
         test_episodes: episodes of the generated ``test`` group.
         frames: frames per generated episode.
@@ -162,6 +162,10 @@ class VideoDataModule(pl.LightningDataModule):
         simple: the simple scene (two large plain-coloured objects, plain table), for 32 x 32 or 16 x 16.
         action_noise: std of the noise added to the executed action (normalised units); the data set
             stores the commanded action.
+        object_scale: [low, high] of the objects' uniform size factor; None: the scene's default
+            (simple (1.5, 1.9), full (0.8, 1.25)). Larger objects cover more pixels of a frame.
+        camera_distance: the camera's distance to the table centre in metres; None: the scene's
+            default (simple 0.5, full 0.6). Closer shows the objects larger and less of the table.
         context: T, context frames per clip.
         rollout: H, frames to roll out (the longest; see ``curriculum``).
         curriculum: ``[[start_step, rollout_length], ...]`` (e.g. ``[[0, 1], [200000, 3],
@@ -191,6 +195,8 @@ class VideoDataModule(pl.LightningDataModule):
         image_size: int = 64,
         simple: bool = False,
         action_noise: float = 0.05,
+        object_scale: tuple[float, float] | None = None,
+        camera_distance: float | None = None,
         context: int = 2,
         rollout: int = 8,
         curriculum: list[list[int]] | None = None,
@@ -240,6 +246,12 @@ class VideoDataModule(pl.LightningDataModule):
                 )
             if action_noise < 0:
                 raise ValueError(f"data.action_noise must be >= 0, got {action_noise}")
+            if object_scale is not None and not 0 < object_scale[0] <= object_scale[1]:
+                raise ValueError(
+                    f"data.object_scale must be [low, high] with 0 < low <= high, got {object_scale}"
+                )
+            if camera_distance is not None and camera_distance <= 0:
+                raise ValueError(f"data.camera_distance must be > 0 metres, got {camera_distance}")
         self.curriculum = check_curriculum(curriculum, rollout)
         self.save_hyperparameters(logger=False)
         self.hparams.update(
@@ -248,7 +260,11 @@ class VideoDataModule(pl.LightningDataModule):
         self.clip_length = context + rollout
         if towel_pick_file is None:
             self.scene_settings = PushSceneSettings(
-                image_size=image_size, simple=simple, action_noise=action_noise
+                image_size=image_size,
+                simple=simple,
+                action_noise=action_noise,
+                object_scale=None if object_scale is None else tuple(object_scale),
+                camera_distance=camera_distance,
             )
             self.policy_settings = PushPolicySettings()
             self.cache = FileSetCache(

@@ -337,6 +337,9 @@ def test_curriculum_rollout_lengths(tmp_path):
         ({"val_fraction": 0.9}, "data.val_fraction"),  # 4 episodes: none left for training
         ({"clip_stride": 0}, "data.clip_stride"),
         ({"action_noise": -0.1}, "data.action_noise"),
+        ({"object_scale": [2.0, 1.5]}, "data.object_scale"),
+        ({"object_scale": [0.0, 1.5]}, "data.object_scale"),
+        ({"camera_distance": 0.0}, "data.camera_distance"),
     ],
 )
 def test_bad_arguments_raise_before_any_generation(tmp_path, kw, field):
@@ -415,3 +418,19 @@ def test_masks_of_the_wrong_shape_are_refused_naming_the_dataset(tmp_path):
             f.split("train").clip_masks(1, 2, 3).shape == (3, 8, 8)
             and f.split("test").masks is None
         )
+
+
+def test_larger_objects_cover_more_pixels_and_key_their_own_cache(tmp_path):
+    from datamodules.sims.push_scene import PUSHER_LABEL
+
+    default, larger = tiny(tmp_path), tiny(tmp_path, object_scale=[2.0, 2.0], camera_distance=0.4)
+    # the defaults are the settings (so the cache key) as before the options existed
+    assert default.scene_settings == PushSceneSettings(image_size=16, action_noise=0.05)
+    assert larger.scene_settings.object_scale_range == (2.0, 2.0)
+    assert larger.scene_settings.camera[1] == 0.4
+    assert default.cache.key != larger.cache.key
+    fraction = []
+    for settings in (default.scene_settings, larger.scene_settings):
+        masks = generate(3, 2, seed=4, scene=settings)["masks"]
+        fraction.append(((masks > 0) & (masks != PUSHER_LABEL)).mean())  # objects only
+    assert fraction[1] > 1.3 * fraction[0], fraction
