@@ -17,6 +17,8 @@ rollout objective will make the full model segment.
 from __future__ import annotations
 
 import argparse
+import signal
+import sys
 import time
 from pathlib import Path
 
@@ -140,6 +142,8 @@ def main() -> None:
     mlflow.set_tracking_uri(uri)
     mlflow.set_experiment("ocssm-discovery-probe")
     started = time.perf_counter()
+    # a stopped probe ends its MLflow run as failed instead of leaving it "running"
+    signal.signal(signal.SIGTERM, lambda *_: sys.exit(143))
     with mlflow.start_run(run_name=args.run_name):
         mlflow.log_params({k: str(v) for k, v in vars(args).items()})
         for step in range(1, args.steps + 1):
