@@ -66,7 +66,7 @@ class ObjectCentricSSM(VideoWorldModel):
         decoder_kernel: the decoder's convolution size (paper: 5).
         decoder_first_layer: ``tiled`` (one convolution over [tiled z, coordinates], the authors'
             parametrisation) or ``factorised`` (the same function as Linear(z) + conv(coordinates),
-            cheaper, but slower to start using z under Adam; see
+            which Adam moves differently; see
             :mod:`lightning_modules.components.broadcast_decoder`).
         refinement_channels: the refinement network's conv width (paper: 32).
         refinement_kernel: the refinement convolutions' size (appendix table: 3; authors' code: 5).
@@ -146,9 +146,6 @@ class ObjectCentricSSM(VideoWorldModel):
         if weight_init == "xavier_small":
             for net in (self.decoder, self.refinement, self.dynamics):
                 xavier_normal_small(net)
-        if channels_last:
-            self.decoder.to(memory_format=torch.channels_last)
-            self.refinement.to(memory_format=torch.channels_last)
         # lambda_0 = (mu_0, raw sigma_O^2): the t = 0 guess; its variance is the static sigma_O^2
         self.initial_mean = nn.Parameter(torch.zeros(latent_dim))
         self.discovery_raw_variance = nn.Parameter(torch.ones(latent_dim))
@@ -203,6 +200,14 @@ class ObjectCentricSSM(VideoWorldModel):
             "mask_logprobs": mask_logprobs,
         }
 
+    def first_frame_prior(self, batch: int) -> tuple[Normal, torch.Tensor]:
+        """The t = 0 discovery prior N(0, 1) over [batch, K, D] and the initial guess lambda^(1) =
+        (mu_0, raw sigma_O^2) [batch, K, 2D], the same for every slot."""
+        k, d = self.hparams.slots, self.hparams.latent_dim
+        raw = self.discovery_raw_variance.expand(batch, k, d)
+        prior = Normal(torch.zeros_like(raw), torch.ones_like(raw))
+        return prior, torch.cat([self.initial_mean.expand(batch, k, d), raw], dim=-1)
+
     def infer_context(
         self, images: torch.Tensor, actions: torch.Tensor, step: int
     ) -> tuple[list[dict], torch.Tensor]:
@@ -215,8 +220,7 @@ class ObjectCentricSSM(VideoWorldModel):
         frames = []
         for t in range(self.hparams.context):
             if t == 0:
-                prior = Normal(torch.zeros_like(static_raw), torch.ones_like(static_raw))
-                guess = torch.cat([self.initial_mean.expand(b, k, d), static_raw], dim=-1)
+                prior, guess = self.first_frame_prior(b)
                 steps = self.hparams.refinement_steps[0]
             else:
                 mean, dyn_raw, state = self.dynamics(frames[-1]["z"], actions[:, t - 1], state)

@@ -26,7 +26,6 @@ import matplotlib.pyplot as plt
 import mlflow
 import numpy as np
 import torch
-from torch.distributions import Normal
 
 from datamodules.formats.towel_pick_h5 import TowelPickFile
 from intentlab.tracking import active_tracking_uri, ensure_store
@@ -51,11 +50,7 @@ def frames_of(video: TowelPickFile, split: str, limit: int | None, rng: np.rando
 
 def discover(model: ObjectCentricSSM, images: torch.Tensor, steps: int, step: int) -> dict:
     """Eq. 2 at t = 0 on a batch of frames (the model's own discovery)."""
-    b = images.shape[0]
-    k, d = model.hparams.slots, model.hparams.latent_dim
-    raw = model.discovery_raw_variance.expand(b, k, d)
-    prior = Normal(torch.zeros_like(raw), torch.ones_like(raw))
-    guess = torch.cat([model.initial_mean.expand(b, k, d), raw], dim=-1)
+    prior, guess = model.first_frame_prior(images.shape[0])
     return model.discover(images, prior, guess, steps, step)
 
 

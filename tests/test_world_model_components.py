@@ -377,6 +377,12 @@ def test_channels_last_gives_the_same_loss_and_gradients(first_layer):
         model = ObjectCentricSSM(
             **TINY, channels_last=channels_last, decoder_first_layer=first_layer
         )
+        convs = [m for m in model.modules() if isinstance(m, torch.nn.Conv2d)]
+        assert len(convs) > 5 and all(
+            c.weight.is_contiguous(memory_format=torch.channels_last) == channels_last
+            for c in convs
+            if c.weight.shape[-1] > 1  # a 1 x 1 kernel is both layouts at once
+        )
         torch.manual_seed(1)
         out = model.loss(images, actions, horizon=2, step=0)
         out["loss"].backward()

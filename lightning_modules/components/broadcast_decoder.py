@@ -12,10 +12,14 @@ layer is a valid convolution over [tiled z, coordinates]; ``first_layer`` choose
   costs one matrix product per slot instead of a (D + 2)-channel convolution. It is the same
   function but not the same under Adam: the Linear holds the k x k taps' sum as one weight, which
   takes one Adam step where the tiled kernel's k^2 taps take k^2 (the z map moves about k^2 times
-  faster there), and that slows the decoder's start on using z.
+  faster there). Decoding a square from a given z, the tiled 5 x 5 layer learnt to use z sooner;
+  inside the object-centric SSM's discovery at 32 x 32 from the small-gain initialisation the
+  tiled layer (3 x 3 and 5 x 5) ignored z and the factorised one did not
+  (``docs/results/ocssm_video.md``).
 
-Later layers use padding 1 (each k x k layer trims k - 3 pixels). ``channels_last`` runs the
-convolutions on NHWC tensors (the same values; on CPU about 1.4x faster, see
+Later layers use padding 1 (each k x k layer trims k - 3 pixels). ``channels_last`` keeps the
+convolutions' weights and activations in NHWC layout (the same values; on this project's 2-core
+CPU the object-centric SSM's step is about 1.3x faster at 3 x 3 kernels, 1.1x at 5 x 5; see
 ``benchmarks/world_model_step.py``).
 """
 
@@ -70,6 +74,7 @@ class SpatialBroadcastDecoder(nn.Module):
             convs += [nn.Conv2d(channels, channels, kernel_size, padding=1), nn.ELU()]
         convs.append(nn.Conv2d(channels, out_channels, 1))
         self.net = nn.Sequential(*convs)
+        self.to(memory_format=self.memory_format)  # the convolutions' weights in the same layout
 
     def forward(self, z: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         size = self.grid_size

@@ -97,6 +97,7 @@ class RefinementNetwork(nn.Module):
         self.lstm = nn.LSTMCell(hidden, hidden)
         self.delta = nn.Linear(hidden, 2 * latent_dim)
         self.hidden = hidden
+        self.to(memory_format=self.memory_format)  # the convolutions' weights in the same layout
 
     def initial_state(self, n: int, device=None, dtype=None) -> tuple[torch.Tensor, torch.Tensor]:
         zeros = torch.zeros(n, self.hidden, device=device, dtype=dtype)
