@@ -102,9 +102,13 @@ class LatentMultiAgentAIRL(pl.LightningModule):
         reconstruction_weight: weight of the reconstruction term in L_G.
         bc_warmup_steps: iterations of behaviour cloning before the adversarial phase (0: none).
         latent_source: where the expert's z_E comes from: ``inferred`` (q(z | tau_E), the paper)
-            or ``oracle``, the agents' true driver styles standardised by the training data's
-            statistics (generated data only; ``latent_dim`` must equal the number of style
-            columns). A diagnostic: can the policy use a z that carries the style at all?
+            or one of two diagnostics (a decoder given the answer). ``oracle``: the agents' true
+            driver styles standardised by the training data's statistics (generated data only;
+            ``latent_dim`` must equal the number of style columns): can the policy use a z that
+            carries the style at all? ``manoeuvre``: the agent's own lane change, read from its
+            recorded trajectory (:meth:`manoeuvre_latent`: lanes moved and when it crosses a
+            marking; ``latent_dim`` >= 2, the rest 0): can the policy start a lane change when z
+            says when?
         expert_noise: show D the expert's actions with the generator's sampling noise (instance
             noise; see the module doc). False: the recorded, noise-free expert.
         eval_samples: z samples per trajectory for the min-over-samples metrics (paper: 10).
@@ -143,7 +147,7 @@ class LatentMultiAgentAIRL(pl.LightningModule):
         reconstruction: Literal["paper", "mean_position"] = "paper",
         reconstruction_weight: float = 1.0,
         bc_warmup_steps: NonNegativeInt = 0,
-        latent_source: Literal["inferred", "oracle"] = "inferred",
+        latent_source: Literal["inferred", "oracle", "manoeuvre"] = "inferred",
         expert_noise: bool = True,
         eval_samples: PositiveInt = 10,
         val_samples: PositiveInt = 3,
@@ -186,6 +190,11 @@ class LatentMultiAgentAIRL(pl.LightningModule):
             )
         if policy_std <= 0:
             raise ValueError(f"model.policy_std must be > 0, got {policy_std}")
+        if latent_source == "manoeuvre" and latent_dim < 2:
+            raise ValueError(
+                "model.latent_source=manoeuvre puts the lanes moved and the crossing time into z: "
+                f"set model.latent_dim >= 2 (got {latent_dim})"
+            )
         self.save_hyperparameters(logger=False)
         self.hparams.policy_std = float(policy_std)
         self.automatic_optimization = False
@@ -376,17 +385,41 @@ class LatentMultiAgentAIRL(pl.LightningModule):
             encodings = torch.cat([encodings, torch.cat([actions, last], 1)], -1)
         return self.inference(encodings)
 
+    def manoeuvre_latent(self, batch: dict) -> torch.Tensor:
+        """The ``manoeuvre`` oracle's z ``[B, N, latent_dim]``: z_0 the lanes an agent moves between
+        its first and last alive step (signed: + towards higher lane indices), z_1 when it first
+        crosses a marking, 2 t / (T - 1) - 1 in [-1, 1] (1 for an agent that keeps its lane);
+        the other components 0. Read from the recorded trajectory: the answer, not an inference."""
+        alive, markings = batch["alive"], batch["context"][0]
+        lane = lane_index(batch["state"][..., 1], markings)  # [B, T, N]
+        steps = torch.arange(lane.shape[1], device=lane.device)[None, :, None]
+        last_t = torch.where(alive, steps, -1).max(1).values.clamp(min=0)  # [B, N]
+        first_t = (
+            torch.where(alive, steps, lane.shape[1]).min(1).values.clamp(max=lane.shape[1] - 1)
+        )
+        first = lane.gather(1, first_t[:, None]).squeeze(1)
+        moved = lane.gather(1, last_t[:, None]).squeeze(1) - first
+        crossed = alive & (lane != first[:, None])
+        t_cross = torch.where(crossed, steps, lane.shape[1] - 1).min(1).values
+        z = torch.zeros(*moved.shape, self.hparams.latent_dim, device=lane.device)
+        z[..., 0] = moved.to(z)
+        z[..., 1] = 2.0 * t_cross.to(z) / max(lane.shape[1] - 1, 1) - 1.0
+        return z
+
     def expert_latent(self, batch: dict, q) -> torch.Tensor | None:
         """z_E: a reparameterised draw from q(z | tau_E), or with ``latent_source=oracle`` the
-        agents' standardised true styles (NaN, for agents without one, becomes 0)."""
+        agents' standardised true styles (NaN, for agents without one, becomes 0), or with
+        ``manoeuvre`` :meth:`manoeuvre_latent`."""
         if self.hparams.latent_source == "oracle":
             return torch.nan_to_num((batch["style"] - self.style_mean) / self.style_std)
+        if self.hparams.latent_source == "manoeuvre":
+            return self.manoeuvre_latent(batch)
         return q.rsample() if q is not None else None
 
     def posterior_latent(self, batch: dict, q=None) -> torch.Tensor | None:
         """The expert's own z for evaluation: q's mean (``q`` when already inferred), or the
-        standardised true style (oracle)."""
-        if self.hparams.latent_source == "oracle":
+        oracle's z (``oracle``, ``manoeuvre``)."""
+        if self.hparams.latent_source != "inferred":
             return self.expert_latent(batch, None)
         q = self.infer(batch) if q is None else q
         return q.loc if q is not None else None

@@ -661,3 +661,28 @@ def test_linear_auc_is_one_for_a_separating_feature_and_half_for_noise():
     # held-out scoring: four noise features do not separate (in-sample they would look better)
     assert abs(float(linear_auc(noise, label)) - 0.5) < 0.05
     assert math.isnan(float(linear_auc(noise, torch.zeros(2000))))  # one class only
+
+
+def test_the_manoeuvre_oracle_is_the_lanes_moved_and_the_crossing_time():
+    model = LatentMultiAgentAIRL(latent_dim=3, hidden=16, latent_source="manoeuvre")
+    t, n = 5, 3
+    state = torch.zeros(1, t, n, 4)
+    state[0, :, 0, 1] = torch.tensor(
+        [2.0, 2.5, 3.5, 4.5, 6.0]
+    )  # lane 0 -> 1, crosses y = 4 at t = 3
+    state[0, :, 1, 1] = torch.tensor([10.0, 10.0, 9.0, 7.0, 6.0])  # lane 2 -> 1 at t = 3
+    state[0, :, 2, 1] = 6.0  # keeps lane 1
+    alive = torch.ones(1, t, n, dtype=torch.bool)
+    alive[0, 4, 1] = False  # agent 1 gone at the last step: its last alive step counts
+    state[0, 4, 1, 1] = 1e4  # (a null state far from the road)
+    batch = {"state": state, "alive": alive, "context": torch.tensor([[0.0, 4.0, 8.0, 12.0]])}
+    z = model.manoeuvre_latent(batch)
+    assert z.shape == (1, 3, 3)
+    assert z[0, :, 0].tolist() == [1.0, -1.0, 0.0]
+    # crossing at t = 3 of T - 1 = 4: 2 * 3 / 4 - 1 = 0.5; a lane keeper: 1
+    assert z[0, :, 1].tolist() == [0.5, 0.5, 1.0]
+    assert z[0, :, 2].abs().sum() == 0
+    torch.testing.assert_close(model.expert_latent(batch, None), z)
+    torch.testing.assert_close(model.posterior_latent(batch), z)
+    with pytest.raises(ValueError, match="latent_source=manoeuvre.*latent_dim >= 2"):
+        LatentMultiAgentAIRL(latent_dim=1, latent_source="manoeuvre")
