@@ -1,10 +1,11 @@
 """``intentlab data NAME [--field value ...]``: generate (or verify) a data set's cache explicitly.
 
 NAME is ``goal`` (Predict-the-Goal), ``reach`` (MuJoCo reach demonstrations), ``traffic``
-(highway recordings in the HighD schema) or ``video`` (BAIR-style pushing videos in the towel_pick
-HDF5 layout); the fields are the DataModule's constructor arguments, e.g.
-``intentlab data reach --num_configs 468``, ``intentlab data traffic --recordings 5`` or
-``intentlab data video --episodes 64``.
+(highway recordings in the HighD schema), ``aircraft`` (terminal-airspace tracks flown in BlueSky,
+in the aircraft track files' layout) or ``video`` (BAIR-style pushing videos in the towel_pick HDF5
+layout); the fields are the DataModule's constructor arguments, e.g.
+``intentlab data reach --num_configs 468``, ``intentlab data traffic --recordings 5``,
+``intentlab data aircraft --recordings 4`` or ``intentlab data video --episodes 64``.
 """
 
 from __future__ import annotations
@@ -17,6 +18,7 @@ DATASETS = {
     "goal": "datamodules.predict_the_goal.PredictTheGoalDataModule",
     "reach": "datamodules.reach.ReachDataModule",
     "traffic": "datamodules.traffic.TrafficDataModule",
+    "aircraft": "datamodules.aircraft.AircraftDataModule",
     "video": "datamodules.video.VideoDataModule",
 }
 

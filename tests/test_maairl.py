@@ -686,3 +686,17 @@ def test_the_manoeuvre_oracle_is_the_lanes_moved_and_the_crossing_time():
     torch.testing.assert_close(model.posterior_latent(batch), z)
     with pytest.raises(ValueError, match="latent_source=manoeuvre.*latent_dim >= 2"):
         LatentMultiAgentAIRL(latent_dim=1, latent_source="manoeuvre")
+
+
+def test_the_warm_start_objective_is_the_trajectory_elbo(tiny_traffic):
+    torch.manual_seed(0)
+    model = LatentMultiAgentAIRL(latent_dim=2, hidden=16, bc_warmup_steps=1)
+    model.adopt_action_statistics(tiny_traffic)
+    batch = next(iter(b for b in tiny_traffic.train_dataloader() if b["train"].any()))
+    out = model.behaviour_cloning_loss(batch)
+    ego = batch["train"]
+    steps = (batch["alive"][:, 1:] & batch["alive"][:, :-1] & ego[:, None]).sum()
+    # the sum over each agent's steps, averaged over agents = per-step mean x steps per agent
+    expected = out["bc_nll"] * steps / ego.sum()
+    torch.testing.assert_close(out["loss_g"], expected)
+    assert steps > ego.sum()  # more than one step per agent: the two differ

@@ -214,5 +214,7 @@ def write_recording(
         if suffix == ".parquet":
             ordered.to_parquet(files[kind], index=False)
         else:
-            ordered.to_csv(files[kind], index=False, float_format="%.3f")
+            # millimetres and mm/s; the airport's latitude and longitude to about 1 cm
+            precision = "%.7f" if kind == "recordingMeta" else "%.3f"
+            ordered.to_csv(files[kind], index=False, float_format=precision)
     return files
