@@ -55,8 +55,8 @@ eps: the expert becomes the stochastic policy N(a_E, sigma^2), whose AIRL reward
 smooth, and an oracle generator is indistinguishable from it by construction.
 
 Behaviour-cloning warm start (``bc_warmup_steps``, off by default; the paper is silent): for the
-first k iterations pi and q minimise -log pi(a_E | s_E, z_E) + KL(q || p) on the expert's own
-states, and D is not stepped.
+first k iterations pi and q minimise the negative ELBO of eq. 9, -sum_t log pi(a_E | s_E, z_E) +
+KL(q || p) per trajectory, on the expert's own states, and D is not stepped.
 """
 
 from __future__ import annotations
@@ -101,6 +101,11 @@ class LatentMultiAgentAIRL(pl.LightningModule):
             ``mean_position`` (mean position error in metres / 10, the earlier default).
         reconstruction_weight: weight of the reconstruction term in L_G.
         bc_warmup_steps: iterations of behaviour cloning before the adversarial phase (0: none).
+        bc_weight: weight of the warm start's objective, the ELBO's teacher-forced likelihood
+            -sum_t log pi(a_E | s_E, z_E) per trajectory, kept in L_G during Algorithm 1 (0: off,
+            the paper's L_G). A stated deviation: it keeps q and pi an encoder-decoder pair on the
+            expert's own states, where the rollout reconstruction alone lets a manoeuvre's onset
+            fade out of z (docs/results/maairl_traffic.md).
         latent_source: where the expert's z_E comes from: ``inferred`` (q(z | tau_E), the paper)
             or one of two diagnostics (a decoder given the answer). ``oracle``: the agents' true
             driver styles standardised by the training data's statistics (generated data only;
@@ -147,6 +152,7 @@ class LatentMultiAgentAIRL(pl.LightningModule):
         reconstruction: Literal["paper", "mean_position"] = "paper",
         reconstruction_weight: float = 1.0,
         bc_warmup_steps: NonNegativeInt = 0,
+        bc_weight: float = 0.0,
         latent_source: Literal["inferred", "oracle", "manoeuvre"] = "inferred",
         expert_noise: bool = True,
         eval_samples: PositiveInt = 10,
@@ -169,6 +175,7 @@ class LatentMultiAgentAIRL(pl.LightningModule):
                 f"model.label_smoothing must be in [0, 0.5) (the expert target is 1 - eps), got {label_smoothing}"
             )
         for name, value in (
+            ("bc_weight", bc_weight),
             ("gradient_penalty", gradient_penalty),
             ("kl_free_bits", kl_free_bits),
             ("gradient_penalty_generated", gradient_penalty_generated),
@@ -549,6 +556,9 @@ class LatentMultiAgentAIRL(pl.LightningModule):
             gen["tau_e_hat"], batch
         )
         out = self.latent_loss(gen["q"], ego)
+        if self.hparams.bc_weight > 0:  # the ELBO's likelihood beside the adversarial term
+            trajectory_nll, out["bc_nll"] = self.cloning_nll(batch, gen["z_e"])
+            loss_g = loss_g + self.hparams.bc_weight * trajectory_nll
         return {
             "loss_g": loss_g,
             **out,
@@ -582,17 +592,30 @@ class LatentMultiAgentAIRL(pl.LightningModule):
             loss_q = kl_total = torch.zeros((), device=self.device)
         return {"loss_q": loss_q, "kl": kl_total}
 
-    def behaviour_cloning_loss(self, batch: dict) -> dict[str, torch.Tensor]:
-        """The warm start's objective: -log pi(a_E | s_E, z_E) per ego step (teacher-forced on the
-        expert's states, z_E ~ q(z | tau_E) reparameterised) and L_Q."""
+    def cloning_nll(self, batch: dict, z_e) -> tuple[torch.Tensor, torch.Tensor]:
+        """-log pi(a_E | s_E, z_E) teacher-forced on the expert's states: summed over each ego
+        trajectory's steps and averaged over agents (the likelihood term of eq. 9's ELBO), and the
+        same per step."""
         ego = batch["train"]
-        q = self.infer(batch)
-        z_e = self.expert_latent(batch, q)
         nll = -self.log_policy(batch["state"], self.expert_actions(batch), batch, z_e)
         alive = (batch["alive"][:, 1:] & batch["alive"][:, :-1]).to(nll)
         weights = alive * ego[:, None, :].to(nll)
-        bc_nll = (nll * weights).sum() / weights.sum().clamp(min=1)
-        return {"loss_g": bc_nll, "bc_nll": bc_nll, **self.latent_loss(q, ego)}
+        total = (nll * weights).sum()
+        return total / ego.to(nll).sum().clamp(min=1), total / weights.sum().clamp(min=1)
+
+    def behaviour_cloning_loss(self, batch: dict) -> dict[str, torch.Tensor]:
+        """The warm start's objective, the negative ELBO of eq. 9 per ego trajectory:
+        -sum_t log pi(a_E,t | s_E,t, z_E) (teacher-forced on the expert's states, z_E ~ q(z | tau_E)
+        reparameterised) + L_Q, both averaged over agents. ``bc_nll`` is the same NLL per step.
+
+        The sum over the trajectory matters for z: teacher-forced, the policy needs z only where
+        the state does not already show what comes (a lane change's onset, a step or two), and a
+        per-step mean would weigh that against the per-trajectory KL T - 1 times too weakly.
+        """
+        ego = batch["train"]
+        q = self.infer(batch)
+        trajectory_nll, bc_nll = self.cloning_nll(batch, self.expert_latent(batch, q))
+        return {"loss_g": trajectory_nll, "bc_nll": bc_nll, **self.latent_loss(q, ego)}
 
     def update(self, batch: dict, optimizers, backward=None) -> dict[str, torch.Tensor]:
         """One iteration of Algorithm 1: generate, step D on L_D (on every ``discriminator_every``-th

@@ -700,3 +700,23 @@ def test_the_warm_start_objective_is_the_trajectory_elbo(tiny_traffic):
     expected = out["bc_nll"] * steps / ego.sum()
     torch.testing.assert_close(out["loss_g"], expected)
     assert steps > ego.sum()  # more than one step per agent: the two differ
+
+
+def test_bc_weight_adds_the_teacher_forced_likelihood_to_l_g_and_reaches_q(tiny_traffic):
+    torch.manual_seed(0)
+    model = LatentMultiAgentAIRL(latent_dim=2, hidden=16, bc_weight=0.5)
+    model.adopt_action_statistics(tiny_traffic)
+    batch = next(iter(b for b in tiny_traffic.train_dataloader() if b["train"].any()))
+    gen = model.generate(batch)
+    with_bc = model.generator_loss(batch, gen)
+    model.hparams.bc_weight = 0.0
+    without = model.generator_loss(batch, gen)
+    trajectory_nll, per_step = model.cloning_nll(batch, gen["z_e"])
+    torch.testing.assert_close(with_bc["loss_g"] - without["loss_g"], 0.5 * trajectory_nll)
+    torch.testing.assert_close(with_bc["bc_nll"], per_step)
+    assert "bc_nll" not in without
+    q_params = list(model.inference.parameters())
+    grads = torch.autograd.grad(trajectory_nll, q_params, allow_unused=True)
+    assert any(g is not None and g.abs().sum() > 0 for g in grads)  # through z_E's rsample
+    with pytest.raises(ValueError, match="bc_weight"):
+        LatentMultiAgentAIRL(bc_weight=-1.0)
