@@ -38,8 +38,13 @@ from datamodules.formats.aircraft_tracks import (
 from datamodules.formats.file_set_cache import FileSetCache
 from datamodules.sims.airspace_dataset import generation_settings, write_airspace_recordings
 from datamodules.sims.terminal_airspace import AirspaceSettings
-from datamodules.traffic import SimilarSizeBatchSampler, _SceneList
-from datamodules.traffic_scenes import ALIVE, DEAD, NULL_VALUE, PRENATAL
+from datamodules.traffic import (
+    SimilarSizeBatchSampler,
+    _SceneList,
+    action_statistics,
+    held_out_split,
+)
+from datamodules.traffic_scenes import ALIVE, NULL_VALUE, PRENATAL, ontology_of
 
 STATE_FIELDS = ("x", "y", "z", "vx", "vy", "vz")
 
@@ -98,10 +103,7 @@ def scenes_from_aircraft(
         alive = np.zeros((t, n), dtype=bool)
         states[ti, ai] = values[rows]
         alive[ti, ai] = True
-        first = np.where(alive.any(0), alive.argmax(0), t)
-        last = np.where(alive.any(0), t - 1 - alive[::-1].argmax(0), -1)
-        k = np.arange(t)[:, None]
-        ontology = np.where(k < first, PRENATAL, np.where(k > last, DEAD, ALIVE)).astype(np.int8)
+        ontology = ontology_of(alive)
         style = np.array(
             [[style_table[name].get(i, np.nan) for name in STYLE_COLUMNS] for i in ids],
             dtype=np.float32,
@@ -249,17 +251,7 @@ class AircraftDataModule(pl.LightningDataModule):
         if self.cache is not None:
             self.cache.verify()
         indices = [i for i, _ in list_recordings(self.data_folder)]
-        held_out = h.val_recordings + h.test_recordings
-        if len(indices) <= held_out:
-            raise ValueError(
-                f"{self.data_folder}: {len(indices)} recordings, need more than data.val_recordings + "
-                f"data.test_recordings = {held_out}"
-            )
-        split = {
-            "train": indices[:-held_out],
-            "val": indices[-held_out : -h.test_recordings],
-            "test": indices[-h.test_recordings :],
-        }
+        split = held_out_split(indices, h.val_recordings, h.test_recordings, self.data_folder)
         for name, chosen in split.items():
             scenes = []
             for index in chosen:
@@ -271,14 +263,7 @@ class AircraftDataModule(pl.LightningDataModule):
                     f"recordings {chosen}; lower data.steps or data.frame_step"
                 )
             self.scenes[name] = scenes
-        steps = np.concatenate(
-            [
-                (s.states[1:] - s.states[:-1])[s.alive[1:] & s.alive[:-1]]
-                for s in self.scenes["train"]
-            ]
-        )
-        self.action_mean = torch.from_numpy(steps.mean(axis=0)).float()
-        self.action_std = torch.from_numpy(steps.std(axis=0)).float().clamp(min=1e-3)
+        self.action_mean, self.action_std = action_statistics(self.scenes["train"])
 
     def _loader(self, split: str, shuffle: bool) -> DataLoader:
         scenes = self.scenes[split]

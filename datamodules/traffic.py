@@ -65,6 +65,32 @@ def collate_scenes(scenes: list[Scene], context: torch.Tensor) -> dict[str, torc
     }
 
 
+def held_out_split(indices: list, val: int, test: int, folder: Path) -> dict[str, list]:
+    """Recordings for training, validation (the ``val`` before the last ``test``) and the test
+    (the last ``test``); an error names ``folder`` when too few remain for training."""
+    held_out = val + test
+    if len(indices) <= held_out:
+        raise ValueError(
+            f"{folder}: {len(indices)} recordings, need more than data.val_recordings + "
+            f"data.test_recordings = {held_out}"
+        )
+    return {
+        "train": indices[:-held_out],
+        "val": indices[-held_out:-test],
+        "test": indices[-test:],
+    }
+
+
+def action_statistics(scenes) -> tuple[torch.Tensor, torch.Tensor]:
+    """Per-axis mean and std of s_t+1 - s_t over consecutive alive steps of the training scenes:
+    the origin and unit of the policy's normalised action."""
+    steps = np.concatenate(
+        [(s.states[1:] - s.states[:-1])[s.alive[1:] & s.alive[:-1]] for s in scenes]
+    )
+    mean = torch.from_numpy(steps.mean(axis=0)).float()
+    return mean, torch.from_numpy(steps.std(axis=0)).float().clamp(min=1e-3)
+
+
 class SimilarSizeBatchSampler(Sampler[list[int]]):
     """Batches of scenes with similar agent counts: sort by count (ties shuffled), cut into
     batches, shuffle the batch order. Padding per batch is then the spread inside one batch."""
@@ -221,18 +247,8 @@ class TrafficDataModule(pl.LightningDataModule):
         if self.cache is not None:
             self.cache.verify()
         indices = list_recordings(self.data_folder)
-        held_out = h.val_recordings + h.test_recordings
-        if len(indices) <= held_out:
-            raise ValueError(
-                f"{self.data_folder}: {len(indices)} recordings, need more than data.val_recordings + "
-                f"data.test_recordings = {held_out}"
-            )
+        split = held_out_split(indices, h.val_recordings, h.test_recordings, self.data_folder)
         rng = np.random.default_rng(h.seed)
-        split = {
-            "train": indices[:-held_out],
-            "val": indices[-held_out : -h.test_recordings],
-            "test": indices[-h.test_recordings :],
-        }
         markings = []
         for name, chosen in split.items():
             scenes = []
@@ -261,7 +277,7 @@ class TrafficDataModule(pl.LightningDataModule):
         self.context = torch.tensor(
             np.mean([np.abs(m - m[0]) for m in markings], axis=0), dtype=torch.float32
         )
-        self.action_mean, self.action_std = self.action_statistics(self.scenes["train"])
+        self.action_mean, self.action_std = action_statistics(self.scenes["train"])
         self.style_mean, self.style_std = self.style_statistics(self.scenes["train"])
 
     @staticmethod
@@ -274,18 +290,6 @@ class TrafficDataModule(pl.LightningDataModule):
             return nan, nan
         std = torch.from_numpy(styles.std(axis=0)).float().clamp(min=1e-6)
         return torch.from_numpy(styles.mean(axis=0)).float(), std
-
-    @staticmethod
-    def action_statistics(scenes: list[Scene]) -> tuple[torch.Tensor, torch.Tensor]:
-        """Per-axis mean and std of (dl, dv) over consecutive alive steps of the training scenes:
-        the origin and unit of the policy's normalised action."""
-        steps = []
-        for s in scenes:
-            both = s.alive[1:] & s.alive[:-1]
-            steps.append((s.states[1:] - s.states[:-1])[both])
-        steps = np.concatenate(steps)
-        mean = torch.from_numpy(steps.mean(axis=0)).float()
-        return mean, torch.from_numpy(steps.std(axis=0)).float().clamp(min=1e-3)
 
     def _loader(self, split: str, shuffle: bool) -> DataLoader:
         scenes = self.scenes[split]

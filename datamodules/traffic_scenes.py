@@ -55,6 +55,16 @@ class Scene:
         return self.states.shape[1]
 
 
+def ontology_of(alive: np.ndarray) -> np.ndarray:
+    """Ontological states ``[T, N]`` (int8) of ``alive [T, N]``: prenatal before an agent's first
+    alive frame, dead after its last, alive between."""
+    t = alive.shape[0]
+    first = np.where(alive.any(0), alive.argmax(0), t)
+    last = np.where(alive.any(0), t - 1 - alive[::-1].argmax(0), -1)
+    steps = np.arange(t)[:, None]
+    return np.where(steps < first, PRENATAL, np.where(steps > last, DEAD, ALIVE)).astype(np.int8)
+
+
 def shared_frame(
     recording: HighDRecording, direction: int
 ) -> tuple[dict[str, np.ndarray], np.ndarray]:
@@ -136,13 +146,7 @@ def _scene(cols, meta, window, ids, recording_index, style_columns) -> Scene:
         states[ti, ai, k] = cols[name][rows]
     alive[ti, ai] = True
     lane[ti, ai] = cols["lane"][rows]
-    # ontological state: prenatal before the first alive frame, dead after the last
-    first = np.where(alive.any(0), alive.argmax(0), t)
-    last = np.where(alive.any(0), t - 1 - alive[::-1].argmax(0), -1)
-    steps = np.arange(t)[:, None]
-    ontology = np.where(steps < first, PRENATAL, np.where(steps > last, DEAD, ALIVE)).astype(
-        np.int8
-    )
+    ontology = ontology_of(alive)
     lane_change = np.array([len(set(lane[alive[:, a], a].tolist())) > 1 for a in range(n)])
     size = np.zeros((n, 2), dtype=np.float32)
     size[ai, 0], size[ai, 1] = cols["length"][rows], cols["width"][rows]
