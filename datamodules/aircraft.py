@@ -15,7 +15,8 @@ Batches, B scenes padded to the batch's largest agent count N: ``state [B, T, N,
 vx, vy, vz), ``action [B, T-1, N, 6]`` (s_t+1 - s_t where alive at both steps, the null action
 elsewhere), ``alive``, ``ontology [B, T, N]``, ``train [B, N]`` (trajectories alive through the
 window), ``takeoff [B, N]`` (FDE is reported on takeoffs, section 6.3), ``style [B, N, 3]``
-(true pilot style, NaN if unknown), ``context [B, 4]`` (per scene: the weather).
+(true pilot style, NaN if unknown), ``context [B, 4]`` (per scene: the weather), ``size [B, N,
+2]`` zeros (aircraft are points; the model's encoders take sizes for vehicles' boxes).
 """
 
 from __future__ import annotations
@@ -153,6 +154,7 @@ def collate_aircraft(scenes: list[AircraftScene]) -> dict[str, torch.Tensor]:
         "takeoff": takeoff,
         "style": style,
         "context": torch.from_numpy(np.stack([s.context for s in scenes])),
+        "size": torch.zeros(b, n, 2),  # aircraft are points: no bounding boxes
     }
 
 
@@ -181,6 +183,10 @@ class AircraftDataModule(pl.LightningDataModule):
 
     #: the pilot-style parameters of ``batch["style"]``'s last axis, in order
     style_names = tuple(STYLE_COLUMNS)
+    #: x, y, z, vx, vy, vz
+    state_dim = len(STATE_FIELDS)
+    #: the weather: wind east, wind north, visibility, wind speed
+    context_dim = 4
 
     def __init__(
         self,

@@ -165,6 +165,8 @@ class TrafficDataModule(pl.LightningDataModule):
 
     #: the driver-style parameters of ``batch["style"]``'s last axis, in order
     style_names = tuple(STYLE_COLUMNS)
+    #: x, y, vx, vy
+    state_dim = 4
 
     def __init__(
         self,

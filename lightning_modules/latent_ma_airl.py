@@ -75,6 +75,13 @@ from lightning_modules.components.airl_networks import InferenceNetwork, LatentP
 from lightning_modules.metrics.style_recovery import initial_features, trajectory_features
 from lightning_modules.metrics.traffic import collisions, headways, lane_index, off_road
 
+#: state size per agent kind (vehicles: x, y, vx, vy; aircraft: x, y, z, vx, vy, vz)
+AGENT_STATES = {"vehicles": 4, "aircraft": 6}
+#: an aircraft's bad final state: below this altitude (m) ...
+BAD_ALTITUDE = 50.0
+#: ... farther than this from the airport (m)
+BAD_DISTANCE = 5_000.0
+
 
 def gaussian_log_density(
     x: torch.Tensor, mean: torch.Tensor, log_std: torch.Tensor
@@ -134,6 +141,12 @@ class LatentMultiAgentAIRL(pl.LightningModule):
             trained by regression onto the true desired speed, the reverse LSTM over state
             encodings reaches test R2 0.09 after 10 epochs, with the actions 0.60 (a linear fit
             on six trajectory summaries: 0.74).
+        agents: ``vehicles`` (states x, y, vx, vy; pairwise relative features with the boxes' edge
+            gaps; lane markings as context; highway metrics) or ``aircraft`` (states x, y, z, vx,
+            vy, vz in metres of the airport; relative features f = (l^j - l_airport, v^j),
+            section 4.3; the weather as context; ADE in 3-D, FDE on takeoffs only, bad final
+            states = near zero altitude far from the airport, distance to the nearest other
+            aircraft; section 6.3).
         recompute_encodings: recompute the encoders' pair activations in backward instead of
             keeping them (activation checkpointing: the same gradients, less memory, about one
             more encoder forward pass per backward); for scenes of HighD density.
@@ -168,6 +181,7 @@ class LatentMultiAgentAIRL(pl.LightningModule):
         neighbour_radius: PositiveFloat | None = None,
         recompute_encodings: bool = False,
         inference_input: Literal["states", "states_actions"] = "states",
+        agents: Literal["vehicles", "aircraft"] = "vehicles",
     ) -> None:
         super().__init__()
         if not 0.0 <= label_smoothing < 0.5:
@@ -205,13 +219,24 @@ class LatentMultiAgentAIRL(pl.LightningModule):
         self.save_hyperparameters(logger=False)
         self.hparams.policy_std = float(policy_std)
         self.automatic_optimization = False
+        if agents not in AGENT_STATES:
+            raise ValueError(
+                f"model.agents must be one of {', '.join(AGENT_STATES)}, got {agents!r}"
+            )
+        state_dim = AGENT_STATES[agents]
         near = {
             "neighbours": neighbours,
             "radius": neighbour_radius,
             "recompute": recompute_encodings,
+            "relative": "vehicles" if agents == "vehicles" else "airport",
         }
         self.policy = LatentPolicy(
-            context_dim, latent_dim, hidden=hidden, recurrent=recurrent, **near
+            context_dim,
+            latent_dim,
+            action_dim=state_dim,
+            hidden=hidden,
+            recurrent=recurrent,
+            **near,
         )
         self.reward = RewardNetwork(context_dim, latent_dim, hidden=hidden, **near)
         self.inference = (
@@ -219,19 +244,20 @@ class LatentMultiAgentAIRL(pl.LightningModule):
                 context_dim,
                 latent_dim,
                 hidden=hidden,
-                action_dim=4 if inference_input == "states_actions" else 0,
+                action_dim=state_dim if inference_input == "states_actions" else 0,
                 **near,
             )
             if latent_dim
             else None
         )
-        self.register_buffer("action_std", torch.ones(4))  # per-axis std of the expert's actions
-        self.register_buffer("action_mean", torch.zeros(4))  # and their mean: actions are centred
+        # per-axis std of the expert's actions, and their mean: actions are centred
+        self.register_buffer("action_std", torch.ones(state_dim))
+        self.register_buffer("action_mean", torch.zeros(state_dim))
         # the oracle latent's standardisation (the training data's driver styles)
         self.register_buffer("style_mean", torch.zeros(latent_dim))
         self.register_buffer("style_std", torch.ones(latent_dim))
         self.log_policy_std = nn.Parameter(
-            torch.full((4,), math.log(policy_std)), requires_grad=learn_policy_std
+            torch.full((state_dim,), math.log(policy_std)), requires_grad=learn_policy_std
         )
         self._test = None
         self._iterations = 0  # of Algorithm 1, for discriminator_every
@@ -243,11 +269,20 @@ class LatentMultiAgentAIRL(pl.LightningModule):
             return
         if stage == "fit":
             self.adopt_action_statistics(dm)
+        state_dim = getattr(dm, "state_dim", None)
+        if state_dim is not None and state_dim != AGENT_STATES[self.hparams.agents]:
+            kind = {v: k for k, v in AGENT_STATES.items()}.get(state_dim, "?")
+            raise ValueError(
+                f"model.init_args.agents={self.hparams.agents} takes "
+                f"{AGENT_STATES[self.hparams.agents]}-D states but the data's are {state_dim}-D; "
+                f"set model.init_args.agents: {kind}"
+            )
         context = getattr(dm, "context", None)
-        if context is not None and context.numel() != self.hparams.context_dim:
+        dim = context.numel() if context is not None else getattr(dm, "context_dim", None)
+        if dim is not None and dim != self.hparams.context_dim:
             raise ValueError(
                 f"model.init_args.context_dim={self.hparams.context_dim} but the data's context has "
-                f"{context.numel()} entries (lane markings); set model.init_args.context_dim: {context.numel()}"
+                f"{dim} entries (lane markings, or the weather); set model.init_args.context_dim: {dim}"
             )
 
     def adopt_action_statistics(self, datamodule) -> None:
@@ -437,10 +472,14 @@ class LatentMultiAgentAIRL(pl.LightningModule):
         m = mask[:, None, :].expand_as(values).to(values)
         return (values * m).sum() / m.sum().clamp(min=1)
 
-    @staticmethod
-    def position_error(states: torch.Tensor, expert: torch.Tensor) -> torch.Tensor:
-        """Euclidean position error ``[B, T, N]`` in metres."""
-        return (states[..., :2] - expert[..., :2]).norm(dim=-1)
+    @property
+    def aircraft(self) -> bool:
+        return self.hparams.agents == "aircraft"
+
+    def position_error(self, states: torch.Tensor, expert: torch.Tensor) -> torch.Tensor:
+        """Euclidean position error ``[..., T, N]`` in metres (x, y; and z for aircraft)."""
+        p = 3 if self.aircraft else 2
+        return (states[..., :p] - expert[..., :p]).norm(dim=-1)
 
     # ---- Algorithm 1 --------------------------------------------------------------------------
     def generate(self, batch: dict) -> dict:
@@ -714,8 +753,11 @@ class LatentMultiAgentAIRL(pl.LightningModule):
         ego = batch["train"]
         error = self.position_error(rollouts, batch["state"].unsqueeze(0))  # [K, B, T, N]
         ade = error.mean(2).min(0).values[ego]
-        fde = error[:, :, -1].min(0).values[ego]
-        return {"ade": ade, "fde": fde, **self.emergent(rollouts, batch)}
+        # aircraft: FDE on takeoffs only (landings all end on the runway, section 6.3)
+        final = ego & batch["takeoff"] if self.aircraft else ego
+        fde = error[:, :, -1].min(0).values[final]
+        emergent = self.emergent_aircraft if self.aircraft else self.emergent
+        return {"ade": ade, "fde": fde, **emergent(rollouts, batch)}
 
     @torch.no_grad()
     def emergent(self, states: torch.Tensor, batch: dict) -> dict[str, torch.Tensor]:
@@ -749,6 +791,38 @@ class LatentMultiAgentAIRL(pl.LightningModule):
             share = changed.float().mean(0)[through[0]]
             stats["lane_change_modes"] = ((share > 0) & (share < 1)).float()
         return stats
+
+    @torch.no_grad()
+    def emergent_aircraft(self, states: torch.Tensor, batch: dict) -> dict[str, torch.Tensor]:
+        """Emergent statistics of aircraft trajectories ``states [K, B, T, N, 6]`` among the expert
+        others (section 6.3): speed min / max (3-D, m/s), bad final state (below
+        ``BAD_ALTITUDE`` m farther than ``BAD_DISTANCE`` m from the airport: going to zero
+        altitude far from it) and the distance (3-D, m) to the nearest other alive aircraft at
+        every step."""
+        ego = batch["train"]
+        k = states.shape[0]
+        expert = batch["state"].unsqueeze(0).expand_as(states)
+        combined = torch.where(ego[None, :, None, :, None], states, expert)
+        speed = combined[..., 3:].norm(dim=-1)  # [K, B, T, N]
+        ego_k = ego.unsqueeze(0).expand(k, -1, -1)
+        final = combined[:, :, -1]
+        bad = (final[..., 2] < BAD_ALTITUDE) & (final[..., :2].norm(dim=-1) > BAD_DISTANCE)
+        alive = batch["alive"].unsqueeze(0).expand(k, -1, -1, -1)
+        position = torch.where(
+            alive[..., None], combined[..., :3], torch.zeros_like(combined[..., :3])
+        )
+        gap = (position.unsqueeze(-2) - position.unsqueeze(-3)).norm(dim=-1)  # [K, B, T, N, N]
+        others = alive.unsqueeze(-2) & ~torch.eye(
+            gap.shape[-1], dtype=torch.bool, device=gap.device
+        )
+        nearest = gap.masked_fill(~others, float("inf")).min(-1).values  # [K, B, T, N]
+        ego_t = (ego[None, :, None, :] & alive).expand_as(nearest)
+        return {
+            "speed_min": speed.min(2).values[ego_k],
+            "speed_max": speed.max(2).values[ego_k],
+            "bad_final": bad[ego_k].float(),
+            "separation": nearest[ego_t & torch.isfinite(nearest)],
+        }
 
     @staticmethod
     def lane_changes(states: torch.Tensor, batch: dict) -> tuple[torch.Tensor, torch.Tensor]:
@@ -792,14 +866,29 @@ class LatentMultiAgentAIRL(pl.LightningModule):
         rollouts = self.sample_rollouts(batch, self.hparams.eval_samples)
         for key, value in self.rollout_statistics(rollouts, batch).items():
             self._test["model"].setdefault(key, []).append(value.cpu())
-        expert_stats = self.emergent(batch["state"].unsqueeze(0), batch)
+        emergent = self.emergent_aircraft if self.aircraft else self.emergent
+        expert_stats = emergent(batch["state"].unsqueeze(0), batch)
         for key, value in expert_stats.items():
             self._test["expert"].setdefault(key, []).append(value.cpu())
+        ego = batch["train"]
+        own = None
         if self.latent:  # the expert's own z: how much of the trajectory does z carry?
             q = self.infer(batch)
             own = self.rollout(batch, self.posterior_latent(batch, q), sample=False)[0]
-            error = self.position_error(own, batch["state"]).mean(1)[batch["train"]]
+            error = self.position_error(own, batch["state"]).mean(1)[ego]
             self._test["model"].setdefault("ade_posterior", []).append(error.cpu())
+            self._test["z"].append(q.loc[ego].cpu())
+        # the data's side of the style measurement, whatever the model: the true styles
+        self._test["style"].append(batch["style"][ego].cpu())
+        if not self.aircraft:
+            self._test_vehicles(batch, own, expert_stats)
+
+    def _test_vehicles(self, batch: dict, own, expert_stats: dict) -> None:
+        """The highway-only test measurements: lane changes from the expert's own z, the
+        references of style_r2 (what the recorded trajectory shows, and its first state), the
+        reward's lane and leader contrasts, and the scene for Figures 3 and 5."""
+        ego = batch["train"]
+        if own is not None:
             # does the policy act on what z knows? the lane changes of the rollouts from the
             # expert's own z, among the drivers who changed lanes (same agents, same order)
             changed, through = self.lane_changes(own.unsqueeze(0), batch)
@@ -807,11 +896,6 @@ class LatentMultiAgentAIRL(pl.LightningModule):
             recall = changed[expert_stats["lane_change"] > 0]
             self._test["model"].setdefault("lane_change_posterior", []).append(changed.cpu())
             self._test["model"].setdefault("lane_change_recall", []).append(recall.cpu())
-            self._test["z"].append(q.loc[batch["train"]].cpu())
-        # the data's side of the style measurement, whatever the model: the true styles, and the
-        # references of style_r2 (what the recorded trajectory shows, and its first state)
-        ego = batch["train"]
-        self._test["style"].append(batch["style"][ego].cpu())
         self._test["lane_change"].append(batch["lane_change"][ego].cpu())
         self._test["trajectory"].append(
             trajectory_features(batch["state"], batch["alive"])[ego].cpu()
@@ -848,6 +932,7 @@ class LatentMultiAgentAIRL(pl.LightningModule):
             "lane_change_modes": "lane_change_both_modes",
             "lane_change_posterior": "lane_change_rate_posterior",
             "lane_change_recall": "lane_change_recall_posterior",
+            "separation": "separation_mean",
         }
         for source, prefix in (("model", "test/"), ("expert", "test/expert_")):
             for key, values in self._test[source].items():
@@ -869,9 +954,11 @@ class LatentMultiAgentAIRL(pl.LightningModule):
                     for name, value in zip(names, r2):
                         metrics[f"test/style_r2{suffix}_{name}"] = float(value)
             # does z tell a lane-changing driver from a lane keeper? (the paper's Figure 3 reading)
-            lane_change = torch.cat(self._test["lane_change"])
+            lane_change = (
+                torch.cat(self._test["lane_change"]) if self._test["lane_change"] else None
+            )
             for source, suffix in (("z", ""), ("initial", "_initial")):
-                if self._test[source]:
+                if self._test[source] and lane_change is not None:
                     auc = linear_auc(torch.cat(self._test[source]), lane_change)
                     metrics[f"test/lane_change_auc{suffix}"] = float(auc)
         for key in ("lane_contrast", "leader_contrast"):

@@ -172,3 +172,63 @@ def test_a_tracks_folder_without_files_is_named():
     dm = AircraftDataModule(tracks_dir="/nonexistent/tracks")
     with pytest.raises(AircraftFormatError, match="/nonexistent/tracks"):
         dm.prepare_data()
+
+
+def test_the_aircraft_variant_trains_and_reports_section_6_3s_metrics(tmp_path):
+    from lightning_modules.latent_ma_airl import LatentMultiAgentAIRL
+
+    dm = AircraftDataModule(
+        recordings=3,
+        duration=600.0,
+        departure_rate=40.0,
+        arrival_rate=40.0,
+        steps=6,
+        frame_step=10,
+        scene_stride=6,
+        cache_dir=str(tmp_path),
+    )
+    dm.prepare_data()
+    dm.setup("fit")
+    torch.manual_seed(0)
+    model = LatentMultiAgentAIRL(latent_dim=2, hidden=16, agents="aircraft", neighbours=3)
+    model.adopt_action_statistics(dm)
+    assert model.action_std.shape == (6,) and model.policy_std.shape == (6,)
+    batch = next(iter(b for b in dm.train_dataloader() if b["train"].any()))
+    optimizers = model.configure_optimizers()
+    first = model.update(batch, optimizers)
+    assert torch.isfinite(first["loss_g"]) and torch.isfinite(first["loss_d"])
+    rollouts = model.sample_rollouts(batch, 2)
+    assert rollouts.shape == (2, *batch["state"].shape)
+    stats = model.rollout_statistics(rollouts, batch)
+    # FDE on takeoffs only; ADE on every trained aircraft
+    assert len(stats["fde"]) == int((batch["train"] & batch["takeoff"]).sum())
+    assert len(stats["ade"]) == int(batch["train"].sum())
+    assert (stats["separation"] > 0).all()
+    # the expert's own tracks: no aircraft at zero altitude far from the airport, all flying
+    expert = model.emergent_aircraft(batch["state"].unsqueeze(0), batch)
+    assert expert["bad_final"].sum() == 0 and (expert["speed_min"] > 50.0).all()
+
+
+def test_a_bad_final_state_is_zero_altitude_far_from_the_airport():
+    from lightning_modules.latent_ma_airl import LatentMultiAgentAIRL
+
+    model = LatentMultiAgentAIRL(latent_dim=0, hidden=8, agents="aircraft")
+    state = torch.zeros(1, 2, 3, 6)
+    state[0, :, 0, :3] = torch.tensor([20_000.0, 0.0, 10.0])  # low, 20 km out: bad
+    state[0, :, 1, :3] = torch.tensor([500.0, 300.0, 10.0])  # low on the runway: a landing
+    state[0, :, 2, :3] = torch.tensor([20_000.0, 5_000.0, 1_500.0])  # high, far: fine
+    state[0, :, :, 3] = 100.0
+    batch = {
+        "state": state,
+        "alive": torch.ones(1, 2, 3, dtype=torch.bool),
+        "train": torch.ones(1, 3, dtype=torch.bool),
+    }
+    stats = model.emergent_aircraft(state.unsqueeze(0), batch)
+    assert stats["bad_final"].tolist() == [1.0, 0.0, 0.0]
+    # nearest other aircraft: 0 and 1 are 19.5 km apart, 2 is 5 km from 0 (and 1.5 km up)
+    d01 = math.hypot(19_500.0, 300.0)
+    d02 = math.hypot(5_000.0, 1_490.0)
+    d12 = math.hypot(19_500.0, 4_700.0, 1_490.0)
+    expected = [min(d01, d02), min(d01, d12), min(d02, d12)] * 2
+    np.testing.assert_allclose(stats["separation"].numpy(), expected, rtol=1e-5)
+    np.testing.assert_allclose(stats["speed_max"].numpy(), 100.0)

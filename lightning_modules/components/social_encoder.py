@@ -9,7 +9,10 @@ For agent i among the alive agents j (mask m^j = 1 for an agent that is not in t
     h_c^i     = g_c(s^i, c)                              (context embedding, c = lane markings)
 
 with f(s^i, s^j) = (l^j - l^i, v^j - v^i) and, as the paper found useful for vehicles with extent
-(section 6.2), the gaps between the two bounding boxes' edges. The output is [h_s^i, h_c^i].
+(section 6.2), the gaps between the two bounding boxes' edges (``relative="vehicles"``, states
+(x, y, vx, vy)); for aircraft (``relative="airport"``, states (x, y, z, vx, vy, vz) in metres of
+the airport) f(s^i, s^j) = (l^j - l_airport, v^j), section 4.3's aircraft case, and the context
+is the weather. The output is [h_s^i, h_c^i].
 Everything is batched over leading dimensions (batch, time) and over agents.
 
 Neighbourhood: with ``neighbours=None`` every alive j != i is attended to (the paper), O(N^2)
@@ -33,6 +36,13 @@ from torch import nn
 from lightning_modules.components.mlp import mlp
 
 STATE_SCALE = torch.tensor([100.0, 4.0, 10.0, 1.0])  # x, y (m), vx, vy (m/s) -> order 1
+# x, y, z (m of the airport), vx, vy, vz (m/s) -> order 1
+AIRCRAFT_STATE_SCALE = torch.tensor([10_000.0, 10_000.0, 1_000.0, 100.0, 100.0, 10.0])
+#: per relative-feature kind: (state scale, position components, context scale)
+AGENT_KINDS = {
+    "vehicles": (STATE_SCALE, 2, 4.0),  # context: lane markings (m)
+    "airport": (AIRCRAFT_STATE_SCALE, 3, 10.0),  # context: wind (m/s), visibility (km)
+}
 
 
 def pair_features(d: torch.Tensor, half_i: torch.Tensor, half_j: torch.Tensor) -> torch.Tensor:
@@ -65,25 +75,36 @@ def relative_features(
 class SocialEncoder(nn.Module):
     """``forward(ego, others, alive, ego_size, others_size, context) -> [..., N, 2 * hidden]``.
 
-    ``ego``, ``others [..., N, 4]``; ``alive [..., N]``; sizes ``[..., N, 2]`` (length, width);
-    ``context [..., L]`` with ego's leading dimensions (or 1 where it is the same for all)."""
+    ``ego``, ``others [..., N, S]``; ``alive [..., N]``; sizes ``[..., N, 2]`` (length, width;
+    unused for aircraft); ``context [..., L]`` with ego's leading dimensions (or 1 where it is the
+    same for all). ``relative``: ``vehicles`` (S = 4, pairwise features) or ``airport`` (S = 6,
+    airport-relative features)."""
 
     def __init__(
         self,
         context_dim: int,
-        state_dim: int = 4,
+        state_dim: int | None = None,
         hidden: int = 64,
         layers: Sequence[int] = (64,),
         neighbours: int | None = None,
         radius: float | None = None,
         recompute: bool = False,
+        relative: str = "vehicles",
     ) -> None:
         super().__init__()
+        if relative not in AGENT_KINDS:
+            raise ValueError(f"relative must be one of {', '.join(AGENT_KINDS)}, got {relative!r}")
+        scale, self.position_dims, self.context_scale = AGENT_KINDS[relative]
+        state_dim = state_dim or len(scale)
+        if state_dim != len(scale):
+            raise ValueError(f"relative={relative!r} takes {len(scale)}-D states, got {state_dim}")
+        self.register_buffer("state_scale", scale.clone(), persistent=False)
+        self.relative_kind = relative
         if neighbours is not None and neighbours < 1:
             raise ValueError(f"neighbours must be >= 1 (None: every agent), got {neighbours}")
         if radius is not None and radius <= 0:
             raise ValueError(f"radius must be > 0 metres (None: no limit), got {radius}")
-        rel_dim = 2 * state_dim
+        rel_dim = 2 * state_dim if relative == "vehicles" else state_dim
         self.embed_state = mlp(state_dim, layers, hidden)  # e_s
         self.relative = mlp(hidden + rel_dim, layers, hidden)  # g_h
         self.weight_logits = mlp(rel_dim, layers, 1)  # g_w
@@ -110,7 +131,7 @@ class SocialEncoder(nn.Module):
         others_size: torch.Tensor,
         context: torch.Tensor,
     ) -> torch.Tensor:
-        scale = STATE_SCALE.to(ego)
+        scale = self.state_scale.to(ego)
         alive_f = alive.unsqueeze(-1)
         # null states never reach a layer
         ego_n = torch.where(alive_f, ego, torch.zeros_like(ego)) / scale
@@ -124,7 +145,7 @@ class SocialEncoder(nn.Module):
         else:
             social = self._social_nearest(ego_z, others_z, ego_size, others_size, valid, scale)
         ctx = context.unsqueeze(-2).expand(*ego_n.shape[:-1], -1)
-        h_context = self.context(torch.cat([ego_n, ctx / scale[1]], -1))
+        h_context = self.context(torch.cat([ego_n, ctx / self.context_scale], -1))
         return torch.cat([social, h_context], -1)
 
     def _attend(
@@ -155,7 +176,10 @@ class SocialEncoder(nn.Module):
         return (weights.unsqueeze(-1) * h_pair).sum(dim=-2)  # [..., i, H]
 
     def _social_dense(self, ego, others, ego_size, others_size, valid, scale) -> torch.Tensor:
-        rel = relative_features(ego, others, ego_size, others_size)  # [..., i, j, 8]
+        if self.relative_kind == "airport":  # f = (l^j - l_airport, v^j): the same for every i
+            rel = (others / scale).unsqueeze(-3).expand(*valid.shape, others.shape[-1])
+        else:
+            rel = relative_features(ego, others, ego_size, others_size)  # [..., i, j, 8]
         return self._attend(self.embed_state(others / scale), rel, valid)
 
     def _social_nearest(self, ego, others, ego_size, others_size, valid, scale) -> torch.Tensor:
@@ -163,7 +187,8 @@ class SocialEncoder(nn.Module):
         # choosing the neighbours is not differentiated: no [..., N, N] graph is kept
         with torch.no_grad():
             # [..., i, j]
-            distance = (others[..., :2].unsqueeze(-3) - ego[..., :2].unsqueeze(-2)).norm(dim=-1)
+            p = self.position_dims
+            distance = (others[..., :p].unsqueeze(-3) - ego[..., :p].unsqueeze(-2)).norm(dim=-1)
             candidates = valid if self.radius is None else valid & (distance <= self.radius)
             nearest = (
                 distance.masked_fill(~candidates, float("inf"))
@@ -171,6 +196,9 @@ class SocialEncoder(nn.Module):
                 .indices
             )
             chosen = candidates.gather(-1, nearest)  # [..., i, k]
+        if self.relative_kind == "airport":
+            rel = gather_candidates(others / scale, nearest)  # [..., i, k, 6]
+            return self._attend(self.embed_state(others / scale), rel, chosen, nearest)
         picked = gather_candidates(others, nearest)
         picked_size = gather_candidates(others_size.expand(*others.shape[:-1], 2), nearest)
         half_i = (ego_size.expand(*ego.shape[:-1], 2) / 2).unsqueeze(-2)
