@@ -19,6 +19,8 @@ BEFORE = {
     "maairl/stabilised.yaml": ["maairl/w_latent.yaml"],
     "maairl/highd_density.yaml": ["maairl/w_latent.yaml"],
     "maairl/oracle_latent.yaml": ["maairl/w_latent.yaml"],
+    "maairl/oracle_manoeuvre.yaml": ["maairl/w_latent.yaml"],
+    "maairl/aircraft.yaml": ["maairl/w_latent.yaml"],
     "ocssm/ours.yaml": ["ocssm/ssm.yaml"],
     "ocssm/op3.yaml": ["ocssm/ssm.yaml"],
     "ocssm/paper_scale.yaml": ["ocssm/ssm.yaml", "ocssm/ours.yaml"],
