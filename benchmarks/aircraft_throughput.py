@@ -63,9 +63,13 @@ def main() -> None:
         full.append(rate)
         raw.append(raw_stepping(settings, seed=k + 1))
     full_rate, raw_rate = statistics.median(full), statistics.median(raw)
-    print(f"traffic: {args.rate:.0f} departures + {args.rate:.0f} arrivals per hour, about {alive:.1f} aircraft alive")
+    print(
+        f"traffic: {args.rate:.0f} departures + {args.rate:.0f} arrivals per hour, about {alive:.1f} aircraft alive"
+    )
     print(f"raw BlueSky stepping: {raw_rate:,.0f} aircraft-steps/s (median of {args.repeats})")
-    print(f"full generator:       {full_rate:,.0f} aircraft-steps/s (pilots, births, deaths, recording, tables)")
+    print(
+        f"full generator:       {full_rate:,.0f} aircraft-steps/s (pilots, births, deaths, recording, tables)"
+    )
     print(f"ratio full/raw = {full_rate / raw_rate:.2f}")
 
 
