@@ -797,8 +797,9 @@ class LatentMultiAgentAIRL(pl.LightningModule):
         """Emergent statistics of aircraft trajectories ``states [K, B, T, N, 6]`` among the expert
         others (section 6.3): speed min / max (3-D, m/s), bad final state (below
         ``BAD_ALTITUDE`` m farther than ``BAD_DISTANCE`` m from the airport: going to zero
-        altitude far from it) and the distance (3-D, m) to the nearest other alive aircraft at
-        every step."""
+        altitude far from it), and at every step the distance (3-D, m) to the nearest other alive
+        aircraft (``separation``) and the mean distance to all of them (``inter_agent``: Table 1's
+        "avg. inter-agent dist.")."""
         ego = batch["train"]
         k = states.shape[0]
         expert = batch["state"].unsqueeze(0).expand_as(states)
@@ -816,12 +817,15 @@ class LatentMultiAgentAIRL(pl.LightningModule):
             gap.shape[-1], dtype=torch.bool, device=gap.device
         )
         nearest = gap.masked_fill(~others, float("inf")).min(-1).values  # [K, B, T, N]
+        count = others.sum(-1)
+        mean_gap = (gap * others).sum(-1) / count.clamp(min=1)
         ego_t = (ego[None, :, None, :] & alive).expand_as(nearest)
         return {
             "speed_min": speed.min(2).values[ego_k],
             "speed_max": speed.max(2).values[ego_k],
             "bad_final": bad[ego_k].float(),
             "separation": nearest[ego_t & torch.isfinite(nearest)],
+            "inter_agent": mean_gap[ego_t & (count > 0)],
         }
 
     @staticmethod
@@ -847,7 +851,10 @@ class LatentMultiAgentAIRL(pl.LightningModule):
         b = int(batch["train"].sum())
         self.log_dict({f"val/{k}": v for k, v in out.items()}, on_epoch=True, batch_size=b)
         self.log("val/ade_min", stats["ade"].mean(), on_epoch=True, batch_size=b, prog_bar=True)
-        self.log("val/fde_min", stats["fde"].mean(), on_epoch=True, batch_size=b)
+        if stats["fde"].numel():  # aircraft: a batch may hold no takeoff
+            self.log(
+                "val/fde_min", stats["fde"].mean(), on_epoch=True, batch_size=stats["fde"].numel()
+            )
 
     def on_test_epoch_start(self) -> None:
         self._test = {
@@ -933,6 +940,7 @@ class LatentMultiAgentAIRL(pl.LightningModule):
             "lane_change_posterior": "lane_change_rate_posterior",
             "lane_change_recall": "lane_change_recall_posterior",
             "separation": "separation_mean",
+            "inter_agent": "inter_agent_distance_mean",
         }
         for source, prefix in (("model", "test/"), ("expert", "test/expert_")):
             for key, values in self._test[source].items():

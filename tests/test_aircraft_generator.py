@@ -231,4 +231,6 @@ def test_a_bad_final_state_is_zero_altitude_far_from_the_airport():
     d12 = math.hypot(19_500.0, 4_700.0, 1_490.0)
     expected = [min(d01, d02), min(d01, d12), min(d02, d12)] * 2
     np.testing.assert_allclose(stats["separation"].numpy(), expected, rtol=1e-5)
+    mean = [(d01 + d02) / 2, (d01 + d12) / 2, (d02 + d12) / 2] * 2
+    np.testing.assert_allclose(stats["inter_agent"].numpy(), mean, rtol=1e-5)
     np.testing.assert_allclose(stats["speed_max"].numpy(), 100.0)

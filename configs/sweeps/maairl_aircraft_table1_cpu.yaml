@@ -18,9 +18,11 @@ metrics:
   - test/speed_min
   - test/speed_max
   - test/bad_final_rate
+  - test/inter_agent_distance_mean
   - test/separation_mean
   - test/expert_speed_min
   - test/expert_speed_max
+  - test/expert_inter_agent_distance_mean
   - test/expert_separation_mean
   - test/style_r2_climb_rate
   - test/style_r2_turn_point

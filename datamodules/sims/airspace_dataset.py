@@ -18,7 +18,7 @@ from datamodules.sims.terminal_airspace import (
     simulate_airspace,
 )
 
-GENERATOR_VERSION = 1  # bump when the simulation or the conversion changes what is written
+GENERATOR_VERSION = 2  # bump when the simulation or the conversion changes what is written
 
 
 def generation_settings(settings: AirspaceSettings, seed: int) -> dict:

@@ -51,6 +51,11 @@ EARTH_RADIUS = 6_371_000.0  # m
 KNOT = 0.514444  # m/s
 FOOT = 0.3048  # m
 TRACK_COLUMNS = ("frame", "id", "x", "y", "z", "vx", "vy", "vz")
+#: an arrival has landed below this height (m) within this distance (m) of its threshold (or past
+#: 1.5 km before it): BlueSky's autopilot levels off some 15 m above the field instead of touching
+#: down, so a lower bound circled the runway
+TOUCHDOWN_HEIGHT = 30.0
+TOUCHDOWN_RADIUS = 3_000.0
 
 
 @dataclass(frozen=True)
@@ -447,7 +452,8 @@ class TerminalAirspace:
                 along = (x[k] - rx) * math.sin(math.radians(hdg)) + (y[k] - ry) * math.cos(
                     math.radians(hdg)
                 )
-                if height[k] < 15.0 and along > -1_500.0:
+                near = math.hypot(x[k] - rx, y[k] - ry) < TOUCHDOWN_RADIUS
+                if height[k] < TOUCHDOWN_HEIGHT and (near or along > -1_500.0):
                     reason = "landed"
                 elif along > 3_000.0:
                     reason = "overshoot"
