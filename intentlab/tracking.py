@@ -277,6 +277,15 @@ class RunRecorder(pl.Callback):
         fingerprint = getattr(trainer.datamodule, "fingerprint", None)
         if fingerprint:
             tags["data_fingerprint"] = str(fingerprint)
+            before = logger.experiment.get_run(logger.run_id).data.tags.get("data_fingerprint")
+            if stage == "fit" and before and before != str(fingerprint):
+                # a resumed fit whose data changed (other settings, a new generator version)
+                raise RuntimeError(
+                    f"MLflow run {logger.run_id} was trained on data {before}, but the data are now "
+                    f"{fingerprint}: resuming would continue its checkpoint on other data. Start a "
+                    "new run instead (without --ckpt_path last; for a sweep child, remove its "
+                    "folder under checkpoints/ and its MLflow run)"
+                )
         for key, value in tags.items():
             logger.experiment.set_tag(logger.run_id, key, value)
 

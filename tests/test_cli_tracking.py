@@ -108,6 +108,11 @@ def test_killed_fit_resumes_the_same_mlflow_run_with_one_value_per_step(workdir)
     assert first.returncode == -signal.SIGKILL, first.stderr[-2000:]
     c, run = only_run(workdir)
     assert run.info.status == "RUNNING"  # killed: nobody could close it
+    # resuming on other data (another generation seed: another fingerprint) is refused
+    other = run_cli(
+        [*args, "--ckpt_path", "last", "--data.init_args.seed", "7"], workdir, check=False
+    )
+    assert other.returncode != 0 and "was trained on data" in other.stderr, other.stderr[-2000:]
     run_cli([*args, "--ckpt_path", "last"], workdir)
     c, resumed = only_run(workdir)  # still exactly one run
     assert resumed.info.run_id == run.info.run_id and resumed.info.status == "FINISHED"
