@@ -28,7 +28,6 @@ import lightning.pytorch as pl
 import numpy as np
 import torch
 from jsonargparse.typing import PositiveInt
-from torch.utils.data import DataLoader
 
 from datamodules.formats.aircraft_tracks import (
     STYLE_COLUMNS,
@@ -39,12 +38,7 @@ from datamodules.formats.aircraft_tracks import (
 from datamodules.formats.file_set_cache import FileSetCache
 from datamodules.sims.airspace_dataset import generation_settings, write_airspace_recordings
 from datamodules.sims.terminal_airspace import AirspaceSettings
-from datamodules.traffic import (
-    SimilarSizeBatchSampler,
-    _SceneList,
-    action_statistics,
-    held_out_split,
-)
+from datamodules.traffic import SceneLoaders, action_statistics, held_out_split
 from datamodules.traffic_scenes import ALIVE, NULL_VALUE, PRENATAL, ontology_of
 
 STATE_FIELDS = ("x", "y", "z", "vx", "vy", "vz")
@@ -158,7 +152,7 @@ def collate_aircraft(scenes: list[AircraftScene]) -> dict[str, torch.Tensor]:
     }
 
 
-class AircraftDataModule(pl.LightningDataModule):
+class AircraftDataModule(SceneLoaders, pl.LightningDataModule):
     """Aircraft scenes around one airport, generated in BlueSky or read from track files.
 
     Args:
@@ -271,18 +265,5 @@ class AircraftDataModule(pl.LightningDataModule):
             self.scenes[name] = scenes
         self.action_mean, self.action_std = action_statistics(self.scenes["train"])
 
-    def _loader(self, split: str, shuffle: bool) -> DataLoader:
-        scenes = self.scenes[split]
-        sampler = SimilarSizeBatchSampler(
-            [s.num_agents for s in scenes], self.hparams.batch_size, shuffle, self.hparams.seed
-        )
-        return DataLoader(_SceneList(scenes), batch_sampler=sampler, collate_fn=collate_aircraft)
-
-    def train_dataloader(self) -> DataLoader:
-        return self._loader("train", shuffle=True)
-
-    def val_dataloader(self) -> DataLoader:
-        return self._loader("val", shuffle=False)
-
-    def test_dataloader(self) -> DataLoader:
-        return self._loader("test", shuffle=False)
+    def collate(self, scenes: list[AircraftScene]) -> dict[str, torch.Tensor]:
+        return collate_aircraft(scenes)

@@ -135,7 +135,29 @@ class _SceneList(torch.utils.data.Dataset):
         return self.scenes[i]
 
 
-class TrafficDataModule(pl.LightningDataModule):
+class SceneLoaders:
+    """The train / val / test loaders of a DataModule holding ``self.scenes[split]`` (objects with
+    ``num_agents``), batched by agent count (:class:`SimilarSizeBatchSampler`) and padded by its
+    ``collate(scenes)``; ``hparams`` give ``batch_size`` and ``seed``."""
+
+    def _loader(self, split: str, shuffle: bool) -> DataLoader:
+        scenes = self.scenes[split]
+        sampler = SimilarSizeBatchSampler(
+            [s.num_agents for s in scenes], self.hparams.batch_size, shuffle, self.hparams.seed
+        )
+        return DataLoader(_SceneList(scenes), batch_sampler=sampler, collate_fn=self.collate)
+
+    def train_dataloader(self) -> DataLoader:
+        return self._loader("train", shuffle=True)
+
+    def val_dataloader(self) -> DataLoader:
+        return self._loader("val", shuffle=False)
+
+    def test_dataloader(self) -> DataLoader:
+        return self._loader("test", shuffle=False)
+
+
+class TrafficDataModule(SceneLoaders, pl.LightningDataModule):
     """Highway scenes, generated or read from HighD.
 
     Args:
@@ -293,22 +315,5 @@ class TrafficDataModule(pl.LightningDataModule):
         std = torch.from_numpy(styles.std(axis=0)).float().clamp(min=1e-6)
         return torch.from_numpy(styles.mean(axis=0)).float(), std
 
-    def _loader(self, split: str, shuffle: bool) -> DataLoader:
-        scenes = self.scenes[split]
-        sampler = SimilarSizeBatchSampler(
-            [s.num_agents for s in scenes], self.hparams.batch_size, shuffle, self.hparams.seed
-        )
-        return DataLoader(
-            _SceneList(scenes),
-            batch_sampler=sampler,
-            collate_fn=lambda batch: collate_scenes(batch, self.context),
-        )
-
-    def train_dataloader(self) -> DataLoader:
-        return self._loader("train", shuffle=True)
-
-    def val_dataloader(self) -> DataLoader:
-        return self._loader("val", shuffle=False)
-
-    def test_dataloader(self) -> DataLoader:
-        return self._loader("test", shuffle=False)
+    def collate(self, scenes: list[Scene]) -> dict[str, torch.Tensor]:
+        return collate_scenes(scenes, self.context)
