@@ -19,7 +19,7 @@ from datamodules.sims.airspace_dataset import recording_tables
 from datamodules.sims.terminal_airspace import (
     AirspaceSettings,
     TerminalAirspace,
-    _quiet,
+    quiet_bluesky,
     simulate_airspace,
 )
 
@@ -41,7 +41,7 @@ def raw_stepping(settings: AirspaceSettings, seed: int) -> float:
         sim.step()
     bs, aircraft_steps = sim.bs, 0
     t0 = time.perf_counter()
-    with _quiet():
+    with quiet_bluesky():
         for _ in range(int(settings.duration * settings.frame_rate)):
             bs.sim.step()
             aircraft_steps += bs.traf.ntraf

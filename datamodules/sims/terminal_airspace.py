@@ -154,7 +154,7 @@ class AirspaceRecording:
     alive_per_frame: np.ndarray
 
 
-def _quiet():
+def quiet_bluesky():
     """BlueSky prints to stdout; keep it out of the progress bar and the logs."""
     return contextlib.redirect_stdout(io.StringIO())
 
@@ -199,7 +199,7 @@ def bluesky():
             shutil.copytree(shared, workdir / "cache")
         else:
             (workdir / "cache").mkdir()
-        with _quiet():
+        with quiet_bluesky():
             bs.init(mode="sim", detached=True, workdir=str(workdir))
         if not shared.is_dir() and any((workdir / "cache").iterdir()):
             shared.parent.mkdir(parents=True, exist_ok=True)
@@ -231,7 +231,7 @@ class TerminalAirspace:
         self.settings = settings
         self.rng = np.random.default_rng(seed)
         self.bs = bs = bluesky()
-        with _quiet():
+        with quiet_bluesky():
             bs.sim.reset()
             bs.stack.stack(f"DT {1.0 / settings.frame_rate}")
             bs.stack.process()
@@ -291,7 +291,7 @@ class TerminalAirspace:
             self.wind_from = float((self.wind_from + self.rng.normal(0, 30.0)) % 360.0)
         visibility = float(self.rng.uniform(*s.visibility))
         self.weather.append((self.time, self.wind_speed, self.wind_from, visibility))
-        with _quiet():
+        with quiet_bluesky():
             self.bs.traf.wind.clear()  # one point: a uniform field
             self.bs.stack.stack(
                 f"WIND {self.lat0} {self.lon0} {self.wind_from:.1f} {self.wind_speed / KNOT:.2f}"
@@ -323,7 +323,7 @@ class TerminalAirspace:
         self.next_id += 1
         kind = str(self.rng.choice(self.settings.aircraft_types))
         lat, lon = self.geographic(x, y)
-        with _quiet():
+        with quiet_bluesky():
             self.bs.traf.cre(f"AC{ident}", kind, lat, lon, hdg, alt, cas)
         self.flights[ident] = FlightRecord(ident, operation, kind, runway, route, self._style())
         self.pilot[ident] = {"phase": "initial", "next_command": self.time}
@@ -430,7 +430,7 @@ class TerminalAirspace:
                 self._fly_arrival(
                     ident, float(x[k]), float(y[k]), float(traf.alt[k]), float(traf.gs[k]), flight
                 )
-        with _quiet():
+        with quiet_bluesky():
             self.bs.stack.process()
 
     # ---- deaths ---------------------------------------------------------------------------------
@@ -460,7 +460,7 @@ class TerminalAirspace:
             if reason:
                 flight.ended = reason
                 gone.append(k)
-        with _quiet():
+        with quiet_bluesky():
             for k in reversed(gone):  # deleting shifts the later indices
                 ident = int(traf.id[k][2:])
                 traf.delete(k)
@@ -472,7 +472,7 @@ class TerminalAirspace:
         hour = int(self.time // 3600.0)
         self.births()
         self.pilots()
-        with _quiet():
+        with quiet_bluesky():
             self.bs.sim.step()
         self.time += 1.0 / self.settings.frame_rate
         self.deaths()
