@@ -19,6 +19,7 @@ from datamodules.sims.airspace_dataset import recording_tables
 from datamodules.sims.terminal_airspace import (
     AirspaceSettings,
     TerminalAirspace,
+    bluesky,
     quiet_bluesky,
     simulate_airspace,
 )
@@ -57,6 +58,7 @@ def main() -> None:
     settings = AirspaceSettings(
         duration=args.duration, departure_rate=args.rate, arrival_rate=args.rate
     )
+    bluesky()  # its start (about 6 s) is not part of either rate
     full, raw, alive = [], [], 0.0
     for k in range(args.repeats):
         rate, alive = full_generation(settings, seed=k + 1)
