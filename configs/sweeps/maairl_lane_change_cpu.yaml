@@ -3,7 +3,7 @@
 # model two ways, both 30 epochs: Algorithm 1 throughout, and 405 iterations (15 epochs) of the
 # warm start (bc_warmup_steps: the trajectory ELBO of eq. 9, teacher-forced) before 15 epochs of
 # Algorithm 1. The oracle diagnostics behind it are in docs/results/maairl_traffic.md.
-# Takes about 35 min alone on 2 cores (10 runs of 2.7-5 min, one after another); resumable
+# Takes about 42 min alone on 2 cores (measured: 10 runs of 2.8-5.6 min, one after another); resumable
 # (run it again).
 name: maairl-lane-change-cpu
 base: [configs/maairl/base.yaml, configs/maairl/style_visible.yaml, configs/maairl/w_latent.yaml]
