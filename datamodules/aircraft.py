@@ -38,14 +38,19 @@ from datamodules.formats.aircraft_tracks import (
 from datamodules.formats.file_set_cache import FileSetCache
 from datamodules.sims.airspace_dataset import generation_settings, write_airspace_recordings
 from datamodules.sims.terminal_airspace import AirspaceSettings
-from datamodules.traffic import SceneLoaders, action_statistics, held_out_split
-from datamodules.traffic_scenes import ALIVE, NULL_VALUE, PRENATAL, ontology_of
+from datamodules.traffic import (
+    RecordingSource,
+    SceneLoaders,
+    action_statistics,
+    held_out_split,
+)
+from datamodules.traffic_scenes import ALIVE, NULL_VALUE, PRENATAL, AgentWindow, ontology_of
 
 STATE_FIELDS = ("x", "y", "z", "vx", "vy", "vz")
 
 
 @dataclass
-class AircraftScene:
+class AircraftScene(AgentWindow):
     """One window: ``states [T, N, 6]``, ``ontology [T, N]``, ``train [N]``, ``takeoff [N]``,
     ``style [N, 3]`` (NaN where unknown), ``context [4]`` (weather), ``ids [N]``, ``recording``,
     ``first_frame``."""
@@ -59,14 +64,6 @@ class AircraftScene:
     ids: np.ndarray
     recording: int
     first_frame: int
-
-    @property
-    def alive(self) -> np.ndarray:
-        return self.ontology == ALIVE
-
-    @property
-    def num_agents(self) -> int:
-        return self.states.shape[1]
 
 
 def scenes_from_aircraft(
@@ -152,7 +149,7 @@ def collate_aircraft(scenes: list[AircraftScene]) -> dict[str, torch.Tensor]:
     }
 
 
-class AircraftDataModule(SceneLoaders, pl.LightningDataModule):
+class AircraftDataModule(RecordingSource, SceneLoaders, pl.LightningDataModule):
     """Aircraft scenes around one airport, generated in BlueSky or read from track files.
 
     Args:
@@ -226,23 +223,13 @@ class AircraftDataModule(SceneLoaders, pl.LightningDataModule):
         self.action_mean: torch.Tensor | None = None
         self.action_std: torch.Tensor | None = None
 
-    @property
-    def data_folder(self) -> Path:
-        return Path(self.hparams.tracks_dir) if self.hparams.tracks_dir else self.cache.folder
+    user_folder = "tracks_dir"
+    folder_kind = "aircraft"
 
-    @property
-    def fingerprint(self) -> str:
-        if self.cache is not None:
-            return self.cache.fingerprint
-        return f"aircraft:{self.data_folder.resolve()}"
+    def write_recordings(self, folder: Path) -> None:
+        write_airspace_recordings(self.settings, self.hparams.seed, folder)
 
-    def prepare_data(self) -> None:
-        if self.cache is not None:
-            self.cache.ensure(
-                lambda folder: write_airspace_recordings(self.settings, self.hparams.seed, folder)
-            )
-        else:
-            list_recordings(self.data_folder)  # a wrong folder fails here; setup checks columns
+    list_recordings = staticmethod(list_recordings)
 
     def setup(self, stage: str | None = None) -> None:
         if self.scenes:

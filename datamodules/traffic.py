@@ -135,6 +135,34 @@ class _SceneList(torch.utils.data.Dataset):
         return self.scenes[i]
 
 
+class RecordingSource:
+    """Where a DataModule's recordings come from: the folder the user names in the option
+    ``user_folder`` (e.g. ``highd_dir``), read as it is, or else ``self.cache`` (a
+    :class:`FileSetCache`) that ``write_recordings(folder)`` fills; ``list_recordings(folder)``
+    lists a user's folder and fails, naming it, when it holds none."""
+
+    user_folder: str
+    folder_kind: str  # the fingerprint's prefix for a user's folder
+
+    @property
+    def data_folder(self) -> Path:
+        user = self.hparams[self.user_folder]
+        return Path(user) if user else self.cache.folder
+
+    @property
+    def fingerprint(self) -> str:
+        if self.cache is not None:
+            return self.cache.fingerprint
+        return f"{self.folder_kind}:{self.data_folder.resolve()}"
+
+    def prepare_data(self) -> None:
+        if self.cache is not None:
+            self.cache.ensure(self.write_recordings)
+        else:
+            # a wrong folder fails here; setup checks every file and column
+            self.list_recordings(self.data_folder)
+
+
 class SceneLoaders:
     """The train / val / test loaders of a DataModule holding ``self.scenes[split]`` (objects with
     ``num_agents``), batched by agent count (:class:`SimilarSizeBatchSampler`) and padded by its
@@ -157,7 +185,7 @@ class SceneLoaders:
         return self._loader("test", shuffle=False)
 
 
-class TrafficDataModule(SceneLoaders, pl.LightningDataModule):
+class TrafficDataModule(RecordingSource, SceneLoaders, pl.LightningDataModule):
     """Highway scenes, generated or read from HighD.
 
     Args:
@@ -245,24 +273,13 @@ class TrafficDataModule(SceneLoaders, pl.LightningDataModule):
         )
         self.style_std: torch.Tensor | None = None
 
-    @property
-    def data_folder(self) -> Path:
-        return Path(self.hparams.highd_dir) if self.hparams.highd_dir else self.cache.folder
+    user_folder = "highd_dir"
+    folder_kind = "highd"
 
-    @property
-    def fingerprint(self) -> str:
-        if self.cache is not None:
-            return self.cache.fingerprint
-        return f"highd:{self.data_folder.resolve()}"
+    def write_recordings(self, folder: Path) -> None:
+        write_traffic_recordings(self.settings, self.hparams.seed, folder)
 
-    def prepare_data(self) -> None:
-        if self.cache is not None:
-            self.cache.ensure(
-                lambda folder: write_traffic_recordings(self.settings, self.hparams.seed, folder)
-            )
-        else:
-            # a wrong folder fails here; setup checks every file and column
-            list_recordings(self.data_folder)
+    list_recordings = staticmethod(list_recordings)
 
     def setup(self, stage: str | None = None) -> None:
         if self.scenes:

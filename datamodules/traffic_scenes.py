@@ -30,8 +30,20 @@ NULL_VALUE = (
 STATE_FIELDS = ("x", "y", "vx", "vy")
 
 
+class AgentWindow:
+    """What every scene dataclass (``states [T, N, F]``, ``ontology [T, N]``) derives."""
+
+    @property
+    def alive(self) -> np.ndarray:
+        return self.ontology == ALIVE
+
+    @property
+    def num_agents(self) -> int:
+        return self.states.shape[1]
+
+
 @dataclass
-class Scene:
+class Scene(AgentWindow):
     """One window: ``states [T, N, 4]`` (x, y, vx, vy), ``ontology [T, N]``, ``lane_change [N]``,
     ``train [N]`` (trajectories in the loss), ``size [N, 2]`` (length, width), ``style [N, S]``
     (true driver styles where known, NaN otherwise), ``ids [N]``, ``recording``, ``first_frame``."""
@@ -45,14 +57,6 @@ class Scene:
     ids: np.ndarray
     recording: int
     first_frame: int
-
-    @property
-    def alive(self) -> np.ndarray:
-        return self.ontology == ALIVE
-
-    @property
-    def num_agents(self) -> int:
-        return self.states.shape[1]
 
 
 def ontology_of(alive: np.ndarray) -> np.ndarray:
