@@ -887,8 +887,28 @@ class LatentMultiAgentAIRL(pl.LightningModule):
             self._test["z"].append(q.loc[ego].cpu())
         # the data's side of the style measurement, whatever the model: the true styles
         self._test["style"].append(batch["style"][ego].cpu())
-        if not self.aircraft:
+        if self.aircraft:
+            self._test_aircraft(batch)
+        else:
             self._test_vehicles(batch, own, expert_stats)
+
+    def _test_aircraft(self, batch: dict) -> None:
+        """The terminal-airspace test measurements: where the reward puts the pilot's recorded next
+        position among the next positions around it (Figure 6's reading), for every generated
+        aircraft alive at the first two steps, and a scene with a takeoff for Figures 4 and 6."""
+        from lightning_modules.plots.aircraft import first_takeoff, reward_expert_percentile
+
+        alive = batch["alive"]
+        egos = batch["train"] & alive[:, 0] & alive[:, 1]
+        for scene, agent in torch.nonzero(egos).tolist():
+            self._test.setdefault("path_percentile", []).append(
+                reward_expert_percentile(self, batch, scene, agent)
+            )
+        if "figure_batch" not in self._test:
+            for scene in range(batch["train"].shape[0]):
+                if first_takeoff(batch, scene) is not None:
+                    self._test["figure_batch"] = {k: v[scene : scene + 1] for k, v in batch.items()}
+                    break
 
     def _test_vehicles(self, batch: dict, own, expert_stats: dict) -> None:
         """The highway-only test measurements: lane changes from the expert's own z, the
@@ -969,7 +989,7 @@ class LatentMultiAgentAIRL(pl.LightningModule):
                 if self._test[source] and lane_change is not None:
                     auc = linear_auc(torch.cat(self._test[source]), lane_change)
                     metrics[f"test/lane_change_auc{suffix}"] = float(auc)
-        for key in ("lane_contrast", "leader_contrast"):
+        for key in ("lane_contrast", "leader_contrast", "path_percentile"):
             if self._test.get(key):
                 metrics[f"test/reward_{key}"] = float(sum(self._test[key]) / len(self._test[key]))
         self.log_dict(metrics)  # trainer.test() returns them
@@ -981,5 +1001,13 @@ class LatentMultiAgentAIRL(pl.LightningModule):
         from lightning_modules.plots.traffic import reward_heatmap, rollout_density
 
         rollouts = self.sample_rollouts(batch, 30)
+        if self.aircraft:
+            from lightning_modules.plots.aircraft import first_takeoff, reward_map, takeoff_rollouts
+
+            agent = first_takeoff(batch)
+            figure = takeoff_rollouts(rollouts, batch, agent)
+            log_figure(self.trainer, figure, "figures/aircraft_takeoff_rollouts.png")
+            log_figure(self.trainer, reward_map(self, batch, agent), "figures/aircraft_reward.png")
+            return
         log_figure(self.trainer, rollout_density(rollouts, batch), "figures/traffic_rollouts.png")
         log_figure(self.trainer, reward_heatmap(self, batch), "figures/traffic_reward.png")

@@ -234,3 +234,73 @@ def test_a_bad_final_state_is_zero_altitude_far_from_the_airport():
     mean = [(d01 + d02) / 2, (d01 + d12) / 2, (d02 + d12) / 2] * 2
     np.testing.assert_allclose(stats["inter_agent"].numpy(), mean, rtol=1e-5)
     np.testing.assert_allclose(stats["speed_max"].numpy(), 100.0)
+
+
+def hand_made_departure() -> dict:
+    """One scene: a departure flying east at 100 m/s (10 s steps) and a landing aircraft, both
+    generated."""
+    t, n = 4, 2
+    state = torch.zeros(1, t, n, 6)
+    for k in range(t):
+        state[0, k, 0] = torch.tensor([2_000.0 + 1_000.0 * k, 0.0, 300.0 + 80.0 * k, 100.0, 0, 8.0])
+        state[0, k, 1] = torch.tensor([-9_000.0 + 700.0 * k, 500.0, 900.0 - 60 * k, 70.0, 0, -6.0])
+    return {
+        "state": state,
+        "alive": torch.ones(1, t, n, dtype=torch.bool),
+        "train": torch.ones(1, n, dtype=torch.bool),
+        "takeoff": torch.tensor([[True, False]]),
+        "context": torch.zeros(1, 4),
+        "size": torch.zeros(1, n, 2),
+    }
+
+
+def test_the_path_percentile_ranks_the_pilots_next_position_in_the_reward_map():
+    from lightning_modules.latent_ma_airl import LatentMultiAgentAIRL
+    from lightning_modules.plots.aircraft import first_takeoff, reward_expert_percentile
+
+    batch = hand_made_departure()
+    assert first_takeoff(batch) == 0
+    model = LatentMultiAgentAIRL(latent_dim=0, hidden=8, agents="aircraft")
+    recorded_next = batch["state"][0, 1, 0, :2]
+
+    def peaked(states, sub, z):  # -(distance of the next position to the pilot's recorded one)
+        return -(states[:, 1:, :, :2] - recorded_next).norm(dim=-1)
+
+    model.reward_of = peaked
+    # the 21 x 21 grid of +-2 km holds the recorded next position (+1 km east): the one tie
+    assert reward_expert_percentile(model, batch, 0, 0) == pytest.approx((440 + 0.5) / 441)
+    model.reward_of = lambda states, sub, z: -peaked(states, sub, z)
+    assert reward_expert_percentile(model, batch, 0, 0) == pytest.approx(0.5 / 441)
+    # blind to the path: every cell ties with the pilot's, counted half
+    model.reward_of = lambda states, sub, z: torch.zeros(states.shape[0], 1, states.shape[2])
+    assert reward_expert_percentile(model, batch, 0, 0) == pytest.approx(0.5)
+
+    def east(states, sub, z):  # larger further east: the pilot's next (+1 km) beats 3/4 of a
+        return states[:, 1:, :, 0]  # grid of +-2 km, ties (its column) counted half
+
+    model.reward_of = east
+    cells = 21
+    offsets = torch.linspace(-2_000.0, 2_000.0, cells)
+    below = float((offsets < 1_000.0).sum() * cells + 0.5 * (offsets == 1_000.0).sum() * cells)
+    assert reward_expert_percentile(model, batch, 0, 0, cells=cells) == pytest.approx(
+        below / cells**2
+    )
+
+
+def test_figures_4_and_6_are_drawn_for_a_departure():
+    from lightning_modules.latent_ma_airl import LatentMultiAgentAIRL
+    from lightning_modules.plots.aircraft import reward_map, takeoff_rollouts
+
+    batch = hand_made_departure()
+    torch.manual_seed(0)
+    model = LatentMultiAgentAIRL(latent_dim=2, hidden=8, agents="aircraft")
+    rollouts = batch["state"].unsqueeze(0).repeat(5, 1, 1, 1, 1)
+    rollouts[1:, :, :, 0, 1] += torch.arange(1, 5.0)[:, None, None] * 300.0  # spread to the north
+    figure = takeoff_rollouts(rollouts, batch, 0)
+    plan, side = figure.axes[:2]
+    assert plan.get_xlabel() == "east (km)" and side.get_ylabel() == "altitude (m)"
+    pilot = [line for line in plan.get_lines() if line.get_label() == "pilot (expert)"][0]
+    np.testing.assert_allclose(pilot.get_xdata(), [2.0, 3.0, 4.0, 5.0])
+    figure = reward_map(model, batch, 0, cells=9)
+    image = figure.axes[0].get_images()[0].get_array()
+    assert image.shape == (9, 9) and float(image.min()) == 0.0 and float(image.max()) == 1.0

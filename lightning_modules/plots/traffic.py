@@ -45,10 +45,17 @@ def rollout_density(rollouts: torch.Tensor, batch: dict):
 
 @torch.no_grad()
 def reward_grid(
-    model, batch: dict, xs: torch.Tensor, ys: torch.Tensor, scene: int = 0, agent: int | None = None
+    model,
+    batch: dict,
+    xs: torch.Tensor,
+    ys: torch.Tensor,
+    scene: int = 0,
+    agent: int | None = None,
+    relative_y: bool = False,
 ) -> torch.Tensor:
     """r(s_0, s_1 | z) of one ego agent (default: the scene's first) ``[len(ys), len(xs)]`` for
-    next positions (x_0 + xs, ys), velocity and every other vehicle kept; z = the expert's own
+    next positions (x_0 + xs, ys), or (x_0 + xs, y_0 + ys) with ``relative_y``, the rest of s_1
+    (velocity; altitude for aircraft) and every other agent kept; z = the expert's own
     (:meth:`posterior_latent`: q's mean, or none), inferred once for the scene."""
     one = {k: v[scene : scene + 1] if torch.is_tensor(v) else v for k, v in batch.items()}
     i = first_ego(one) if agent is None else agent
@@ -59,7 +66,7 @@ def reward_grid(
     }
     states = expanded["state"][:, :2].clone()
     states[:, 1, i, 0] = one["state"][0, 0, i, 0] + grid_x.flatten()
-    states[:, 1, i, 1] = grid_y.flatten()
+    states[:, 1, i, 1] = grid_y.flatten() + (one["state"][0, 0, i, 1] if relative_y else 0.0)
     sub = {**expanded, "state": expanded["state"][:, :2], "alive": expanded["alive"][:, :2]}
     z = model.posterior_latent(one)
     z = z.expand(g, *z.shape[1:]) if z is not None else None
