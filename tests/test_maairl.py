@@ -720,3 +720,41 @@ def test_bc_weight_adds_the_teacher_forced_likelihood_to_l_g_and_reaches_q(tiny_
     assert any(g is not None and g.abs().sum() > 0 for g in grads)  # through z_E's rsample
     with pytest.raises(ValueError, match="bc_weight"):
         LatentMultiAgentAIRL(bc_weight=-1.0)
+
+
+def test_the_policy_density_probe_separates_the_log_pi_gap_from_the_reward(tiny_traffic):
+    """scripts/policy_density_probe.py: the generator's draws score the Gaussian's own entropy
+    term, and a policy whose mean is the expert's action leaves the expert's replay the same."""
+    import sys
+    from pathlib import Path
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "scripts"))
+    from policy_density_probe import measure
+
+    torch.manual_seed(0)
+    model = LatentMultiAgentAIRL(latent_dim=2, hidden=16, policy_std=0.2)
+    model.adopt_action_statistics(tiny_traffic)
+    floor = 4 * (math.log(0.2) + 0.5 * math.log(2 * math.pi) + 0.5)
+    untrained = measure(model, tiny_traffic.test_dataloader())
+    assert untrained["nll_of_a_draw_nats"] == pytest.approx(floor, abs=0.01)
+    assert untrained["nll_generated_nats"] == pytest.approx(floor, abs=0.3)  # 4-D, noise only
+    # an untrained mean misses the expert's normalised actions by more than sigma
+    assert untrained["nll_expert_nats"] > floor + 5
+    assert min(untrained["rms_error_sigmas_per_axis"]) > 1
+
+    # the expert's own action as the teacher-forced mean: no error, and the replay's noise only
+    def expert_mean(batch):
+        return lambda encodings, z: model.expert_actions(batch)[:, : encodings.shape[1]]
+
+    loader = list(tiny_traffic.test_dataloader())
+    sequence = model.policy.sequence
+    rms, nll = [], []
+    for batch in loader:
+        if batch["train"].any():
+            model.policy.sequence = expert_mean(batch)
+            out = measure(model, [batch])
+            rms.append(max(out["rms_error_sigmas_per_axis"]))
+            nll.append(out["nll_expert_nats"])
+    model.policy.sequence = sequence
+    assert max(rms) < 1e-4
+    assert sum(nll) / len(nll) == pytest.approx(floor, abs=0.3)
