@@ -5,7 +5,7 @@
 # When the policy's mean misses the expert's action by many sigma (on aircraft 4-12 sigma per axis
 # at 0.1, scripts/policy_density_probe.py), -log pi(a_E) alone separates expert from generated and
 # D saturates (D(generated) below 0.01 from the first epoch). Selection on val/ade_min.
-# Takes about 25 min alone on 2 cores (12 runs of 1.6-2.5 min, one after another); resumable (run
+# Takes about 20 min alone on 2 cores (measured: 12 runs of 92-107 s, one after another); resumable (run
 # it again).
 name: maairl-aircraft-policy-std-cpu
 base: [configs/maairl/base.yaml, configs/maairl/w_latent.yaml, configs/maairl/aircraft.yaml]

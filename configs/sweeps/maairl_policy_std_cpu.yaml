@@ -6,7 +6,7 @@
 # actions by about 6 sigma (lane-change onsets; scripts/policy_density_probe.py), so -log pi(a_E)
 # alone separates them from the generator's draws. Does a wider sigma give D a lane-change signal
 # and z lane-change modes (the paper's Figure 3 reading)? Selection on val/ade_min.
-# Takes about 25 min alone on 2 cores (9 runs of 2-3 min, one after another); resumable (run it
+# Takes about 20 min alone on 2 cores (measured: 9 runs of 133-136 s, one after another); resumable (run it
 # again).
 name: maairl-policy-std-cpu
 base: [configs/maairl/base.yaml, configs/maairl/style_visible.yaml, configs/maairl/w_latent.yaml]
