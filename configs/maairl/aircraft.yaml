@@ -27,3 +27,9 @@ model:
   init_args:
     agents: aircraft
     context_dim: 4         # the weather: wind east, wind north, visibility, wind speed
+    # sigma of pi(a | s, z) over the normalised 10 s step (dx, dy, dz, dvx, dvy, dvz): the paper's
+    # unit variance. At base.yaml's 0.1 the policy's mean misses the pilots' actions by 4-12 sigma
+    # and D wins through -log pi alone (D(generated) 0.004); at 1, D(generated) 0.16 and
+    # D(expert) 0.60; validation ADE does not tell 0.1, 0.3 and 1 apart, 3 is worse
+    # (configs/sweeps/maairl_aircraft_policy_std_cpu.yaml, docs/results/maairl_aircraft.md).
+    policy_std: 1.0

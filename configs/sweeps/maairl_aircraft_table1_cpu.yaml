@@ -1,8 +1,11 @@
 # Table 1's FAA columns at CPU scale on generated terminal-airspace traffic (BlueSky, KJFK;
 # configs/maairl/aircraft.yaml): the three models, 3 seeds. ADE in 3-D and min over 10 z, FDE on
 # takeoffs only, speed min / max, bad final states (below 50 m farther than 5 km from the airport),
-# separation (distance to the nearest other aircraft), style R2 of the pilots' styles from z.
-# Takes about 25 min alone on 2 cores (9 runs of 2-3 min, one after another, plus generating the
+# separation (distance to the nearest other aircraft), style R2 of the pilots' styles from z, and
+# where the reward puts the pilot's next position (test/reward_path_percentile, Figure 6's reading).
+# The policy's sigma is aircraft.yaml's (1, the paper's unit variance; chosen by
+# maairl_aircraft_policy_std_cpu.yaml).
+# Takes about 15 min alone on 2 cores (9 runs of 1.5-2 min, one after another, plus generating the
 # 4 recordings once, about 30 s); resumable (run it again).
 name: maairl-aircraft-table1-cpu
 base: [configs/maairl/base.yaml]
@@ -27,3 +30,6 @@ metrics:
   - test/style_r2_climb_rate
   - test/style_r2_turn_point
   - test/style_r2_speed_scale
+  - test/reward_path_percentile
+  - train/d_generated_epoch
+  - train/d_expert_epoch
