@@ -74,6 +74,24 @@ def check_checkpoint_matches(path: Path, cfg: Any) -> str | None:
     return checkpoint.get(RUN_ID_KEY)
 
 
+#: subcommands whose explicit model options win over the checkpoint's hyper-parameters
+EVALUATION_SUBCOMMANDS = ("test", "validate", "predict")
+
+
+def explicit_model_options(command_line: list[str]) -> list[str]:
+    """The model options named on a command line, as config keys: ``--model.init_args.k 5`` and
+    ``--model.init_args.k=5`` give ``model.init_args.k``; ``--model.k`` too."""
+    keys = []
+    for token in command_line:
+        if not token.startswith("--model."):
+            continue
+        name = token[2:].split("=", 1)[0]
+        if not name.startswith("model.init_args."):
+            name = "model.init_args." + name.removeprefix("model.")
+        keys.append(name)
+    return keys
+
+
 def run_in_store(run_id: str, tracking_uri: str) -> bool:
     """Whether the store at ``tracking_uri`` holds an active run ``run_id``."""
     from mlflow import MlflowClient
@@ -113,6 +131,11 @@ class IntentlabCLI(LightningCLI):
         )
 
     def parse_arguments(self, parser: LightningArgumentParser, args: Any) -> None:
+        self._command_line = (
+            list(sys.argv[1:] if args is None else args)
+            if (args is None or isinstance(args, list))
+            else []
+        )
         if args is None or isinstance(args, list):
             problem = config_file_problem(list(sys.argv[1:] if args is None else args))
             if problem:
@@ -137,6 +160,28 @@ class IntentlabCLI(LightningCLI):
                 path,
                 check_checkpoint_matches(path, self.config[subcommand]),
             )
+
+    def _parse_ckpt_path(self) -> None:
+        """Lightning puts the checkpoint's model hyper-parameters over the parsed config. For
+        ``test``, ``validate`` and ``predict``, a model option given on the command line (e.g.
+        ``--model.init_args.eval_samples 100``) is the user's request for this evaluation and
+        wins; ``fit`` keeps the checkpoint's (a resume continues the model it was)."""
+        subcommand = self.config.get("subcommand")
+        if subcommand not in EVALUATION_SUBCOMMANDS:
+            super()._parse_ckpt_path()
+            return
+        before = self.config[subcommand].clone()
+        super()._parse_ckpt_path()
+        self._evaluation_overrides = []
+        for key in explicit_model_options(getattr(self, "_command_line", [])):
+            if key in before and before[key] != self.config[subcommand][key]:
+                self._evaluation_overrides.append(key)
+                print(
+                    f"note: --{key} {before[key]} given, the checkpoint has "
+                    f"{self.config[subcommand][key]}: using {before[key]}",
+                    file=sys.stderr,
+                )
+                self.config[subcommand][key] = before[key]
 
     def instantiate_trainer(self, **kwargs: Any) -> pl.Trainer:
         trainer = super().instantiate_trainer(**kwargs)
@@ -189,6 +234,16 @@ class IntentlabCLI(LightningCLI):
         if not run_id:
             return
         uri = _get(logger_args, "tracking_uri") or active_tracking_uri()
+        if getattr(self, "_evaluation_overrides", None):
+            # another evaluation than the run's own: its metrics go to a run of their own, so the
+            # trained run (and the sweep tables read from it) keep the numbers they were made with
+            logger_args.tags = {**(_get(logger_args, "tags") or {}), "tested_from_run_id": run_id}
+            print(
+                f"note: {', '.join(self._evaluation_overrides)} differ from the checkpoint's: "
+                f"testing into a new MLflow run tagged tested_from_run_id={run_id}",
+                file=sys.stderr,
+            )
+            return
         if run_in_store(run_id, uri):
             logger_args.run_id = run_id  # continue the same MLflow run
             return

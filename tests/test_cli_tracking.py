@@ -124,3 +124,38 @@ def test_killed_fit_resumes_the_same_mlflow_run_with_one_value_per_step(workdir)
     steps = sorted(m.step for m in c.get_metric_history(run.info.run_id, "train/loss_step"))
     assert steps == list(range(12)), steps
     assert "test/min_dist" in resumed.data.metrics
+
+
+def test_a_test_with_other_model_options_uses_them_and_a_run_of_its_own(workdir):
+    """Lightning puts a checkpoint's hyper-parameters over the command line; for ``test`` an
+    explicit model option wins, and its metrics go to a new run, not into the trained one."""
+    args = ["fit", *goal_configs("ids"), *TINY_GOAL, "--trainer.max_epochs", "1"]
+    run_cli(args, workdir)
+    c, trained = only_run(workdir)
+    before = dict(trained.data.metrics)
+    ckpt = workdir / "checkpoints" / "isnn-goal" / "goal-ids" / "last.ckpt"
+    out = run_cli(
+        [
+            "test",
+            *goal_configs("ids"),
+            *TINY_GOAL,
+            "--ckpt_path",
+            str(ckpt),
+            "--model.init_args.test_sampling",
+            "prior",
+        ],
+        workdir,
+    )
+    assert "model.init_args.test_sampling" in out.stderr, out.stderr[-2000:]
+    exp = c.get_experiment_by_name("isnn-goal")
+    runs = {r.info.run_id: r for r in c.search_runs([exp.experiment_id])}
+    assert len(runs) == 2
+    trained_after = runs.pop(trained.info.run_id)
+    (tested,) = runs.values()
+    assert tested.data.tags["tested_from_run_id"] == trained.info.run_id
+    assert tested.data.params["model.test_sampling"] == "prior"
+    assert "test/coverage" in tested.data.metrics
+    # the trained run's own test numbers are untouched
+    for key, value in before.items():
+        if key.startswith("test/"):
+            assert trained_after.data.metrics[key] == value, key

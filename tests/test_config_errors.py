@@ -100,3 +100,27 @@ def test_intentlab_data_help_lists_the_options_with_their_descriptions(name, opt
     assert exc.value.code == 0
     out = capsys.readouterr().out
     assert f"intentlab data {name}" in out and option in out and "(type:" in out
+
+
+def test_the_model_options_named_on_a_command_line_are_found_in_every_spelling():
+    from intentlab.cli import explicit_model_options
+
+    line = [
+        "test",
+        "--config",
+        "configs/maairl/base.yaml",
+        "--model.init_args.eval_samples",
+        "100",
+        "--model.init_args.val_samples=5",
+        "--model.hidden",
+        "8",
+        "--data.init_args.seed",
+        "3",
+        "--ckpt_path",
+        "model.ckpt",
+    ]
+    assert explicit_model_options(line) == [
+        "model.init_args.eval_samples",
+        "model.init_args.val_samples",
+        "model.init_args.hidden",
+    ]
