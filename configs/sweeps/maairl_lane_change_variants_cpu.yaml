@@ -6,8 +6,8 @@
 #   short_warm_start: 135 iterations (5 epochs) of cloning, then 25 of Algorithm 1: do the
 #     lane-change modes survive at a lower cost in ADE (1.06 m against 0.50 m)?
 # Compared with bc_warm_start's seeds in maairl-lane-change-cpu (docs/results/maairl_traffic.md).
-# Takes about 25 min alone on 2 cores (6 runs of 3-5 min, one after another); resumable (run it
-# again).
+# Takes about 28 min on 2 cores (measured: 6 runs of 249-321 s, one after another, partly beside short
+# test runs); resumable (run it again).
 name: maairl-lane-change-variants-cpu
 base: [configs/maairl/base.yaml, configs/maairl/style_visible.yaml, configs/maairl/w_latent.yaml]
 variants:
