@@ -260,6 +260,9 @@ def test_the_path_percentile_ranks_the_pilots_next_position_in_the_reward_map():
 
     batch = hand_made_departure()
     assert first_takeoff(batch) == 0
+    born_later = {**batch, "alive": batch["alive"].clone()}
+    born_later["alive"][0, 0, 0] = False  # the departure appears at step 1: no figure start
+    assert first_takeoff(born_later) is None
     model = LatentMultiAgentAIRL(latent_dim=0, hidden=8, agents="aircraft")
     recorded_next = batch["state"][0, 1, 0, :2]
 

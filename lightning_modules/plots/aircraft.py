@@ -10,8 +10,11 @@ from lightning_modules.plots.traffic import _plt, reward_grid
 
 
 def first_takeoff(batch: dict, scene: int = 0) -> int | None:
-    """The first generated (``train``) departing aircraft of the scene, or None."""
-    egos = torch.nonzero(batch["train"][scene] & batch["takeoff"][scene])[:, 0]
+    """The first generated (``train``) departing aircraft of the scene alive at its first two
+    steps (the figures start from its state at t = 0 and its recorded step), or None."""
+    alive = batch["alive"][scene]
+    egos = batch["train"][scene] & batch["takeoff"][scene] & alive[0] & alive[1]
+    egos = torch.nonzero(egos)[:, 0]
     return int(egos[0]) if len(egos) else None
 
 
