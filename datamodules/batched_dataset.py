@@ -41,6 +41,33 @@ def keep_batch(batch):
     return batch
 
 
+class SplitLoaders:
+    """The train / val / test loaders of a DataModule, each ``self._loader(split, shuffle)``; only
+    the training split is shuffled. Goes before ``pl.LightningDataModule`` among the bases."""
+
+    def _loader(self, split: str, shuffle: bool) -> DataLoader:
+        raise NotImplementedError
+
+    def train_dataloader(self) -> DataLoader:
+        return self._loader("train", shuffle=True)
+
+    def val_dataloader(self) -> DataLoader:
+        return self._loader("val", shuffle=False)
+
+    def test_dataloader(self) -> DataLoader:
+        return self._loader("test", shuffle=False)
+
+
+class BatchedLoaders(SplitLoaders):
+    """:class:`SplitLoaders` over ``self.datasets[split]`` (datasets with ``__getitems__``), with
+    ``hparams.batch_size`` and ``hparams.num_workers`` (:func:`batch_loader`)."""
+
+    def _loader(self, split: str, shuffle: bool) -> DataLoader:
+        return batch_loader(
+            self.datasets[split], self.hparams.batch_size, shuffle, self.hparams.num_workers
+        )
+
+
 def batch_loader(
     dataset: Dataset, batch_size: int, shuffle: bool, num_workers: int = 0
 ) -> DataLoader:

@@ -16,7 +16,7 @@ import torch
 from jsonargparse.typing import PositiveInt
 from torch.utils.data import DataLoader
 
-from datamodules.batched_dataset import BatchedTensorDataset, batch_loader
+from datamodules.batched_dataset import BatchedLoaders, BatchedTensorDataset
 from datamodules.formats.dataset_cache import DatasetCache
 from datamodules.renamed_options import renamed_option
 from datamodules.sims.goal_images import GoalImageSettings, generate
@@ -30,7 +30,7 @@ def to_float_images(batch: dict) -> dict:
     return batch
 
 
-class PredictTheGoalDataModule(pl.LightningDataModule):
+class PredictTheGoalDataModule(BatchedLoaders, pl.LightningDataModule):
     """Generates (once, cached under ``cache_dir``) and serves the three splits.
 
     Args:
@@ -121,20 +121,6 @@ class PredictTheGoalDataModule(pl.LightningDataModule):
                 },
                 transform=to_float_images,
             )
-
-    def _loader(self, split: str, shuffle: bool) -> DataLoader:
-        return batch_loader(
-            self.datasets[split], self.hparams.batch_size, shuffle, self.hparams.num_workers
-        )
-
-    def train_dataloader(self) -> DataLoader:
-        return self._loader("train", shuffle=True)
-
-    def val_dataloader(self) -> DataLoader:
-        return self._loader("val", shuffle=False)
-
-    def test_dataloader(self) -> DataLoader:
-        return self._loader("test", shuffle=False)
 
     def predict_dataloader(self) -> DataLoader:
         return self._loader("test", shuffle=False)

@@ -19,7 +19,7 @@ import torch
 from jsonargparse.typing import PositiveInt
 from torch.utils.data import DataLoader, Dataset
 
-from datamodules.batched_dataset import batch_loader
+from datamodules.batched_dataset import BatchedLoaders
 from datamodules.formats.dataset_cache import DatasetCache
 from datamodules.renamed_options import renamed_option
 from datamodules.sims.reach_dataset import generate_reach_dataset, generation_settings
@@ -95,7 +95,7 @@ def window_starts(arrays: dict[str, np.ndarray], configs: np.ndarray, window: in
     return np.concatenate(starts) if starts else np.zeros(0, dtype=np.int64)
 
 
-class ReachDataModule(pl.LightningDataModule):
+class ReachDataModule(BatchedLoaders, pl.LightningDataModule):
     """Generates (once, cached) and serves the reach demonstrations.
 
     Args:
@@ -212,17 +212,6 @@ class ReachDataModule(pl.LightningDataModule):
     def normalize_pose(self, positions: torch.Tensor) -> torch.Tensor:
         """End-effector positions in metres -> network inputs."""
         return self.pose_standardizer.normalize(positions)
-
-    def _loader(self, split: str, shuffle: bool) -> DataLoader:
-        return batch_loader(
-            self.datasets[split], self.hparams.batch_size, shuffle, self.hparams.num_workers
-        )
-
-    def train_dataloader(self) -> DataLoader:
-        return self._loader("train", shuffle=True)
-
-    def val_dataloader(self) -> DataLoader:
-        return self._loader("val", shuffle=False)
 
     def test_dataloader(self) -> DataLoader:
         """Open-loop test on the held-out configurations; the closed-loop evaluation is the

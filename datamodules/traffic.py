@@ -23,6 +23,7 @@ import torch
 from jsonargparse.typing import PositiveInt
 from torch.utils.data import DataLoader, Sampler
 
+from datamodules.batched_dataset import SplitLoaders
 from datamodules.formats.file_set_cache import FileSetCache
 from datamodules.formats.highd import STYLE_COLUMNS, list_recordings, read_recording
 from datamodules.renamed_options import renamed_option
@@ -163,7 +164,7 @@ class RecordingSource:
             self.list_recordings(self.data_folder)
 
 
-class SceneLoaders:
+class SceneLoaders(SplitLoaders):
     """The train / val / test loaders of a DataModule holding ``self.scenes[split]`` (objects with
     ``num_agents``), batched by agent count (:class:`SimilarSizeBatchSampler`) and padded by its
     ``collate(scenes)``; ``hparams`` give ``batch_size`` and ``seed``."""
@@ -174,15 +175,6 @@ class SceneLoaders:
             [s.num_agents for s in scenes], self.hparams.batch_size, shuffle, self.hparams.seed
         )
         return DataLoader(_SceneList(scenes), batch_sampler=sampler, collate_fn=self.collate)
-
-    def train_dataloader(self) -> DataLoader:
-        return self._loader("train", shuffle=True)
-
-    def val_dataloader(self) -> DataLoader:
-        return self._loader("val", shuffle=False)
-
-    def test_dataloader(self) -> DataLoader:
-        return self._loader("test", shuffle=False)
 
 
 class TrafficDataModule(RecordingSource, SceneLoaders, pl.LightningDataModule):

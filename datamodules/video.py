@@ -23,9 +23,9 @@ from pathlib import Path
 import lightning.pytorch as pl
 import numpy as np
 import torch
-from torch.utils.data import DataLoader, Dataset
+from torch.utils.data import Dataset
 
-from datamodules.batched_dataset import batch_loader
+from datamodules.batched_dataset import BatchedLoaders
 from datamodules.formats.dataset_cache import CorruptCacheError
 from datamodules.formats.file_set_cache import FileSetCache
 from datamodules.formats.towel_pick_h5 import TowelPickFile, write_towel_pick
@@ -147,7 +147,7 @@ def check_curriculum(
     )
 
 
-class VideoDataModule(pl.LightningDataModule):
+class VideoDataModule(BatchedLoaders, pl.LightningDataModule):
     """BAIR-style pushing videos: clips of ``context + rollout`` frames with their actions.
 
     Args:
@@ -396,18 +396,3 @@ class VideoDataModule(pl.LightningDataModule):
             if in_memory
             else FileClips(self.h5_file, split.name)
         )
-
-    # -- loaders -----------------------------------------------------------------------------------
-    def _loader(self, split: str, shuffle: bool) -> DataLoader:
-        return batch_loader(
-            self.datasets[split], self.hparams.batch_size, shuffle, self.hparams.num_workers
-        )
-
-    def train_dataloader(self) -> DataLoader:
-        return self._loader("train", shuffle=True)
-
-    def val_dataloader(self) -> DataLoader:
-        return self._loader("val", shuffle=False)
-
-    def test_dataloader(self) -> DataLoader:
-        return self._loader("test", shuffle=False)
