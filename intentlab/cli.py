@@ -131,13 +131,12 @@ class IntentlabCLI(LightningCLI):
         )
 
     def parse_arguments(self, parser: LightningArgumentParser, args: Any) -> None:
+        from_command_line = args is None or isinstance(args, list)
         self._command_line = (
-            list(sys.argv[1:] if args is None else args)
-            if (args is None or isinstance(args, list))
-            else []
+            list(sys.argv[1:] if args is None else args) if from_command_line else []
         )
-        if args is None or isinstance(args, list):
-            problem = config_file_problem(list(sys.argv[1:] if args is None else args))
+        if from_command_line:
+            problem = config_file_problem(self._command_line)
             if problem:
                 # names the file, before jsonargparse's own message that does not
                 parser.error(problem)
