@@ -72,6 +72,7 @@ from jsonargparse.typing import NonNegativeInt, PositiveFloat, PositiveInt
 from torch import nn
 
 from lightning_modules.components.airl_networks import InferenceNetwork, LatentPolicy, RewardNetwork
+from lightning_modules.components.mixed_latent import MixedLatent, sample_prior
 from lightning_modules.metrics.style_recovery import initial_features, trajectory_features
 from lightning_modules.metrics.traffic import collisions, headways, lane_index, off_road
 
@@ -135,6 +136,15 @@ class LatentMultiAgentAIRL(pl.LightningModule):
         neighbours: agents each encoder attends to, the nearest first (None: every agent, the
             paper's O(N^2) encoder; 8 matches HighD's neighbour columns and is linear in N).
         neighbour_radius: only agents within this many metres count as neighbours (None: any).
+        discrete_classes: a categorical part of z beside the ``latent_dim`` Gaussian ones, fed to
+            pi, r and D as a one-hot (0: off, the paper's continuous z; 3: room for change left,
+            keep, change right). A stated extension
+            (:mod:`~lightning_modules.components.mixed_latent`): q gives the class probabilities,
+            z_E takes the class by the straight-through Gumbel-softmax, L_Q adds the categorical KL.
+        discrete_prior: the class prior p(c): ``uniform``, or ``learned`` (logits trained on L_Q
+            with q's optimiser, so p(c) follows the average of q's class probabilities: a lane
+            change can be rare under the prior, as in the data).
+        gumbel_temperature: the Gumbel-softmax temperature of z_E's class gradient (a free knob).
         inference_input: what q(z | tau) reads: ``states`` (the encodings of the states, section
             4.4's wording) or ``states_actions`` (and beside them the agent's normalised actions,
             tau = {(s_t, a_t)} of section 4.2). Measured (``scripts/inference_probe.py``):
@@ -181,6 +191,9 @@ class LatentMultiAgentAIRL(pl.LightningModule):
         neighbour_radius: PositiveFloat | None = None,
         recompute_encodings: bool = False,
         inference_input: Literal["states", "states_actions"] = "states",
+        discrete_classes: NonNegativeInt = 0,
+        discrete_prior: Literal["uniform", "learned"] = "uniform",
+        gumbel_temperature: PositiveFloat = 1.0,
         agents: Literal["vehicles", "aircraft"] = "vehicles",
     ) -> None:
         super().__init__()
@@ -216,6 +229,19 @@ class LatentMultiAgentAIRL(pl.LightningModule):
                 "model.latent_source=manoeuvre puts the lanes moved and the crossing time into z: "
                 f"set model.latent_dim >= 2 (got {latent_dim})"
             )
+        if discrete_classes and latent_source != "inferred":
+            raise ValueError(
+                f"model.discrete_classes={discrete_classes} needs z from q: set "
+                f"model.latent_source: inferred (got {latent_source!r}) or discrete_classes: 0"
+            )
+        if discrete_classes == 1:
+            raise ValueError(
+                "model.discrete_classes must be 0 (off) or >= 2 (one class is no choice)"
+            )
+        if discrete_prior not in ("uniform", "learned"):
+            raise ValueError(
+                f"model.discrete_prior must be 'uniform' or 'learned', got {discrete_prior!r}"
+            )
         self.save_hyperparameters(logger=False)
         self.hparams.policy_std = float(policy_std)
         self.automatic_optimization = False
@@ -230,25 +256,32 @@ class LatentMultiAgentAIRL(pl.LightningModule):
             "recompute": recompute_encodings,
             "relative": "vehicles" if agents == "vehicles" else "airport",
         }
+        z_dim = latent_dim + discrete_classes  # what pi, r and D see
         self.policy = LatentPolicy(
             context_dim,
-            latent_dim,
+            z_dim,
             action_dim=state_dim,
             hidden=hidden,
             recurrent=recurrent,
             **near,
         )
-        self.reward = RewardNetwork(context_dim, latent_dim, hidden=hidden, **near)
+        self.reward = RewardNetwork(context_dim, z_dim, hidden=hidden, **near)
         self.inference = (
             InferenceNetwork(
                 context_dim,
                 latent_dim,
                 hidden=hidden,
                 action_dim=state_dim if inference_input == "states_actions" else 0,
+                classes=discrete_classes,
+                temperature=gumbel_temperature,
                 **near,
             )
-            if latent_dim
+            if z_dim
             else None
+        )
+        # p(c)'s logits (empty without a categorical part; a parameter only when learned)
+        self.prior_logits = nn.Parameter(
+            torch.zeros(discrete_classes), requires_grad=discrete_prior == "learned"
         )
         # per-axis std of the expert's actions, and their mean: actions are centred
         self.register_buffer("action_std", torch.ones(state_dim))
@@ -328,13 +361,20 @@ class LatentMultiAgentAIRL(pl.LightningModule):
 
     @property
     def latent(self) -> bool:
-        return self.hparams.latent_dim > 0
+        return self.hparams.latent_dim + self.hparams.get("discrete_classes", 0) > 0
+
+    @property
+    def learned_prior(self) -> list[nn.Parameter]:
+        """p(c)'s logits when they are trained (``discrete_prior: learned``), else none."""
+        return [self.prior_logits] if self.prior_logits.requires_grad else []
 
     def prior_sample(self, batch: dict) -> torch.Tensor | None:
+        """z ~ p(z) ``[B, N, latent_dim + discrete_classes]``."""
         if not self.latent:
             return None
-        b, n = batch["train"].shape
-        return torch.randn(b, n, self.hparams.latent_dim, device=self.device)
+        return sample_prior(
+            tuple(batch["train"].shape), self.hparams.latent_dim, self.prior_logits, self.device
+        )
 
     def encodings(self, encoder, states: torch.Tensor, batch: dict) -> torch.Tensor:
         """Encodings ``[B, T, N, E]`` of a trajectory in which the ego agents (``train``) follow
@@ -459,12 +499,13 @@ class LatentMultiAgentAIRL(pl.LightningModule):
         return q.rsample() if q is not None else None
 
     def posterior_latent(self, batch: dict, q=None) -> torch.Tensor | None:
-        """The expert's own z for evaluation: q's mean (``q`` when already inferred), or the
+        """The expert's own z for evaluation: q's mode (its mean; with a categorical part, the
+        likeliest class) (``q`` when already inferred), or the
         oracle's z (``oracle``, ``manoeuvre``)."""
         if self.hparams.latent_source != "inferred":
             return self.expert_latent(batch, None)
         q = self.infer(batch) if q is None else q
-        return q.loc if q is not None else None
+        return q.mode if q is not None else None
 
     @staticmethod
     def masked_mean(values: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
@@ -618,18 +659,24 @@ class LatentMultiAgentAIRL(pl.LightningModule):
         return (norm * weights).sum() / weights.sum().clamp(min=1)
 
     def latent_loss(self, q, ego: torch.Tensor) -> dict[str, torch.Tensor]:
-        """L_Q = KL(q(z | tau_E) || p(z)) (eq. 10 in closed form), with free bits, and the KL itself."""
-        if q is not None:
+        """L_Q = KL(q(z | tau_E) || p(z)) (eq. 10 in closed form), with free bits (per Gaussian
+        dimension, and for the categorical part as one), and the KL itself (``kl``; with a
+        categorical part also its share, ``kl_discrete``)."""
+        if q is None:
+            zero = torch.zeros((), device=self.device)
+            return {"loss_q": zero, "kl": zero}
+        if isinstance(q, MixedLatent):
+            kl = q.kl_terms(self.prior_logits)  # [B, N, latent + 1]
+        else:
             prior = torch.distributions.Normal(torch.zeros_like(q.loc), torch.ones_like(q.scale))
             kl = torch.distributions.kl_divergence(q, prior)  # [B, N, latent]
-            weights = ego[..., None].to(kl)
-            # mean over ego agents
-            kl_per_dim = (kl * weights).sum((0, 1)) / weights.sum().clamp(min=1)
-            loss_q = kl_per_dim.clamp(min=self.hparams.kl_free_bits).sum()
-            kl_total = kl_per_dim.sum().detach()
-        else:
-            loss_q = kl_total = torch.zeros((), device=self.device)
-        return {"loss_q": loss_q, "kl": kl_total}
+        weights = ego[..., None].to(kl)
+        # mean over ego agents
+        kl_per_dim = (kl * weights).sum((0, 1)) / weights.sum().clamp(min=1)
+        loss_q = kl_per_dim.clamp(min=self.hparams.kl_free_bits).sum()
+        kl_total = kl_per_dim.sum().detach()
+        out = {"kl_discrete": kl_per_dim[-1].detach()} if isinstance(q, MixedLatent) else {}
+        return {"loss_q": loss_q, "kl": kl_total, **out}
 
     def cloning_nll(self, batch: dict, z_e) -> tuple[torch.Tensor, torch.Tensor]:
         """-log pi(a_E | s_E, z_E) teacher-forced on the expert's states: summed over each ego
@@ -668,6 +715,7 @@ class LatentMultiAgentAIRL(pl.LightningModule):
             *self.policy.parameters(),
             *([self.log_policy_std] if self.hparams.learn_policy_std else []),
             *(self.inference.parameters() if self.latent else []),
+            *self.learned_prior,
         ]
         if self._iterations < self.hparams.bc_warmup_steps:  # behaviour-cloning warm start: no D
             self._iterations += 1
@@ -705,6 +753,13 @@ class LatentMultiAgentAIRL(pl.LightningModule):
             on_epoch=True,
             batch_size=b,
         )
+        if self.learned_prior:  # where p(c) goes, per epoch
+            prior = self.prior_logits.detach().softmax(-1)
+            self.log_dict(
+                {f"train/prior_class{c}": p for c, p in enumerate(prior)},
+                on_epoch=True,
+                on_step=False,
+            )
 
     def on_train_end(self) -> None:
         """The per-epoch health figure (``figures/training_health.png``), from the run's history."""
@@ -735,7 +790,8 @@ class LatentMultiAgentAIRL(pl.LightningModule):
             torch.optim.Adam(self.reward.parameters(), lr=self.hparams.disc_lr),
         ]
         if self.latent:
-            optimizers.append(torch.optim.Adam(self.inference.parameters(), lr=self.hparams.lr))
+            inference = [*self.inference.parameters(), *self.learned_prior]
+            optimizers.append(torch.optim.Adam(inference, lr=self.hparams.lr))
         return optimizers
 
     # ---- evaluation (Table 1) -------------------------------------------------------------------
@@ -885,12 +941,28 @@ class LatentMultiAgentAIRL(pl.LightningModule):
             error = self.position_error(own, batch["state"]).mean(1)[ego]
             self._test["model"].setdefault("ade_posterior", []).append(error.cpu())
             self._test["z"].append(q.loc[ego].cpu())
+            if isinstance(q, MixedLatent):
+                self._test_classes(batch, q)
         # the data's side of the style measurement, whatever the model: the true styles
         self._test["style"].append(batch["style"][ego].cpu())
         if self.aircraft:
             self._test_aircraft(batch)
         else:
             self._test_vehicles(batch, own, expert_stats)
+
+    def _test_classes(self, batch: dict, q: MixedLatent) -> None:
+        """What the categorical part of z does: per class c, the lane-change rate of rollouts with
+        c fixed (the Gaussian part from the prior; does pi act on c?), and q's likeliest class of
+        each ego driver (does q give lane changers their own class?)."""
+        ego, dims = batch["train"], self.hparams.latent_dim
+        for c in range(self.hparams.discrete_classes):
+            z = self.prior_sample(batch)
+            z[..., dims:] = F.one_hot(torch.tensor(c), z.shape[-1] - dims).to(z)
+            states = self.rollout(batch, z, sample=False)[0]
+            changed, through = self.lane_changes(states.unsqueeze(0), batch)
+            key = f"lane_change_rate_class{c}"
+            self._test["model"].setdefault(key, []).append(changed[through].float().cpu())
+        self._test.setdefault("z_class", []).append(q.logits.argmax(-1)[ego].cpu())
 
     def _test_aircraft(self, batch: dict) -> None:
         """The terminal-airspace test measurements: where the reward puts the pilot's recorded next
@@ -965,7 +1037,7 @@ class LatentMultiAgentAIRL(pl.LightningModule):
         for source, prefix in (("model", "test/"), ("expert", "test/expert_")):
             for key, values in self._test[source].items():
                 value = torch.cat(values)
-                metrics[prefix + names[key]] = (
+                metrics[prefix + names.get(key, key)] = (
                     float(value.mean()) if value.numel() else float("nan")
                 )
         if self._test["style"]:
@@ -989,6 +1061,18 @@ class LatentMultiAgentAIRL(pl.LightningModule):
                 if self._test[source] and lane_change is not None:
                     auc = linear_auc(torch.cat(self._test[source]), lane_change)
                     metrics[f"test/lane_change_auc{suffix}"] = float(auc)
+        if self._test.get("z_class") and self._test["lane_change"]:
+            # per class of q: its share of the drivers and the drivers' recorded lane-change rate
+            classes = torch.cat(self._test["z_class"])
+            changed = torch.cat(self._test["lane_change"]).float()
+            prior = self.prior_logits.detach().softmax(-1)
+            for c in range(self.hparams.discrete_classes):
+                chosen = classes == c
+                metrics[f"test/class{c}_share"] = float(chosen.float().mean())
+                metrics[f"test/class{c}_prior"] = float(prior[c])
+                metrics[f"test/expert_lane_change_rate_class{c}"] = (
+                    float(changed[chosen].mean()) if chosen.any() else float("nan")
+                )
         for key in ("lane_contrast", "leader_contrast", "path_percentile"):
             if self._test.get(key):
                 metrics[f"test/reward_{key}"] = float(sum(self._test[key]) / len(self._test[key]))

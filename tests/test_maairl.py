@@ -529,6 +529,30 @@ def test_trainer_test_returns_the_table_1_metrics_under_names_without_k(tiny_tra
     assert (tmp_path / "figures" / "traffic_rollouts.png").is_file()
 
 
+def test_the_test_reports_what_each_class_of_z_does(tiny_traffic, tmp_path):
+    torch.manual_seed(0)
+    model = LatentMultiAgentAIRL(latent_dim=1, hidden=16, eval_samples=2, discrete_classes=3)
+    model.adopt_action_statistics(tiny_traffic)
+    trainer = pl.Trainer(
+        logger=False,
+        enable_checkpointing=False,
+        enable_progress_bar=False,
+        enable_model_summary=False,
+        default_root_dir=tmp_path,
+    )
+    (results,) = trainer.test(model, datamodule=tiny_traffic)
+    shares = [results[f"test/class{c}_share"] for c in range(3)]
+    assert sum(shares) == pytest.approx(1.0, abs=1e-6)
+    assert results["test/class0_prior"] == pytest.approx(1 / 3)  # uniform
+    # the per-class lane-change rates of the recorded drivers average to the overall rate
+    changed = torch.cat([b["lane_change"][b["train"]] for b in tiny_traffic.test_dataloader()])
+    rates = [results[f"test/expert_lane_change_rate_class{c}"] for c in range(3)]
+    total = sum(s * r for s, r in zip(shares, rates) if s > 0)
+    assert total == pytest.approx(float(changed.float().mean()), abs=1e-6)
+    for c in range(3):
+        assert 0 <= results[f"test/lane_change_rate_class{c}"] <= 1
+
+
 def test_a_checkpoint_of_an_earlier_version_loads(tmp_path):
     model = LatentMultiAgentAIRL(latent_dim=2, hidden=16)
     model.action_std.copy_(torch.tensor([0.7, 0.2, 0.2, 0.4]))
@@ -758,3 +782,52 @@ def test_the_policy_density_probe_separates_the_log_pi_gap_from_the_reward(tiny_
     model.policy.sequence = sequence
     assert max(rms) < 1e-4
     assert sum(nll) / len(nll) == pytest.approx(floor, abs=0.3)
+
+
+def test_a_categorical_part_of_z_reaches_pi_r_and_q_and_its_learned_prior_follows_q(tiny_traffic):
+    torch.manual_seed(0)
+    model = LatentMultiAgentAIRL(
+        latent_dim=2, hidden=16, discrete_classes=3, discrete_prior="learned", kl_free_bits=0.0
+    )
+    model.adopt_action_statistics(tiny_traffic)
+    batch = next(iter(b for b in tiny_traffic.train_dataloader() if b["train"].any()))
+    z = model.prior_sample(batch)
+    assert z.shape == (*batch["train"].shape, 5)
+    assert (z[..., 2:].sum(-1) == 1).all()  # one-hot class beside the Gaussian part
+    q = model.infer(batch)
+    ego = batch["train"]
+    out = model.latent_loss(q, ego)
+    by_hand = q.kl_terms(model.prior_logits)[ego].mean(0)
+    torch.testing.assert_close(out["kl"], by_hand.sum())
+    torch.testing.assert_close(out["kl_discrete"], by_hand[-1])
+    # pi's action depends on the class: swapping it changes the rollout
+    swapped = z.clone()
+    swapped[..., 2:] = swapped[..., 2:].roll(1, -1)
+    a = model.rollout(batch, z, sample=False)[1]
+    b = model.rollout(batch, swapped, sample=False)[1]
+    alive = batch["alive"][:, :-1] & ego[:, None]
+    assert (a[alive] - b[alive]).abs().max() > 0
+    # the learned prior is trained with q, towards q's mean class probabilities
+    optimizers = model.configure_optimizers()
+    assert any(p is model.prior_logits for g in optimizers[2].param_groups for p in g["params"])
+    target = q.probs[ego].mean(0).detach()
+    gap = (model.prior_logits.softmax(-1) - target).abs().sum()
+    for _ in range(50):
+        optimizers[2].zero_grad()
+        model.latent_loss(model.infer(batch), ego)["loss_q"].backward()
+        optimizers[2].step()
+    assert (model.prior_logits.softmax(-1) - target).abs().sum() < gap
+
+
+def test_a_uniform_class_prior_stays_fixed_and_bad_settings_are_refused(tiny_traffic):
+    model = LatentMultiAgentAIRL(latent_dim=0, hidden=16, discrete_classes=3)
+    assert model.latent and model.inference is not None
+    assert model.learned_prior == [] and not model.prior_logits.requires_grad
+    assert model.policy.latent_dim == model.reward.latent_dim == 3  # pi and r see the one-hot
+    batch = next(iter(b for b in tiny_traffic.train_dataloader() if b["train"].any()))
+    model.adopt_action_statistics(tiny_traffic)
+    assert model.posterior_latent(batch).shape == (*batch["train"].shape, 3)
+    with pytest.raises(ValueError, match="discrete_classes"):
+        LatentMultiAgentAIRL(discrete_classes=1)
+    with pytest.raises(ValueError, match="latent_source"):
+        LatentMultiAgentAIRL(discrete_classes=3, latent_source="oracle")

@@ -5,7 +5,8 @@ its own :class:`~lightning_modules.components.social_encoder.SocialEncoder`.
   [LSTM output, z] gives the mean of a unit-variance Gaussian over the normalised action
   (dl, dv). ``recurrent=False`` drops the LSTM (the "w/o lstm" ablation).
 * inference q(z | tau): a separate LSTM reads the encodings in reverse; a feed-forward net maps its
-  final state to the mean and log standard deviation of a Gaussian over z.
+  final state to the mean and log standard deviation of a Gaussian over z (and, with
+  ``classes``, the logits of a categorical part beside it).
 * reward r(s_t, s_t+1 | z): a feed-forward net on [encoding_t, encoding_t+1, z].
 
 ``**neighbourhood`` (``neighbours``, ``radius``, ``recompute``) goes to each encoder: None
@@ -19,6 +20,7 @@ from __future__ import annotations
 import torch
 from torch import nn
 
+from lightning_modules.components.mixed_latent import MixedLatent
 from lightning_modules.components.mlp import mlp
 from lightning_modules.components.social_encoder import SocialEncoder
 
@@ -78,7 +80,9 @@ class LatentPolicy(nn.Module):
 
 class InferenceNetwork(nn.Module):
     """q(z | tau): a reverse LSTM over each agent's encodings (section 4.4), optionally with the
-    agent's normalised actions beside them (``action_dim`` > 0: tau = {(s_t, a_t)}, section 4.2)."""
+    agent's normalised actions beside them (``action_dim`` > 0: tau = {(s_t, a_t)}, section 4.2),
+    and optionally a categorical part of z beside the Gaussian one (``classes`` > 0:
+    :class:`~lightning_modules.components.mixed_latent.MixedLatent`)."""
 
     def __init__(
         self,
@@ -86,21 +90,28 @@ class InferenceNetwork(nn.Module):
         latent_dim: int,
         hidden: int = 64,
         action_dim: int = 0,
+        classes: int = 0,
+        temperature: float = 1.0,
         **neighbourhood,
     ) -> None:
         super().__init__()
         self.encoder = SocialEncoder(context_dim, hidden=hidden, **neighbourhood)
         self.action_dim = action_dim
+        self.latent_dim, self.classes, self.temperature = latent_dim, classes, temperature
         self.lstm = nn.LSTM(self.encoder.out_dim + action_dim, hidden, batch_first=True)
-        self.head = mlp(hidden, (hidden,), 2 * latent_dim)
+        self.head = mlp(hidden, (hidden,), 2 * latent_dim + classes)
 
-    def forward(self, encodings: torch.Tensor) -> torch.distributions.Normal:
+    def forward(self, encodings: torch.Tensor) -> torch.distributions.Normal | MixedLatent:
         """``encodings [B, T, N, E (+ A)]`` of whole trajectories (with the actions concatenated
         when ``action_dim`` > 0) -> q(z | tau) with batch shape ``[B, N]``."""
         b, t, n, _ = encodings.shape
         _, (h, _) = self.lstm(fold_agents(encodings).flip(1))  # reverse in time
-        mean, log_std = self.head(h[-1]).reshape(b, n, -1).chunk(2, dim=-1)
-        return torch.distributions.Normal(mean, log_std.clamp(-5.0, 2.0).exp())
+        out = self.head(h[-1]).reshape(b, n, -1)
+        mean, log_std, logits = out.split([self.latent_dim, self.latent_dim, self.classes], -1)
+        scale = log_std.clamp(-5.0, 2.0).exp()
+        if self.classes:
+            return MixedLatent(mean, scale, logits, self.temperature)
+        return torch.distributions.Normal(mean, scale)
 
 
 class RewardNetwork(nn.Module):
