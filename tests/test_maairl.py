@@ -502,17 +502,22 @@ def test_the_lane_contrast_is_positive_for_a_reward_that_peaks_on_lane_centres(t
     assert reward_lane_contrast(model, batch, scene) == pytest.approx(-lane_width / 2)
 
 
-def test_trainer_test_returns_the_table_1_metrics_under_names_without_k(tiny_traffic, tmp_path):
-    torch.manual_seed(0)
-    model = LatentMultiAgentAIRL(latent_dim=2, hidden=16, eval_samples=3)
-    model.adopt_action_statistics(tiny_traffic)
-    trainer = pl.Trainer(
+def quiet_trainer(root) -> pl.Trainer:
+    """A Trainer for ``trainer.test`` in the tests: no logger, checkpoints, bars or summary."""
+    return pl.Trainer(
         logger=False,
         enable_checkpointing=False,
         enable_progress_bar=False,
         enable_model_summary=False,
-        default_root_dir=tmp_path,
+        default_root_dir=root,
     )
+
+
+def test_trainer_test_returns_the_table_1_metrics_under_names_without_k(tiny_traffic, tmp_path):
+    torch.manual_seed(0)
+    model = LatentMultiAgentAIRL(latent_dim=2, hidden=16, eval_samples=3)
+    model.adopt_action_statistics(tiny_traffic)
+    trainer = quiet_trainer(tmp_path)
     (results,) = trainer.test(model, datamodule=tiny_traffic)
     for key in (
         "test/ade_min",
@@ -533,13 +538,7 @@ def test_the_test_reports_what_each_class_of_z_does(tiny_traffic, tmp_path):
     torch.manual_seed(0)
     model = LatentMultiAgentAIRL(latent_dim=1, hidden=16, eval_samples=2, discrete_classes=3)
     model.adopt_action_statistics(tiny_traffic)
-    trainer = pl.Trainer(
-        logger=False,
-        enable_checkpointing=False,
-        enable_progress_bar=False,
-        enable_model_summary=False,
-        default_root_dir=tmp_path,
-    )
+    trainer = quiet_trainer(tmp_path)
     (results,) = trainer.test(model, datamodule=tiny_traffic)
     shares = [results[f"test/class{c}_share"] for c in range(3)]
     assert sum(shares) == pytest.approx(1.0, abs=1e-6)
