@@ -954,15 +954,26 @@ class LatentMultiAgentAIRL(pl.LightningModule):
         """What the categorical part of z does: per class c, the lane-change rate of rollouts with
         c fixed (the Gaussian part from the prior; does pi act on c?), and q's likeliest class of
         each ego driver (does q give lane changers their own class?)."""
-        ego, dims = batch["train"], self.hparams.latent_dim
-        for c in range(self.hparams.discrete_classes):
-            z = self.prior_sample(batch)
-            z[..., dims:] = F.one_hot(torch.tensor(c), z.shape[-1] - dims).to(z)
-            states = self.rollout(batch, z, sample=False)[0]
-            changed, through = self.lane_changes(states.unsqueeze(0), batch)
+        rollouts, classes = self.class_rollouts(batch, 1)
+        changed, through = self.lane_changes(rollouts, batch)
+        for c in classes.tolist():
             key = f"lane_change_rate_class{c}"
-            self._test["model"].setdefault(key, []).append(changed[through].float().cpu())
-        self._test.setdefault("z_class", []).append(q.logits.argmax(-1)[ego].cpu())
+            self._test["model"].setdefault(key, []).append(changed[c][through[c]].float().cpu())
+        self._test.setdefault("z_class", []).append(q.logits.argmax(-1)[batch["train"]].cpu())
+
+    @torch.no_grad()
+    def class_rollouts(self, batch: dict, per_class: int) -> tuple[torch.Tensor, torch.Tensor]:
+        """Mean-action rollouts ``[C * per_class, B, T, N, 4]`` with the class of z fixed in turn
+        (``per_class`` draws of the Gaussian part from the prior for each), and each one's class."""
+        dims, classes = self.hparams.latent_dim, self.hparams.discrete_classes
+        rollouts, labels = [], []
+        for c in range(classes):
+            for _ in range(per_class):
+                z = self.prior_sample(batch)
+                z[..., dims:] = F.one_hot(torch.tensor(c), classes).to(z)
+                rollouts.append(self.rollout(batch, z, sample=False)[0])
+                labels.append(c)
+        return torch.stack(rollouts), torch.tensor(labels)
 
     def _test_aircraft(self, batch: dict) -> None:
         """The terminal-airspace test measurements: where the reward puts the pilot's recorded next
@@ -1094,4 +1105,8 @@ class LatentMultiAgentAIRL(pl.LightningModule):
             log_figure(self.trainer, reward_map(self, batch, agent), "figures/aircraft_reward.png")
             return
         log_figure(self.trainer, rollout_density(rollouts, batch), "figures/traffic_rollouts.png")
+        if self.hparams.get("discrete_classes"):  # Figure 3 per class of z
+            rollouts, classes = self.class_rollouts(batch, 10)
+            figure = rollout_density(rollouts, batch, classes=classes)
+            log_figure(self.trainer, figure, "figures/traffic_rollouts_by_class.png")
         log_figure(self.trainer, reward_heatmap(self, batch), "figures/traffic_reward.png")

@@ -550,6 +550,7 @@ def test_the_test_reports_what_each_class_of_z_does(tiny_traffic, tmp_path):
     assert total == pytest.approx(float(changed.float().mean()), abs=1e-6)
     for c in range(3):
         assert 0 <= results[f"test/lane_change_rate_class{c}"] <= 1
+    assert (tmp_path / "figures" / "traffic_rollouts_by_class.png").is_file()
 
 
 def test_a_checkpoint_of_an_earlier_version_loads(tmp_path):

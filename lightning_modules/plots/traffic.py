@@ -19,8 +19,9 @@ def first_ego(batch: dict) -> int:
     return int(torch.nonzero(batch["train"][0])[0, 0])
 
 
-def rollout_density(rollouts: torch.Tensor, batch: dict):
-    """Figure 3: ``rollouts [K, 1, T, N, 4]`` of the first ego agent of the scene, with the expert."""
+def rollout_density(rollouts: torch.Tensor, batch: dict, classes: torch.Tensor | None = None):
+    """Figure 3: ``rollouts [K, 1, T, N, 4]`` of the first ego agent of the scene, with the expert;
+    with ``classes [K]`` (the class of z each rollout was given), one colour per class."""
     plt = _plt()
     i = first_ego(batch)
     markings = batch["context"][0].cpu().numpy()
@@ -28,15 +29,21 @@ def rollout_density(rollouts: torch.Tensor, batch: dict):
     for m in markings:
         ax.axhline(m, color="grey", lw=0.8, ls="-" if m in (markings[0], markings[-1]) else "--")
     paths = rollouts[:, 0, :, i, :2].cpu().numpy()
-    for p in paths:
-        ax.plot(p[:, 0], p[:, 1], color="tab:blue", alpha=0.25, lw=1)
+    labels = [None] * len(paths) if classes is None else [int(c) for c in classes]
+    for k, (p, c) in enumerate(zip(paths, labels)):
+        colour = "tab:blue" if c is None else f"C{c % 10}"
+        first = c is not None and labels.index(c) == k  # one legend entry per class
+        ax.plot(
+            p[:, 0], p[:, 1], color=colour, alpha=0.4, lw=1, label=f"z class {c}" if first else None
+        )
     expert = batch["state"][0, :, i, :2].cpu().numpy()
     ax.plot(expert[:, 0], expert[:, 1], color="black", lw=2, label="expert")
     ax.set_xlabel("x (m)")
     ax.set_ylabel("y (m)")
     ax.invert_yaxis()
+    drawn = "z ~ p(z)" if classes is None else "Gaussian part of z ~ p, class fixed"
     ax.set_title(
-        f"{len(paths)} rollouts, z ~ p(z), other vehicles at their expert states", fontsize=9
+        f"{len(paths)} rollouts, {drawn}, other vehicles at their expert states", fontsize=9
     )
     ax.legend(loc="upper right", fontsize=8)
     fig.tight_layout()
