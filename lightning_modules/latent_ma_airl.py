@@ -342,11 +342,12 @@ class LatentMultiAgentAIRL(pl.LightningModule):
 
     def on_load_checkpoint(self, checkpoint: dict) -> None:
         """Checkpoints of earlier versions load: the buffer ``action_scale`` is now ``action_std``,
-        and one without the oracle latent's style statistics keeps the defaults (0 and 1)."""
+        and one without the oracle latent's style statistics or the class prior's logits keeps the
+        defaults (0 and 1; no classes)."""
         state = checkpoint.get("state_dict", {})
         if "action_scale" in state and "action_std" not in state:
             state["action_std"] = state.pop("action_scale")
-        for name in ("style_mean", "style_std"):
+        for name in ("style_mean", "style_std", "prior_logits"):
             state.setdefault(name, getattr(self, name).detach().clone())
 
     # ---- pieces -------------------------------------------------------------------------------

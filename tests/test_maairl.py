@@ -559,6 +559,7 @@ def test_a_checkpoint_of_an_earlier_version_loads(tmp_path):
     state = dict(model.state_dict())
     state["action_scale"] = state.pop("action_std")
     del state["style_mean"], state["style_std"]  # written before the oracle latent existed
+    del state["prior_logits"]  # and before z had a categorical part
     checkpoint = {"state_dict": state}
     fresh = LatentMultiAgentAIRL(latent_dim=2, hidden=16)
     fresh.on_load_checkpoint(checkpoint)
