@@ -4,7 +4,7 @@ Reinforcement Learning with Latent Variables"), trained by its Algorithm 1.
 Per step of Algorithm 1, on a batch of expert scenes tau_E (agents in ``batch["train"]`` are the
 ones generated and scored; every other agent is held at its expert states):
 
-1. z ~ p(z) = N(0, I), z_E ~ q(z | tau_E);
+1. z ~ p(z) = N(0, I) (with ``discrete_classes``, times a categorical p(c)), z_E ~ q(z | tau_E);
 2. tau = rollout(pi, z), tau_hat_E = rollout(pi, z_E): autoregressive through the deterministic
    transition s_t+1 = s_t + a_t (section 6.1), actions reparameterised, differentiable;
 3. D(s, a, z) = exp(r) / (exp(r) + pi(a | s, z))  (eq. 11), i.e. logit D = r(s_t, s_t+1 | z) - log pi;
@@ -237,6 +237,11 @@ class LatentMultiAgentAIRL(pl.LightningModule):
         if discrete_classes == 1:
             raise ValueError(
                 "model.discrete_classes must be 0 (off) or >= 2 (one class is no choice)"
+            )
+        if discrete_prior == "learned" and not discrete_classes:
+            raise ValueError(
+                "model.discrete_prior=learned needs a categorical part: set "
+                "model.discrete_classes >= 2 or discrete_prior: uniform"
             )
         if discrete_prior not in ("uniform", "learned"):
             raise ValueError(
@@ -666,8 +671,15 @@ class LatentMultiAgentAIRL(pl.LightningModule):
         if q is None:
             zero = torch.zeros((), device=self.device)
             return {"loss_q": zero, "kl": zero}
+        prior_fit = None
         if isinstance(q, MixedLatent):
-            kl = q.kl_terms(self.prior_logits)  # [B, N, latent + 1]
+            kl = q.kl_terms(self.prior_logits.detach())  # [B, N, latent + 1]
+            if self.learned_prior:
+                # p(c)'s own term, unclamped so that free bits never freeze it: the cross-entropy
+                # of q's (fixed) class probabilities under p(c), whose gradient in p(c)'s logits is
+                # the KL's; its value is subtracted (the term carries the gradient only)
+                fit = -(q.probs.detach() * self.prior_logits.log_softmax(-1)).sum(-1)
+                prior_fit = (fit * ego).sum() / ego.sum().clamp(min=1)
         else:
             prior = torch.distributions.Normal(torch.zeros_like(q.loc), torch.ones_like(q.scale))
             kl = torch.distributions.kl_divergence(q, prior)  # [B, N, latent]
@@ -675,6 +687,8 @@ class LatentMultiAgentAIRL(pl.LightningModule):
         # mean over ego agents
         kl_per_dim = (kl * weights).sum((0, 1)) / weights.sum().clamp(min=1)
         loss_q = kl_per_dim.clamp(min=self.hparams.kl_free_bits).sum()
+        if prior_fit is not None:
+            loss_q = loss_q + prior_fit - prior_fit.detach()
         kl_total = kl_per_dim.sum().detach()
         out = {"kl_discrete": kl_per_dim[-1].detach()} if isinstance(q, MixedLatent) else {}
         return {"loss_q": loss_q, "kl": kl_total, **out}
@@ -760,6 +774,7 @@ class LatentMultiAgentAIRL(pl.LightningModule):
                 {f"train/prior_class{c}": p for c, p in enumerate(prior)},
                 on_epoch=True,
                 on_step=False,
+                batch_size=b,
             )
 
     def on_train_end(self) -> None:
@@ -942,7 +957,7 @@ class LatentMultiAgentAIRL(pl.LightningModule):
             error = self.position_error(own, batch["state"]).mean(1)[ego]
             self._test["model"].setdefault("ade_posterior", []).append(error.cpu())
             self._test["z"].append(q.loc[ego].cpu())
-            if isinstance(q, MixedLatent):
+            if isinstance(q, MixedLatent) and not self.aircraft:  # lane changes: vehicles only
                 self._test_classes(batch, q)
         # the data's side of the style measurement, whatever the model: the true styles
         self._test["style"].append(batch["style"][ego].cpu())
@@ -957,14 +972,17 @@ class LatentMultiAgentAIRL(pl.LightningModule):
         each ego driver (does q give lane changers their own class?)."""
         rollouts, classes = self.class_rollouts(batch, 1)
         changed, through = self.lane_changes(rollouts, batch)
-        for c in classes.tolist():
+        for c in range(self.hparams.discrete_classes):
+            rows = classes == c
             key = f"lane_change_rate_class{c}"
-            self._test["model"].setdefault(key, []).append(changed[c][through[c]].float().cpu())
+            self._test["model"].setdefault(key, []).append(
+                changed[rows][through[rows]].float().cpu()
+            )
         self._test.setdefault("z_class", []).append(q.logits.argmax(-1)[batch["train"]].cpu())
 
     @torch.no_grad()
     def class_rollouts(self, batch: dict, per_class: int) -> tuple[torch.Tensor, torch.Tensor]:
-        """Mean-action rollouts ``[C * per_class, B, T, N, 4]`` with the class of z fixed in turn
+        """Mean-action rollouts ``[C * per_class, B, T, N, S]`` with the class of z fixed in turn
         (``per_class`` draws of the Gaussian part from the prior for each), and each one's class."""
         dims, classes = self.hparams.latent_dim, self.hparams.discrete_classes
         rollouts, labels = [], []

@@ -30,6 +30,7 @@ def build(path: str):
     checkpoint = read_checkpoint(path, field="checkpoint")
     hparams = {k: v for k, v in checkpoint["hyper_parameters"].items() if not k.startswith("_")}
     model = LatentMultiAgentAIRL(**hparams)
+    model.on_load_checkpoint(checkpoint)  # an earlier version's keys
     model.load_state_dict(checkpoint["state_dict"])
     model.eval()
     dm_hparams = dict(checkpoint["datamodule_hyper_parameters"])

@@ -540,14 +540,20 @@ def test_the_test_reports_what_each_class_of_z_does(tiny_traffic, tmp_path):
     model.adopt_action_statistics(tiny_traffic)
     trainer = quiet_trainer(tmp_path)
     (results,) = trainer.test(model, datamodule=tiny_traffic)
-    shares = [results[f"test/class{c}_share"] for c in range(3)]
-    assert sum(shares) == pytest.approx(1.0, abs=1e-6)
     assert results["test/class0_prior"] == pytest.approx(1 / 3)  # uniform
-    # the per-class lane-change rates of the recorded drivers average to the overall rate
-    changed = torch.cat([b["lane_change"][b["train"]] for b in tiny_traffic.test_dataloader()])
-    rates = [results[f"test/expert_lane_change_rate_class{c}"] for c in range(3)]
-    total = sum(s * r for s, r in zip(shares, rates) if s > 0)
-    assert total == pytest.approx(float(changed.float().mean()), abs=1e-6)
+    # q's likeliest class and the recorded lane changes, driver by driver, by hand
+    model.eval()
+    with torch.no_grad():
+        batches = [b for b in tiny_traffic.test_dataloader() if b["train"].any()]
+        chosen = torch.cat([model.infer(b).logits.argmax(-1)[b["train"]] for b in batches])
+    changed = torch.cat([b["lane_change"][b["train"]] for b in batches]).float()
+    assert chosen.unique().numel() >= 2  # the check below can tell the classes apart
+    for c in range(3):
+        mine = chosen == c
+        assert results[f"test/class{c}_share"] == pytest.approx(float(mine.float().mean()))
+        if mine.any():
+            rate = results[f"test/expert_lane_change_rate_class{c}"]
+            assert rate == pytest.approx(float(changed[mine].mean()))
     for c in range(3):
         assert 0 <= results[f"test/lane_change_rate_class{c}"] <= 1
     assert (tmp_path / "figures" / "traffic_rollouts_by_class.png").is_file()
@@ -788,7 +794,7 @@ def test_the_policy_density_probe_separates_the_log_pi_gap_from_the_reward(tiny_
 def test_a_categorical_part_of_z_reaches_pi_r_and_q_and_its_learned_prior_follows_q(tiny_traffic):
     torch.manual_seed(0)
     model = LatentMultiAgentAIRL(
-        latent_dim=2, hidden=16, discrete_classes=3, discrete_prior="learned", kl_free_bits=0.0
+        latent_dim=2, hidden=16, discrete_classes=3, discrete_prior="learned", kl_free_bits=0.5
     )
     model.adopt_action_statistics(tiny_traffic)
     batch = next(iter(b for b in tiny_traffic.train_dataloader() if b["train"].any()))
@@ -801,6 +807,8 @@ def test_a_categorical_part_of_z_reaches_pi_r_and_q_and_its_learned_prior_follow
     by_hand = q.kl_terms(model.prior_logits)[ego].mean(0)
     torch.testing.assert_close(out["kl"], by_hand.sum())
     torch.testing.assert_close(out["kl_discrete"], by_hand[-1])
+    # free bits per dimension; p(c)'s own term adds a gradient, not a value
+    torch.testing.assert_close(out["loss_q"], by_hand.clamp(min=0.5).sum())
     # pi's action depends on the class: swapping it changes the rollout
     swapped = z.clone()
     swapped[..., 2:] = swapped[..., 2:].roll(1, -1)
@@ -808,7 +816,9 @@ def test_a_categorical_part_of_z_reaches_pi_r_and_q_and_its_learned_prior_follow
     b = model.rollout(batch, swapped, sample=False)[1]
     alive = batch["alive"][:, :-1] & ego[:, None]
     assert (a[alive] - b[alive]).abs().max() > 0
-    # the learned prior is trained with q, towards q's mean class probabilities
+    # the learned prior is trained with q, towards q's mean class probabilities, even while
+    # the categorical KL is below the free bits (0.5 nats)
+    assert by_hand[-1] < 0.5
     optimizers = model.configure_optimizers()
     assert any(p is model.prior_logits for g in optimizers[2].param_groups for p in g["params"])
     target = q.probs[ego].mean(0).detach()
@@ -832,3 +842,5 @@ def test_a_uniform_class_prior_stays_fixed_and_bad_settings_are_refused(tiny_tra
         LatentMultiAgentAIRL(discrete_classes=1)
     with pytest.raises(ValueError, match="latent_source"):
         LatentMultiAgentAIRL(discrete_classes=3, latent_source="oracle")
+    with pytest.raises(ValueError, match="discrete_prior"):
+        LatentMultiAgentAIRL(discrete_prior="learned")
