@@ -367,7 +367,7 @@ class LatentMultiAgentAIRL(pl.LightningModule):
 
     @property
     def latent(self) -> bool:
-        return self.hparams.latent_dim + self.hparams.get("discrete_classes", 0) > 0
+        return self.hparams.latent_dim + self.hparams.discrete_classes > 0
 
     @property
     def learned_prior(self) -> list[nn.Parameter]:
@@ -671,27 +671,28 @@ class LatentMultiAgentAIRL(pl.LightningModule):
         if q is None:
             zero = torch.zeros((), device=self.device)
             return {"loss_q": zero, "kl": zero}
-        prior_fit = None
-        if isinstance(q, MixedLatent):
+        mixed = isinstance(q, MixedLatent)
+        if mixed:
             kl = q.kl_terms(self.prior_logits.detach())  # [B, N, latent + 1]
-            if self.learned_prior:
-                # p(c)'s own term, unclamped so that free bits never freeze it: the cross-entropy
-                # of q's (fixed) class probabilities under p(c), whose gradient in p(c)'s logits is
-                # the KL's; its value is subtracted (the term carries the gradient only)
-                fit = -(q.probs.detach() * self.prior_logits.log_softmax(-1)).sum(-1)
-                prior_fit = (fit * ego).sum() / ego.sum().clamp(min=1)
         else:
             prior = torch.distributions.Normal(torch.zeros_like(q.loc), torch.ones_like(q.scale))
             kl = torch.distributions.kl_divergence(q, prior)  # [B, N, latent]
         weights = ego[..., None].to(kl)
-        # mean over ego agents
-        kl_per_dim = (kl * weights).sum((0, 1)) / weights.sum().clamp(min=1)
+
+        def ego_mean(values: torch.Tensor) -> torch.Tensor:  # [B, N, K] -> [K]
+            return (values * weights).sum((0, 1)) / weights.sum().clamp(min=1)
+
+        kl_per_dim = ego_mean(kl)
         loss_q = kl_per_dim.clamp(min=self.hparams.kl_free_bits).sum()
-        if prior_fit is not None:
-            loss_q = loss_q + prior_fit - prior_fit.detach()
-        kl_total = kl_per_dim.sum().detach()
-        out = {"kl_discrete": kl_per_dim[-1].detach()} if isinstance(q, MixedLatent) else {}
-        return {"loss_q": loss_q, "kl": kl_total, **out}
+        if mixed and self.learned_prior:
+            # p(c)'s own term, unclamped so that free bits never freeze it: the cross-entropy of
+            # q's (fixed) class probabilities under p(c), whose gradient in p(c)'s logits is the
+            # KL's; its value is subtracted (the term carries the gradient only)
+            fit = -(q.probs.detach() * self.prior_logits.log_softmax(-1)).sum(-1, keepdim=True)
+            fit = ego_mean(fit).sum()
+            loss_q = loss_q + fit - fit.detach()
+        out = {"kl_discrete": kl_per_dim[-1].detach()} if mixed else {}
+        return {"loss_q": loss_q, "kl": kl_per_dim.sum().detach(), **out}
 
     def cloning_nll(self, batch: dict, z_e) -> tuple[torch.Tensor, torch.Tensor]:
         """-log pi(a_E | s_E, z_E) teacher-forced on the expert's states: summed over each ego
@@ -984,12 +985,12 @@ class LatentMultiAgentAIRL(pl.LightningModule):
     def class_rollouts(self, batch: dict, per_class: int) -> tuple[torch.Tensor, torch.Tensor]:
         """Mean-action rollouts ``[C * per_class, B, T, N, S]`` with the class of z fixed in turn
         (``per_class`` draws of the Gaussian part from the prior for each), and each one's class."""
-        dims, classes = self.hparams.latent_dim, self.hparams.discrete_classes
+        dims, count = self.hparams.latent_dim, self.hparams.discrete_classes
         rollouts, labels = [], []
-        for c in range(classes):
+        for c in range(count):
             for _ in range(per_class):
                 z = self.prior_sample(batch)
-                z[..., dims:] = F.one_hot(torch.tensor(c), classes).to(z)
+                z[..., dims:] = F.one_hot(torch.tensor(c), count).to(z)
                 rollouts.append(self.rollout(batch, z, sample=False)[0])
                 labels.append(c)
         return torch.stack(rollouts), torch.tensor(labels)
@@ -1124,7 +1125,7 @@ class LatentMultiAgentAIRL(pl.LightningModule):
             log_figure(self.trainer, reward_map(self, batch, agent), "figures/aircraft_reward.png")
             return
         log_figure(self.trainer, rollout_density(rollouts, batch), "figures/traffic_rollouts.png")
-        if self.hparams.get("discrete_classes"):  # Figure 3 per class of z
+        if self.hparams.discrete_classes:  # Figure 3 per class of z
             rollouts, classes = self.class_rollouts(batch, 10)
             figure = rollout_density(rollouts, batch, classes=classes)
             log_figure(self.trainer, figure, "figures/traffic_rollouts_by_class.png")
