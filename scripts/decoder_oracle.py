@@ -1,0 +1,165 @@
+"""A decoder given the answer: can the object-centric SSM's decoder and likelihood segment a frame
+when each slot's latent *is* a ground-truth segment?
+
+A check that can fail, isolating the decoder and the mixture likelihood from inference. Each
+slot's latent is a fixed summary of one segment of MuJoCo's ground-truth segmentation (slot 1: the
+table; slots 2..K: the foreground segments by id, padded with zeros when fewer): whether it is
+present, its centroid and spread in the decoder's coordinates, its pixel share and mean colour
+(9 numbers). Only the spatial broadcast decoder is trained, on the asymmetric mixture NLL of
+:mod:`lightning_modules.objectives.image_likelihood` (the model's own likelihood), with the model's
+initialisation. Every ``--eval-every`` steps: the foreground ARI of its masks and the NLL on
+held-out test frames, as an MLflow run (experiment ``ocssm-decoder-oracle``).
+
+If the masks then match the objects (fg-ARI near 1) and the NLL falls well below the background-
+only solution that discovery settles in, the decoder can represent the segmentation and the
+likelihood rewards it: what fails in discovery is inference putting the objects into z.
+
+    .venv/bin/python scripts/decoder_oracle.py --video data/video-<key>/video.h5 --steps 3000
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from pathlib import Path
+
+import matplotlib.pyplot as plt
+import mlflow
+import numpy as np
+import torch
+
+from datamodules.formats.towel_pick_h5 import TowelPickFile
+from intentlab.tracking import active_tracking_uri, ensure_store
+from lightning_modules.components.broadcast_decoder import SpatialBroadcastDecoder
+from lightning_modules.components.weight_init import xavier_normal_small
+from lightning_modules.metrics.segmentation import foreground_ari, mask_entropy
+from lightning_modules.objectives.image_likelihood import gaussian_mixture_nll, slot_log_sigmas
+from lightning_modules.plots.video import slot_decomposition_strip
+
+FEATURES = 9  # present, centroid x / y, spread x / y, pixel share, mean r / g / b
+
+
+def segment_latents(frames: torch.Tensor, labels: torch.Tensor, slots: int) -> torch.Tensor:
+    """``frames [N, 3, H, W]``, ``labels [N, H, W]`` (0 the table) -> ``[N, slots, 9]``: slot 0
+    the table, slots 1.. the foreground segments in id order (zeros where a frame has fewer; a
+    frame with more than ``slots - 1`` raises, naming the count)."""
+    n, _, h, w = frames.shape
+    ys = torch.linspace(-1.0, 1.0, h).view(h, 1).expand(h, w)
+    xs = torch.linspace(-1.0, 1.0, w).view(1, w).expand(h, w)
+    out = torch.zeros(n, slots, FEATURES)
+    for i in range(n):
+        ids = [0] + [int(v) for v in torch.unique(labels[i]) if int(v) != 0]
+        if len(ids) > slots:
+            raise ValueError(
+                f"frame {i} has {len(ids) - 1} foreground segments; --slots must be >= {len(ids)}"
+            )
+        for slot, segment in enumerate(ids):
+            where = labels[i] == segment
+            weight = where.float() / where.sum()
+            cx, cy = (weight * xs).sum(), (weight * ys).sum()
+            sx = ((weight * (xs - cx) ** 2).sum()).sqrt()
+            sy = ((weight * (ys - cy) ** 2).sum()).sqrt()
+            colour = (frames[i] * weight).sum((1, 2))
+            out[i, slot] = torch.cat(
+                [torch.stack([torch.tensor(1.0), cx, cy, sx, sy, where.float().mean()]), colour]
+            )
+    return out
+
+
+def decode(decoder: SpatialBroadcastDecoder, latents: torch.Tensor):
+    """``latents [N, K, F]`` -> (rgb [N, K, 3, H, W], mask log-probabilities [N, K, 1, H, W])."""
+    n, k, f = latents.shape
+    rgb, logits = decoder(latents.reshape(n * k, f))
+    size = rgb.shape[-1]
+    logits = logits.view(n, k, 1, size, size)
+    return rgb.view(n, k, 3, size, size), torch.log_softmax(logits, dim=1)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--video", type=Path, required=True, help="generated video.h5 with masks")
+    parser.add_argument("--steps", type=int, default=3000)
+    parser.add_argument("--batch", type=int, default=16)
+    parser.add_argument("--slots", type=int, default=4)
+    parser.add_argument("--decoder-channels", type=int, default=16)
+    parser.add_argument("--decoder-kernel", type=int, default=3)
+    parser.add_argument(
+        "--decoder-first-layer", choices=["factorised", "tiled"], default="factorised"
+    )
+    parser.add_argument(
+        "--weight-init", choices=["pytorch", "xavier_small"], default="xavier_small"
+    )
+    parser.add_argument("--lr", type=float, default=3e-4)
+    parser.add_argument("--eval-every", type=int, default=500)
+    parser.add_argument("--eval-frames", type=int, default=128)
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--run-name", default=None)
+    parser.add_argument("--figure", type=Path, default=None, help="also write the figure here")
+    args = parser.parse_args()
+
+    from discovery_probe import frames_of  # the same frames and held-out split as the probe
+
+    torch.manual_seed(args.seed)
+    rng = np.random.default_rng(args.seed)
+    video = TowelPickFile(args.video)
+    train, train_labels = frames_of(video, "train", None, rng)
+    test, test_labels = frames_of(video, "test", args.eval_frames, np.random.default_rng(1234))
+    if train_labels is None or test_labels is None:
+        raise SystemExit(f"{args.video}: no 'masks' dataset; generate it with intentlab data video")
+    train_z = segment_latents(train, train_labels, args.slots)
+    test_z = segment_latents(test, test_labels, args.slots)
+    decoder = SpatialBroadcastDecoder(
+        FEATURES,
+        train.shape[-1],
+        args.decoder_channels,
+        kernel_size=args.decoder_kernel,
+        first_layer=args.decoder_first_layer,
+    )
+    if args.weight_init == "xavier_small":
+        xavier_normal_small(decoder)
+    log_sigmas = slot_log_sigmas(args.slots)
+    optimiser = torch.optim.Adam(decoder.parameters(), lr=args.lr)
+    uri = active_tracking_uri()
+    ensure_store(uri)
+    mlflow.set_tracking_uri(uri)
+    mlflow.set_experiment("ocssm-decoder-oracle")
+    started = time.perf_counter()
+    with mlflow.start_run(run_name=args.run_name):
+        mlflow.log_params({k: str(v) for k, v in vars(args).items()})
+        for step in range(1, args.steps + 1):
+            index = torch.from_numpy(rng.integers(0, len(train), args.batch))
+            rgb, mask_logprobs = decode(decoder, train_z[index])
+            loss = gaussian_mixture_nll(train[index], rgb, mask_logprobs, log_sigmas).mean()
+            optimiser.zero_grad(set_to_none=True)
+            loss.backward()
+            torch.nn.utils.clip_grad_norm_(decoder.parameters(), 5.0)
+            optimiser.step()
+            if step % args.eval_every == 0 or step == args.steps:
+                with torch.no_grad():
+                    rgb, mask_logprobs = decode(decoder, test_z)
+                    nll = gaussian_mixture_nll(test, rgb, mask_logprobs, log_sigmas)
+                    masks = mask_logprobs.exp()
+                    metrics = {
+                        "fg_ari": foreground_ari(test_labels, masks[:, :, 0]).mean().item(),
+                        "mask_entropy": mask_entropy(masks[:, :, 0]).mean().item(),
+                        "nll": nll.mean().item(),
+                        "seconds": time.perf_counter() - started,
+                    }
+                mlflow.log_metrics(metrics, step=step)
+                print(
+                    f"step {step:6d}  {metrics['seconds']:6.0f} s  fg-ARI {metrics['fg_ari']:.3f}  "
+                    f"mask entropy {metrics['mask_entropy']:.3f}  NLL {metrics['nll']:8.0f}",
+                    flush=True,
+                )
+        title = f"decoder given the answer, {args.steps} steps"
+        figure = slot_decomposition_strip(
+            test[:8], (masks * rgb).sum(1)[:8], masks[:8], rgb[:8], title=title
+        )
+        mlflow.log_figure(figure, "slots_oracle.png")
+        if args.figure is not None:
+            figure.savefig(args.figure, dpi=120, bbox_inches="tight")
+        plt.close(figure)
+
+
+if __name__ == "__main__":
+    main()

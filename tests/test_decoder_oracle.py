@@ -1,0 +1,65 @@
+"""scripts/decoder_oracle.py: each slot's latent is a hand-checkable summary of one ground-truth
+segment, too many segments for the slots is refused naming the count, and a run logs fg-ARI /
+NLL and its figure as one MLflow run."""
+
+import math
+import sys
+from pathlib import Path
+
+import mlflow
+import pytest
+import torch
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "scripts"))
+import decoder_oracle  # noqa: E402
+from test_discovery_probe import video  # noqa: E402
+
+
+@pytest.fixture(autouse=True)
+def restore_tracking_uri():
+    previous = mlflow.get_tracking_uri()
+    yield
+    mlflow.set_tracking_uri(previous)
+
+
+def test_segment_latents_by_hand():
+    frames = torch.full((1, 3, 4, 4), 0.5)
+    labels = torch.zeros(1, 4, 4, dtype=torch.long)
+    frames[0, :, 0, :2] = torch.tensor([1.0, 0.0, 0.0]).view(3, 1)  # red, top row, columns 0-1
+    labels[0, 0, :2] = 7
+    z = decoder_oracle.segment_latents(frames, labels, slots=3)
+    assert z.shape == (1, 3, decoder_oracle.FEATURES)
+    # the object: x in linspace(-1, 1, 4) at columns 0, 1 -> centroid -2/3, spread 1/3; row 0 -> -1
+    expected = torch.tensor([1.0, -2 / 3, -1.0, 1 / 3, 0.0, 2 / 16, 1.0, 0.0, 0.0])
+    torch.testing.assert_close(z[0, 1], expected)
+    # the table: 14 pixels; the x values of all 16 sum to 0, so theirs sum to +4/3
+    assert z[0, 0, 0] == 1.0
+    torch.testing.assert_close(z[0, 0, 1], torch.tensor(4 / 3 / 14))
+    torch.testing.assert_close(z[0, 0, 5], torch.tensor(14 / 16))
+    torch.testing.assert_close(z[0, 0, 6:], torch.full((3,), 0.5))
+    assert torch.equal(z[0, 2], torch.zeros(decoder_oracle.FEATURES))  # no third segment
+
+
+def test_segment_latents_refuses_more_segments_than_slots():
+    labels = torch.tensor([[[0, 1], [2, 3]]])
+    with pytest.raises(ValueError, match="3 foreground segments; --slots must be >= 4"):
+        decoder_oracle.segment_latents(torch.zeros(1, 3, 2, 2), labels, slots=3)
+
+
+def test_oracle_logs_metrics_and_figure(monkeypatch, tmp_path):
+    monkeypatch.setenv("MLFLOW_TRACKING_URI", f"sqlite:///{tmp_path}/mlruns/mlflow.db")
+    figure = tmp_path / "oracle.png"
+    argv = ["decoder_oracle.py", "--video", str(video(tmp_path / "v.h5", masks=True))]
+    argv += ["--steps", "4", "--eval-every", "2", "--batch", "2", "--slots", "2"]
+    argv += ["--decoder-channels", "4", "--eval-frames", "6", "--figure", str(figure)]
+    monkeypatch.setattr(sys, "argv", argv)
+    decoder_oracle.main()
+    client = mlflow.tracking.MlflowClient(f"sqlite:///{tmp_path}/mlruns/mlflow.db")
+    (run,) = mlflow.search_runs(experiment_names=["ocssm-decoder-oracle"], output_format="list")
+    assert [m.step for m in client.get_metric_history(run.info.run_id, "fg_ari")] == [2, 4]
+    # a mixture NLL per frame is bounded below by every one of its 16 x 16 x 3 values at
+    # -log(0.09), the smaller sigma's density peak
+    nll = client.get_metric_history(run.info.run_id, "nll")[-1].value
+    assert 16 * 16 * 3 * math.log(0.09) <= nll < float("inf")
+    assert {a.path for a in client.list_artifacts(run.info.run_id)} == {"slots_oracle.png"}
+    assert figure.stat().st_size > 0
