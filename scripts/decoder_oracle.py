@@ -95,6 +95,12 @@ def main() -> None:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--run-name", default=None)
     parser.add_argument("--figure", type=Path, default=None, help="also write the figure here")
+    parser.add_argument(
+        "--save-decoder",
+        type=Path,
+        default=None,
+        help="write the trained decoder's weights here (discovery_probe.py --decoder-from)",
+    )
     args = parser.parse_args()
 
     from discovery_probe import frames_of  # the same frames and held-out split as the probe
@@ -159,6 +165,11 @@ def main() -> None:
         if args.figure is not None:
             figure.savefig(args.figure, dpi=120, bbox_inches="tight")
         plt.close(figure)
+    if args.save_decoder is not None:
+        args.save_decoder.parent.mkdir(parents=True, exist_ok=True)
+        partial = args.save_decoder.with_name(args.save_decoder.name + ".partial")
+        torch.save(decoder.state_dict(), partial)
+        partial.replace(args.save_decoder)  # atomic: a stopped run leaves no half-written file
 
 
 if __name__ == "__main__":

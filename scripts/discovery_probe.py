@@ -78,6 +78,21 @@ def decomposition_figure(model, frames, iterations: int, step: int, title: str):
     return slot_decomposition_strip(frames[:8], (masks * rgb).sum(1), masks, rgb, title=title)
 
 
+def load_decoder(model: ObjectCentricSSM, path: Path) -> None:
+    """Load decoder weights (tensors only) into ``model``, naming the file and the mismatch."""
+    try:
+        state = torch.load(path, map_location="cpu", weights_only=True)
+    except Exception as error:  # noqa: BLE001 - any unreadable file gets the same message
+        raise SystemExit(f"{path}: not a decoder state dict ({error})") from error
+    try:
+        model.decoder.load_state_dict(state)
+    except (RuntimeError, TypeError, AttributeError) as error:
+        raise SystemExit(
+            f"{path}: does not fit this decoder (check --latent-dim, --decoder-channels, "
+            f"--decoder-kernel, --decoder-first-layer against the oracle run): {error}"
+        ) from error
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--video", type=Path, required=True, help="generated video.h5 with masks")
@@ -104,6 +119,13 @@ def main() -> None:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--run-name", default=None)
     parser.add_argument("--figure", type=Path, default=None, help="also write the figure here")
+    parser.add_argument(
+        "--decoder-from",
+        type=Path,
+        default=None,
+        help="start the decoder from these weights (decoder_oracle.py --save-decoder; "
+        "--latent-dim 9): does inference find the segments when the decoder can draw them?",
+    )
     args = parser.parse_args()
 
     torch.manual_seed(args.seed)
@@ -131,6 +153,8 @@ def main() -> None:
         geco_warm_start=args.geco_warm_start,
         geco_step_size=args.geco_step_size,
     )
+    if args.decoder_from is not None:
+        load_decoder(model, args.decoder_from)
     optimiser = torch.optim.Adam(model.parameters(), lr=args.lr)
     uri = active_tracking_uri()
     ensure_store(uri)

@@ -12,7 +12,10 @@ import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "scripts"))
 import decoder_oracle  # noqa: E402
+import discovery_probe  # noqa: E402
 from test_discovery_probe import video  # noqa: E402
+
+from lightning_modules.object_centric_ssm import ObjectCentricSSM
 
 
 @pytest.fixture(autouse=True)
@@ -63,3 +66,31 @@ def test_oracle_logs_metrics_and_figure(monkeypatch, tmp_path):
     assert 16 * 16 * 3 * math.log(0.09) <= nll < float("inf")
     assert {a.path for a in client.list_artifacts(run.info.run_id)} == {"slots_oracle.png"}
     assert figure.stat().st_size > 0
+
+
+def test_saved_decoder_loads_into_the_probe_and_a_mismatch_is_named(monkeypatch, tmp_path):
+    monkeypatch.setenv("MLFLOW_TRACKING_URI", f"sqlite:///{tmp_path}/mlruns/mlflow.db")
+    saved = tmp_path / "oracle" / "decoder.pt"
+    argv = ["decoder_oracle.py", "--video", str(video(tmp_path / "v.h5", masks=True))]
+    argv += ["--steps", "2", "--eval-every", "2", "--batch", "2", "--slots", "2"]
+    argv += ["--decoder-channels", "4", "--eval-frames", "4", "--save-decoder", str(saved)]
+    monkeypatch.setattr(sys, "argv", argv)
+    decoder_oracle.main()
+    assert saved.exists() and not saved.with_name("decoder.pt.partial").exists()
+
+    def model(latent_dim: int) -> ObjectCentricSSM:
+        return ObjectCentricSSM(
+            slots=2, latent_dim=latent_dim, image_size=16, decoder_channels=4, decoder_kernel=3
+        )
+
+    fitting = model(decoder_oracle.FEATURES)
+    discovery_probe.load_decoder(fitting, saved)
+    state = torch.load(saved, weights_only=True)
+    for name, tensor in fitting.decoder.state_dict().items():
+        assert torch.equal(tensor, state[name]), name
+    with pytest.raises(SystemExit, match="decoder.pt: does not fit.*--latent-dim"):
+        discovery_probe.load_decoder(model(8), saved)
+    junk = tmp_path / "junk.pt"
+    junk.write_bytes(b"not a checkpoint")
+    with pytest.raises(SystemExit, match="junk.pt: not a decoder state dict"):
+        discovery_probe.load_decoder(model(8), junk)
