@@ -126,6 +126,12 @@ def main() -> None:
         help="start the decoder from these weights (decoder_oracle.py --save-decoder; "
         "--latent-dim 9): does inference find the segments when the decoder can draw them?",
     )
+    parser.add_argument(
+        "--freeze-decoder",
+        action="store_true",
+        help="with --decoder-from: train only inference (refinement network, lambda_0), so "
+        "the decoder cannot fall back to the table alone",
+    )
     args = parser.parse_args()
 
     torch.manual_seed(args.seed)
@@ -155,6 +161,10 @@ def main() -> None:
     )
     if args.decoder_from is not None:
         load_decoder(model, args.decoder_from)
+    if args.freeze_decoder:
+        if args.decoder_from is None:
+            raise SystemExit("--freeze-decoder needs --decoder-from (a decoder that can draw)")
+        model.decoder.requires_grad_(False)  # z still gets its gradient through it
     optimiser = torch.optim.Adam(model.parameters(), lr=args.lr)
     uri = active_tracking_uri()
     ensure_store(uri)

@@ -94,3 +94,34 @@ def test_saved_decoder_loads_into_the_probe_and_a_mismatch_is_named(monkeypatch,
     junk.write_bytes(b"not a checkpoint")
     with pytest.raises(SystemExit, match="junk.pt: not a decoder state dict"):
         discovery_probe.load_decoder(model(8), junk)
+
+
+def test_frozen_decoder_keeps_its_weights_while_inference_trains(monkeypatch, tmp_path):
+    monkeypatch.setenv("MLFLOW_TRACKING_URI", f"sqlite:///{tmp_path}/mlruns/mlflow.db")
+    file, saved = video(tmp_path / "v.h5", masks=True), tmp_path / "decoder.pt"
+    argv = ["decoder_oracle.py", "--video", str(file), "--steps", "2", "--eval-every", "2"]
+    argv += ["--batch", "2", "--slots", "3", "--decoder-channels", "4", "--eval-frames", "4"]
+    monkeypatch.setattr(sys, "argv", [*argv, "--save-decoder", str(saved)])
+    decoder_oracle.main()
+    built = []
+    monkeypatch.setattr(
+        discovery_probe,
+        "ObjectCentricSSM",
+        lambda **kw: built.append(ObjectCentricSSM(**kw)) or built[-1],
+    )
+    probe = ["discovery_probe.py", "--video", str(file), "--steps", "3", "--eval-every", "3"]
+    probe += ["--batch", "2", "--slots", "3", "--latent-dim", str(decoder_oracle.FEATURES)]
+    probe += ["--eval-frames", "4", "--hidden", "8", "--decoder-channels", "4"]
+    probe += ["--refinement-channels", "4", "--decoder-first-layer", "factorised"]
+    probe += ["--decoder-from", str(saved)]
+    monkeypatch.setattr(sys, "argv", [*probe, "--freeze-decoder"])
+    discovery_probe.main()
+    state = torch.load(saved, weights_only=True)
+    for name, tensor in built[0].decoder.state_dict().items():
+        assert torch.equal(tensor, state[name]), name
+    guess = built[0].state_dict()
+    moved = [n for n, t in guess.items() if n.startswith("refinement") and t.abs().sum() > 0]
+    assert moved  # inference has parameters of its own that trained
+    monkeypatch.setattr(sys, "argv", [*probe[:-2], "--freeze-decoder"])
+    with pytest.raises(SystemExit, match="--freeze-decoder needs --decoder-from"):
+        discovery_probe.main()
