@@ -103,12 +103,14 @@ def test_frozen_decoder_keeps_its_weights_while_inference_trains(monkeypatch, tm
     argv += ["--batch", "2", "--slots", "3", "--decoder-channels", "4", "--eval-frames", "4"]
     monkeypatch.setattr(sys, "argv", [*argv, "--save-decoder", str(saved)])
     decoder_oracle.main()
-    built = []
-    monkeypatch.setattr(
-        discovery_probe,
-        "ObjectCentricSSM",
-        lambda **kw: built.append(ObjectCentricSSM(**kw)) or built[-1],
-    )
+    built, initial = [], {}
+
+    def build(**kw):
+        built.append(ObjectCentricSSM(**kw))
+        initial.update({n: t.clone() for n, t in built[-1].state_dict().items()})
+        return built[-1]
+
+    monkeypatch.setattr(discovery_probe, "ObjectCentricSSM", build)
     probe = ["discovery_probe.py", "--video", str(file), "--steps", "3", "--eval-every", "3"]
     probe += ["--batch", "2", "--slots", "3", "--latent-dim", str(decoder_oracle.FEATURES)]
     probe += ["--eval-frames", "4", "--hidden", "8", "--decoder-channels", "4"]
@@ -119,9 +121,11 @@ def test_frozen_decoder_keeps_its_weights_while_inference_trains(monkeypatch, tm
     state = torch.load(saved, weights_only=True)
     for name, tensor in built[0].decoder.state_dict().items():
         assert torch.equal(tensor, state[name]), name
-    guess = built[0].state_dict()
-    moved = [n for n, t in guess.items() if n.startswith("refinement") and t.abs().sum() > 0]
-    assert moved  # inference has parameters of its own that trained
+    after = built[0].state_dict()
+    moved = [
+        n for n in after if n.startswith("refinement") and not torch.equal(after[n], initial[n])
+    ]
+    assert moved  # inference trained its own parameters
     monkeypatch.setattr(sys, "argv", [*probe[:-2], "--freeze-decoder"])
     with pytest.raises(SystemExit, match="--freeze-decoder needs --decoder-from"):
         discovery_probe.main()
