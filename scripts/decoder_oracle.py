@@ -75,6 +75,36 @@ def decode(decoder: SpatialBroadcastDecoder, latents: torch.Tensor):
     return rgb.view(n, k, 3, size, size), torch.log_softmax(logits, dim=1)
 
 
+def gradient_inference(
+    decoder: SpatialBroadcastDecoder,
+    frames: torch.Tensor,
+    slots: int,
+    steps: int,
+    lr: float = 0.05,
+    seed: int = 0,
+) -> torch.Tensor:
+    """Inference without a refinement network: Adam on each frame's slot latents, from a draw of
+    N(0, 1) (the model's t = 0 prior, which also breaks the slots' symmetry), minimising the
+    mixture NLL + 0.5 ||z||^2 (the MAP objective under that prior) through the frozen decoder.
+    Returns the latents ``[N, slots, 9]``. Iterative amortized inference learns to take such
+    steps; if plain gradient steps do not reach the segments, a learned refinement has little to
+    imitate."""
+    generator = torch.Generator().manual_seed(seed)
+    z = torch.randn(frames.shape[0], slots, FEATURES, generator=generator).requires_grad_(True)
+    optimiser = torch.optim.Adam([z], lr=lr)
+    log_sigmas = slot_log_sigmas(slots)
+    decoder.requires_grad_(False)
+    for _ in range(steps):
+        rgb, mask_logprobs = decode(decoder, z)
+        loss = gaussian_mixture_nll(frames, rgb, mask_logprobs, log_sigmas).sum()
+        loss = loss + 0.5 * z.pow(2).sum()
+        optimiser.zero_grad(set_to_none=True)
+        loss.backward()
+        optimiser.step()
+    decoder.requires_grad_(True)
+    return z.detach()
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--video", type=Path, required=True, help="generated video.h5 with masks")
@@ -101,6 +131,19 @@ def main() -> None:
         default=None,
         help="write the trained decoder's weights here (discovery_probe.py --decoder-from)",
     )
+    parser.add_argument(
+        "--decoder-from",
+        type=Path,
+        default=None,
+        help="start from a saved decoder (--save-decoder); with --steps 0 only evaluate it",
+    )
+    parser.add_argument(
+        "--gradient-inference",
+        type=int,
+        default=0,
+        help="after training, this many Adam steps on the test frames' latents from N(0, 1) "
+        "through the frozen decoder (logged as gradient_inference_fg_ari / _nll)",
+    )
     args = parser.parse_args()
 
     from discovery_probe import frames_of  # the same frames and held-out split as the probe
@@ -123,6 +166,10 @@ def main() -> None:
     )
     if args.weight_init == "xavier_small":
         xavier_normal_small(decoder)
+    if args.decoder_from is not None:  # tensors only; a mismatch names the file and the flags
+        from discovery_probe import load_decoder
+
+        load_decoder(decoder, args.decoder_from)
     log_sigmas = slot_log_sigmas(args.slots)
     optimiser = torch.optim.Adam(decoder.parameters(), lr=args.lr)
     uri = active_tracking_uri()
@@ -132,15 +179,16 @@ def main() -> None:
     started = time.perf_counter()
     with mlflow.start_run(run_name=args.run_name):
         mlflow.log_params({k: str(v) for k, v in vars(args).items()})
-        for step in range(1, args.steps + 1):
-            index = torch.from_numpy(rng.integers(0, len(train), args.batch))
-            rgb, mask_logprobs = decode(decoder, train_z[index])
-            loss = gaussian_mixture_nll(train[index], rgb, mask_logprobs, log_sigmas).mean()
-            optimiser.zero_grad(set_to_none=True)
-            loss.backward()
-            torch.nn.utils.clip_grad_norm_(decoder.parameters(), 5.0)
-            optimiser.step()
-            if step % args.eval_every == 0 or step == args.steps:
+        for step in range(args.steps + 1):
+            if step > 0:
+                index = torch.from_numpy(rng.integers(0, len(train), args.batch))
+                rgb, mask_logprobs = decode(decoder, train_z[index])
+                loss = gaussian_mixture_nll(train[index], rgb, mask_logprobs, log_sigmas).mean()
+                optimiser.zero_grad(set_to_none=True)
+                loss.backward()
+                torch.nn.utils.clip_grad_norm_(decoder.parameters(), 5.0)
+                optimiser.step()
+            if step % args.eval_every == 0 and step > 0 or step == args.steps:
                 with torch.no_grad():
                     rgb, mask_logprobs = decode(decoder, test_z)
                     nll = gaussian_mixture_nll(test, rgb, mask_logprobs, log_sigmas)
@@ -165,6 +213,29 @@ def main() -> None:
         if args.figure is not None:
             figure.savefig(args.figure, dpi=120, bbox_inches="tight")
         plt.close(figure)
+        if args.gradient_inference > 0:
+            z = gradient_inference(decoder, test, args.slots, args.gradient_inference)
+            with torch.no_grad():
+                rgb, mask_logprobs = decode(decoder, z)
+                found = {
+                    "gradient_inference_fg_ari": foreground_ari(
+                        test_labels, mask_logprobs.exp()[:, :, 0]
+                    )
+                    .mean()
+                    .item(),
+                    "gradient_inference_nll": gaussian_mixture_nll(
+                        test, rgb, mask_logprobs, log_sigmas
+                    )
+                    .mean()
+                    .item(),
+                }
+            mlflow.log_metrics(found)
+            print(
+                f"gradient inference, {args.gradient_inference} steps from N(0, 1): "
+                f"fg-ARI {found['gradient_inference_fg_ari']:.3f}  "
+                f"NLL {found['gradient_inference_nll']:8.0f}",
+                flush=True,
+            )
     if args.save_decoder is not None:
         args.save_decoder.parent.mkdir(parents=True, exist_ok=True)
         partial = args.save_decoder.with_name(args.save_decoder.name + ".partial")

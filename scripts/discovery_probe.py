@@ -78,14 +78,14 @@ def decomposition_figure(model, frames, iterations: int, step: int, title: str):
     return slot_decomposition_strip(frames[:8], (masks * rgb).sum(1), masks, rgb, title=title)
 
 
-def load_decoder(model: ObjectCentricSSM, path: Path) -> None:
-    """Load decoder weights (tensors only) into ``model``, naming the file and the mismatch."""
+def load_decoder(decoder: torch.nn.Module, path: Path) -> None:
+    """Load saved weights (tensors only) into ``decoder``, naming the file and the mismatch."""
     try:
         state = torch.load(path, map_location="cpu", weights_only=True)
     except Exception as error:  # noqa: BLE001 - any unreadable file gets the same message
         raise SystemExit(f"{path}: not a decoder state dict ({error})") from error
     try:
-        model.decoder.load_state_dict(state)
+        decoder.load_state_dict(state)
     except (RuntimeError, TypeError, AttributeError) as error:
         raise SystemExit(
             f"{path}: does not fit this decoder (check --latent-dim, --decoder-channels, "
@@ -160,7 +160,7 @@ def main() -> None:
         geco_step_size=args.geco_step_size,
     )
     if args.decoder_from is not None:
-        load_decoder(model, args.decoder_from)
+        load_decoder(model.decoder, args.decoder_from)
     if args.freeze_decoder:
         if args.decoder_from is None:
             raise SystemExit("--freeze-decoder needs --decoder-from (a decoder that can draw)")

@@ -84,16 +84,16 @@ def test_saved_decoder_loads_into_the_probe_and_a_mismatch_is_named(monkeypatch,
         )
 
     fitting = model(decoder_oracle.FEATURES)
-    discovery_probe.load_decoder(fitting, saved)
+    discovery_probe.load_decoder(fitting.decoder, saved)
     state = torch.load(saved, weights_only=True)
     for name, tensor in fitting.decoder.state_dict().items():
         assert torch.equal(tensor, state[name]), name
     with pytest.raises(SystemExit, match="decoder.pt: does not fit.*--latent-dim"):
-        discovery_probe.load_decoder(model(8), saved)
+        discovery_probe.load_decoder(model(8).decoder, saved)
     junk = tmp_path / "junk.pt"
     junk.write_bytes(b"not a checkpoint")
     with pytest.raises(SystemExit, match="junk.pt: not a decoder state dict"):
-        discovery_probe.load_decoder(model(8), junk)
+        discovery_probe.load_decoder(model(8).decoder, junk)
 
 
 def test_frozen_decoder_keeps_its_weights_while_inference_trains(monkeypatch, tmp_path):
@@ -129,3 +129,25 @@ def test_frozen_decoder_keeps_its_weights_while_inference_trains(monkeypatch, tm
     monkeypatch.setattr(sys, "argv", [*probe[:-2], "--freeze-decoder"])
     with pytest.raises(SystemExit, match="--freeze-decoder needs --decoder-from"):
         discovery_probe.main()
+
+
+def test_gradient_inference_lowers_the_map_objective_and_leaves_the_decoder():
+    torch.manual_seed(0)
+    decoder = decoder_oracle.SpatialBroadcastDecoder(decoder_oracle.FEATURES, 8, 4, kernel_size=3)
+    before = {n: t.clone() for n, t in decoder.state_dict().items()}
+    frames = torch.rand(2, 3, 8, 8)
+    log_sigmas = decoder_oracle.slot_log_sigmas(3)
+
+    def objective(z):
+        rgb, mask_logprobs = decoder_oracle.decode(decoder, z)
+        nll = decoder_oracle.gaussian_mixture_nll(frames, rgb, mask_logprobs, log_sigmas)
+        return (nll.sum() + 0.5 * z.pow(2).sum()).item()
+
+    start = torch.randn(2, 3, decoder_oracle.FEATURES, generator=torch.Generator().manual_seed(0))
+    found = decoder_oracle.gradient_inference(decoder, frames, slots=3, steps=30, seed=0)
+    assert found.shape == start.shape and not found.requires_grad
+    with torch.no_grad():
+        assert objective(found) < objective(start) - 1.0
+    assert all(p.requires_grad for p in decoder.parameters())
+    for name, tensor in decoder.state_dict().items():
+        assert torch.equal(tensor, before[name]), name
