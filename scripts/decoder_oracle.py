@@ -28,7 +28,6 @@ import mlflow
 import numpy as np
 import torch
 
-from datamodules.formats.towel_pick_h5 import TowelPickFile
 from intentlab.tracking import active_tracking_uri, ensure_store
 from lightning_modules.components.broadcast_decoder import SpatialBroadcastDecoder
 from lightning_modules.components.weight_init import xavier_normal_small
@@ -106,25 +105,10 @@ def gradient_inference(
 
 
 def main() -> None:
+    from discovery_probe import add_shared_arguments, load_frames  # the probe's frames and split
+
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--video", type=Path, required=True, help="generated video.h5 with masks")
-    parser.add_argument("--steps", type=int, default=3000)
-    parser.add_argument("--batch", type=int, default=16)
-    parser.add_argument("--slots", type=int, default=4)
-    parser.add_argument("--decoder-channels", type=int, default=16)
-    parser.add_argument("--decoder-kernel", type=int, default=3)
-    parser.add_argument(
-        "--decoder-first-layer", choices=["factorised", "tiled"], default="factorised"
-    )
-    parser.add_argument(
-        "--weight-init", choices=["pytorch", "xavier_small"], default="xavier_small"
-    )
-    parser.add_argument("--lr", type=float, default=3e-4)
-    parser.add_argument("--eval-every", type=int, default=500)
-    parser.add_argument("--eval-frames", type=int, default=128)
-    parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--run-name", default=None)
-    parser.add_argument("--figure", type=Path, default=None, help="also write the figure here")
+    add_shared_arguments(parser, first_layer="factorised", eval_every=500)
     parser.add_argument(
         "--save-decoder",
         type=Path,
@@ -146,15 +130,9 @@ def main() -> None:
     )
     args = parser.parse_args()
 
-    from discovery_probe import frames_of  # the same frames and held-out split as the probe
-
     torch.manual_seed(args.seed)
     rng = np.random.default_rng(args.seed)
-    video = TowelPickFile(args.video)
-    train, train_labels = frames_of(video, "train", None, rng)
-    test, test_labels = frames_of(video, "test", args.eval_frames, np.random.default_rng(1234))
-    if train_labels is None or test_labels is None:
-        raise SystemExit(f"{args.video}: no 'masks' dataset; generate it with intentlab data video")
+    train, train_labels, test, test_labels = load_frames(args.video, args.eval_frames, rng)
     train_z = segment_latents(train, train_labels, args.slots)
     test_z = segment_latents(test, test_labels, args.slots)
     decoder = SpatialBroadcastDecoder(

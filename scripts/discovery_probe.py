@@ -48,6 +48,43 @@ def frames_of(video: TowelPickFile, split: str, limit: int | None, rng: np.rando
     return frames, None if labels is None else torch.from_numpy(labels.astype(np.int64))
 
 
+def add_shared_arguments(parser: argparse.ArgumentParser, first_layer: str, eval_every: int):
+    """The options this probe and ``decoder_oracle.py`` share: data, slots, decoder, optimiser,
+    evaluation and output."""
+    parser.add_argument("--video", type=Path, required=True, help="generated video.h5 with masks")
+    parser.add_argument("--steps", type=int, default=3000)
+    parser.add_argument("--batch", type=int, default=16)
+    parser.add_argument("--slots", type=int, default=4)
+    parser.add_argument("--decoder-channels", type=int, default=16)
+    parser.add_argument("--decoder-kernel", type=int, default=3)
+    parser.add_argument(
+        "--decoder-first-layer", choices=["factorised", "tiled"], default=first_layer
+    )
+    parser.add_argument(
+        "--weight-init", choices=["pytorch", "xavier_small"], default="xavier_small"
+    )
+    parser.add_argument("--lr", type=float, default=3e-4)
+    parser.add_argument("--eval-every", type=int, default=eval_every)
+    parser.add_argument("--eval-frames", type=int, default=128)
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--run-name", default=None)
+    parser.add_argument("--figure", type=Path, default=None, help="also write the figure here")
+
+
+def load_frames(path: Path, eval_frames: int, rng: np.random.Generator):
+    """(train frames, their labels, ``eval_frames`` held-out test frames, their labels) of a
+    generated video; the test frames are the same for every probe (a fixed generator). A file
+    without ground-truth masks is refused, naming it."""
+    video = TowelPickFile(path)
+    train, train_labels = frames_of(video, "train", None, rng)
+    test, test_labels = frames_of(video, "test", eval_frames, np.random.default_rng(1234))
+    if train_labels is None or test_labels is None:
+        raise SystemExit(
+            f"{path}: no 'masks' dataset; generate the video with intentlab data video"
+        )
+    return train, train_labels, test, test_labels
+
+
 def discover(model: ObjectCentricSSM, images: torch.Tensor, steps: int, step: int) -> dict:
     """Eq. 2 at t = 0 on a batch of frames (the model's own discovery)."""
     prior, guess = model.first_frame_prior(images.shape[0])
@@ -95,30 +132,15 @@ def load_decoder(decoder: torch.nn.Module, path: Path) -> None:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--video", type=Path, required=True, help="generated video.h5 with masks")
-    parser.add_argument("--steps", type=int, default=3000)
-    parser.add_argument("--batch", type=int, default=16)
-    parser.add_argument("--slots", type=int, default=4)
+    add_shared_arguments(parser, first_layer="tiled", eval_every=250)
     parser.add_argument("--latent-dim", type=int, default=32)
     parser.add_argument("--iterations", type=int, default=3, help="refinement steps I")
-    parser.add_argument("--decoder-channels", type=int, default=16)
-    parser.add_argument("--decoder-kernel", type=int, default=3)
-    parser.add_argument("--decoder-first-layer", choices=["factorised", "tiled"], default="tiled")
     parser.add_argument("--refinement-channels", type=int, default=16)
     parser.add_argument("--refinement-kernel", type=int, default=3)
     parser.add_argument("--hidden", type=int, default=64)
-    parser.add_argument(
-        "--weight-init", choices=["pytorch", "xavier_small"], default="xavier_small"
-    )
     parser.add_argument("--geco-target", type=float, default=-6500.0, help="C per frame")
     parser.add_argument("--geco-warm-start", type=int, default=100)
     parser.add_argument("--geco-step-size", type=float, default=1e-6)
-    parser.add_argument("--lr", type=float, default=3e-4)
-    parser.add_argument("--eval-every", type=int, default=250)
-    parser.add_argument("--eval-frames", type=int, default=128)
-    parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--run-name", default=None)
-    parser.add_argument("--figure", type=Path, default=None, help="also write the figure here")
     parser.add_argument(
         "--decoder-from",
         type=Path,
@@ -136,13 +158,7 @@ def main() -> None:
 
     torch.manual_seed(args.seed)
     rng = np.random.default_rng(args.seed)
-    video = TowelPickFile(args.video)
-    train, _ = frames_of(video, "train", None, rng)
-    test, labels = frames_of(video, "test", args.eval_frames, np.random.default_rng(1234))
-    if labels is None:
-        raise SystemExit(
-            f"{args.video}: no 'masks' dataset; generate the video with intentlab data video"
-        )
+    train, _, test, labels = load_frames(args.video, args.eval_frames, rng)
     model = ObjectCentricSSM(
         slots=args.slots,
         latent_dim=args.latent_dim,

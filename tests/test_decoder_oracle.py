@@ -13,16 +13,9 @@ import torch
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "scripts"))
 import decoder_oracle  # noqa: E402
 import discovery_probe  # noqa: E402
-from test_discovery_probe import video  # noqa: E402
+from test_discovery_probe import restore_tracking_uri, video  # noqa: E402, F401
 
 from lightning_modules.object_centric_ssm import ObjectCentricSSM
-
-
-@pytest.fixture(autouse=True)
-def restore_tracking_uri():
-    previous = mlflow.get_tracking_uri()
-    yield
-    mlflow.set_tracking_uri(previous)
 
 
 def test_segment_latents_by_hand():
