@@ -155,6 +155,8 @@ def main() -> None:
         "the decoder cannot fall back to the table alone",
     )
     args = parser.parse_args()
+    if args.freeze_decoder and args.decoder_from is None:  # refused before any data is read
+        raise SystemExit("--freeze-decoder needs --decoder-from (a decoder that can draw)")
 
     torch.manual_seed(args.seed)
     rng = np.random.default_rng(args.seed)
@@ -178,8 +180,6 @@ def main() -> None:
     if args.decoder_from is not None:
         load_decoder(model.decoder, args.decoder_from)
     if args.freeze_decoder:
-        if args.decoder_from is None:
-            raise SystemExit("--freeze-decoder needs --decoder-from (a decoder that can draw)")
         model.decoder.requires_grad_(False)  # z still gets its gradient through it
     optimiser = torch.optim.Adam(model.parameters(), lr=args.lr)
     uri = active_tracking_uri()
