@@ -130,6 +130,56 @@ def load_decoder(decoder: torch.nn.Module, path: Path) -> None:
         ) from error
 
 
+# arguments a resumed probe may change; every other one must equal the saved run's
+FREE_ON_RESUME = {"steps", "resume", "figure", "run_name"}
+STATE_FIELDS = ("step", "model", "optimiser", "numpy_rng", "torch_rng", "run_id", "seconds", "args")
+
+
+def probe_arguments(args: argparse.Namespace) -> dict[str, str]:
+    return {k: str(v) for k, v in vars(args).items() if k not in FREE_ON_RESUME}
+
+
+def save_state(path: Path, model, optimiser, rng, step: int, run_id: str, seconds: float, args):
+    """Everything the probe needs to go on after ``step`` exactly as if it had not stopped;
+    written to a partial file first, then renamed (a stop mid-write keeps the last state)."""
+    state = {
+        "step": step,
+        "model": model.state_dict(),
+        "optimiser": optimiser.state_dict(),
+        "numpy_rng": rng.bit_generator.state,
+        "torch_rng": torch.get_rng_state(),
+        "run_id": run_id,
+        "seconds": seconds,
+        "args": probe_arguments(args),
+    }
+    partial = path.with_name(path.name + ".partial")
+    torch.save(state, partial)
+    partial.replace(path)
+
+
+def load_state(path: Path, args: argparse.Namespace) -> dict:
+    """A state written by ``save_state`` (tensors and plain values only), checked against this
+    run's arguments; any difference other than --steps is refused, naming the arguments."""
+    try:
+        state = torch.load(path, map_location="cpu", weights_only=True)
+    except Exception as error:  # noqa: BLE001 - any unreadable file gets the same message
+        raise SystemExit(f"{path}: not a discovery-probe state ({error})") from error
+    missing = [f for f in STATE_FIELDS if not isinstance(state, dict) or f not in state]
+    if missing:
+        raise SystemExit(f"{path}: not a discovery-probe state (no {', '.join(missing)})")
+    now = probe_arguments(args)
+    differing = sorted(
+        k for k in now.keys() | state["args"].keys() if now.get(k) != state["args"].get(k)
+    )
+    if differing:
+        saved = ", ".join(f"--{k.replace('_', '-')} {state['args'].get(k)}" for k in differing)
+        raise SystemExit(
+            f"{path}: written by a probe with other arguments ({saved}); resume with those, "
+            "or give a new --resume file"
+        )
+    return state
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     add_shared_arguments(parser, first_layer="tiled", eval_every=250)
@@ -153,6 +203,13 @@ def main() -> None:
         action="store_true",
         help="with --decoder-from: train only inference (refinement network, lambda_0), so "
         "the decoder cannot fall back to the table alone",
+    )
+    parser.add_argument(
+        "--resume",
+        type=Path,
+        default=None,
+        help="state file, written at every evaluation; if it exists the probe goes on from it "
+        "in the same MLflow run (same arguments; --steps may grow)",
     )
     args = parser.parse_args()
     if args.freeze_decoder and args.decoder_from is None:  # refused before any data is read
@@ -182,16 +239,26 @@ def main() -> None:
     if args.freeze_decoder:
         model.decoder.requires_grad_(False)  # z still gets its gradient through it
     optimiser = torch.optim.Adam(model.parameters(), lr=args.lr)
+    first, run_id, offset = 1, None, 0.0
+    if args.resume is not None and args.resume.exists():
+        state = load_state(args.resume, args)
+        model.load_state_dict(state["model"])
+        optimiser.load_state_dict(state["optimiser"])
+        rng.bit_generator.state = state["numpy_rng"]
+        torch.set_rng_state(state["torch_rng"])
+        first, run_id, offset = state["step"] + 1, state["run_id"], state["seconds"]
+        print(f"{args.resume}: resuming after step {state['step']}", flush=True)
     uri = active_tracking_uri()
     ensure_store(uri)
     mlflow.set_tracking_uri(uri)
     mlflow.set_experiment("ocssm-discovery-probe")
-    started = time.perf_counter()
+    started = time.perf_counter() - offset
     # a stopped probe ends its MLflow run as failed instead of leaving it "running"
     signal.signal(signal.SIGTERM, lambda *_: sys.exit(143))
-    with mlflow.start_run(run_name=args.run_name):
-        mlflow.log_params({k: str(v) for k, v in vars(args).items()})
-        for step in range(1, args.steps + 1):
+    with mlflow.start_run(run_id=run_id, run_name=None if run_id else args.run_name) as run:
+        if run_id is None:
+            mlflow.log_params({k: str(v) for k, v in vars(args).items()})
+        for step in range(first, args.steps + 1):
             index = torch.from_numpy(rng.integers(0, len(train), args.batch))
             out = discover(model, train[index], args.iterations, step)
             optimiser.zero_grad(set_to_none=True)
@@ -217,6 +284,17 @@ def main() -> None:
                 if args.figure is not None:
                     figure.savefig(args.figure, dpi=120, bbox_inches="tight")
                 plt.close(figure)
+                if args.resume is not None:
+                    save_state(
+                        args.resume,
+                        model,
+                        optimiser,
+                        rng,
+                        step,
+                        run.info.run_id,
+                        metrics["seconds"],
+                        args,
+                    )
 
 
 if __name__ == "__main__":

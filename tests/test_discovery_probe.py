@@ -8,6 +8,7 @@ from pathlib import Path
 import mlflow
 import numpy as np
 import pytest
+import torch
 
 from datamodules.formats.towel_pick_h5 import write_towel_pick
 
@@ -71,3 +72,38 @@ def test_probe_refuses_a_file_without_masks(monkeypatch, tmp_path):
     file = video(tmp_path / "nomasks.h5", masks=False)
     with pytest.raises(SystemExit, match="nomasks.h5.*masks"):
         run_probe(monkeypatch, tmp_path, file)
+
+
+def test_a_resumed_probe_ends_where_an_unbroken_one_does(monkeypatch, tmp_path):
+    file = video(tmp_path / "v.h5", masks=True)
+    whole, broken = tmp_path / "whole.pt", tmp_path / "broken.pt"
+    run_probe(monkeypatch, tmp_path, file, "--resume", str(whole))
+    run_probe(monkeypatch, tmp_path, file, "--resume", str(broken), "--steps", "2")
+    assert torch.load(broken, weights_only=True)["step"] == 2
+    run_probe(monkeypatch, tmp_path, file, "--resume", str(broken), "--steps", "4")
+    a, b = torch.load(whole, weights_only=True), torch.load(broken, weights_only=True)
+    assert a["step"] == b["step"] == 4
+    assert a["model"].keys() == b["model"].keys()
+    for name, tensor in a["model"].items():
+        assert torch.equal(tensor, b["model"][name]), name
+    # the resumed probe went on in its own MLflow run: one run, evaluations at 2 and 4
+    client = mlflow.tracking.MlflowClient(f"sqlite:///{tmp_path}/mlruns/mlflow.db")
+    history = client.get_metric_history(b["run_id"], "fg_ari")
+    assert [m.step for m in history] == [2, 4]
+    assert [m.value for m in history] == [
+        m.value for m in client.get_metric_history(a["run_id"], "fg_ari")
+    ]
+    assert len(mlflow.search_runs(experiment_names=["ocssm-discovery-probe"])) == 2
+    assert not (tmp_path / "broken.pt.partial").exists()
+
+
+def test_resume_refuses_other_arguments_and_foreign_files(monkeypatch, tmp_path):
+    file = video(tmp_path / "v.h5", masks=True)
+    state = tmp_path / "state.pt"
+    run_probe(monkeypatch, tmp_path, file, "--resume", str(state), "--steps", "2")
+    with pytest.raises(SystemExit, match=r"state.pt.*other arguments.*--lr 0.0003"):
+        run_probe(monkeypatch, tmp_path, file, "--resume", str(state), "--lr", "0.001")
+    junk = tmp_path / "junk.pt"
+    torch.save({"model": {}}, junk)
+    with pytest.raises(SystemExit, match=r"junk.pt: not a discovery-probe state \(no step"):
+        run_probe(monkeypatch, tmp_path, file, "--resume", str(junk))
