@@ -3,7 +3,8 @@
 A Lightning ``.ckpt`` is a pickle; ``torch.load(..., weights_only=False)`` would execute any
 callable the file names (``os.system`` among them) before anything else is checked. Every
 checkpoint the project opens -- ``--ckpt_path``, ``init_trunk_from``, a sweep child's
-``last.ckpt`` -- goes through :func:`read_checkpoint`, which uses PyTorch's restricted unpickler
+``last.ckpt`` -- goes through :func:`read_checkpoint` (any other saved file through
+:func:`read_weights_only`), which uses PyTorch's restricted unpickler
 (``weights_only=True``: tensors, containers and plain values only) and turns its refusal into an
 error naming the file, the option and the object that was refused.
 
@@ -24,19 +25,19 @@ class UnsafeCheckpointError(ValueError):
     """The checkpoint holds Python objects that a weights-only load refuses to build."""
 
 
-def read_checkpoint(path: str | Path, field: str = "ckpt_path") -> dict[str, Any]:
-    """The checkpoint at ``path`` as a dict, loaded with ``torch.load(weights_only=True)``.
+def read_weights_only(path: str | Path, field: str) -> Any:
+    """The object saved at ``path``, loaded with ``torch.load(weights_only=True)``: tensors,
+    containers and plain values only, nothing of the file run.
 
     Args:
-        path: the ``.ckpt`` file.
-        field: the option the user gave it with, for the error messages (``ckpt_path``,
-            ``model.init_args.init_trunk_from``).
+        path: a file written by ``torch.save``.
+        field: the option the user gave it with, for the error messages.
 
     Raises:
         FileNotFoundError: ``path`` is not a file.
         UnsafeCheckpointError: the pickle names a global outside PyTorch's safe list (nothing
             of it has run).
-        ValueError: the file is not a readable torch file, or not a Lightning checkpoint.
+        ValueError: the file is not a readable torch file.
     """
     import torch
 
@@ -44,7 +45,7 @@ def read_checkpoint(path: str | Path, field: str = "ckpt_path") -> dict[str, Any
     if not path.is_file():
         raise FileNotFoundError(f"{field}={path}: no such checkpoint file")
     try:
-        checkpoint = torch.load(path, map_location="cpu", weights_only=True)
+        return torch.load(path, map_location="cpu", weights_only=True)
     except pickle.UnpicklingError as err:
         text = str(err)
         found = re.search(r"GLOBAL\s+([\w.]+)", text) or re.search(
@@ -68,6 +69,21 @@ def read_checkpoint(path: str | Path, field: str = "ckpt_path") -> dict[str, Any
         raise ValueError(
             f"{field}={path} is not a readable checkpoint ({type(err).__name__}: {err})"
         ) from err
+
+
+def read_checkpoint(path: str | Path, field: str = "ckpt_path") -> dict[str, Any]:
+    """The Lightning checkpoint at ``path`` as a dict, read by :func:`read_weights_only`.
+
+    Args:
+        path: the ``.ckpt`` file.
+        field: the option the user gave it with, for the error messages (``ckpt_path``,
+            ``model.init_args.init_trunk_from``).
+
+    Raises:
+        FileNotFoundError, UnsafeCheckpointError: as :func:`read_weights_only`.
+        ValueError: the file is not a readable torch file, or not a Lightning checkpoint.
+    """
+    checkpoint = read_weights_only(path, field)
     if not isinstance(checkpoint, dict) or "state_dict" not in checkpoint:
         raise ValueError(f"{field}={path} is not a Lightning checkpoint (no 'state_dict' in it)")
     return checkpoint

@@ -29,6 +29,7 @@ import torch
 
 from datamodules.formats.towel_pick_h5 import TowelPickFile
 from intentlab.tracking import active_tracking_uri, ensure_store
+from lightning_modules.checkpoint_file import read_weights_only
 from lightning_modules.metrics.segmentation import foreground_ari, mask_entropy
 from lightning_modules.object_centric_ssm import ObjectCentricSSM
 from lightning_modules.plots.video import slot_decomposition_strip
@@ -115,12 +116,18 @@ def decomposition_figure(model, frames, iterations: int, step: int, title: str):
     return slot_decomposition_strip(frames[:8], (masks * rgb).sum(1), masks, rgb, title=title)
 
 
+def read_saved(path: Path, option: str):
+    """A file the probe saved, read weights-only (tensors and plain values; nothing of it runs);
+    an unreadable or unsafe file stops the probe with the file and the option named."""
+    try:
+        return read_weights_only(path, option)
+    except (OSError, ValueError) as error:  # UnsafeCheckpointError is a ValueError
+        raise SystemExit(str(error)) from error
+
+
 def load_decoder(decoder: torch.nn.Module, path: Path) -> None:
     """Load saved weights (tensors only) into ``decoder``, naming the file and the mismatch."""
-    try:
-        state = torch.load(path, map_location="cpu", weights_only=True)
-    except Exception as error:  # noqa: BLE001 - any unreadable file gets the same message
-        raise SystemExit(f"{path}: not a decoder state dict ({error})") from error
+    state = read_saved(path, "--decoder-from")
     try:
         decoder.load_state_dict(state)
     except (RuntimeError, TypeError, AttributeError) as error:
@@ -160,10 +167,7 @@ def save_state(path: Path, model, optimiser, rng, step: int, run_id: str, second
 def load_state(path: Path, args: argparse.Namespace) -> dict:
     """A state written by ``save_state`` (tensors and plain values only), checked against this
     run's arguments; any difference other than --steps is refused, naming the arguments."""
-    try:
-        state = torch.load(path, map_location="cpu", weights_only=True)
-    except Exception as error:  # noqa: BLE001 - any unreadable file gets the same message
-        raise SystemExit(f"{path}: not a discovery-probe state ({error})") from error
+    state = read_saved(path, "--resume")
     missing = [f for f in STATE_FIELDS if not isinstance(state, dict) or f not in state]
     if missing:
         raise SystemExit(f"{path}: not a discovery-probe state (no {', '.join(missing)})")

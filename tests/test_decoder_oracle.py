@@ -85,7 +85,7 @@ def test_saved_decoder_loads_into_the_probe_and_a_mismatch_is_named(monkeypatch,
         discovery_probe.load_decoder(model(8).decoder, saved)
     junk = tmp_path / "junk.pt"
     junk.write_bytes(b"not a checkpoint")
-    with pytest.raises(SystemExit, match="junk.pt: not a decoder state dict"):
+    with pytest.raises(SystemExit, match="--decoder-from=.*junk.pt is not a readable checkpoint"):
         discovery_probe.load_decoder(model(8).decoder, junk)
 
 
