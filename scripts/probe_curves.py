@@ -1,0 +1,75 @@
+"""A metric of several probe runs against the training step, in one figure.
+
+The discovery probe and the decoder oracle log one MLflow run each; this draws their curves
+(``fg_ari`` by default) side by side, each run labelled by its name, from this checkout's store:
+
+    .venv/bin/python scripts/probe_curves.py --experiment ocssm-discovery-probe \\
+        --runs 16px-factorised-pytorch-init 16px-pytorch-lr1e-3-seed0 --out curves.png
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import mlflow  # noqa: E402
+
+from intentlab.tracking import active_tracking_uri  # noqa: E402
+
+
+def run_curves(experiment: str, names: list[str], metric: str) -> dict[str, list[tuple]]:
+    """``name -> [(step, value), ...]`` of the newest run of each name; a name with no run, or a
+    run without the metric, is refused naming it and the experiment."""
+    client = mlflow.tracking.MlflowClient(active_tracking_uri())
+    found = client.get_experiment_by_name(experiment)
+    if found is None:
+        raise SystemExit(f"no MLflow experiment {experiment!r} in {active_tracking_uri()}")
+    curves = {}
+    for name in names:
+        runs = client.search_runs(
+            [found.experiment_id],
+            filter_string=f"tags.`mlflow.runName` = '{name}'",
+            order_by=["attributes.start_time DESC"],
+            max_results=1,
+        )
+        if not runs:
+            raise SystemExit(f"{experiment}: no run named {name!r}")
+        history = client.get_metric_history(runs[0].info.run_id, metric)
+        if not history:
+            raise SystemExit(f"{experiment}/{name}: no metric {metric!r}")
+        curves[name] = sorted((m.step, m.value) for m in history)
+    return curves
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--experiment", default="ocssm-discovery-probe")
+    parser.add_argument("--runs", nargs="+", required=True, help="run names, one curve each")
+    parser.add_argument("--labels", nargs="+", default=None, help="legend text, one per run")
+    parser.add_argument("--metric", default="fg_ari")
+    parser.add_argument("--title", default=None)
+    parser.add_argument("--out", type=Path, required=True)
+    args = parser.parse_args()
+    if args.labels is not None and len(args.labels) != len(args.runs):
+        raise SystemExit(f"--labels has {len(args.labels)} entries for {len(args.runs)} --runs")
+    curves = run_curves(args.experiment, args.runs, args.metric)
+    figure, axes = plt.subplots(figsize=(6.4, 3.8))
+    for i, (name, points) in enumerate(curves.items()):
+        steps, values = zip(*points)
+        axes.plot(steps, values, marker=".", label=args.labels[i] if args.labels else name)
+    axes.set_xlabel("training step")
+    axes.set_ylabel(args.metric)
+    axes.set_title(args.title or f"{args.experiment}: {args.metric}")
+    axes.grid(alpha=0.3)
+    axes.legend(fontsize=8)
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    figure.savefig(args.out, dpi=120, bbox_inches="tight")
+    print(f"wrote {args.out}")
+
+
+if __name__ == "__main__":
+    main()

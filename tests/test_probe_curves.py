@@ -1,0 +1,34 @@
+"""scripts/probe_curves.py: reads each named run's metric history from the store in step order,
+draws them, and refuses an unknown run or metric naming it."""
+
+import sys
+from pathlib import Path
+
+import mlflow
+import pytest
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "scripts"))
+import probe_curves  # noqa: E402
+from test_discovery_probe import restore_tracking_uri  # noqa: E402, F401
+
+
+def test_curves_come_back_in_step_order_and_are_drawn(monkeypatch, tmp_path):
+    uri = f"sqlite:///{tmp_path}/mlflow.db"
+    monkeypatch.setenv("MLFLOW_TRACKING_URI", uri)
+    mlflow.set_tracking_uri(uri)
+    mlflow.set_experiment("probes")
+    for name, values in (("a", [0.1, 0.3]), ("b", [0.0, 0.2])):
+        with mlflow.start_run(run_name=name):
+            for step, value in zip((2000, 1000), values):  # logged out of order
+                mlflow.log_metric("fg_ari", value, step=step)
+    curves = probe_curves.run_curves("probes", ["a", "b"], "fg_ari")
+    assert curves == {"a": [(1000, 0.3), (2000, 0.1)], "b": [(1000, 0.2), (2000, 0.0)]}
+    with pytest.raises(SystemExit, match="probes: no run named 'c'"):
+        probe_curves.run_curves("probes", ["c"], "fg_ari")
+    with pytest.raises(SystemExit, match="probes/a: no metric 'nll'"):
+        probe_curves.run_curves("probes", ["a"], "nll")
+    out = tmp_path / "curves.png"
+    argv = ["probe_curves.py", "--experiment", "probes", "--runs", "a", "b", "--out", str(out)]
+    monkeypatch.setattr(sys, "argv", argv)
+    probe_curves.main()
+    assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
