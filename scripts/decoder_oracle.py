@@ -28,6 +28,7 @@ import mlflow
 import numpy as np
 import torch
 
+from datamodules.formats.dataset_cache import atomic_write
 from intentlab.tracking import active_tracking_uri, ensure_store
 from lightning_modules.components.broadcast_decoder import SpatialBroadcastDecoder
 from lightning_modules.components.weight_init import xavier_normal_small
@@ -216,9 +217,8 @@ def main() -> None:
             )
     if args.save_decoder is not None:
         args.save_decoder.parent.mkdir(parents=True, exist_ok=True)
-        partial = args.save_decoder.with_name(args.save_decoder.name + ".partial")
-        torch.save(decoder.state_dict(), partial)
-        partial.replace(args.save_decoder)  # atomic: a stopped run leaves no half-written file
+        state = decoder.state_dict()  # atomic: a stopped run leaves no half-written file
+        atomic_write(args.save_decoder, lambda handle: torch.save(state, handle))
 
 
 if __name__ == "__main__":

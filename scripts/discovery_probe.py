@@ -27,6 +27,7 @@ import mlflow
 import numpy as np
 import torch
 
+from datamodules.formats.dataset_cache import atomic_write
 from datamodules.formats.towel_pick_h5 import TowelPickFile
 from intentlab.tracking import active_tracking_uri, ensure_store
 from lightning_modules.checkpoint_file import read_weights_only
@@ -148,7 +149,7 @@ def probe_arguments(args: argparse.Namespace) -> dict[str, str]:
 
 def save_state(path: Path, model, optimiser, rng, step: int, run_id: str, seconds: float, args):
     """Everything the probe needs to go on after ``step`` exactly as if it had not stopped;
-    written to a partial file first, then renamed (a stop mid-write keeps the last state)."""
+    written atomically (a stop mid-write keeps the last state)."""
     state = {
         "step": step,
         "model": model.state_dict(),
@@ -159,9 +160,7 @@ def save_state(path: Path, model, optimiser, rng, step: int, run_id: str, second
         "seconds": seconds,
         "args": probe_arguments(args),
     }
-    partial = path.with_name(path.name + ".partial")
-    torch.save(state, partial)
-    partial.replace(path)
+    atomic_write(path, lambda handle: torch.save(state, handle))
 
 
 def load_state(path: Path, args: argparse.Namespace) -> dict:

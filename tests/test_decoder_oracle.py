@@ -70,6 +70,7 @@ def test_saved_decoder_loads_into_the_probe_and_a_mismatch_is_named(monkeypatch,
     monkeypatch.setattr(sys, "argv", argv)
     decoder_oracle.main()
     assert saved.exists() and not saved.with_name("decoder.pt.partial").exists()
+    assert [f.name for f in saved.parent.iterdir()] == ["decoder.pt"]  # no temporary file left
 
     def model(latent_dim: int) -> ObjectCentricSSM:
         return ObjectCentricSSM(

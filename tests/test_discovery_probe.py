@@ -95,6 +95,7 @@ def test_a_resumed_probe_ends_where_an_unbroken_one_does(monkeypatch, tmp_path):
     ]
     assert len(mlflow.search_runs(experiment_names=["ocssm-discovery-probe"])) == 2
     assert not (tmp_path / "broken.pt.partial").exists()
+    assert not list(tmp_path.glob(".broken.pt.*"))  # no temporary file left beside the state
 
 
 def test_resume_refuses_other_arguments_and_foreign_files(monkeypatch, tmp_path):
