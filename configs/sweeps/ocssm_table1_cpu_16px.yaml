@@ -1,12 +1,12 @@
 # Table 1 of the object-centric world-model paper in the regime where discovery leaves the
 # table-only state on this machine (docs/results/ocssm_video.md, "Where discovery fails"): the
 # simple scene at 16 x 16, PyTorch's default initialisation, Adam 1e-3 (discovery alone leaves the
-# table-only state after 5,000-6,000 steps of 16 frames at 1e-3, against about 11,000 at 3e-4),
+# table-only state after 4,000-7,000 steps of 16 frames at 1e-3, against about 11,000 at 3e-4),
 # batches of 16 clips (the discovery probe's 16 frames a step), GECO C scaled to 256 pixels
 # (-6,500 per 32 x 32 frame -> -1,625; the VRNN's -3,500 -> -875). 6,000 steps, H = 1 for the
 # first 4,500, then H = 2 and 4.
-# Cost here: a slot-model child about 0.6-0.7 s a step at batch 16 on one thread beside another
-# job, so about 65-75 min for ours or OP3-style, less for the VRNN; the 9 children about 8-9 hours.
+# Cost here (seed 0, 2 threads): ours 2,346 s mostly alone, OP3-style 3,147 s beside the test suite,
+# the VRNN 646 s: about 1.7 h a seed, the 9 children about 5 hours alone.
 # Seed-major and resumable (a killed child goes on from its last.ckpt): run it again to continue.
 name: ocssm-table1-cpu-16px
 base: [configs/ocssm/base.yaml]
