@@ -56,6 +56,10 @@ class IntentionPolicy(pl.LightningModule):
         loss: ``l1`` (paper's choice, section 5.1) or ``l2``.
         likelihood_scale: b in log r(z) = -L(z) / b; the SNN softmax temperature and the scale of
             the reported marginal negative log-likelihood. IDS and MC do not depend on it.
+        loss_units: the units of L (and so of b): ``network`` (the actions as the network
+            predicts them, e.g. the reach task's standardised actions) or ``data`` (each action
+            axis's error times the data module's ``action_standardizer.std``, i.e. metres per step
+            on the reach task: the paper's literal exp(-L1) at b = 1).
         test_sampling: ``optimistic`` (z from the buffer of recent best training z) or ``prior``.
         buffer_size: K of the optimistic buffer: the most recent best z it keeps (at 13 windows a
             batch, K = 1000 spans the last ~77 optimiser steps).
@@ -96,6 +100,7 @@ class IntentionPolicy(pl.LightningModule):
         prior_values: PositiveInt = 5,
         loss: Literal["l1", "l2"] = "l1",
         likelihood_scale: PositiveFloat = 1.0,
+        loss_units: Literal["network", "data"] = "network",
         test_sampling: Literal["optimistic", "prior"] = "optimistic",
         buffer_size: PositiveInt = 1000,
         allocation_codes: NonNegativeInt = 32,
@@ -153,6 +158,8 @@ class IntentionPolicy(pl.LightningModule):
             "normal" if objective == "cvae" else intention_prior, intention_dim, prior_values
         )
         self.buffer = OptimisticBuffer(buffer_size, intention_dim)
+        # per-axis weight of the action error in L: ones, or the data's scale (loss_units: data)
+        self.register_buffer("loss_axis_weight", torch.ones(action_dim))
         if objective == "cvae":
             kp_dim = 2 * self.net.num_keypoints + pose_dim
             self.recognition = GaussianEncoder(kp_dim + action_dim, intention_dim, cvae_hidden)
@@ -178,6 +185,25 @@ class IntentionPolicy(pl.LightningModule):
         dm = getattr(self.trainer, "datamodule", None)
         if dm is not None:
             self.check_data(dm)
+            if stage == "fit" and self.hparams.loss_units == "data":
+                self.set_loss_units(dm)
+
+    def set_loss_units(self, datamodule) -> None:
+        """``loss_units: data``: weight each action axis's error by the data's per-axis scale
+        (kept in the checkpoint with the weights, so a test of a saved model uses the same L)."""
+        standardizer = getattr(datamodule, "action_standardizer", None)
+        if standardizer is None:
+            raise ValueError(
+                f"model.init_args.loss_units=data but {type(datamodule).__name__} has no "
+                "action_standardizer (its actions are already in the data's units); "
+                "use model.init_args.loss_units: network"
+            )
+        self.loss_axis_weight.copy_(standardizer.std.to(self.loss_axis_weight))
+
+    def on_load_checkpoint(self, checkpoint: dict) -> None:
+        """Checkpoints written before ``loss_axis_weight`` existed load with unit weights."""
+        state = checkpoint.get("state_dict", {})
+        state.setdefault("loss_axis_weight", torch.ones(self.hparams.action_dim))
 
     def check_data(self, datamodule) -> None:
         """Refuse data whose action or pose size differs from the network's (the CLI calls it before
@@ -218,7 +244,7 @@ class IntentionPolicy(pl.LightningModule):
 
     def window_losses(self, predictions: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
         """``predictions [B, N, T, D]``, ``actions [B, T, D]`` -> ``L [B, N]`` summed over steps and dims."""
-        err = predictions - actions.unsqueeze(1)
+        err = (predictions - actions.unsqueeze(1)) * self.loss_axis_weight
         per_step = err.abs() if self.hparams.loss == "l1" else err.square()
         return per_step.sum(dim=(-1, -2))
 

@@ -207,3 +207,44 @@ def test_best_loss_prior_scores_every_method_with_prior_z():
     snn._evaluate(batch(), "val")
     assert samplings == [None]  # prior z already: one pass, the same number twice
     assert float(logged["val/best_loss"]) == float(logged["val/best_loss_prior"])
+
+
+def test_loss_units_data_weights_each_axis_by_the_data_scale_and_survives_a_checkpoint(tmp_path):
+    """L in the data's units: |err_i| * std_i summed (hand-computed), kept through a checkpoint;
+    data without a standardizer is refused, naming the field."""
+    from types import SimpleNamespace
+
+    from datamodules.reach import Standardizer
+
+    m = module(objective="snn", action_dim=3, loss_units="data")
+    std = torch.tensor([0.01, 0.02, 0.5])
+    dm = SimpleNamespace(action_standardizer=Standardizer(torch.zeros(3), std))
+    m.set_loss_units(dm)
+    predictions = torch.tensor([[[[1.0, -2.0, 0.5]]]])  # [B=1, N=1, T=1, D=3]
+    actions = torch.zeros(1, 1, 3)
+    expected = 1.0 * 0.01 + 2.0 * 0.02 + 0.5 * 0.5
+    torch.testing.assert_close(m.window_losses(predictions, actions), torch.tensor([[expected]]))
+    assert module(objective="snn", action_dim=3).window_losses(predictions, actions).item() == 3.5
+    trainer = pl.Trainer(
+        logger=False, enable_checkpointing=False, enable_progress_bar=False, max_epochs=0
+    )
+    trainer.strategy.connect(m)
+    trainer.save_checkpoint(tmp_path / "m.ckpt")
+    reloaded = IntentionPolicy.load_from_checkpoint(tmp_path / "m.ckpt")
+    torch.testing.assert_close(reloaded.loss_axis_weight, std)
+    with pytest.raises(ValueError, match="loss_units"):
+        m.set_loss_units(SimpleNamespace())
+
+
+def test_checkpoints_without_loss_axis_weight_load_with_unit_weights(tmp_path):
+    m = module(objective="ids")
+    trainer = pl.Trainer(
+        logger=False, enable_checkpointing=False, enable_progress_bar=False, max_epochs=0
+    )
+    trainer.strategy.connect(m)
+    trainer.save_checkpoint(tmp_path / "m.ckpt")
+    ckpt = torch.load(tmp_path / "m.ckpt", weights_only=False)
+    del ckpt["state_dict"]["loss_axis_weight"]
+    torch.save(ckpt, tmp_path / "old.ckpt")
+    reloaded = IntentionPolicy.load_from_checkpoint(tmp_path / "old.ckpt")
+    torch.testing.assert_close(reloaded.loss_axis_weight, torch.ones(2))
