@@ -11,6 +11,7 @@ A sweep file::
       ids-pretrained:                    # a variant can start from another variant's checkpoint:
         configs: [configs/isnn/goal/ids.yaml]
         checkpoints: {model.init_args.init_trunk_from: nn}  # key <- last.ckpt of nn, same seed
+        restarts: 3                      # optional: 3 children per seed, all from that seed's nn
     grid:                                # optional: every variant is crossed with every combination
       data.init_args.num_targets: [2, 3, 5]
     seeds: [0, 1]                        # each sets seed_everything (the data set stays the same)
@@ -21,6 +22,11 @@ A sweep file::
 Each child is one ``intentlab fit`` process, tagged with the sweep name, variant, seed and a hash
 of its resolved settings. A variant with ``checkpoints`` runs only after the child it names (same
 seed, same grid point) has finished; the named variant must come earlier in the file.
+
+``restarts: R`` gives a variant R children per seed: restart r trains with seed_everything =
+seed + 1000 r (r = 0 is the plain child) and takes its checkpoints from the same upstream child
+as the others, so e.g. 2 seeds x 3 restarts are 3 I-SNN seeds on each of 2 NN trunks. Their seed
+tag is ``<seed>r<r>`` (``<seed>`` for r = 0), so the report counts each restart once.
 """
 
 from __future__ import annotations
@@ -41,6 +47,7 @@ from intentlab.metric_names import checked_metric_name
 
 SWEEP_TAG, VARIANT_TAG, SEED_TAG, HASH_TAG = "sweep", "variant", "seed", "config_hash"
 PARENT_TAG, WALL_TAG, SWEEP_HASH_TAG = "sweep_parent", "wall_time_s", "sweep_hash"
+RESTART_SEED_STEP = 1000  # restart r of seed s trains with seed_everything = s + 1000 r
 
 
 @dataclass
@@ -55,10 +62,16 @@ class Child:
     config_hash: str = ""
     # override key -> name of the child whose checkpoint it gets
     needs: dict[str, str] = field(default_factory=dict)
+    restart: int = 0  # the variant's restart r of this seed (seed_everything = seed + 1000 r)
+
+    @property
+    def seed_label(self) -> str:
+        """The seed tag: ``<seed>``, or ``<seed>r<restart>`` for a restart."""
+        return f"{self.seed}r{self.restart}" if self.restart else str(self.seed)
 
     @property
     def name(self) -> str:
-        return f"{self.variant}-seed{self.seed}"
+        return f"{self.variant}-seed{self.seed_label}"
 
     def cli_args(self) -> list[str]:
         args: list[str] = []
@@ -100,11 +113,17 @@ class Sweep:
         earlier: list[str] = []
         for variant, spec in raw["variants"].items():
             spec = spec or {}
-            bad = set(spec) - {"configs", "overrides", "checkpoints"}
+            bad = set(spec) - {"configs", "overrides", "checkpoints", "restarts"}
             if bad:
                 raise ValueError(
                     f"{path}: variant '{variant}' has unknown key(s) {sorted(bad)}; "
-                    "use 'configs', 'overrides' and 'checkpoints'"
+                    "use 'configs', 'overrides', 'checkpoints' and 'restarts'"
+                )
+            restarts = spec.get("restarts", 1)
+            if not isinstance(restarts, int) or isinstance(restarts, bool) or restarts < 1:
+                raise ValueError(
+                    f"{path}: variant '{variant}' has restarts={restarts!r}; "
+                    "use a whole number >= 1 (children per seed)"
                 )
             for key, upstream in (spec.get("checkpoints") or {}).items():
                 if upstream not in earlier:
@@ -153,20 +172,24 @@ class Sweep:
                         **dict(zip(grid_keys, values)),
                         **spec.get("overrides", {}),
                     }
-                    overrides["seed_everything"] = seed
                     needs = {
                         key: (f"{up}@{suffix}" if suffix else up) + f"-seed{seed}"
                         for key, up in (spec.get("checkpoints") or {}).items()
                     }
-                    out.append(
-                        Child(
-                            name,
-                            seed,
-                            tuple([*self.base, *spec.get("configs", [])]),
-                            overrides,
-                            needs=needs,
+                    for restart in range(spec.get("restarts", 1)):
+                        out.append(
+                            Child(
+                                name,
+                                seed,
+                                tuple([*self.base, *spec.get("configs", [])]),
+                                {
+                                    **overrides,
+                                    "seed_everything": seed + RESTART_SEED_STEP * restart,
+                                },
+                                needs=dict(needs),
+                                restart=restart,
+                            )
                         )
-                    )
         return out
 
 

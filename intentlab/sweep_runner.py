@@ -259,7 +259,7 @@ class SweepRunner:
         return {
             SWEEP_TAG: self.sweep.name,
             VARIANT_TAG: child.variant,
-            SEED_TAG: str(child.seed),
+            SEED_TAG: child.seed_label,
             HASH_TAG: child.config_hash,
         }
 
