@@ -30,6 +30,7 @@ from intentlab.tracking import (
     LogConfigToMLflow,
     RunRecorder,
     active_tracking_uri,
+    mlflow_logger,
 )
 from lightning_modules.checkpoint_file import checkpoint_classes, read_checkpoint
 
@@ -265,6 +266,14 @@ class IntentlabCLI(LightningCLI):
         prepare = getattr(self.model, "load_pretrained", None)
         if prepare is not None:
             prepare()  # a pretrained part is read (and checked) before any data is generated
+        logger = mlflow_logger(self.trainer)
+        if logger is not None and self._tests_after_fit():
+            logger.hold_open = True  # the run is FINISHED only once the final test has ended
+
+    def _tests_after_fit(self) -> bool:
+        return bool(self.config[self.subcommand].get("test_after_fit", True)) and is_overridden(
+            "test_dataloader", self.datamodule, pl.LightningDataModule
+        )
 
     def before_validate(self) -> None:
         self._check_data()
@@ -273,9 +282,13 @@ class IntentlabCLI(LightningCLI):
         self._check_data()
 
     def after_fit(self) -> None:
-        if not self.config[self.subcommand].get("test_after_fit", True) or self.trainer.interrupted:
-            return
-        if not is_overridden("test_dataloader", self.datamodule, pl.LightningDataModule):
+        logger = mlflow_logger(self.trainer)
+        held = logger is not None and logger.hold_open
+        if logger is not None:
+            logger.hold_open = False
+        if not self._tests_after_fit() or self.trainer.interrupted:
+            if held and not self.trainer.interrupted:
+                logger.finalize("success")
             return
         best = getattr(self.trainer.checkpoint_callback, "best_model_path", "")
         self.trainer.test(

@@ -121,6 +121,10 @@ class IntentlabMLFlowLogger(MLFlowLogger):
             None  # a resumed run: last step already in the store, per key
         )
         self.interrupted = False  # set by RunRecorder on Ctrl-C / SIGTERM: the run ends KILLED
+        # set by the CLI while a fit's final test is still to come: a successful fit then leaves the
+        # run RUNNING, so no reader (the sweep runner, the report) takes it for finished without
+        # its test metrics; the test's own end closes it
+        self.hold_open = False
 
     @property
     def experiment(self):
@@ -176,6 +180,8 @@ class IntentlabMLFlowLogger(MLFlowLogger):
                 f"{err}; the {len(self._pending.values)} metric value(s) not written "
                 f"are kept in {saved.resolve()}"
             ) from err
+        if status == "success" and self.hold_open:
+            return  # the fit's final test follows and closes the run
         if status == "failed" and self.interrupted:
             status = "KILLED"
         super().finalize(status)

@@ -159,3 +159,35 @@ def test_a_test_with_other_model_options_uses_them_and_a_run_of_its_own(workdir)
     for key, value in before.items():
         if key.startswith("test/"):
             assert trained_after.data.metrics[key] == value, key
+
+
+@pytest.mark.parametrize("test_after_fit", [True, False])
+def test_a_fit_run_is_finished_only_after_its_final_test(workdir, monkeypatch, test_after_fit):
+    """While the fit's final test runs, the MLflow run must still be RUNNING: a reader (the sweep
+    runner, the report) must not take it for finished without its test metrics."""
+    import lightning.pytorch as pl
+
+    from intentlab.cli import IntentlabCLI
+
+    seen = []
+    original = pl.Trainer.test
+
+    def test_and_record(trainer, *args, **kwargs):
+        logger = trainer.logger
+        seen.append(client(workdir).get_run(logger.run_id).info.status)
+        return original(trainer, *args, **kwargs)
+
+    monkeypatch.setattr(pl.Trainer, "test", test_and_record)
+    IntentlabCLI(
+        args=[
+            "fit",
+            *goal_configs("ids"),
+            *TINY_GOAL,
+            "--test_after_fit",
+            str(test_after_fit).lower(),
+        ]
+    )
+    c, run = only_run(workdir)
+    assert seen == (["RUNNING"] if test_after_fit else [])
+    assert run.info.status == "FINISHED"
+    assert ("test/coverage" in run.data.metrics) == test_after_fit
