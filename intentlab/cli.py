@@ -283,12 +283,10 @@ class IntentlabCLI(LightningCLI):
 
     def after_fit(self) -> None:
         logger = mlflow_logger(self.trainer)
-        held = logger is not None and logger.hold_open
         if logger is not None:
+            # the final test's end closes the run (an interrupted fit was closed as failed already)
             logger.hold_open = False
         if not self._tests_after_fit() or self.trainer.interrupted:
-            if held and not self.trainer.interrupted:
-                logger.finalize("success")
             return
         best = getattr(self.trainer.checkpoint_callback, "best_model_path", "")
         self.trainer.test(
