@@ -33,6 +33,16 @@ def module(**kw):
     return m
 
 
+def save_checkpoint(m, path):
+    """A Lightning checkpoint of ``m`` as fit would write it, without training."""
+    trainer = pl.Trainer(
+        logger=False, enable_checkpointing=False, enable_progress_bar=False, max_epochs=0
+    )
+    trainer.strategy.connect(m)
+    trainer.save_checkpoint(path)
+    return path
+
+
 def test_trunk_runs_once_per_batch_whatever_n(monkeypatch):
     m = module(objective="ids", num_samples=7)
     calls = []
@@ -83,12 +93,7 @@ def test_cvae_requires_prior_test_sampling():
 def test_optimistic_buffer_survives_a_checkpoint_round_trip(tmp_path):
     m = module(objective="ids", intention_prior="normal")
     m.buffer.push(torch.randn(10, 5))
-    trainer = pl.Trainer(
-        logger=False, enable_checkpointing=False, enable_progress_bar=False, max_epochs=0
-    )
-    trainer.strategy.connect(m)
-    path = tmp_path / "m.ckpt"
-    trainer.save_checkpoint(path)
+    path = save_checkpoint(m, tmp_path / "m.ckpt")
     reloaded = IntentionPolicy.load_from_checkpoint(path)
     torch.testing.assert_close(reloaded.buffer.values, m.buffer.values)
     assert len(reloaded.buffer) == 10
@@ -225,11 +230,7 @@ def test_loss_units_data_weights_each_axis_by_the_data_scale_and_survives_a_chec
     expected = 1.0 * 0.01 + 2.0 * 0.02 + 0.5 * 0.5
     torch.testing.assert_close(m.window_losses(predictions, actions), torch.tensor([[expected]]))
     assert module(objective="snn", action_dim=3).window_losses(predictions, actions).item() == 3.5
-    trainer = pl.Trainer(
-        logger=False, enable_checkpointing=False, enable_progress_bar=False, max_epochs=0
-    )
-    trainer.strategy.connect(m)
-    trainer.save_checkpoint(tmp_path / "m.ckpt")
+    save_checkpoint(m, tmp_path / "m.ckpt")
     reloaded = IntentionPolicy.load_from_checkpoint(tmp_path / "m.ckpt")
     torch.testing.assert_close(reloaded.loss_axis_weight, std)
     with pytest.raises(ValueError, match="loss_units"):
@@ -238,11 +239,7 @@ def test_loss_units_data_weights_each_axis_by_the_data_scale_and_survives_a_chec
 
 def test_checkpoints_without_loss_axis_weight_load_with_unit_weights(tmp_path):
     m = module(objective="ids")
-    trainer = pl.Trainer(
-        logger=False, enable_checkpointing=False, enable_progress_bar=False, max_epochs=0
-    )
-    trainer.strategy.connect(m)
-    trainer.save_checkpoint(tmp_path / "m.ckpt")
+    save_checkpoint(m, tmp_path / "m.ckpt")
     ckpt = torch.load(tmp_path / "m.ckpt", weights_only=False)
     del ckpt["state_dict"]["loss_axis_weight"]
     torch.save(ckpt, tmp_path / "old.ckpt")
