@@ -213,8 +213,15 @@ class VideoWorldModel(pl.LightningModule):
     def log_object_discovery(self, stage: str, slot_masks: torch.Tensor, batch: dict) -> None:
         """``<stage>/mask_entropy`` of the context frames' slot masks [B, T, K, H, W] and, where the
         data carry a ground-truth segmentation, ``<stage>/fg_ari`` (foreground ARI, objects and
-        pusher against the table)."""
-        from lightning_modules.metrics.segmentation import foreground_ari, mask_entropy
+        pusher against the table), ``<stage>/segment_iou`` (the best slot's IoU per foreground
+        segment, averaged: the mean best overlap) and ``<stage>/segments_found`` (the share of
+        segments a slot covers at IoU >= 0.5). The ARI scores the partition as a whole; the last
+        two say whether segments have slots of their own."""
+        from lightning_modules.metrics.segmentation import (
+            foreground_ari,
+            foreground_segment_iou,
+            mask_entropy,
+        )
 
         b, t = slot_masks.shape[:2]
         flat = slot_masks.flatten(0, 1)
@@ -222,6 +229,10 @@ class VideoWorldModel(pl.LightningModule):
         if "mask" in batch:
             truth = batch["mask"][:, :t].flatten(0, 1)
             self.log(f"{stage}/fg_ari", foreground_ari(truth, flat).mean(), batch_size=b)
+            iou = foreground_segment_iou(truth, flat)
+            if len(iou):
+                self.log(f"{stage}/segment_iou", iou.mean(), batch_size=b)
+                self.log(f"{stage}/segments_found", (iou >= 0.5).float().mean(), batch_size=b)
 
     def configure_optimizers(self):
         return torch.optim.Adam(

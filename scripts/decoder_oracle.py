@@ -106,7 +106,7 @@ def gradient_inference(
 
 
 def main() -> None:
-    from discovery_probe import add_shared_arguments, load_frames  # the probe's frames and split
+    from discovery_probe import add_shared_arguments, load_frames, segment_scores  # shared
 
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     add_shared_arguments(parser, first_layer="factorised", eval_every=500)
@@ -176,6 +176,7 @@ def main() -> None:
                         "fg_ari": foreground_ari(test_labels, masks[:, :, 0]).mean().item(),
                         "mask_entropy": mask_entropy(masks[:, :, 0]).mean().item(),
                         "nll": nll.mean().item(),
+                        **segment_scores(test_labels, masks[:, :, 0]),
                         "seconds": time.perf_counter() - started,
                     }
                 mlflow.log_metrics(metrics, step=step)

@@ -29,9 +29,10 @@ import torch
 
 from datamodules.formats.dataset_cache import atomic_write
 from datamodules.formats.towel_pick_h5 import TowelPickFile
+from datamodules.sims.push_scene import PUSHER_LABEL, SLOT_NAMES
 from intentlab.tracking import active_tracking_uri, ensure_store
 from lightning_modules.checkpoint_file import read_weights_only
-from lightning_modules.metrics.segmentation import foreground_ari, mask_entropy
+from lightning_modules.metrics.segmentation import best_slot_iou, foreground_ari, mask_entropy
 from lightning_modules.object_centric_ssm import ObjectCentricSSM
 from lightning_modules.plots.video import slot_decomposition_strip
 
@@ -93,12 +94,35 @@ def discover(model: ObjectCentricSSM, images: torch.Tensor, steps: int, step: in
     return model.discover(images, prior, guess, steps, step)
 
 
+OBJECT_LABELS = tuple(range(1, len(SLOT_NAMES) + 1))
+
+
+def segment_scores(labels: torch.Tensor, masks: torch.Tensor) -> dict[str, float]:
+    """Per kind of ground-truth segment, the best slot's IoU (``pusher_iou``, ``object_iou``:
+    which parts of the scene have a slot of their own) and the fraction of segments a slot covers
+    at IoU >= 0.5 (``pusher_found``, ``objects_found``), over frames ``labels [N, H, W]`` and
+    slot masks ``masks [N, K, H, W]``."""
+    iou = best_slot_iou(labels, masks, (PUSHER_LABEL, *OBJECT_LABELS))
+    pusher, objects = iou[:, 0], iou[:, 1:].flatten()
+    pusher, objects = pusher[~pusher.isnan()], objects[~objects.isnan()]
+    return {
+        "pusher_iou": pusher.mean().item(),
+        "object_iou": objects.mean().item(),
+        "pusher_found": (pusher >= 0.5).float().mean().item(),
+        "objects_found": (objects >= 0.5).float().mean().item(),
+    }
+
+
 def evaluate(model, frames, labels, iterations: int, step: int, batch: int) -> dict[str, float]:
-    aris, entropies, nlls, kls = [], [], [], []
+    """Scores of discovery on held-out frames: fg-ARI, mask entropy, NLL, KL and
+    :func:`segment_scores`."""
+    aris, entropies, nlls, kls, all_masks = [], [], [], [], []
     for start in range(0, len(frames), batch):
         out = discover(model, frames[start : start + batch], iterations, step)
         masks = out["mask_logprobs"].detach().exp()[:, :, 0]
-        aris.append(foreground_ari(labels[start : start + batch], masks))
+        truth = labels[start : start + batch]
+        aris.append(foreground_ari(truth, masks))
+        all_masks.append(masks)
         entropies.append(mask_entropy(masks))
         nlls.append(out["nll"].detach())
         kls.append(out["kl"].detach())
@@ -107,6 +131,7 @@ def evaluate(model, frames, labels, iterations: int, step: int, batch: int) -> d
         "mask_entropy": torch.cat(entropies).mean().item(),
         "nll": torch.cat(nlls).mean().item(),
         "kl": torch.cat(kls).mean().item(),
+        **segment_scores(labels[: len(frames)], torch.cat(all_masks)),
     }
 
 
@@ -139,7 +164,7 @@ def load_decoder(decoder: torch.nn.Module, path: Path) -> None:
 
 
 # arguments a resumed probe may change; every other one must equal the saved run's
-FREE_ON_RESUME = {"steps", "resume", "figure", "run_name"}
+FREE_ON_RESUME = {"steps", "resume", "figure", "run_name", "evaluate_only"}
 STATE_FIELDS = ("step", "model", "optimiser", "numpy_rng", "torch_rng", "run_id", "seconds", "args")
 
 
@@ -214,7 +239,15 @@ def main() -> None:
         help="state file, written at every evaluation; if it exists the probe goes on from it "
         "in the same MLflow run (same arguments; --steps may grow)",
     )
+    parser.add_argument(
+        "--evaluate-only",
+        action="store_true",
+        help="with --resume: score the saved state once (every metric, logged in its MLflow run "
+        "at its step) and train nothing; for metrics added after the probe ran",
+    )
     args = parser.parse_args()
+    if args.evaluate_only and (args.resume is None or not args.resume.exists()):
+        raise SystemExit("--evaluate-only needs --resume with an existing state file")
     if args.freeze_decoder and args.decoder_from is None:  # refused before any data is read
         raise SystemExit("--freeze-decoder needs --decoder-from (a decoder that can draw)")
 
@@ -261,6 +294,11 @@ def main() -> None:
     with mlflow.start_run(run_id=run_id, run_name=None if run_id else args.run_name) as run:
         if run_id is None:
             mlflow.log_params({k: str(v) for k, v in vars(args).items()})
+        if args.evaluate_only:
+            metrics = evaluate(model, test, labels, args.iterations, first - 1, 32)
+            mlflow.log_metrics(metrics, step=first - 1)
+            print(f"step {first - 1}: " + "  ".join(f"{k} {v:.3f}" for k, v in metrics.items()))
+            return
         for step in range(first, args.steps + 1):
             index = torch.from_numpy(rng.integers(0, len(train), args.batch))
             out = discover(model, train[index], args.iterations, step)
@@ -277,7 +315,8 @@ def main() -> None:
                 print(
                     f"step {step:6d}  {metrics['seconds']:7.0f} s  fg-ARI {metrics['fg_ari']:.3f}  "
                     f"mask entropy {metrics['mask_entropy']:.3f}  NLL {metrics['nll']:8.0f}  "
-                    f"KL {metrics['kl']:6.1f}  GECO weight {metrics['geco_weight']:.2f}",
+                    f"KL {metrics['kl']:6.1f}  GECO weight {metrics['geco_weight']:.2f}  "
+                    f"IoU pusher {metrics['pusher_iou']:.2f} objects {metrics['object_iou']:.2f}",
                     flush=True,
                 )
                 figure = decomposition_figure(

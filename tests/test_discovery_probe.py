@@ -108,3 +108,26 @@ def test_resume_refuses_other_arguments_and_foreign_files(monkeypatch, tmp_path)
     torch.save({"model": {}}, junk)
     with pytest.raises(SystemExit, match=r"junk.pt: not a discovery-probe state \(no step"):
         run_probe(monkeypatch, tmp_path, file, "--resume", str(junk))
+
+
+def test_evaluate_only_scores_a_saved_state_without_training_it(monkeypatch, tmp_path):
+    file = video(tmp_path / "v.h5", masks=True)
+    state = tmp_path / "state.pt"
+    with pytest.raises(SystemExit, match="--evaluate-only needs --resume"):
+        run_probe(monkeypatch, tmp_path, file, "--evaluate-only")
+    run_probe(monkeypatch, tmp_path, file, "--resume", str(state), "--steps", "2")
+    before = torch.load(state, weights_only=True)
+    run_probe(monkeypatch, tmp_path, file, "--resume", str(state), "--evaluate-only")
+    after = torch.load(state, weights_only=True)
+    assert after["step"] == 2
+    for name, tensor in before["model"].items():
+        assert torch.equal(tensor, after["model"][name]), name
+    client = mlflow.tracking.MlflowClient(f"sqlite:///{tmp_path}/mlruns/mlflow.db")
+    # one more evaluation, at the saved step, in the probe's own run
+    for name in ("fg_ari", "object_iou", "objects_found"):
+        history = client.get_metric_history(before["run_id"], name)
+        assert [m.step for m in history] == [2, 2], name
+        assert all(0.0 <= m.value <= 1.0 for m in history if name != "fg_ari"), name
+    # the test frames have no pusher: its IoU is not a number, not a made-up 0
+    assert np.isnan(client.get_metric_history(before["run_id"], "pusher_iou")[-1].value)
+    assert len(mlflow.search_runs(experiment_names=["ocssm-discovery-probe"])) == 1

@@ -5,7 +5,13 @@ import math
 import pytest
 import torch
 
-from lightning_modules.metrics.segmentation import adjusted_rand_index, foreground_ari, mask_entropy
+from lightning_modules.metrics.segmentation import (
+    adjusted_rand_index,
+    best_slot_iou,
+    foreground_ari,
+    foreground_segment_iou,
+    mask_entropy,
+)
 
 
 def test_ari_is_one_for_the_same_partition_under_renaming_and_matches_a_hand_computed_case():
@@ -55,3 +61,34 @@ def test_mask_entropy_is_log_k_for_flat_masks_and_zero_for_one_slot_per_pixel():
     hard = torch.zeros(1, 4, 3, 3)
     hard[:, 1] = 1.0
     assert float(mask_entropy(hard)) == pytest.approx(0.0, abs=1e-9)
+
+
+def test_best_slot_iou_against_hand_counted_overlaps_and_nan_for_an_absent_segment():
+    labels = torch.zeros(1, 4, 4, dtype=torch.long)
+    labels[0, :2, :2] = 1  # object 1: 4 pixels, top left
+    labels[0, 3, 3] = 9  # the pusher: 1 pixel
+    masks = torch.zeros(1, 2, 4, 4)
+    masks[0, 0] = 1.0  # slot 0: everything ...
+    masks[0, 0, :2, :3] = 0.0
+    masks[0, 1, :2, :3] = 1.0  # ... but the top-left 2 x 3 block, slot 1's
+    iou = best_slot_iou(labels, masks, [1, 9, 2])
+    # object 1: slot 1 covers 4 of its 4 pixels and 2 others -> 4 / 6; slot 0 none of it
+    assert float(iou[0, 0]) == pytest.approx(4 / 6)
+    # the pusher's one pixel in slot 0, which holds 10 pixels -> 1 / 10
+    assert float(iou[0, 1]) == pytest.approx(1 / 10)
+    assert math.isnan(float(iou[0, 2]))  # label 2 is not in the image
+    with pytest.raises(ValueError, match="masks"):
+        best_slot_iou(labels, masks[0], [1])
+
+
+def test_foreground_segment_iou_lists_every_present_segment_once():
+    labels = torch.zeros(2, 2, 2, dtype=torch.long)
+    labels[0, 0, 0] = 3  # image 0: one pixel of segment 3
+    labels[1, 1, :] = 5  # image 1: two pixels of segment 5
+    masks = torch.zeros(2, 2, 2, 2)
+    masks[:, 0] = 1.0  # slot 0 everywhere ...
+    masks[1, 0, 1, :] = 0.0
+    masks[1, 1, 1, :] = 1.0  # ... except image 1's bottom row: slot 1, exactly segment 5
+    iou = sorted(foreground_segment_iou(labels, masks).tolist())
+    assert iou == pytest.approx([1 / 4, 1.0])  # segment 3: 1 of slot 0's 4 pixels
+    assert len(foreground_segment_iou(torch.zeros(1, 2, 2, dtype=torch.long), masks[:1])) == 0

@@ -8,6 +8,10 @@ report them).
   score object-centric models are compared on (a model is not asked to split the table).
 * :func:`mask_entropy` -- the mean per-pixel entropy of the slot assignment, in nats: log K for
   flat masks, 0 for one slot per pixel.
+* :func:`best_slot_iou` -- for each ground-truth segment, the intersection over union of the slot
+  that covers it best (the per-segment term of the mean best overlap, Pont-Tuset et al. 2015, as
+  GENESIS reports it): which parts of the scene have a slot of their own, where one ARI averages
+  over them.
 """
 
 from __future__ import annotations
@@ -72,3 +76,40 @@ def mask_entropy(masks: torch.Tensor) -> torch.Tensor:
     """Mean per-pixel entropy (nats) of slot masks ``[B, K, H, W]`` that sum to 1 over K."""
     p = masks.clamp(min=1e-12)
     return -(p * p.log()).sum(1).mean((1, 2))
+
+
+def best_slot_iou(
+    true_labels: torch.Tensor, masks: torch.Tensor, labels: list[int] | tuple[int, ...]
+) -> torch.Tensor:
+    """Best IoU per ground-truth segment: ``[B, len(labels)]``, entry ``(b, j)`` the largest
+    intersection over union, over slots, between the pixels of label ``labels[j]`` in
+    ``true_labels [B, H, W]`` and the pixels whose arg-max slot of ``masks [B, K, H, W]`` is that
+    slot; NaN where image ``b`` has no pixel of that label (average with ``nanmean``)."""
+    if masks.ndim != 4 or true_labels.shape != (masks.shape[0], *masks.shape[2:]):
+        raise ValueError(
+            f"expected masks [B, K, H, W] and labels [B, H, W], got {tuple(masks.shape)} "
+            f"and {tuple(true_labels.shape)}"
+        )
+    k = masks.shape[1]
+    slot = torch.nn.functional.one_hot(masks.argmax(1).flatten(1), k).bool()  # [B, P, K]
+    out = []
+    for label in labels:
+        segment = (true_labels.flatten(1) == label).unsqueeze(-1)  # [B, P, 1]
+        inter = (segment & slot).sum(1).float()
+        union = (segment | slot).sum(1).float()
+        iou = (inter / union.clamp(min=1)).amax(1)
+        out.append(torch.where(segment.any(1).squeeze(-1), iou, torch.full_like(iou, torch.nan)))
+    return torch.stack(out, 1)
+
+
+def foreground_segment_iou(
+    true_labels: torch.Tensor, masks: torch.Tensor, background: int = 0
+) -> torch.Tensor:
+    """:func:`best_slot_iou` of every foreground segment present, flattened over images: one value
+    per (image, segment) pair, in no particular order (its mean is the mean best overlap of the
+    foreground; the fraction >= 0.5 is the share of segments a slot has taken)."""
+    labels = [int(v) for v in torch.unique(true_labels) if int(v) != background]
+    if not labels:
+        return torch.zeros(0, device=masks.device)
+    iou = best_slot_iou(true_labels, masks, labels).flatten()
+    return iou[~iou.isnan()]
