@@ -46,7 +46,11 @@ from lightning_modules.components.refinement_network import RefinementNetwork, r
 from lightning_modules.components.variance import softplus_std
 from lightning_modules.components.weight_init import xavier_normal_small
 from lightning_modules.objectives.best_of_many import best_of_many
-from lightning_modules.objectives.image_likelihood import gaussian_mixture_nll, slot_log_sigmas
+from lightning_modules.objectives.image_likelihood import (
+    MIXTURES,
+    gaussian_mixture_nll,
+    slot_log_sigmas,
+)
 from lightning_modules.objectives.schedule import check_schedule, schedule_value
 from lightning_modules.video_world_model import VideoWorldModel
 
@@ -72,6 +76,10 @@ class ObjectCentricSSM(VideoWorldModel):
         refinement_kernel: the refinement convolutions' size (appendix table: 3; authors' code: 5).
         hidden: refinement LSTM and interaction-network width (paper: 128).
         slot_sigmas: (sigma for slot 1, for the rest) of the mixture likelihood (0.09, 0.11).
+        mixture: how the likelihood mixes the slots (section 3's p(o | s)): ``channel`` (each
+            colour channel its own mixture, as the authors' code computes it) or ``pixel`` (one
+            mixture of RGB Gaussians per pixel, as the paper's equation, IODINE and GENESIS
+            read); :mod:`lightning_modules.objectives.image_likelihood`.
         discovery_prior: ``static`` (ours, sigma_O^2) or ``dynamics`` (OP3-style, sigma_D^2).
         rollout_objective: ``best`` (BMR) or ``mean`` (OP3-style).
         train_rollouts: J as a schedule [[step, J], ...] (paper: 5, then 10 for the last 25k steps).
@@ -97,6 +105,7 @@ class ObjectCentricSSM(VideoWorldModel):
         refinement_kernel: PositiveInt = 3,
         hidden: PositiveInt = 128,
         slot_sigmas: tuple[float, float] = (0.09, 0.11),
+        mixture: Literal["channel", "pixel"] = "channel",
         discovery_prior: Literal["static", "dynamics"] = "static",
         rollout_objective: Literal["best", "mean"] = "best",
         train_rollouts: list[list[int]] | None = None,
@@ -119,6 +128,8 @@ class ObjectCentricSSM(VideoWorldModel):
             raise ValueError(
                 f"model.rollout_objective must be 'best' or 'mean', got {rollout_objective!r}"
             )
+        if mixture not in MIXTURES:
+            raise ValueError(f"model.mixture must be one of {MIXTURES}, got {mixture!r}")
         if weight_init not in ("pytorch", "xavier_small"):
             raise ValueError(
                 f"model.weight_init must be 'pytorch' or 'xavier_small', got {weight_init!r}"
@@ -152,6 +163,14 @@ class ObjectCentricSSM(VideoWorldModel):
         self.register_buffer("log_sigmas", slot_log_sigmas(slots, *slot_sigmas), persistent=False)
 
     # -- decoding ---------------------------------------------------------------------------------
+    def image_nll(
+        self, image: torch.Tensor, rgb: torch.Tensor, mask_logprobs: torch.Tensor
+    ) -> torch.Tensor:
+        """The mixture likelihood's NLL per frame [N] (section 3, ``model.mixture``)."""
+        return gaussian_mixture_nll(
+            image, rgb, mask_logprobs, self.log_sigmas, mixture=self.hparams.mixture
+        )
+
     def decode(self, z: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """z [N, K, D] -> (rgb [N, K, 3, H, W], mask log-probabilities [N, K, 1, H, W])."""
         n, k, d = z.shape
@@ -180,7 +199,7 @@ class ObjectCentricSSM(VideoWorldModel):
             posterior = Normal(mean, softplus_std(raw))
             z = posterior.rsample()
             rgb, mask_logprobs = self.decode(z)
-            nll = gaussian_mixture_nll(image, rgb, mask_logprobs, self.log_sigmas)
+            nll = self.image_nll(image, rgb, mask_logprobs)
             kl = kl_divergence(posterior, prior).sum(dim=(1, 2))
             loss = kl.mean() + self.geco.reconstruction_term(nll.mean(), step)
             weighted = weighted + (i + 1) / steps * loss
@@ -258,11 +277,7 @@ class ObjectCentricSSM(VideoWorldModel):
             rgb, mask_logprobs = self.decode(z)
             if targets is not None:
                 target = targets[:, h].repeat_interleave(samples, dim=0)
-                nlls.append(
-                    gaussian_mixture_nll(target, rgb, mask_logprobs, self.log_sigmas).view(
-                        b, samples
-                    )
-                )
+                nlls.append(self.image_nll(target, rgb, mask_logprobs).view(b, samples))
             else:
                 images.append(self.compose(rgb, mask_logprobs).view(b, samples, *rgb.shape[2:]))
         out = {}

@@ -82,6 +82,7 @@ def gradient_inference(
     steps: int,
     lr: float = 0.05,
     seed: int = 0,
+    mixture: str = "channel",
 ) -> torch.Tensor:
     """Inference without a refinement network: Adam on each frame's slot latents, from a draw of
     N(0, 1) (the model's t = 0 prior, which also breaks the slots' symmetry), minimising the
@@ -96,7 +97,7 @@ def gradient_inference(
     decoder.requires_grad_(False)
     for _ in range(steps):
         rgb, mask_logprobs = decode(decoder, z)
-        loss = gaussian_mixture_nll(frames, rgb, mask_logprobs, log_sigmas).sum()
+        loss = gaussian_mixture_nll(frames, rgb, mask_logprobs, log_sigmas, mixture).sum()
         loss = loss + 0.5 * z.pow(2).sum()
         optimiser.zero_grad(set_to_none=True)
         loss.backward()
@@ -162,7 +163,9 @@ def main() -> None:
             if step > 0:
                 index = torch.from_numpy(rng.integers(0, len(train), args.batch))
                 rgb, mask_logprobs = decode(decoder, train_z[index])
-                loss = gaussian_mixture_nll(train[index], rgb, mask_logprobs, log_sigmas).mean()
+                loss = gaussian_mixture_nll(
+                    train[index], rgb, mask_logprobs, log_sigmas, args.mixture
+                ).mean()
                 optimiser.zero_grad(set_to_none=True)
                 loss.backward()
                 torch.nn.utils.clip_grad_norm_(decoder.parameters(), 5.0)
@@ -170,7 +173,7 @@ def main() -> None:
             if step % args.eval_every == 0 and step > 0 or step == args.steps:
                 with torch.no_grad():
                     rgb, mask_logprobs = decode(decoder, test_z)
-                    nll = gaussian_mixture_nll(test, rgb, mask_logprobs, log_sigmas)
+                    nll = gaussian_mixture_nll(test, rgb, mask_logprobs, log_sigmas, args.mixture)
                     masks = mask_logprobs.exp()
                     metrics = {
                         "fg_ari": foreground_ari(test_labels, masks[:, :, 0]).mean().item(),
@@ -194,7 +197,9 @@ def main() -> None:
             figure.savefig(args.figure, dpi=120, bbox_inches="tight")
         plt.close(figure)
         if args.gradient_inference > 0:
-            z = gradient_inference(decoder, test, args.slots, args.gradient_inference)
+            z = gradient_inference(
+                decoder, test, args.slots, args.gradient_inference, mixture=args.mixture
+            )
             with torch.no_grad():
                 rgb, mask_logprobs = decode(decoder, z)
                 found = {
@@ -204,7 +209,7 @@ def main() -> None:
                     .mean()
                     .item(),
                     "gradient_inference_nll": gaussian_mixture_nll(
-                        test, rgb, mask_logprobs, log_sigmas
+                        test, rgb, mask_logprobs, log_sigmas, args.mixture
                     )
                     .mean()
                     .item(),

@@ -67,6 +67,13 @@ def add_shared_arguments(parser: argparse.ArgumentParser, first_layer: str, eval
         "--weight-init", choices=["pytorch", "xavier_small"], default="xavier_small"
     )
     parser.add_argument("--lr", type=float, default=3e-4)
+    parser.add_argument(
+        "--mixture",
+        choices=["channel", "pixel"],
+        default="channel",
+        help="the likelihood's slot mixture: per colour channel (the authors' code) or per "
+        "pixel (the paper's equation, IODINE, GENESIS)",
+    )
     parser.add_argument("--eval-every", type=int, default=eval_every)
     parser.add_argument("--eval-frames", type=int, default=128)
     parser.add_argument("--seed", type=int, default=0)
@@ -165,6 +172,8 @@ def load_decoder(decoder: torch.nn.Module, path: Path) -> None:
 
 # arguments a resumed probe may change; every other one must equal the saved run's
 FREE_ON_RESUME = {"steps", "resume", "figure", "run_name", "evaluate_only"}
+# arguments added after states were first written: a state without one was run at this value
+ADDED_ARGUMENTS = {"mixture": "channel"}
 STATE_FIELDS = ("step", "model", "optimiser", "numpy_rng", "torch_rng", "run_id", "seconds", "args")
 
 
@@ -195,14 +204,12 @@ def load_state(path: Path, args: argparse.Namespace) -> dict:
     missing = [f for f in STATE_FIELDS if not isinstance(state, dict) or f not in state]
     if missing:
         raise SystemExit(f"{path}: not a discovery-probe state (no {', '.join(missing)})")
-    now = probe_arguments(args)
-    differing = sorted(
-        k for k in now.keys() | state["args"].keys() if now.get(k) != state["args"].get(k)
-    )
+    now, saved = probe_arguments(args), {**ADDED_ARGUMENTS, **state["args"]}
+    differing = sorted(k for k in now.keys() | saved.keys() if now.get(k) != saved.get(k))
     if differing:
-        saved = ", ".join(f"--{k.replace('_', '-')} {state['args'].get(k)}" for k in differing)
+        named = ", ".join(f"--{k.replace('_', '-')} {saved.get(k)}" for k in differing)
         raise SystemExit(
-            f"{path}: written by a probe with other arguments ({saved}); resume with those, "
+            f"{path}: written by a probe with other arguments ({named}); resume with those, "
             "or give a new --resume file"
         )
     return state
@@ -269,6 +276,7 @@ def main() -> None:
         geco_target=[[0, args.geco_target]],
         geco_warm_start=args.geco_warm_start,
         geco_step_size=args.geco_step_size,
+        mixture=args.mixture,
     )
     if args.decoder_from is not None:
         load_decoder(model.decoder, args.decoder_from)

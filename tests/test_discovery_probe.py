@@ -131,3 +131,16 @@ def test_evaluate_only_scores_a_saved_state_without_training_it(monkeypatch, tmp
     # the test frames have no pusher: its IoU is not a number, not a made-up 0
     assert np.isnan(client.get_metric_history(before["run_id"], "pusher_iou")[-1].value)
     assert len(mlflow.search_runs(experiment_names=["ocssm-discovery-probe"])) == 1
+
+
+def test_a_state_written_before_an_argument_existed_resumes_at_its_old_value(monkeypatch, tmp_path):
+    file = video(tmp_path / "v.h5", masks=True)
+    state = tmp_path / "state.pt"
+    run_probe(monkeypatch, tmp_path, file, "--resume", str(state), "--steps", "2")
+    saved = torch.load(state, weights_only=True)
+    del saved["args"]["mixture"]  # as written before --mixture was added
+    torch.save(saved, state)
+    run_probe(monkeypatch, tmp_path, file, "--resume", str(state), "--steps", "4")
+    assert torch.load(state, weights_only=True)["step"] == 4
+    with pytest.raises(SystemExit, match=r"other arguments.*--mixture channel"):
+        run_probe(monkeypatch, tmp_path, file, "--resume", str(state), "--mixture", "pixel")

@@ -156,6 +156,38 @@ def test_asymmetric_mixture_likelihood_against_hand_computation():
     )
 
 
+def test_pixel_mixture_against_hand_computation_and_the_palette_it_refuses():
+    sig = slot_log_sigmas(2, 0.1, 0.1)
+    # a red pixel; slot 0 is right in red only, slot 1 in green and blue only: the "palette"
+    image = torch.tensor([0.9, 0.1, 0.1]).view(1, 3, 1, 1)
+    means = torch.tensor([[0.9, 0.5, 0.5], [0.5, 0.1, 0.1]]).view(1, 2, 3, 1, 1)
+    logp = torch.tensor([0.5, 0.5]).log().view(1, 2, 1, 1, 1)
+
+    def log_normal(x, m):
+        return -math.log(0.1) - 0.5 * (x - m) ** 2 / 0.01
+
+    per_slot = [
+        sum(log_normal(x, m) for x, m in zip((0.9, 0.1, 0.1), row))
+        for row in ((0.9, 0.5, 0.5), (0.5, 0.1, 0.1))
+    ]
+    pixel = -math.log(0.5 * math.exp(per_slot[0]) + 0.5 * math.exp(per_slot[1]))
+    got = gaussian_mixture_nll(image, means, logp, sig, mixture="pixel").item()
+    assert got == pytest.approx(pixel, rel=1e-5)
+    channel = -sum(
+        math.log(0.5 * math.exp(log_normal(x, a)) + 0.5 * math.exp(log_normal(x, b)))
+        for x, a, b in zip((0.9, 0.1, 0.1), (0.9, 0.5, 0.5), (0.5, 0.1, 0.1))
+    )
+    assert gaussian_mixture_nll(image, means, logp, sig).item() == pytest.approx(channel, rel=1e-5)
+    assert pixel - channel > 6  # per channel the two wrong slots explain the pixel together
+    # with one-hot masks the two mixtures are the same likelihood
+    hard = torch.tensor([0.0, -1e9]).view(1, 2, 1, 1, 1)
+    assert gaussian_mixture_nll(image, means, hard, sig, mixture="pixel").item() == pytest.approx(
+        gaussian_mixture_nll(image, means, hard, sig).item(), rel=1e-6
+    )
+    with pytest.raises(ValueError, match="mixture"):
+        gaussian_mixture_nll(image, means, logp, sig, mixture="slot")
+
+
 def test_geco_update_matches_hand_computed_steps():
     geco = GECO(target=-100.0, ema=0.99, step_size=0.01, warm_start=2)
     nll = torch.tensor(-50.0, requires_grad=True)
@@ -398,3 +430,16 @@ def test_channels_last_gives_the_same_loss_and_gradients(first_layer):
     ) in grad_a.items():  # summation order differs: equal to 1e-3 of each tensor's scale
         scale = grad.abs().max()
         assert (grad - grad_b[name]).abs().max() <= 1e-3 * scale, name
+
+
+def test_the_model_scores_frames_with_the_mixture_it_is_given():
+    torch.manual_seed(0)
+    image = torch.rand(2, 3, 16, 16)
+    rgb = torch.rand(2, 3, 3, 16, 16)
+    logp = torch.log_softmax(torch.randn(2, 3, 1, 16, 16), dim=1)
+    for mixture in ("channel", "pixel"):
+        model = ObjectCentricSSM(**TINY, mixture=mixture)
+        expected = gaussian_mixture_nll(image, rgb, logp, slot_log_sigmas(3), mixture=mixture)
+        assert torch.allclose(model.image_nll(image, rgb, logp), expected)
+    with pytest.raises(ValueError, match="model.mixture"):
+        ObjectCentricSSM(**TINY, mixture="slot")
