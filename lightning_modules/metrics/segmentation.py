@@ -9,8 +9,8 @@ report them).
 * :func:`mask_entropy` -- the mean per-pixel entropy of the slot assignment, in nats: log K for
   flat masks, 0 for one slot per pixel.
 * :func:`best_slot_iou` -- for each ground-truth segment, the intersection over union of the slot
-  that covers it best (the per-segment term of the mean best overlap, Pont-Tuset et al. 2015, as
-  GENESIS reports it): which parts of the scene have a slot of their own, where one ARI averages
+  that covers it best (averaged over segments, the unweighted mean segmentation covering that
+  GENESIS reports): which parts of the scene have a slot of their own, where one ARI averages
   over them.
 """
 
