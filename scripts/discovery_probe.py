@@ -34,6 +34,7 @@ from intentlab.tracking import active_tracking_uri, ensure_store
 from lightning_modules.checkpoint_file import read_weights_only
 from lightning_modules.metrics.segmentation import best_slot_iou, foreground_ari, mask_entropy
 from lightning_modules.object_centric_ssm import ObjectCentricSSM
+from lightning_modules.objectives.image_likelihood import MIXTURES
 from lightning_modules.plots.video import slot_decomposition_strip
 
 
@@ -69,7 +70,7 @@ def add_shared_arguments(parser: argparse.ArgumentParser, first_layer: str, eval
     parser.add_argument("--lr", type=float, default=3e-4)
     parser.add_argument(
         "--mixture",
-        choices=["channel", "pixel"],
+        choices=MIXTURES,
         default="channel",
         help="the likelihood's slot mixture: per colour channel (the authors' code) or per "
         "pixel (the paper's equation, IODINE, GENESIS)",
@@ -127,8 +128,7 @@ def evaluate(model, frames, labels, iterations: int, step: int, batch: int) -> d
     for start in range(0, len(frames), batch):
         out = discover(model, frames[start : start + batch], iterations, step)
         masks = out["mask_logprobs"].detach().exp()[:, :, 0]
-        truth = labels[start : start + batch]
-        aris.append(foreground_ari(truth, masks))
+        aris.append(foreground_ari(labels[start : start + batch], masks))
         all_masks.append(masks)
         entropies.append(mask_entropy(masks))
         nlls.append(out["nll"].detach())
@@ -138,7 +138,7 @@ def evaluate(model, frames, labels, iterations: int, step: int, batch: int) -> d
         "mask_entropy": torch.cat(entropies).mean().item(),
         "nll": torch.cat(nlls).mean().item(),
         "kl": torch.cat(kls).mean().item(),
-        **segment_scores(labels[: len(frames)], torch.cat(all_masks)),
+        **segment_scores(labels, torch.cat(all_masks)),
     }
 
 
