@@ -107,7 +107,12 @@ def gradient_inference(
 
 
 def main() -> None:
-    from discovery_probe import add_shared_arguments, load_frames, segment_scores  # shared
+    from discovery_probe import (  # shared
+        add_shared_arguments,
+        load_frames,
+        nll_by_kind,
+        segment_scores,
+    )
 
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     add_shared_arguments(parser, first_layer="factorised", eval_every=500)
@@ -180,6 +185,7 @@ def main() -> None:
                         "mask_entropy": mask_entropy(masks[:, :, 0]).mean().item(),
                         "nll": nll.mean().item(),
                         **segment_scores(test_labels, masks[:, :, 0]),
+                        **nll_by_kind(test_labels, test, rgb, mask_logprobs, log_sigmas),
                         "seconds": time.perf_counter() - started,
                     }
                 mlflow.log_metrics(metrics, step=step)

@@ -34,7 +34,7 @@ from intentlab.tracking import active_tracking_uri, ensure_store
 from lightning_modules.checkpoint_file import read_weights_only
 from lightning_modules.metrics.segmentation import best_slot_iou, foreground_ari, mask_entropy
 from lightning_modules.object_centric_ssm import ObjectCentricSSM
-from lightning_modules.objectives.image_likelihood import MIXTURES
+from lightning_modules.objectives.image_likelihood import MIXTURES, gaussian_mixture_nll_map
 from lightning_modules.plots.video import slot_decomposition_strip
 
 
@@ -121,15 +121,35 @@ def segment_scores(labels: torch.Tensor, masks: torch.Tensor) -> dict[str, float
     }
 
 
+SEGMENT_KINDS = {"background": (0,), "pusher": (PUSHER_LABEL,), "objects": OBJECT_LABELS}
+
+
+def nll_by_kind(labels, frames, rgb, mask_logprobs, log_sigmas) -> dict[str, float]:
+    """Where the NLL is paid: the mean NLL a pixel (nats, summed over its colour channels) on
+    background, pusher and object pixels (``nll_<kind>_<mixture>``), under each slot mixture of
+    :data:`MIXTURES` whichever one the model trains with, for frames [N, 3, H, W], labels
+    [N, H, W] and the model's rgb [N, K, 3, H, W] and mask_logprobs [N, K, 1, H, W]. A kind
+    absent from every frame scores NaN."""
+    scores = {}
+    for mixture in MIXTURES:
+        nll = gaussian_mixture_nll_map(frames, rgb, mask_logprobs, log_sigmas, mixture)
+        for kind, values in SEGMENT_KINDS.items():
+            where = torch.isin(labels, torch.tensor(values))
+            scores[f"nll_{kind}_{mixture}"] = nll[where].mean().item()
+    return scores
+
+
 def evaluate(model, frames, labels, iterations: int, step: int, batch: int) -> dict[str, float]:
-    """Scores of discovery on held-out frames: fg-ARI, mask entropy, NLL, KL and
-    :func:`segment_scores`."""
-    aris, entropies, nlls, kls, all_masks = [], [], [], [], []
+    """Scores of discovery on held-out frames: fg-ARI, mask entropy, NLL, KL,
+    :func:`segment_scores` and :func:`nll_by_kind`."""
+    aris, entropies, nlls, kls, all_masks, by_kind = [], [], [], [], [], []
     for start in range(0, len(frames), batch):
         out = discover(model, frames[start : start + batch], iterations, step)
-        masks = out["mask_logprobs"].detach().exp()[:, :, 0]
+        mask_logprobs = out["mask_logprobs"].detach()
+        masks = mask_logprobs.exp()[:, :, 0]
         aris.append(foreground_ari(labels[start : start + batch], masks))
         all_masks.append(masks)
+        by_kind.append((out["rgb"].detach(), mask_logprobs))
         entropies.append(mask_entropy(masks))
         nlls.append(out["nll"].detach())
         kls.append(out["kl"].detach())
@@ -139,6 +159,13 @@ def evaluate(model, frames, labels, iterations: int, step: int, batch: int) -> d
         "nll": torch.cat(nlls).mean().item(),
         "kl": torch.cat(kls).mean().item(),
         **segment_scores(labels, torch.cat(all_masks)),
+        **nll_by_kind(
+            labels,
+            frames,
+            torch.cat([rgb for rgb, _ in by_kind]),
+            torch.cat([logprobs for _, logprobs in by_kind]),
+            model.log_sigmas,
+        ),
     }
 
 

@@ -131,6 +131,47 @@ def test_evaluate_only_scores_a_saved_state_without_training_it(monkeypatch, tmp
     # the test frames have no pusher: its IoU is not a number, not a made-up 0
     assert np.isnan(client.get_metric_history(before["run_id"], "pusher_iou")[-1].value)
     assert len(mlflow.search_runs(experiment_names=["ocssm-discovery-probe"])) == 1
+    # where the NLL is paid, under both mixtures whichever one the probe trained with
+    for name in ("nll_background_channel", "nll_objects_pixel"):
+        assert len(client.get_metric_history(before["run_id"], name)) == 2, name
+
+
+def test_nll_by_kind_against_hand_computation():
+    """Two pixels of a 1 x 2 frame: background (label 0) drawn by slot 0 exactly, and an object
+    (label 1) that slot 0 gets right in red only and slot 1 in green and blue only (the
+    "palette"): per channel the object pixel is cheap, per pixel it is not."""
+    from lightning_modules.objectives.image_likelihood import slot_log_sigmas
+
+    sigma = 0.1
+    frame = torch.tensor([[0.5, 0.9], [0.5, 0.1], [0.5, 0.1]]).view(1, 3, 1, 2)
+    rgb = torch.tensor(
+        [[[0.5, 0.9], [0.5, 0.5], [0.5, 0.5]], [[0.5, 0.5], [0.5, 0.1], [0.5, 0.1]]]
+    ).view(1, 2, 3, 1, 2)
+    mask_logprobs = torch.full((1, 2, 1, 1, 2), 0.5).log()
+    labels = torch.tensor([[[0, 1]]])
+
+    def normal(x, m):  # without the 0.5 log(2 pi) constant, as the likelihood
+        return np.exp(-np.log(sigma) - 0.5 * (x - m) ** 2 / sigma**2)
+
+    object_channel = -sum(
+        np.log(0.5 * normal(x, a) + 0.5 * normal(x, b))
+        for x, a, b in zip((0.9, 0.1, 0.1), (0.9, 0.5, 0.5), (0.5, 0.1, 0.1))
+    )
+    object_pixel = -np.log(
+        0.5 * np.prod([normal(x, a) for x, a in zip((0.9, 0.1, 0.1), (0.9, 0.5, 0.5))])
+        + 0.5 * np.prod([normal(x, b) for x, b in zip((0.9, 0.1, 0.1), (0.5, 0.1, 0.1))])
+    )
+    background_channel = -3 * np.log(normal(0.5, 0.5))  # both slots draw it exactly
+    background_pixel = -np.log(normal(0.5, 0.5) ** 3)
+    scores = discovery_probe.nll_by_kind(
+        labels, frame, rgb, mask_logprobs, slot_log_sigmas(2, sigma, sigma)
+    )
+    assert scores["nll_objects_channel"] == pytest.approx(object_channel, rel=1e-5)
+    assert scores["nll_objects_pixel"] == pytest.approx(object_pixel, rel=1e-5)
+    assert scores["nll_background_channel"] == pytest.approx(background_channel, rel=1e-5)
+    assert scores["nll_background_pixel"] == pytest.approx(background_pixel, rel=1e-5)
+    assert scores["nll_objects_pixel"] - scores["nll_objects_channel"] > 6
+    assert np.isnan(scores["nll_pusher_pixel"])  # no pusher in the frame
 
 
 def test_a_state_written_before_an_argument_existed_resumes_at_its_old_value(monkeypatch, tmp_path):

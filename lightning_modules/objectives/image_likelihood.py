@@ -3,7 +3,8 @@
 Both omit the 0.5 log(2 pi) constant per value, as the authors' code does, so that the paper's
 GECO targets C carry over (see :mod:`lightning_modules.objectives.geco`).
 
-* :func:`gaussian_mixture_nll`: p(o | s) = prod_pixels sum_k pi_k N(o; mu_k, sigma_k^2) (paper,
+* :func:`gaussian_mixture_nll` (per frame) and :func:`gaussian_mixture_nll_map` (per pixel):
+  p(o | s) = prod_pixels sum_k pi_k N(o; mu_k, sigma_k^2) (paper,
   section 3) with per-slot sigmas: asymmetric, sigma_1 = 0.09 for the first slot and 0.11 for the
   rest (appendix B.2, following MONet / GENESIS). ``mixture="channel"`` (the default) mixes the
   slots separately in each colour channel, as the authors' code does (its ``gmm_loglikelihood``
@@ -28,7 +29,7 @@ def slot_log_sigmas(slots: int, first: float = 0.09, rest: float = 0.11) -> torc
 MIXTURES = ("channel", "pixel")
 
 
-def gaussian_mixture_nll(
+def gaussian_mixture_nll_map(
     images: torch.Tensor,
     means: torch.Tensor,
     mask_logprobs: torch.Tensor,
@@ -36,7 +37,8 @@ def gaussian_mixture_nll(
     mixture: str = "channel",
 ) -> torch.Tensor:
     """images [N, C, H, W], means [N, K, C, H, W], mask_logprobs [N, K, 1, H, W] (log-softmax over
-    K), log_sigmas [K] -> NLL [N]; ``mixture`` ``"channel"`` or ``"pixel"`` (module docstring)."""
+    K), log_sigmas [K] -> NLL per pixel [N, H, W] (summed over its C values); ``mixture``
+    ``"channel"`` or ``"pixel"`` (module docstring). Where in the frame a model pays its NLL."""
     if mixture not in MIXTURES:
         raise ValueError(f"mixture must be one of {MIXTURES}, got {mixture!r}")
     log_sigma = log_sigmas.to(means).view(1, -1, 1, 1, 1)
@@ -45,7 +47,21 @@ def gaussian_mixture_nll(
     )
     if mixture == "pixel":
         normal_ll = normal_ll.sum(dim=2, keepdim=True)  # one Gaussian over the pixel's C values
-    return -torch.logsumexp(mask_logprobs + normal_ll, dim=1).sum(dim=(1, 2, 3))
+    return -torch.logsumexp(mask_logprobs + normal_ll, dim=1).sum(dim=1)
+
+
+def gaussian_mixture_nll(
+    images: torch.Tensor,
+    means: torch.Tensor,
+    mask_logprobs: torch.Tensor,
+    log_sigmas: torch.Tensor,
+    mixture: str = "channel",
+) -> torch.Tensor:
+    """images [N, C, H, W], means [N, K, C, H, W], mask_logprobs [N, K, 1, H, W] (log-softmax over
+    K), log_sigmas [K] -> NLL [N]: :func:`gaussian_mixture_nll_map` summed over the frame."""
+    return gaussian_mixture_nll_map(images, means, mask_logprobs, log_sigmas, mixture).sum(
+        dim=(1, 2)
+    )
 
 
 def gaussian_nll(images: torch.Tensor, means: torch.Tensor, sigma: float) -> torch.Tensor:
