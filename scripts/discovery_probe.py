@@ -32,7 +32,12 @@ from datamodules.formats.towel_pick_h5 import TowelPickFile
 from datamodules.sims.push_scene import PUSHER_LABEL, SLOT_NAMES
 from intentlab.tracking import active_tracking_uri, ensure_store
 from lightning_modules.checkpoint_file import read_weights_only
-from lightning_modules.metrics.segmentation import best_slot_iou, foreground_ari, mask_entropy
+from lightning_modules.metrics.segmentation import (
+    best_slot_iou,
+    foreground_ari,
+    mask_entropy,
+    share_in_background_slot,
+)
 from lightning_modules.object_centric_ssm import ObjectCentricSSM
 from lightning_modules.objectives.image_likelihood import MIXTURES, gaussian_mixture_nll_map
 from lightning_modules.plots.video import slot_decomposition_strip
@@ -109,15 +114,21 @@ def segment_scores(labels: torch.Tensor, masks: torch.Tensor) -> dict[str, float
     """Per kind of ground-truth segment, the best slot's IoU (``pusher_iou``, ``object_iou``:
     which parts of the scene have a slot of their own) and the fraction of segments a slot covers
     at IoU >= 0.5 (``pusher_found``, ``objects_found``), over frames ``labels [N, H, W]`` and
-    slot masks ``masks [N, K, H, W]``."""
-    iou = best_slot_iou(labels, masks, (PUSHER_LABEL, *OBJECT_LABELS))
+    slot masks ``masks [N, K, H, W]``; and the mean share of a segment's pixels drawn in the
+    background's slot (``pusher_in_background``, ``objects_in_background``: what the background
+    has swallowed)."""
+    segments = (PUSHER_LABEL, *OBJECT_LABELS)
+    iou = best_slot_iou(labels, masks, segments)
     pusher, objects = iou[:, 0], iou[:, 1:].flatten()
     pusher, objects = pusher[~pusher.isnan()], objects[~objects.isnan()]
+    swallowed = share_in_background_slot(labels, masks, segments)
     return {
         "pusher_iou": pusher.mean().item(),
         "object_iou": objects.mean().item(),
         "pusher_found": (pusher >= 0.5).float().mean().item(),
         "objects_found": (objects >= 0.5).float().mean().item(),
+        "pusher_in_background": swallowed[:, 0].nanmean().item(),
+        "objects_in_background": swallowed[:, 1:].nanmean().item(),
     }
 
 

@@ -124,7 +124,7 @@ def test_evaluate_only_scores_a_saved_state_without_training_it(monkeypatch, tmp
         assert torch.equal(tensor, after["model"][name]), name
     client = mlflow.tracking.MlflowClient(f"sqlite:///{tmp_path}/mlruns/mlflow.db")
     # one more evaluation, at the saved step, in the probe's own run
-    for name in ("fg_ari", "object_iou", "objects_found"):
+    for name in ("fg_ari", "object_iou", "objects_found", "objects_in_background"):
         history = client.get_metric_history(before["run_id"], name)
         assert [m.step for m in history] == [2, 2], name
         assert all(0.0 <= m.value <= 1.0 for m in history if name != "fg_ari"), name

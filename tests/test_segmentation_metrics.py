@@ -11,6 +11,7 @@ from lightning_modules.metrics.segmentation import (
     foreground_ari,
     foreground_segment_iou,
     mask_entropy,
+    share_in_background_slot,
 )
 
 
@@ -92,3 +93,25 @@ def test_foreground_segment_iou_lists_every_present_segment_once():
     iou = sorted(foreground_segment_iou(labels, masks).tolist())
     assert iou == pytest.approx([1 / 4, 1.0])  # segment 3: 1 of slot 0's 4 pixels
     assert len(foreground_segment_iou(torch.zeros(1, 2, 2, dtype=torch.long), masks[:1])) == 0
+
+
+def test_share_in_background_slot_against_hand_counts():
+    labels = torch.zeros(2, 4, 4, dtype=torch.long)
+    labels[:, :2, :2] = 1  # object 1: 4 pixels, top left, in both images
+    labels[0, 3, 3] = 9  # the pusher: 1 pixel, image 0 only
+    masks = torch.zeros(2, 2, 4, 4)
+    # image 0: slot 0 everywhere but the top-left 2 x 3 block (slot 1): slot 0 is the background's
+    masks[0, 0] = 1.0
+    masks[0, 0, :2, :3] = 0.0
+    masks[0, 1, :2, :3] = 1.0
+    # image 1: slot 1 holds most of the background (11 of 12 pixels) and half the object
+    masks[1, 1] = 1.0
+    masks[1, 1, 0, :3] = 0.0
+    masks[1, 0, 0, :3] = 1.0
+    share = share_in_background_slot(labels, masks, [1, 9])
+    assert float(share[0, 0]) == pytest.approx(0.0)  # object 1 all in slot 1
+    assert float(share[0, 1]) == pytest.approx(1.0)  # the pusher's pixel in slot 0
+    assert float(share[1, 0]) == pytest.approx(0.5)  # its bottom row in the background's slot
+    assert math.isnan(float(share[1, 1]))  # no pusher in image 1
+    with pytest.raises(ValueError, match="masks"):
+        share_in_background_slot(labels, masks[0], [1])

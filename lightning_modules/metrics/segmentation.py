@@ -113,3 +113,34 @@ def foreground_segment_iou(
         return torch.zeros(0, device=masks.device)
     iou = best_slot_iou(true_labels, masks, labels).flatten()
     return iou[~iou.isnan()]
+
+
+def share_in_background_slot(
+    true_labels: torch.Tensor,
+    masks: torch.Tensor,
+    labels: list[int] | tuple[int, ...],
+    background: int = 0,
+) -> torch.Tensor:
+    """Per image and label, the share of the label's pixels whose arg-max slot is the
+    background's slot (the slot holding most of the image's ``background`` pixels): ``[B,
+    len(labels)]``, NaN where image ``b`` has no pixel of that label (or no background). 1 means
+    the segment is drawn into the background, as a slot model that has not discovered it does."""
+    if masks.ndim != 4 or true_labels.shape != (masks.shape[0], *masks.shape[2:]):
+        raise ValueError(
+            f"expected masks [B, K, H, W] and labels [B, H, W], got {tuple(masks.shape)} "
+            f"and {tuple(true_labels.shape)}"
+        )
+    slot = masks.argmax(1).flatten(1)  # [B, P]
+    flat = true_labels.flatten(1)
+    k = masks.shape[1]
+    counts = torch.nn.functional.one_hot(slot, k) * (flat == background).unsqueeze(-1)
+    in_background = slot == counts.sum(1).argmax(1, keepdim=True)  # [B, P]
+    has_background = (flat == background).any(1)
+    out = []
+    for label in labels:
+        segment = flat == label
+        pixels = segment.sum(1)
+        share = (segment & in_background).sum(1).float() / pixels.clamp(min=1)
+        present = (pixels > 0) & has_background
+        out.append(torch.where(present, share, torch.full_like(share, torch.nan)))
+    return torch.stack(out, 1)
