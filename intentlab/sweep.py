@@ -18,6 +18,7 @@ A sweep file::
     metrics: [test/min_dist, test/coverage]   # report columns, in this order
     reference: nn                        # optional: the report tests every variant against it
     overrides: {trainer.max_epochs: 10}  # optional: applied to every child
+    reuse: [configs/sweeps/other.yaml]   # optional: adopt the same children finished there
 
 Each child is one ``intentlab fit`` process, tagged with the sweep name, variant, seed and a hash
 of its resolved settings. A variant with ``checkpoints`` runs only after the child it names (same
@@ -63,6 +64,8 @@ class Child:
     # override key -> name of the child whose checkpoint it gets
     needs: dict[str, str] = field(default_factory=dict)
     restart: int = 0  # the variant's restart r of this seed (seed_everything = seed + 1000 r)
+    # config_hash with upstream checkpoint paths replaced by their children's keys (sweep_reuse)
+    lineage_key: str = ""
 
     @property
     def seed_label(self) -> str:
@@ -93,6 +96,7 @@ class Sweep:
     overrides: dict[str, Any] = field(default_factory=dict)
     path: Path | None = None
     reference: str | None = None
+    reuse: list[str] = field(default_factory=list)
 
     @classmethod
     def load(cls, path: str | Path, check_configs: bool = True) -> Sweep:
@@ -102,7 +106,17 @@ class Sweep:
         if not path.is_file():
             raise FileNotFoundError(f"sweep file {path} does not exist")
         raw = yaml.safe_load(path.read_text()) or {}
-        known = {"name", "base", "variants", "seeds", "metrics", "grid", "overrides", "reference"}
+        known = {
+            "name",
+            "base",
+            "variants",
+            "seeds",
+            "metrics",
+            "grid",
+            "overrides",
+            "reference",
+            "reuse",
+        }
         unknown = set(raw) - known
         if unknown:
             raise ValueError(f"{path}: unknown key(s) {sorted(unknown)}; allowed: {sorted(known)}")
@@ -143,6 +157,14 @@ class Sweep:
             raise ValueError(
                 f"{path}: reference {reference!r} is not a variant; variants: {sorted(raw['variants'])}"
             )
+        reuse = raw.get("reuse") or []
+        if not isinstance(reuse, list) or not all(isinstance(r, str) for r in reuse):
+            raise ValueError(f"{path}: 'reuse' must be a list of sweep files, got {reuse!r}")
+        for other in reuse if check_configs else []:
+            if not Path(other).is_file():
+                raise FileNotFoundError(
+                    f"{path}: reuse names sweep file {other}, which does not exist"
+                )
         return cls(
             name=raw["name"],
             base=list(base),
@@ -153,6 +175,7 @@ class Sweep:
             overrides=dict(raw.get("overrides") or {}),
             path=path,
             reference=None if reference is None else str(reference),
+            reuse=[str(r) for r in reuse],
         )
 
     def children(self) -> list[Child]:
@@ -214,6 +237,7 @@ def resolve(sweep: Sweep) -> tuple[list[Child], list[str]]:
     import logging
 
     from intentlab.cli import IntentlabCLI
+    from intentlab.sweep_reuse import lineage_key
 
     children, errors = sweep.children(), []
     parser = None
@@ -222,13 +246,11 @@ def resolve(sweep: Sweep) -> tuple[list[Child], list[str]]:
     lightning_log.setLevel(logging.WARNING)  # no "GPU available ..." banner per child
     by_name = {c.name: c for c in children}
     for child in children:
-        for (
-            key,
-            upstream,
-        ) in child.needs.items():  # resolved earlier, so its hash (and folder) is known
-            child.overrides[key] = str(
-                child_checkpoint_dir(sweep.name, by_name[upstream]) / "last.ckpt"
-            )
+        upstream_paths = {}
+        for key, upstream in child.needs.items():  # resolved earlier: its hash is known
+            path = str(child_checkpoint_dir(sweep.name, by_name[upstream]) / "last.ckpt")
+            child.overrides[key] = path
+            upstream_paths[path] = by_name[upstream].lineage_key
         args = child.cli_args()
         stderr = io.StringIO()
         try:
@@ -239,6 +261,7 @@ def resolve(sweep: Sweep) -> tuple[list[Child], list[str]]:
                 parser.instantiate_classes(config)
             resolved = parser.dump(config, skip_unset=False)
             child.config_hash = hashlib.sha256(resolved.encode()).hexdigest()[:16]
+            child.lineage_key = lineage_key(resolved, upstream_paths)
         except SystemExit:
             lines = stderr.getvalue().strip().splitlines()
             errors.append(f"{child.name}: {lines[-1] if lines else 'invalid config'}")
@@ -298,8 +321,15 @@ def main(argv: list[str] | None = None) -> None:
     if errors:
         raise SystemExit("invalid sweep, nothing was run:\n  " + "\n  ".join(errors))
     if args.dry_run:
+        from intentlab.sweep_reuse import reusable_children
+
+        same = reusable_children(sweep)
         for child in children:
-            print(f"{child.name}  [{child.config_hash}]  {' '.join(child.cli_args())}")
+            other = same.get(child.lineage_key)
+            reused = (
+                f"  (as {other[0]}'s {other[1].name}: reused if finished there)" if other else ""
+            )
+            print(f"{child.name}  [{child.config_hash}]{reused}  {' '.join(child.cli_args())}")
         print(f"{len(children)} children, all configs valid")
         return
     slurm = dict(kv.split("=", 1) for kv in args.slurm)

@@ -8,6 +8,8 @@ State lives in MLflow, so the runner is crash-safe and idempotent:
 
 * the parent run is keyed by a hash of the sweep file: running the same file again reuses it;
 * a child whose ``config_hash`` already has a FINISHED run under that parent is skipped;
+* a child that a sweep named under ``reuse:`` has finished is adopted from it, not trained
+  (:mod:`intentlab.sweep_reuse`);
 * a child left RUNNING by a runner that died is marked KILLED at the next start, and is then
   rerun -- resuming from its ``last.ckpt`` into the same MLflow run when it got that far; a
   ``last.ckpt`` of a child of another parent run (an earlier version of the sweep file) is set
@@ -371,6 +373,10 @@ class SweepRunner:
         children = self.children
         self.record_interrupted_finishers(children)
         finished = {r.data.tags.get(HASH_TAG) for r in self.child_runs("FINISHED")}
+        from intentlab.sweep_reuse import adopt_children
+
+        missing = [c for c in children if c.config_hash not in finished]
+        finished |= {c.config_hash for c in adopt_children(self, missing)}
         todo = deque(c for c in children if c.config_hash not in finished)
         counts = Counts(total=len(children), skipped=len(children) - len(todo))
         self.log_dir.mkdir(parents=True, exist_ok=True)

@@ -10,7 +10,11 @@
 # independent; the 3 restarts of one trunk are not, so read the per-trunk spread beside them.
 # Cost here: 32 runs of 16-18 min alone (2 threads) or about 25-30 min two at a time
 # (--workers 2): about 9 h on the 2 cores. Seed-major and resumable: run it again to continue.
+# The NN trunks and the restart-0 children of ids_pretrained, snn_pretrained-b1 and
+# snn_pretrained-metres-b1 have the same settings and seeds as children of the temperature sweep:
+# once that sweep has finished them they are adopted from it (reuse), 8 runs fewer (about 7 h).
 name: reach-table1-trunks-cpu
+reuse: [configs/sweeps/reach_snn_temperature_cpu.yaml]
 base: [configs/isnn/reach/base.yaml]
 variants:
   nn: {configs: [configs/isnn/reach/nn.yaml]}
