@@ -6,8 +6,10 @@ on, the 95 % bootstrap interval of the mean in brackets, plus the number of seed
 wall time of a child. With a reference variant (the sweep file's ``reference``, or
 ``--reference``) a second table gives every other variant's difference to it and the p-value of
 Welch's t-test (:mod:`intentlab.significance`), so the report says whether its ordering is
-resolved. The tables are printed, written as Markdown and CSV with a bar plot to
-``reports/<sweep>/`` and logged to the parent run.
+resolved; a sweep with ``restarts`` adds the same comparison per upstream seed (trunk) with a
+paired t-test over the trunks, since the restarts of one trunk are not independent. The
+tables are printed, written as Markdown and CSV with a bar plot to ``reports/<sweep>/`` and
+logged to the parent run.
 """
 
 from __future__ import annotations
@@ -16,7 +18,7 @@ import argparse
 import csv
 import math
 import sys
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 from intentlab.metric_names import current_metric_name
@@ -29,6 +31,7 @@ class Row:
     values: dict[str, list[float]]
     seeds: list[str]
     wall_s: list[float]
+    by_seed: dict[str, dict[str, float]] = field(default_factory=dict)  # seed label -> metrics
 
 
 def mean_std(values: list[float]) -> tuple[float, float]:
@@ -135,6 +138,7 @@ def collect(sweep_name: str, metrics: list[str] | None = None):
         elif child.info.end_time and child.info.start_time:
             row.wall_s.append((child.info.end_time - child.info.start_time) / 1000)
         logged = {current_metric_name(k): v for k, v in child.data.metrics.items()}
+        row.by_seed[row.seeds[-1]] = logged
         for key, value in sorted(logged.items()):  # all of them: the report names what it lacks
             row.values.setdefault(key, []).append(value)
     if metrics is None:
@@ -188,6 +192,23 @@ def comparison(metrics: list[str], rows: list[Row], reference: str) -> tuple[str
 
     cells = [[f"vs {reference}", *metrics], *comparison_rows(metrics, rows, reference)]
     return markdown(cells), cells
+
+
+def trunk_comparison(metrics: list[str], rows: list[Row], reference: str) -> str:
+    """For a sweep with restarts (seed labels ``<seed>r<r>``), the Markdown paragraph and table
+    of the differences to ``reference`` per upstream seed with a paired t-test over those seeds;
+    an empty string for a sweep without restarts."""
+    from intentlab.significance import trunk_comparison_rows
+
+    if not any("r" in seed for row in rows for seed in row.seeds):
+        return ""
+    cells = [[f"vs {reference}", *metrics], *trunk_comparison_rows(metrics, rows, reference)]
+    return (
+        "\n\nThe restarts of a seed share its upstream checkpoint, so Welch's test above counts "
+        "them as independent when they are not. Per upstream seed (trunk), each side's mean over "
+        f"its restarts, the difference to {reference}, and a paired t-test over the trunks:"
+        f"\n\n{markdown(cells)}"
+    )
 
 
 def bar_plot(metrics: list[str], rows: list[Row], path: Path) -> None:
@@ -245,6 +266,7 @@ def main(argv: list[str] | None = None) -> None:
     if reference is not None and rows:
         versus_md, versus = comparison(metrics, rows, reference)
         md += f"\n\nDifference to {reference} (mean over seeds) and Welch's t-test p-value:\n\n{versus_md}"
+        md += trunk_comparison(metrics, rows, reference)
     else:
         versus = None
     out = Path(args.out or Path("reports") / name)

@@ -6,6 +6,10 @@ reference variant.
 * :func:`welch_test` -- Welch's two-sided t-test of two variants' seed values (unequal
   variances), the difference of their means and its p-value.
 * :func:`comparison_rows` -- one row per variant against the reference, for the report.
+* :func:`paired_by_trunk` / :func:`trunk_comparison_rows` -- for sweeps with ``restarts``, where
+  several children of a seed share one upstream checkpoint (an NN trunk) and so are not
+  independent: the difference to the reference per trunk (each side's mean over that trunk's
+  restarts) and a paired t-test over the trunks, the unit that was sampled independently.
 
 With 3-5 seeds these are coarse: a p-value above 0.05 says the seeds do not order the two
 variants, not that they are equal.
@@ -68,5 +72,67 @@ def comparison_rows(metrics: list[str], rows: list, reference: str) -> list[list
                 if math.isnan(difference)
                 else f"{difference:+.3f} (p = {'n/a' if math.isnan(p) else f'{p:.3f}'})"
             )
+        out.append(cells)
+    return out
+
+
+def trunk_of(seed_label: str) -> str:
+    """The upstream seed (trunk) of a child's seed label: ``"1r2"`` (restart 2 of seed 1) -> ``"1"``."""
+    return seed_label.split("r")[0]
+
+
+def paired_by_trunk(
+    values: dict[str, float], reference: dict[str, float]
+) -> tuple[float, float, dict[str, float]]:
+    """Seed label -> value for a variant and for the reference: (mean over trunks of the
+    difference, two-sided p of the paired t-test over trunks, trunk -> difference). Each side is
+    first averaged over the restarts of a trunk; only trunks present on both sides count. p is
+    nan below two trunks, 1 / 0 when the difference is the same on every trunk (0 / not 0)."""
+    from scipy import stats
+
+    def by_trunk(by_seed: dict[str, float]) -> dict[str, float]:
+        groups: dict[str, list[float]] = {}
+        for label, value in by_seed.items():
+            if not math.isnan(value):
+                groups.setdefault(trunk_of(label), []).append(value)
+        return {t: float(np.mean(v)) for t, v in groups.items()}
+
+    mine, theirs = by_trunk(values), by_trunk(reference)
+    differences = {t: mine[t] - theirs[t] for t in sorted(mine.keys() & theirs.keys())}
+    if not differences:
+        return math.nan, math.nan, {}
+    d = np.asarray(list(differences.values()))
+    if len(d) < 2:
+        return float(d.mean()), math.nan, differences
+    if d.var(ddof=1) == 0:
+        return float(d.mean()), 1.0 if d.mean() == 0 else 0.0, differences
+    return float(d.mean()), float(stats.ttest_1samp(d, 0.0).pvalue), differences
+
+
+def trunk_comparison_rows(metrics: list[str], rows: list, reference: str) -> list[list[str]]:
+    """``[variant, 'diff (p = ...; trunk: diff, ...)' per metric]`` for every variant but the
+    reference, from each row's ``by_seed`` values (see :func:`paired_by_trunk`)."""
+    by_name = {r.variant: r for r in rows}
+    if reference not in by_name:
+        raise ValueError(
+            f"reference variant {reference!r} has no finished run; variants: {sorted(by_name)}"
+        )
+    base = by_name[reference]
+    out = []
+    for row in rows:
+        if row.variant == reference:
+            continue
+        cells = [row.variant]
+        for metric in metrics:
+            difference, p, per_trunk = paired_by_trunk(
+                {s: v[metric] for s, v in row.by_seed.items() if metric in v},
+                {s: v[metric] for s, v in base.by_seed.items() if metric in v},
+            )
+            if math.isnan(difference):
+                cells.append("n/a")
+                continue
+            trunks = ", ".join(f"{t}: {d:+.3f}" for t, d in per_trunk.items())
+            shown = "n/a" if math.isnan(p) else f"{p:.3f}"
+            cells.append(f"{difference:+.3f} (p = {shown}; {trunks})")
         out.append(cells)
     return out

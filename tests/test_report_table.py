@@ -85,3 +85,28 @@ def test_a_sweep_files_reference_must_be_one_of_its_variants(tmp_path):
     path.write_text(yaml.safe_dump({**spec, "reference": "cvae"}))
     with pytest.raises(ValueError, match=r"reference 'cvae' is not a variant"):
         Sweep.load(path)
+
+
+def test_restarts_are_compared_per_trunk_with_a_paired_test_over_trunks():
+    """Two trunks (seeds 0, 1) x two restarts: each side is averaged over a trunk's restarts
+    (ref 1.5 / 4.0, other 2.5 / 5.5), the differences +1.0 / +1.5 are tested against 0 over the
+    2 trunks: t = 1.25 / (0.354 / sqrt 2) = 5 on 1 degree of freedom, p = 1 - 2 atan(5) / pi."""
+    from intentlab.report import trunk_comparison
+
+    seeds = ["0", "0r1", "1", "1r1"]
+
+    def row(name, values):
+        by_seed = {s: {"test/a": v} for s, v in zip(seeds, values)}
+        return Row(name, {"test/a": values}, seeds, [], by_seed)
+
+    rows = [row("ref", [1.0, 2.0, 3.0, 5.0]), row("other", [2.0, 3.0, 5.0, 6.0])]
+    md = trunk_comparison(["test/a"], rows, "ref")
+    p = 1 - 2 * math.atan(5.0) / math.pi
+    assert f"| other | +1.250 (p = {p:.3f}; 0: +1.000, 1: +1.500) |" in md
+    # a trunk missing on one side is left out; one trunk left has no test
+    rows[1].by_seed.pop("1")
+    rows[1].by_seed.pop("1r1")
+    assert "| other | +1.000 (p = n/a; 0: +1.000) |" in trunk_comparison(["test/a"], rows, "ref")
+    # a sweep without restarts gets no such table
+    plain = [Row("ref", {"test/a": [1.0, 2.0]}, ["0", "1"], []), Row("b", {}, ["0", "1"], [])]
+    assert trunk_comparison(["test/a"], plain, "ref") == ""
