@@ -6,13 +6,14 @@
 # posterior: loss_units: data); and the IDS / SNN pair once more with attention gain 1 (the gain
 # reorders IDS and the CVAE on Predict-the-Goal). Checkpoints are selected on
 # val/best_loss_prior, the same z distribution (the prior) for every method.
-# The report's p-values (Welch against ids_pretrained) treat the 6 runs of a method as
-# independent; the 3 restarts of one trunk are not, so read the per-trunk spread beside them.
-# Cost here: 32 runs of 16-18 min alone (2 threads) or about 25-30 min two at a time
-# (--workers 2): about 9 h on the 2 cores. Seed-major and resumable: run it again to continue.
+# The report's Welch p-values (against ids_pretrained) treat the 6 runs of a method as
+# independent; the 3 restarts of one trunk are not, so the report adds the difference per trunk
+# (mean over its restarts) with a paired t-test over the 2 trunks.
 # The NN trunks and the restart-0 children of ids_pretrained, snn_pretrained-b1 and
 # snn_pretrained-metres-b1 have the same settings and seeds as children of the temperature sweep:
-# once that sweep has finished them they are adopted from it (reuse), 8 runs fewer (about 7 h).
+# once that sweep has finished them they are adopted from it (reuse), so 24 of the 32 runs train.
+# Cost here: 16-18 min a run alone (2 threads) or about 25-30 min two at a time (--workers 2):
+# about 7 h on the 2 cores. Seed-major and resumable: run it again to continue.
 name: reach-table1-trunks-cpu
 reuse: [configs/sweeps/reach_snn_temperature_cpu.yaml]
 base: [configs/isnn/reach/base.yaml]
