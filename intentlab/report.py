@@ -6,8 +6,9 @@ on, the 95 % bootstrap interval of the mean in brackets, plus the number of seed
 wall time of a child. With a reference variant (the sweep file's ``reference``, or
 ``--reference``) a second table gives every other variant's difference to it and the p-value of
 Welch's t-test (:mod:`intentlab.significance`), so the report says whether its ordering is
-resolved; a sweep with ``restarts`` adds the same comparison per upstream seed (trunk) with a
-paired t-test over the trunks, since the restarts of one trunk are not independent. The
+resolved; a sweep whose variants start from an upstream child's checkpoint (``checkpoints``,
+``restarts``) adds the same comparison per upstream seed (trunk) with a paired t-test over the
+trunks, since the children of one trunk are paired and its restarts not independent. The
 tables are printed, written as Markdown and CSV with a bar plot to ``reports/<sweep>/`` and
 logged to the parent run.
 """
@@ -194,20 +195,29 @@ def comparison(metrics: list[str], rows: list[Row], reference: str) -> tuple[str
     return markdown(cells), cells
 
 
-def trunk_comparison(metrics: list[str], rows: list[Row], reference: str) -> str:
-    """For a sweep with restarts (seed labels ``<seed>r<r>``), the Markdown paragraph and table
-    of the differences to ``reference`` per upstream seed with a paired t-test over those seeds;
-    an empty string for a sweep without restarts."""
+def trunk_comparison(
+    metrics: list[str], rows: list[Row], reference: str, shared_upstream: bool = False
+) -> str:
+    """For a sweep whose variants start from an upstream child of their seed
+    (``shared_upstream``: the sweep file has ``checkpoints``) or that has restarts (seed labels
+    ``<seed>r<r>``), the Markdown paragraph and table of the differences to ``reference`` per
+    upstream seed (each side's mean over its restarts) with a paired t-test over those seeds; an
+    empty string otherwise."""
     from intentlab.significance import trunk_comparison_rows
 
-    if not any("r" in seed for row in rows for seed in row.seeds):
+    restarts = any("r" in seed for row in rows for seed in row.seeds)
+    if not (restarts or shared_upstream):
         return ""
     cells = [[f"vs {reference}", *metrics], *trunk_comparison_rows(metrics, rows, reference)]
+    why = (
+        "The restarts of a seed share its upstream checkpoint, so Welch's test above counts them "
+        "as independent when they are not."
+        if restarts
+        else "The variants of a seed start from the same upstream checkpoint, so they are paired."
+    )
     return (
-        "\n\nThe restarts of a seed share its upstream checkpoint, so Welch's test above counts "
-        "them as independent when they are not. Per upstream seed (trunk), each side's mean over "
-        f"its restarts, the difference to {reference}, and a paired t-test over the trunks:"
-        f"\n\n{markdown(cells)}"
+        f"\n\n{why} Per upstream seed (trunk), each side's mean over its restarts, the "
+        f"difference to {reference}, and a paired t-test over the trunks:\n\n{markdown(cells)}"
     )
 
 
@@ -249,7 +259,7 @@ def main(argv: list[str] | None = None) -> None:
     )
     args = parser.parse_args(argv)
     metrics, reference = args.metrics, args.reference
-    name = args.sweep
+    name, sweep = args.sweep, None
     if name.endswith((".yaml", ".yml")):
         sweep = Sweep.load(name)
         name, metrics, reference = (
@@ -259,14 +269,18 @@ def main(argv: list[str] | None = None) -> None:
         )
     client, parent, metrics, rows = collect(name, metrics)
     warn_unlogged(metrics, rows)
+    if sweep is None:
+        sweep = logged_sweep(client, parent)
     if reference is None:
-        logged = logged_sweep(client, parent)
-        reference = logged.reference if logged is not None else None
+        reference = sweep.reference if sweep is not None else None
+    shared_upstream = sweep is not None and any(
+        (spec or {}).get("checkpoints") for spec in sweep.variants.values()
+    )
     md, cells = table(metrics, rows)
     if reference is not None and rows:
         versus_md, versus = comparison(metrics, rows, reference)
         md += f"\n\nDifference to {reference} (mean over seeds) and Welch's t-test p-value:\n\n{versus_md}"
-        md += trunk_comparison(metrics, rows, reference)
+        md += trunk_comparison(metrics, rows, reference, shared_upstream)
     else:
         versus = None
     out = Path(args.out or Path("reports") / name)

@@ -107,6 +107,23 @@ def test_restarts_are_compared_per_trunk_with_a_paired_test_over_trunks():
     rows[1].by_seed.pop("1")
     rows[1].by_seed.pop("1r1")
     assert "| other | +1.000 (p = n/a; 0: +1.000) |" in trunk_comparison(["test/a"], rows, "ref")
-    # a sweep without restarts gets no such table
-    plain = [Row("ref", {"test/a": [1.0, 2.0]}, ["0", "1"], []), Row("b", {}, ["0", "1"], [])]
+
+    # a sweep without restarts gets no such table, unless its variants share an upstream child
+    def plain_row(name, values):
+        return Row(
+            name,
+            {"test/a": values},
+            ["0", "1"],
+            [],
+            {"0": {"test/a": values[0]}, "1": {"test/a": values[1]}},
+        )
+
+    plain = [plain_row("ref", [1.0, 2.0]), plain_row("b", [2.0, 4.0])]
     assert trunk_comparison(["test/a"], plain, "ref") == ""
+    paired = trunk_comparison(["test/a"], plain, "ref", shared_upstream=True)
+    assert "start from the same upstream checkpoint" in paired
+    # differences +1, +2: t = 1.5 / (0.707 / sqrt 2) = 3 on 1 degree of freedom
+    assert (
+        f"| b | +1.500 (p = {1 - 2 * math.atan(3.0) / math.pi:.3f}; 0: +1.000, 1: +2.000) |"
+        in paired
+    )
