@@ -52,28 +52,34 @@ def welch_test(values: list[float], reference: list[float]) -> tuple[float, floa
     return difference, float(stats.ttest_ind(a, b, equal_var=False).pvalue)
 
 
-def comparison_rows(metrics: list[str], rows: list, reference: str) -> list[list[str]]:
-    """``[variant, 'diff (p = ...)' per metric]`` for every variant but the reference."""
+def rows_against_reference(metrics: list[str], rows: list, reference: str, cell) -> list[list[str]]:
+    """``[variant, cell(row, reference row, metric) per metric]`` for every variant but the
+    reference; a reference without a finished run is refused, naming the variants."""
     by_name = {r.variant: r for r in rows}
     if reference not in by_name:
         raise ValueError(
             f"reference variant {reference!r} has no finished run; variants: {sorted(by_name)}"
         )
     base = by_name[reference]
-    out = []
-    for row in rows:
-        if row.variant == reference:
-            continue
-        cells = [row.variant]
-        for metric in metrics:
-            difference, p = welch_test(row.values.get(metric, []), base.values.get(metric, []))
-            cells.append(
-                "n/a"
-                if math.isnan(difference)
-                else f"{difference:+.3f} (p = {'n/a' if math.isnan(p) else f'{p:.3f}'})"
-            )
-        out.append(cells)
-    return out
+    return [
+        [row.variant, *(cell(row, base, metric) for metric in metrics)]
+        for row in rows
+        if row.variant != reference
+    ]
+
+
+def p_text(p: float) -> str:
+    return "n/a" if math.isnan(p) else f"{p:.3f}"
+
+
+def comparison_rows(metrics: list[str], rows: list, reference: str) -> list[list[str]]:
+    """``[variant, 'diff (p = ...)' per metric]`` for every variant but the reference."""
+
+    def cell(row, base, metric: str) -> str:
+        difference, p = welch_test(row.values.get(metric, []), base.values.get(metric, []))
+        return "n/a" if math.isnan(difference) else f"{difference:+.3f} (p = {p_text(p)})"
+
+    return rows_against_reference(metrics, rows, reference, cell)
 
 
 def trunk_of(seed_label: str) -> str:
@@ -112,27 +118,15 @@ def paired_by_trunk(
 def trunk_comparison_rows(metrics: list[str], rows: list, reference: str) -> list[list[str]]:
     """``[variant, 'diff (p = ...; trunk: diff, ...)' per metric]`` for every variant but the
     reference, from each row's ``by_seed`` values (see :func:`paired_by_trunk`)."""
-    by_name = {r.variant: r for r in rows}
-    if reference not in by_name:
-        raise ValueError(
-            f"reference variant {reference!r} has no finished run; variants: {sorted(by_name)}"
+
+    def cell(row, base, metric: str) -> str:
+        difference, p, per_trunk = paired_by_trunk(
+            {s: v[metric] for s, v in row.by_seed.items() if metric in v},
+            {s: v[metric] for s, v in base.by_seed.items() if metric in v},
         )
-    base = by_name[reference]
-    out = []
-    for row in rows:
-        if row.variant == reference:
-            continue
-        cells = [row.variant]
-        for metric in metrics:
-            difference, p, per_trunk = paired_by_trunk(
-                {s: v[metric] for s, v in row.by_seed.items() if metric in v},
-                {s: v[metric] for s, v in base.by_seed.items() if metric in v},
-            )
-            if math.isnan(difference):
-                cells.append("n/a")
-                continue
-            trunks = ", ".join(f"{t}: {d:+.3f}" for t, d in per_trunk.items())
-            shown = "n/a" if math.isnan(p) else f"{p:.3f}"
-            cells.append(f"{difference:+.3f} (p = {shown}; {trunks})")
-        out.append(cells)
-    return out
+        if math.isnan(difference):
+            return "n/a"
+        trunks = ", ".join(f"{t}: {d:+.3f}" for t, d in per_trunk.items())
+        return f"{difference:+.3f} (p = {p_text(p)}; {trunks})"
+
+    return rows_against_reference(metrics, rows, reference, cell)
