@@ -203,9 +203,9 @@ def trunk_comparison(
     ``<seed>r<r>``), the Markdown paragraph and table of the differences to ``reference`` per
     upstream seed (each side's mean over its restarts) with a paired t-test over those seeds; an
     empty string otherwise."""
-    from intentlab.significance import trunk_comparison_rows
+    from intentlab.significance import trunk_comparison_rows, trunk_of
 
-    restarts = any("r" in seed for row in rows for seed in row.seeds)
+    restarts = any(trunk_of(seed) != seed for row in rows for seed in row.seeds)
     if not (restarts or shared_upstream):
         return ""
     cells = [[f"vs {reference}", *metrics], *trunk_comparison_rows(metrics, rows, reference)]

@@ -6,10 +6,11 @@ reference variant.
 * :func:`welch_test` -- Welch's two-sided t-test of two variants' seed values (unequal
   variances), the difference of their means and its p-value.
 * :func:`comparison_rows` -- one row per variant against the reference, for the report.
-* :func:`paired_by_trunk` / :func:`trunk_comparison_rows` -- for sweeps with ``restarts``, where
-  several children of a seed share one upstream checkpoint (an NN trunk) and so are not
-  independent: the difference to the reference per trunk (each side's mean over that trunk's
-  restarts) and a paired t-test over the trunks, the unit that was sampled independently.
+* :func:`paired_by_trunk` / :func:`trunk_comparison_rows` -- for sweeps whose children of a seed
+  start from one upstream checkpoint (an NN trunk: ``checkpoints``, ``restarts``), so that they
+  are paired and a seed's restarts not independent: the difference to the reference per trunk
+  (each side's mean over that trunk's restarts) and a paired t-test over the trunks, the unit
+  that was sampled independently.
 
 With 3-5 seeds these are coarse: a p-value above 0.05 says the seeds do not order the two
 variants, not that they are equal.
@@ -69,6 +70,7 @@ def rows_against_reference(metrics: list[str], rows: list, reference: str, cell)
 
 
 def p_text(p: float) -> str:
+    """A p-value as the tables print it: three decimals, ``n/a`` for nan."""
     return "n/a" if math.isnan(p) else f"{p:.3f}"
 
 

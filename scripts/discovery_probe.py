@@ -153,30 +153,24 @@ def nll_by_kind(labels, frames, rgb, mask_logprobs, log_sigmas) -> dict[str, flo
 def evaluate(model, frames, labels, iterations: int, step: int, batch: int) -> dict[str, float]:
     """Scores of discovery on held-out frames: fg-ARI, mask entropy, NLL, KL,
     :func:`segment_scores` and :func:`nll_by_kind`."""
-    aris, entropies, nlls, kls, all_masks, by_kind = [], [], [], [], [], []
+    aris, entropies, nlls, kls, rgbs, logprobs = [], [], [], [], [], []
     for start in range(0, len(frames), batch):
         out = discover(model, frames[start : start + batch], iterations, step)
-        mask_logprobs = out["mask_logprobs"].detach()
-        masks = mask_logprobs.exp()[:, :, 0]
+        rgbs.append(out["rgb"].detach())
+        logprobs.append(out["mask_logprobs"].detach())
+        masks = logprobs[-1].exp()[:, :, 0]
         aris.append(foreground_ari(labels[start : start + batch], masks))
-        all_masks.append(masks)
-        by_kind.append((out["rgb"].detach(), mask_logprobs))
         entropies.append(mask_entropy(masks))
         nlls.append(out["nll"].detach())
         kls.append(out["kl"].detach())
+    mask_logprobs = torch.cat(logprobs)
     return {
         "fg_ari": torch.cat(aris).mean().item(),
         "mask_entropy": torch.cat(entropies).mean().item(),
         "nll": torch.cat(nlls).mean().item(),
         "kl": torch.cat(kls).mean().item(),
-        **segment_scores(labels, torch.cat(all_masks)),
-        **nll_by_kind(
-            labels,
-            frames,
-            torch.cat([rgb for rgb, _ in by_kind]),
-            torch.cat([logprobs for _, logprobs in by_kind]),
-            model.log_sigmas,
-        ),
+        **segment_scores(labels, mask_logprobs.exp()[:, :, 0]),
+        **nll_by_kind(labels, frames, torch.cat(rgbs), mask_logprobs, model.log_sigmas),
     }
 
 

@@ -56,17 +56,22 @@ def adjusted_rand_index(
     return torch.where(denominator == 0, torch.ones_like(ari), ari).float()
 
 
+def check_labels_and_masks(true_labels: torch.Tensor, masks: torch.Tensor) -> None:
+    """Refuse masks that are not ``[B, K, H, W]`` over labels ``[B, H, W]``, naming both shapes."""
+    if masks.ndim != 4 or true_labels.shape != (masks.shape[0], *masks.shape[2:]):
+        raise ValueError(
+            f"expected masks [B, K, H, W] and labels [B, H, W], got {tuple(masks.shape)} "
+            f"and {tuple(true_labels.shape)}"
+        )
+
+
 def foreground_ari(
     true_labels: torch.Tensor, masks: torch.Tensor, background: int = 0
 ) -> torch.Tensor:
     """Foreground ARI per image: ``true_labels [B, H, W]`` (``background`` for the scene, one id
     per object), ``masks [B, K, H, W]`` slot masks (probabilities or logits; each pixel goes to
     its arg-max slot)."""
-    if masks.ndim != 4 or true_labels.shape != (masks.shape[0], *masks.shape[2:]):
-        raise ValueError(
-            f"expected masks [B, K, H, W] and labels [B, H, W], got {tuple(masks.shape)} "
-            f"and {tuple(true_labels.shape)}"
-        )
+    check_labels_and_masks(true_labels, masks)
     predicted = masks.argmax(1)
     flat_true, flat_pred = true_labels.flatten(1), predicted.flatten(1)
     return adjusted_rand_index(flat_true, flat_pred, valid=flat_true != background)
@@ -85,11 +90,7 @@ def best_slot_iou(
     intersection over union, over slots, between the pixels of label ``labels[j]`` in
     ``true_labels [B, H, W]`` and the pixels whose arg-max slot of ``masks [B, K, H, W]`` is that
     slot; NaN where image ``b`` has no pixel of that label (average with ``nanmean``)."""
-    if masks.ndim != 4 or true_labels.shape != (masks.shape[0], *masks.shape[2:]):
-        raise ValueError(
-            f"expected masks [B, K, H, W] and labels [B, H, W], got {tuple(masks.shape)} "
-            f"and {tuple(true_labels.shape)}"
-        )
+    check_labels_and_masks(true_labels, masks)
     k = masks.shape[1]
     slot = torch.nn.functional.one_hot(masks.argmax(1).flatten(1), k).bool()  # [B, P, K]
     out = []
@@ -125,11 +126,7 @@ def share_in_background_slot(
     background's slot (the slot holding most of the image's ``background`` pixels): ``[B,
     len(labels)]``, NaN where image ``b`` has no pixel of that label (or no background). 1 means
     the segment is drawn into the background, as a slot model that has not discovered it does."""
-    if masks.ndim != 4 or true_labels.shape != (masks.shape[0], *masks.shape[2:]):
-        raise ValueError(
-            f"expected masks [B, K, H, W] and labels [B, H, W], got {tuple(masks.shape)} "
-            f"and {tuple(true_labels.shape)}"
-        )
+    check_labels_and_masks(true_labels, masks)
     slot = masks.argmax(1).flatten(1)  # [B, P]
     flat = true_labels.flatten(1)
     k = masks.shape[1]
