@@ -314,6 +314,14 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument(
         "--no-report", action="store_true", help="do not print the report at the end"
     )
+    parser.add_argument(
+        "--only",
+        default=None,
+        metavar="VARIANT[,VARIANT]",
+        help="run only these variants' children (and the upstream children they start from), "
+        "for example the comparison that matters first; the rest run when the sweep is run "
+        "again without --only",
+    )
     args = parser.parse_args(argv)
     sweep = Sweep.load(args.file)
     print(f"validating {len(sweep.children())} child configs ...", flush=True)
@@ -333,6 +341,14 @@ def main(argv: list[str] | None = None) -> None:
         print(f"{len(children)} children, all configs valid")
         return
     slurm = dict(kv.split("=", 1) for kv in args.slurm)
+    only = [v.strip() for v in args.only.split(",") if v.strip()] if args.only else None
+    if only:
+        from intentlab.sweep_runner import selected_children
+
+        try:
+            selected_children(children, only)
+        except ValueError as err:
+            raise SystemExit(f"intentlab sweep: {err}") from None
     runner = SweepRunner(
         sweep,
         children,
@@ -341,6 +357,7 @@ def main(argv: list[str] | None = None) -> None:
         slurm=slurm,
         timeout_min=args.timeout_min,
         log_dir=Path(args.log_dir) if args.log_dir else None,
+        only=only,
     )
     started = time.time()
     from intentlab.sweep_lock import SweepAlreadyRunning

@@ -118,6 +118,29 @@ class Counts:
         return self.total - self.skipped - self.done - self.failed - self.running
 
 
+def selected_children(children: list[Child], variants: list[str]) -> set[str]:
+    """Names of the children of ``variants`` and of every child whose checkpoint they start from.
+
+    Raises:
+        ValueError: naming a variant the sweep does not have.
+    """
+    known = {c.variant for c in children}
+    unknown = [v for v in variants if v not in known]
+    if unknown:
+        raise ValueError(
+            f"--only: no variant {', '.join(unknown)} in this sweep; it has {', '.join(sorted(known))}"
+        )
+    by_name = {c.name: c for c in children}
+    selected: set[str] = set()
+    stack = [c.name for c in children if c.variant in variants]
+    while stack:
+        name = stack.pop()
+        if name not in selected:
+            selected.add(name)
+            stack.extend(by_name[name].needs.values())
+    return selected
+
+
 class SweepRunner:
     def __init__(
         self,
@@ -129,6 +152,7 @@ class SweepRunner:
         slurm: dict[str, Any] | None = None,
         timeout_min: int = 24 * 60,
         poll_s: float = 0.5,
+        only: list[str] | None = None,
     ) -> None:
         from intentlab.tracking import active_tracking_uri
 
@@ -143,6 +167,7 @@ class SweepRunner:
         self.timeout_min = timeout_min
         self.log_dir = Path(log_dir or Path("logs") / sweep.name)
         self.poll_s = poll_s
+        self.only = selected_children(children, only) if only else None
         self.tracking_uri = active_tracking_uri()
         self._client = None
         self.parent_id: str | None = None
@@ -377,6 +402,8 @@ class SweepRunner:
 
         missing = [c for c in children if c.config_hash not in finished]
         finished |= {c.config_hash for c in adopt_children(self, missing)}
+        if self.only is not None:
+            children = [c for c in children if c.name in self.only]
         todo = deque(c for c in children if c.config_hash not in finished)
         counts = Counts(total=len(children), skipped=len(children) - len(todo))
         self.log_dir.mkdir(parents=True, exist_ok=True)
@@ -445,6 +472,8 @@ class SweepRunner:
                 if running:
                     time.sleep(self.poll_s)
             status = "FINISHED" if counts.failed == 0 else "FAILED"
+            if status == "FINISHED" and self.only is not None:
+                status = "KILLED"  # the sweep is not whole until the other variants have run
         except KeyboardInterrupt:
             bar.write("interrupted: cancelling the children in flight")
             for job in running:

@@ -408,3 +408,43 @@ def test_a_changed_sweep_file_reruns_its_children_afresh_under_the_new_parent(wo
     superseded = list((workdir / "checkpoints" / "grown").glob("nn-seed0-*.superseded-*"))
     assert len(superseded) == 1 and (superseded[0] / "last.ckpt").is_file()
     assert "starts afresh" in proc.stdout + proc.stderr
+
+
+def test_only_runs_the_named_variants_with_their_sources_and_the_rest_later(workdir):
+    """``--only ids-from-nn`` trains nn (its checkpoint source) and ids-from-nn, not the CVAE; the
+    parent stays unfinished (KILLED) until a run without ``--only`` trains the rest under it."""
+    path = write_sweep(
+        workdir,
+        "partial",
+        {
+            "nn": {"configs": [str(GOAL / "nn.yaml")]},
+            "ids-from-nn": {
+                "configs": [str(GOAL / "ids.yaml")],
+                "checkpoints": {"model.init_args.init_trunk_from": "nn"},
+            },
+            "cvae": {"configs": [str(GOAL / "cvae.yaml")]},
+        },
+        seeds=[0],
+        keep_order=True,
+    )
+    bad = run_cli(["sweep", str(path), "--only", "ids"], workdir, check=False)
+    assert bad.returncode != 0 and "no variant ids in this sweep" in bad.stderr
+    proc = run_cli(
+        ["sweep", str(path), "--only", "ids-from-nn", "--no-report"], workdir, check=False
+    )
+    assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
+    client = MlflowClient(os.environ["MLFLOW_TRACKING_URI"])
+    runs = {r.data.tags["variant"]: r for r in children(client, "partial")}
+    assert set(runs) == {"nn", "ids-from-nn"}
+    assert all(r.info.status == "FINISHED" for r in runs.values())
+    exp = client.get_experiment_by_name("partial")
+    (parent,) = [
+        r for r in client.search_runs([exp.experiment_id]) if "sweep_parent" in r.data.tags
+    ]
+    assert parent.info.status == "KILLED"
+    proc = run_cli(["sweep", str(path), "--no-report"], workdir, check=False)
+    assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
+    runs = children(client, "partial")
+    assert sorted(r.data.tags["variant"] for r in runs) == ["cvae", "ids-from-nn", "nn"]
+    assert client.get_run(parent.info.run_id).info.status == "FINISHED"
+    assert {r.data.tags["mlflow.parentRunId"] for r in runs} == {parent.info.run_id}
