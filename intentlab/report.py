@@ -8,7 +8,8 @@ wall time of a child. With a reference variant (the sweep file's ``reference``, 
 Welch's t-test (:mod:`intentlab.significance`), so the report says whether its ordering is
 resolved; a sweep whose variants start from an upstream child's checkpoint (``checkpoints``,
 ``restarts``) adds the same comparison per upstream seed (trunk) with a paired t-test over the
-trunks, since the children of one trunk are paired and its restarts not independent. The
+trunks, since the children of one trunk are paired and its restarts not independent, and a
+test with the trunks held fixed (the restarts' spread inside a trunk as the error). The
 tables are printed, written as Markdown and CSV with a bar plot to ``reports/<sweep>/`` and
 logged to the parent run.
 """
@@ -217,7 +218,10 @@ def trunk_comparison(
     )
     return (
         f"\n\n{why} Per upstream seed (trunk), each side's mean over its restarts, the "
-        f"difference to {reference}, and a paired t-test over the trunks:\n\n{markdown(cells)}"
+        f"difference to {reference}, a paired t-test over the trunks (p: does the ordering "
+        "carry over to new trunks; 1 degree of freedom fewer than trunks) and a t-test with the "
+        "trunks held fixed (within p: is it resolved on these trunks; the restarts' spread "
+        f"inside each trunk is the error):\n\n{markdown(cells)}"
     )
 
 

@@ -99,11 +99,7 @@ def paired_by_trunk(
     from scipy import stats
 
     def by_trunk(by_seed: dict[str, float]) -> dict[str, float]:
-        groups: dict[str, list[float]] = {}
-        for label, value in by_seed.items():
-            if not math.isnan(value):
-                groups.setdefault(trunk_of(label), []).append(value)
-        return {t: float(np.mean(v)) for t, v in groups.items()}
+        return {t: float(np.mean(v)) for t, v in restarts_by_trunk(by_seed).items()}
 
     mine, theirs = by_trunk(values), by_trunk(reference)
     differences = {t: mine[t] - theirs[t] for t in sorted(mine.keys() & theirs.keys())}
@@ -117,18 +113,58 @@ def paired_by_trunk(
     return float(d.mean()), float(stats.ttest_1samp(d, 0.0).pvalue), differences
 
 
+def restarts_by_trunk(by_seed: dict[str, float]) -> dict[str, list[float]]:
+    """Seed label -> value, grouped by trunk (:func:`trunk_of`); nan values are left out."""
+    groups: dict[str, list[float]] = {}
+    for label, value in by_seed.items():
+        if not math.isnan(value):
+            groups.setdefault(trunk_of(label), []).append(value)
+    return groups
+
+
+def within_trunks(values: dict[str, float], reference: dict[str, float]) -> tuple[float, float]:
+    """Seed label -> value for a variant and for the reference: (mean over trunks of the
+    difference of the restart means, two-sided p of its t-test with the trunks held fixed).
+
+    The error is the restarts' spread inside each (variant, trunk) cell, pooled over the cells
+    (sum of n - 1 degrees of freedom): a randomised block design with the trunk as the block. It
+    says whether the ordering is resolved on these trunks; :func:`paired_by_trunk`, whose error
+    is how much the difference varies between trunks, says whether it carries over to new ones.
+    Only trunks present on both sides count; p is nan without a cell of two restarts, and
+    1 / 0 when no cell varies (difference 0 / not 0).
+    """
+    from scipy import stats
+
+    mine, theirs = restarts_by_trunk(values), restarts_by_trunk(reference)
+    trunks = sorted(mine.keys() & theirs.keys())
+    if not trunks:
+        return math.nan, math.nan
+    cells = [mine[t] for t in trunks] + [theirs[t] for t in trunks]
+    difference = float(np.mean([np.mean(mine[t]) - np.mean(theirs[t]) for t in trunks]))
+    dof = sum(len(c) - 1 for c in cells)
+    if dof == 0:
+        return difference, math.nan
+    pooled = sum(float(np.sum((np.asarray(c) - np.mean(c)) ** 2)) for c in cells) / dof
+    if pooled == 0:
+        return difference, 1.0 if difference == 0 else 0.0
+    scale = math.sqrt(pooled * sum(1 / len(mine[t]) + 1 / len(theirs[t]) for t in trunks))
+    t_value = difference / (scale / len(trunks))
+    return difference, float(2 * stats.t.sf(abs(t_value), dof))
+
+
 def trunk_comparison_rows(metrics: list[str], rows: list, reference: str) -> list[list[str]]:
-    """``[variant, 'diff (p = ...; trunk: diff, ...)' per metric]`` for every variant but the
-    reference, from each row's ``by_seed`` values (see :func:`paired_by_trunk`)."""
+    """``[variant, 'diff (p = ..., within p = ...; trunk: diff, ...)' per metric]`` for every
+    variant but the reference, from each row's ``by_seed`` values: p over the trunks
+    (:func:`paired_by_trunk`) and with the trunks held fixed (:func:`within_trunks`)."""
 
     def cell(row, base, metric: str) -> str:
-        difference, p, per_trunk = paired_by_trunk(
-            {s: v[metric] for s, v in row.by_seed.items() if metric in v},
-            {s: v[metric] for s, v in base.by_seed.items() if metric in v},
-        )
+        mine = {s: v[metric] for s, v in row.by_seed.items() if metric in v}
+        theirs = {s: v[metric] for s, v in base.by_seed.items() if metric in v}
+        difference, p, per_trunk = paired_by_trunk(mine, theirs)
         if math.isnan(difference):
             return "n/a"
         trunks = ", ".join(f"{t}: {d:+.3f}" for t, d in per_trunk.items())
-        return f"{difference:+.3f} (p = {p_text(p)}; {trunks})"
+        _, p_within = within_trunks(mine, theirs)
+        return f"{difference:+.3f} (p = {p_text(p)}, within p = {p_text(p_within)}; {trunks})"
 
     return rows_against_reference(metrics, rows, reference, cell)

@@ -102,11 +102,25 @@ def test_restarts_are_compared_per_trunk_with_a_paired_test_over_trunks():
     rows = [row("ref", [1.0, 2.0, 3.0, 5.0]), row("other", [2.0, 3.0, 5.0, 6.0])]
     md = trunk_comparison(["test/a"], rows, "ref")
     p = 1 - 2 * math.atan(5.0) / math.pi
-    assert f"| other | +1.250 (p = {p:.3f}; 0: +1.000, 1: +1.500) |" in md
-    # a trunk missing on one side is left out; one trunk left has no test
+    # within trunks: cell variances 0.5, 2, 0.5, 0.5 pooled on 4 df = 0.875; the mean difference
+    # has variance 0.875 (1/2 + 1/2 + 1/2 + 1/2) / 2^2, t = 1.25 / sqrt(0.4375) = 1.890 on 4 df
+    t = 1.25 / math.sqrt(0.4375)
+    u = t * t / (t * t + 4)  # Student's t on 4 df: 1 - F(t) = (1 - sqrt(u) (1 + (1 - u) / 2)) / 2
+    p_within = 1 - math.sqrt(u) * (1 + (1 - u) / 2)
+    assert (
+        f"| other | +1.250 (p = {p:.3f}, within p = {p_within:.3f}; 0: +1.000, 1: +1.500) |" in md
+    )
+    assert "held fixed" in md
+    # a trunk missing on one side is left out; one trunk left has no paired test, but a
+    # within-trunk one (cells 0.5 and 0.5 on 2 df: t = 1 / sqrt(0.5 (1/2 + 1/2)) on 2 df)
     rows[1].by_seed.pop("1")
     rows[1].by_seed.pop("1r1")
-    assert "| other | +1.000 (p = n/a; 0: +1.000) |" in trunk_comparison(["test/a"], rows, "ref")
+    t = 1 / math.sqrt(0.5)
+    p_within = 1 - t / math.sqrt(2 + t * t)  # Student's t on 2 df, two-sided
+    assert (
+        f"| other | +1.000 (p = n/a, within p = {p_within:.3f}; 0: +1.000) |"
+        in trunk_comparison(["test/a"], rows, "ref")
+    )
 
     # a sweep without restarts gets no such table, unless its variants share an upstream child
     def plain_row(name, values):
@@ -123,7 +137,8 @@ def test_restarts_are_compared_per_trunk_with_a_paired_test_over_trunks():
     paired = trunk_comparison(["test/a"], plain, "ref", shared_upstream=True)
     assert "start from the same upstream checkpoint" in paired
     # differences +1, +2: t = 1.5 / (0.707 / sqrt 2) = 3 on 1 degree of freedom
+    # one run a cell: no spread inside a trunk, so no within-trunk test
     assert (
-        f"| b | +1.500 (p = {1 - 2 * math.atan(3.0) / math.pi:.3f}; 0: +1.000, 1: +2.000) |"
-        in paired
+        f"| b | +1.500 (p = {1 - 2 * math.atan(3.0) / math.pi:.3f}, within p = n/a; "
+        "0: +1.000, 1: +2.000) |" in paired
     )
