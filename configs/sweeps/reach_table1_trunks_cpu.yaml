@@ -13,7 +13,8 @@
 # snn_pretrained-metres-b1 have the same settings and seeds as children of the temperature sweep:
 # once that sweep has finished them they are adopted from it (reuse), so 24 of the 32 runs train.
 # Cost here: 16-18 min a run alone (2 threads) or about 25-30 min two at a time (--workers 2):
-# about 7 h on the 2 cores. Seed-major and resumable: run it again to continue.
+# about 7 h on the 2 cores. Seed-major and resumable: run it again to continue;
+# --only ids_pretrained,snn_pretrained-b1 runs that comparison (both trunks) first.
 name: reach-table1-trunks-cpu
 reuse: [configs/sweeps/reach_snn_temperature_cpu.yaml]
 base: [configs/isnn/reach/base.yaml]
