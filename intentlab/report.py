@@ -202,8 +202,8 @@ def trunk_comparison(
     """For a sweep whose variants start from an upstream child of their seed
     (``shared_upstream``: the sweep file has ``checkpoints``) or that has restarts (seed labels
     ``<seed>r<r>``), the Markdown paragraph and table of the differences to ``reference`` per
-    upstream seed (each side's mean over its restarts) with a paired t-test over those seeds; an
-    empty string otherwise."""
+    upstream seed (each side's mean over its restarts) with a paired t-test over those seeds and
+    a test with them held fixed; an empty string otherwise."""
     from intentlab.significance import trunk_comparison_rows, trunk_of
 
     restarts = any(trunk_of(seed) != seed for row in rows for seed in row.seeds)

@@ -342,23 +342,19 @@ def main(argv: list[str] | None = None) -> None:
         return
     slurm = dict(kv.split("=", 1) for kv in args.slurm)
     only = [v.strip() for v in args.only.split(",") if v.strip()] if args.only else None
-    if only:
-        from intentlab.sweep_runner import selected_children
-
-        try:
-            selected_children(children, only)
-        except ValueError as err:
-            raise SystemExit(f"intentlab sweep: {err}") from None
-    runner = SweepRunner(
-        sweep,
-        children,
-        workers=args.workers,
-        executor=args.executor,
-        slurm=slurm,
-        timeout_min=args.timeout_min,
-        log_dir=Path(args.log_dir) if args.log_dir else None,
-        only=only,
-    )
+    try:
+        runner = SweepRunner(
+            sweep,
+            children,
+            workers=args.workers,
+            executor=args.executor,
+            slurm=slurm,
+            timeout_min=args.timeout_min,
+            log_dir=Path(args.log_dir) if args.log_dir else None,
+            only=only,
+        )
+    except ValueError as err:  # an --only variant the sweep does not have
+        raise SystemExit(f"intentlab sweep: {err}") from None
     started = time.time()
     from intentlab.sweep_lock import SweepAlreadyRunning
 
