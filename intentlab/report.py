@@ -10,8 +10,9 @@ resolved; a sweep whose variants start from an upstream child's checkpoint (``ch
 ``restarts``) adds the same comparison per upstream seed (trunk) with a paired t-test over the
 trunks, since the children of one trunk are paired and its restarts not independent, and a
 test with the trunks held fixed (the restarts' spread inside a trunk as the error). The
-tables are printed, written as Markdown and CSV with a bar plot to ``reports/<sweep>/`` and
-logged to the parent run.
+tables are printed, written as Markdown and CSV with a bar plot (every run a dot on its
+variant's bar, coloured by its upstream seed) to ``reports/<sweep>/`` and logged to the parent
+run.
 """
 
 from __future__ import annotations
@@ -225,14 +226,21 @@ def trunk_comparison(
     )
 
 
-def bar_plot(metrics: list[str], rows: list[Row], path: Path) -> None:
+def bar_figure(metrics: list[str], rows: list[Row]):
+    """One panel per metric: a bar per variant (mean, sample-std whiskers) with every run on it
+    as a dot, coloured by its seed (the upstream seed, or trunk, for restarts ``<seed>r<r>``), so
+    an outlier or a trunk effect shows."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    from intentlab.significance import trunk_of
+
     fig, axes = plt.subplots(1, len(metrics), figsize=(3.2 * len(metrics) + 1, 3.2), squeeze=False)
     names = [r.variant for r in rows]
+    trunks = sorted({trunk_of(seed) for r in rows for seed in r.by_seed})
+    colours = {t: plt.get_cmap("tab10")(i % 10) for i, t in enumerate(trunks)}
     for ax, metric in zip(axes[0], metrics):
         stats = [mean_std(r.values.get(metric, [])) for r in rows]
         ax.bar(
@@ -241,10 +249,32 @@ def bar_plot(metrics: list[str], rows: list[Row], path: Path) -> None:
             yerr=[0.0 if math.isnan(s[1]) else s[1] for s in stats],
             capsize=3,
             color="tab:blue",
+            alpha=0.45,
         )
+        for i, trunk in enumerate(trunks):  # side by side, so equal values stay visible
+            offset = 0.5 * (i - (len(trunks) - 1) / 2) / max(len(trunks), 2)
+            points = [
+                (x + offset, values[metric])
+                for x, row in enumerate(rows)
+                for seed, values in row.by_seed.items()
+                if trunk_of(seed) == trunk and metric in values
+            ]
+            if points:
+                xs, ys = zip(*points)
+                ax.scatter(xs, ys, s=14, color=colours[trunk], zorder=3, label=f"seed {trunk}")
         ax.set_xticks(range(len(rows)), names, rotation=45, ha="right", fontsize=8)
         ax.set_title(metric, fontsize=9)
+    if 1 < len(trunks) <= 10:
+        axes[0][0].legend(fontsize=7)
     fig.tight_layout()
+    return fig
+
+
+def bar_plot(metrics: list[str], rows: list[Row], path: Path) -> None:
+    """:func:`bar_figure` written to ``path``."""
+    import matplotlib.pyplot as plt
+
+    fig = bar_figure(metrics, rows)
     fig.savefig(path, dpi=110)
     plt.close(fig)
 

@@ -142,3 +142,33 @@ def test_restarts_are_compared_per_trunk_with_a_paired_test_over_trunks():
         f"| b | +1.500 (p = {1 - 2 * math.atan(3.0) / math.pi:.3f}, within p = n/a; "
         "0: +1.000, 1: +2.000) |" in paired
     )
+
+
+def test_the_bar_plot_shows_every_run_as_a_dot_coloured_by_its_trunk():
+    """Bars are the means; each run is a dot at its variant's bar, one colour per trunk, with the
+    restarts of a trunk in that trunk's colour and a run lacking the metric left out."""
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    from intentlab.report import bar_figure
+
+    def row(name, by_seed):
+        values = {"test/a": [v["test/a"] for v in by_seed.values() if "test/a" in v]}
+        return Row(name, values, list(by_seed), [], by_seed)
+
+    rows = [
+        row("ref", {"0": {"test/a": 1.0}, "0r1": {"test/a": 3.0}, "1": {"test/a": 5.0}}),
+        row("b", {"0": {"test/a": 2.0}, "1": {}}),
+    ]
+    fig = bar_figure(["test/a"], rows)
+    ax = fig.axes[0]
+    assert [round(b.get_height(), 6) for b in ax.patches] == [3.0, 2.0]
+    dots = {c.get_label(): c for c in ax.collections if c.get_label().startswith("seed")}
+    assert set(dots) == {"seed 0", "seed 1"}
+    zero, one = dots["seed 0"].get_offsets(), dots["seed 1"].get_offsets()
+    assert sorted(np.asarray(zero)[:, 1].tolist()) == [1.0, 2.0, 3.0]
+    assert np.asarray(one)[:, 1].tolist() == [5.0]  # run "1" of b has no test/a
+    assert np.round(np.asarray(zero)[:, 0]).tolist() == [0.0, 0.0, 1.0]  # at their variants' bars
+    assert not np.allclose(dots["seed 0"].get_facecolor(), dots["seed 1"].get_facecolor())
+    assert [t.get_text() for t in ax.get_legend().get_texts()] == ["seed 0", "seed 1"]
+    plt.close(fig)
