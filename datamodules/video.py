@@ -154,7 +154,7 @@ class VideoDataModule(BatchedLoaders, pl.LightningDataModule):
         towel_pick_file: a real file in the towel_pick layout (groups ``train`` / ``test`` with ``imgs``
             [T, N, H, W, 3] uint8 and ``actions`` [T, N, 4]); when given nothing is generated and
             ``episodes``, ``test_episodes``, ``frames``, ``image_size``, ``simple``,
-            ``action_noise``, ``object_scale`` and ``camera_distance`` are unused.
+            ``action_noise``, ``object_scale``, ``camera_distance`` and ``antialias`` are unused.
         episodes: training episodes to generate (the ``train`` group; validation is carved from it).
         test_episodes: episodes of the generated ``test`` group.
         frames: frames per generated episode.
@@ -166,6 +166,9 @@ class VideoDataModule(BatchedLoaders, pl.LightningDataModule):
             (simple (1.5, 1.9), full (0.8, 1.25)). Larger objects cover more pixels of a frame.
         camera_distance: the camera's distance to the table centre in metres; None: the scene's
             default (simple 0.5, full 0.6). Closer shows the objects larger and less of the table.
+        antialias: render with MuJoCo's 4-sample multisampling (True), whose edge pixels blend
+            the colours of the geoms they straddle, or without (False), so that every pixel has
+            the colour of the geom its ground-truth mask label names.
         context: T, context frames per clip.
         rollout: H, frames to roll out (the longest; see ``curriculum``).
         curriculum: ``[[start_step, rollout_length], ...]`` (e.g. ``[[0, 1], [200000, 3],
@@ -197,6 +200,7 @@ class VideoDataModule(BatchedLoaders, pl.LightningDataModule):
         action_noise: float = 0.05,
         object_scale: tuple[float, float] | None = None,
         camera_distance: float | None = None,
+        antialias: bool = True,
         context: int = 2,
         rollout: int = 8,
         curriculum: list[list[int]] | None = None,
@@ -265,6 +269,7 @@ class VideoDataModule(BatchedLoaders, pl.LightningDataModule):
                 action_noise=action_noise,
                 object_scale=None if object_scale is None else tuple(object_scale),
                 camera_distance=camera_distance,
+                antialias=antialias,
             )
             self.policy_settings = PushPolicySettings()
             self.cache = FileSetCache(

@@ -87,6 +87,10 @@ class PushSceneSettings:
     ``simple``: two large plain-coloured objects on a uniform table and background and a thicker
     pusher, for small images (32 x 32, 16 x 16). ``num_objects`` (inclusive range) and
     ``object_scale`` (uniform size factor range) default to the variant's values when None.
+    ``antialias``: MuJoCo's default 4-sample multisampling, which blends the colours of the geoms
+    a pixel straddles; False renders without it (``offsamples="0"``), so that every pixel shows
+    the colour of the one geom its segmentation label names (at 16 x 16 about a quarter of an
+    object's pixels are such blends).
     """
 
     image_size: int = 64
@@ -108,6 +112,7 @@ class PushSceneSettings:
         None  # degrees; full: -55 (BAIR-like oblique view); simple: -75
     )
     camera_azimuth: float = 90.0
+    antialias: bool = True
 
     @property
     def camera(self) -> tuple[tuple[float, float, float], float, float]:
@@ -231,11 +236,12 @@ def scene_xml(settings: PushSceneSettings) -> str:
         for side in ("left", "right")
     )
     size = settings.image_size
+    samples = "" if settings.antialias else ' offsamples="0"'
     return f"""
 <mujoco model="push">
   <option timestep="{settings.timestep:g}"/>
   <visual>
-    <quality shadowsize="0"/>
+    <quality shadowsize="0"{samples}/>
     <global offwidth="{size}" offheight="{size}"/>
     <headlight ambient="0.45 0.45 0.45" diffuse="0.45 0.45 0.45" specular="0 0 0"/>
   </visual>{assets}

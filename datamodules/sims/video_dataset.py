@@ -38,9 +38,14 @@ def generation_settings(
     seed: int,
 ) -> dict:
     """Everything the generated splits depend on: the cache key. The MJCF's hash covers scene
-    edits that no setting names (colours, sizes, lights)."""
+    edits that no setting names (colours, sizes, lights). Settings added after the data sets
+    already cached enter the key only when set away from their default, so that those keep their
+    names."""
+    scene_key = asdict(scene)
+    if scene.antialias:
+        del scene_key["antialias"]
     return {
-        "scene": asdict(scene),
+        "scene": scene_key,
         "scene_xml_sha256": hashlib.sha256(scene_xml(scene).encode()).hexdigest()[:16],
         "policy": asdict(policy),
         "generator_version": GENERATOR_VERSION,
