@@ -2,6 +2,9 @@
 the towel_pick HDF5 layout round-trips and malformed files are named; the DataModule serves clips
 from generated and from real files, with a rollout curriculum."""
 
+import sys
+from pathlib import Path
+
 import h5py
 import numpy as np
 import pytest
@@ -436,21 +439,6 @@ def test_larger_objects_cover_more_pixels_and_key_their_own_cache(tmp_path):
     assert fraction[1] > 1.3 * fraction[0], fraction
 
 
-def blended_share(imgs: np.ndarray, masks: np.ndarray, pure: dict) -> float:
-    """Share of the objects' pixels whose colour lies less than halfway from the table's colour
-    to their object's own (``pure[(frame, label)]``): pixels that show mostly table."""
-    from datamodules.sims.push_scene import PUSHER_LABEL
-
-    blended = total = 0
-    for i, (img, labels) in enumerate(zip(imgs.astype(float), masks)):
-        table = np.median(img[labels == 0], 0)
-        for label in set(np.unique(labels).tolist()) - {0, PUSHER_LABEL}:
-            direction = pure[(i, label)] - table
-            alpha = (img[labels == label] - table) @ direction / (direction @ direction)
-            blended, total = blended + int((alpha < 0.5).sum()), total + len(alpha)
-    return blended / total
-
-
 def test_without_antialiasing_every_pixel_shows_its_labelled_geom_and_keys_its_own_cache(tmp_path):
     """Multisampling blends an object's edge pixels with the table while the segmentation labels
     them object; ``antialias=False`` renders each pixel in its geom's colour. The default keeps
@@ -458,27 +446,29 @@ def test_without_antialiasing_every_pixel_shows_its_labelled_geom_and_keys_its_o
     from datamodules.sims.push_scene import scene_xml
     from datamodules.sims.video_dataset import generation_settings
 
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "scripts"))
+    import colour_ceiling
+
     sharp_settings = PushSceneSettings(image_size=16, simple=True, antialias=False)
     smooth = generate(3, 4, seed=5, scene=PushSceneSettings(image_size=16, simple=True))
     sharp = generate(3, 4, seed=5, scene=sharp_settings)
     assert np.array_equal(smooth["masks"], sharp["masks"])  # the same scenes, the same labels
-    imgs = {k: v["imgs"].reshape(-1, 16, 16, 3) for k, v in (("smooth", smooth), ("sharp", sharp))}
-    masks = sharp["masks"].reshape(-1, 16, 16)
-    # each object's own colour: the median of its pixels in the sharp frame
-    pure = {
-        (i, label): np.median(imgs["sharp"][i][labels == label].astype(float), 0)
-        for i, labels in enumerate(masks)
-        for label in np.unique(labels).tolist()
-    }
-    assert blended_share(imgs["smooth"], masks, pure) > 0.04
-    assert blended_share(imgs["sharp"], masks, pure) < 0.02
+
+    def blended_share(video):
+        """Share of the objects' pixels lying less than halfway from the table's colour to their
+        object's own (scripts/colour_ceiling.py's alpha): pixels that show mostly table."""
+        frames = video["imgs"].reshape(-1, 16, 16, 3).astype(float) / 255.0
+        alphas = [
+            colour_ceiling.frame_scores(img, labels)[0]["objects"]
+            for img, labels in zip(frames, video["masks"].reshape(-1, 16, 16))
+        ]
+        return (np.concatenate(alphas) < 0.5).mean()
+
+    assert blended_share(smooth) > 0.04
+    assert blended_share(sharp) < 0.02
     assert 'offsamples="0"' in scene_xml(sharp_settings)
     assert "offsamples" not in scene_xml(PushSceneSettings(simple=True))
     default, aliased = tiny(tmp_path), tiny(tmp_path, antialias=False)
-    assert (
-        "antialias"
-        not in generation_settings(default.scene_settings, PushPolicySettings(), 4, 2, 8, 0)[
-            "scene"
-        ]
-    )
+    default_key = generation_settings(default.scene_settings, PushPolicySettings(), 4, 2, 8, 0)
+    assert "antialias" not in default_key["scene"]
     assert not aliased.scene_settings.antialias and default.cache.key != aliased.cache.key

@@ -29,6 +29,11 @@ GENERATOR_VERSION = (
 )
 
 
+# scene settings added after data sets were cached under the key; they enter it only when set
+# away from their default, so that those data sets keep their names
+KEYED_AWAY_FROM_DEFAULT = ("antialias",)
+
+
 def generation_settings(
     scene: PushSceneSettings,
     policy: PushPolicySettings,
@@ -38,12 +43,14 @@ def generation_settings(
     seed: int,
 ) -> dict:
     """Everything the generated splits depend on: the cache key. The MJCF's hash covers scene
-    edits that no setting names (colours, sizes, lights). Settings added after the data sets
-    already cached enter the key only when set away from their default, so that those keep their
-    names."""
-    scene_key = asdict(scene)
-    if scene.antialias:
-        del scene_key["antialias"]
+    edits that no setting names (colours, sizes, lights); the settings in
+    ``KEYED_AWAY_FROM_DEFAULT`` enter it only when not at their default."""
+    defaults = PushSceneSettings()
+    scene_key = {
+        name: value
+        for name, value in asdict(scene).items()
+        if name not in KEYED_AWAY_FROM_DEFAULT or value != getattr(defaults, name)
+    }
     return {
         "scene": scene_key,
         "scene_xml_sha256": hashlib.sha256(scene_xml(scene).encode()).hexdigest()[:16],
