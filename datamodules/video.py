@@ -154,7 +154,7 @@ class VideoDataModule(BatchedLoaders, pl.LightningDataModule):
         towel_pick_file: a real file in the towel_pick layout (groups ``train`` / ``test`` with ``imgs``
             [T, N, H, W, 3] uint8 and ``actions`` [T, N, 4]); when given nothing is generated and
             ``episodes``, ``test_episodes``, ``frames``, ``image_size``, ``simple``,
-            ``action_noise``, ``object_scale``, ``camera_distance`` and ``antialias`` are unused.
+            ``action_noise``, ``object_scale``, ``camera_distance``, ``antialias`` and ``pusher_rgb`` are unused.
         episodes: training episodes to generate (the ``train`` group; validation is carved from it).
         test_episodes: episodes of the generated ``test`` group.
         frames: frames per generated episode.
@@ -169,6 +169,10 @@ class VideoDataModule(BatchedLoaders, pl.LightningDataModule):
         antialias: render with MuJoCo's 4-sample multisampling (True), whose edge pixels blend
             the colours of the geoms they straddle, or without (False), so that every pixel has
             the colour of the geom its ground-truth mask label names.
+        pusher_rgb: one RGB colour (each in [0, 1]) for the whole pusher; None: the scene's
+            (simple: near-black on the grey table, so it differs from the table only in
+            brightness). A saturated colour outside the objects' palettes, e.g. ``[1.0, 0.55,
+            0.0]`` (orange), sets it apart in hue.
         context: T, context frames per clip.
         rollout: H, frames to roll out (the longest; see ``curriculum``).
         curriculum: ``[[start_step, rollout_length], ...]`` (e.g. ``[[0, 1], [200000, 3],
@@ -201,6 +205,7 @@ class VideoDataModule(BatchedLoaders, pl.LightningDataModule):
         object_scale: tuple[float, float] | None = None,
         camera_distance: float | None = None,
         antialias: bool = True,
+        pusher_rgb: tuple[float, float, float] | None = None,
         context: int = 2,
         rollout: int = 8,
         curriculum: list[list[int]] | None = None,
@@ -256,6 +261,13 @@ class VideoDataModule(BatchedLoaders, pl.LightningDataModule):
                 )
             if camera_distance is not None and camera_distance <= 0:
                 raise ValueError(f"data.camera_distance must be > 0 metres, got {camera_distance}")
+            if pusher_rgb is not None and (
+                len(pusher_rgb) != 3 or not all(0.0 <= float(c) <= 1.0 for c in pusher_rgb)
+            ):
+                raise ValueError(
+                    "data.pusher_rgb must be three values in [0, 1] (red, green, blue), "
+                    f"got {pusher_rgb}"
+                )
         self.curriculum = check_curriculum(curriculum, rollout)
         self.save_hyperparameters(logger=False)
         self.hparams.update(
@@ -270,6 +282,7 @@ class VideoDataModule(BatchedLoaders, pl.LightningDataModule):
                 object_scale=None if object_scale is None else tuple(object_scale),
                 camera_distance=camera_distance,
                 antialias=antialias,
+                pusher_rgb=None if pusher_rgb is None else tuple(float(c) for c in pusher_rgb),
             )
             self.policy_settings = PushPolicySettings()
             self.cache = FileSetCache(

@@ -472,3 +472,32 @@ def test_without_antialiasing_every_pixel_shows_its_labelled_geom_and_keys_its_o
     default_key = generation_settings(default.scene_settings, PushPolicySettings(), 4, 2, 8, 0)
     assert "antialias" not in default_key["scene"]
     assert not aliased.scene_settings.antialias and default.cache.key != aliased.cache.key
+
+
+def test_pusher_colour_paints_every_pusher_pixel_and_keys_its_own_cache(tmp_path):
+    """``pusher_rgb`` recolours the rod, palm and fingers and nothing else; the default keeps the
+    cache key it had before the option existed; a colour out of range is refused by name."""
+    from datamodules.sims.push_scene import PUSHER_LABEL, scene_xml
+    from datamodules.sims.video_dataset import generation_settings
+
+    orange = (1.0, 0.55, 0.0)
+    plain = PushSceneSettings(image_size=16, simple=True, antialias=False)
+    painted = PushSceneSettings(image_size=16, simple=True, antialias=False, pusher_rgb=orange)
+    before, after = (generate(3, 4, seed=6, scene=s) for s in (plain, painted))
+    assert np.array_equal(before["masks"], after["masks"])  # the same scenes, the same labels
+    pusher = before["masks"] == PUSHER_LABEL
+    assert pusher.sum() > 20
+    old, new = (v["imgs"].astype(float) / 255.0 for v in (before, after))
+    # near-black before; shaded orange after: red well above green, green well above blue
+    assert old[pusher].max() < 0.2
+    red, green, blue = new[pusher].T
+    assert np.median(red) > 0.6 and np.all(red > green + 0.15) and np.all(green > blue + 0.15)
+    assert np.array_equal(old[~pusher], new[~pusher])  # every other pixel as it was
+    assert scene_xml(painted).count('rgba="1 0.55 0 1"') == 4  # rod, palm, two fingers
+    default, coloured = tiny(tmp_path), tiny(tmp_path, pusher_rgb=list(orange))
+    default_key = generation_settings(default.scene_settings, PushPolicySettings(), 4, 2, 8, 0)
+    assert "pusher_rgb" not in default_key["scene"]
+    assert coloured.scene_settings.pusher_rgb == orange
+    assert default.cache.key != coloured.cache.key
+    with pytest.raises(ValueError, match="data.pusher_rgb must be three values in"):
+        tiny(tmp_path, pusher_rgb=[1.0, 0.5, 2.0])

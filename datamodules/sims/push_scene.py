@@ -91,6 +91,10 @@ class PushSceneSettings:
     a pixel straddles; False renders without it (``offsamples="0"``), so that every pixel shows
     the colour of the one geom its segmentation label names (at 16 x 16 about a quarter of an
     object's pixels are such blends).
+    ``pusher_rgb``: one RGB colour (0-1) for every part of the pusher (rod, palm, fingers); None
+    keeps the variant's (simple: near-black 0.05, on the grey 0.62 table; full: a grey rod and a
+    near-black hand). A saturated colour outside the objects' palettes (for example orange,
+    ``(1.0, 0.55, 0.0)``) sets the pusher apart from the table in hue, not only in brightness.
     """
 
     image_size: int = 64
@@ -113,6 +117,7 @@ class PushSceneSettings:
     )
     camera_azimuth: float = 90.0
     antialias: bool = True
+    pusher_rgb: tuple[float, float, float] | None = None
 
     @property
     def camera(self) -> tuple[tuple[float, float, float], float, float]:
@@ -197,6 +202,8 @@ def scene_xml(settings: PushSceneSettings) -> str:
   </asset>"""
         table_material = 'material="table"'
         floor_material = 'material="floor"'
+    if settings.pusher_rgb is not None:
+        rod_rgb = hand_rgb = tuple(settings.pusher_rgb)
     h = TABLE_HALF
     rim = []
     for i, (pos, size) in enumerate(
