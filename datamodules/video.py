@@ -154,7 +154,8 @@ class VideoDataModule(BatchedLoaders, pl.LightningDataModule):
         towel_pick_file: a real file in the towel_pick layout (groups ``train`` / ``test`` with ``imgs``
             [T, N, H, W, 3] uint8 and ``actions`` [T, N, 4]); when given nothing is generated and
             ``episodes``, ``test_episodes``, ``frames``, ``image_size``, ``simple``,
-            ``action_noise``, ``object_scale``, ``camera_distance``, ``antialias`` and ``pusher_rgb`` are unused.
+            ``action_noise``, ``object_scale``, ``camera_distance``, ``antialias`` and
+            ``pusher_rgb`` are unused.
         episodes: training episodes to generate (the ``train`` group; validation is carved from it).
         test_episodes: episodes of the generated ``test`` group.
         frames: frames per generated episode.
@@ -171,8 +172,9 @@ class VideoDataModule(BatchedLoaders, pl.LightningDataModule):
             the colour of the geom its ground-truth mask label names.
         pusher_rgb: one RGB colour (each in [0, 1]) for the whole pusher; None: the scene's
             (simple: near-black on the grey table, so it differs from the table only in
-            brightness). A saturated colour outside the objects' palettes, e.g. ``[1.0, 0.55,
-            0.0]`` (orange), sets it apart in hue.
+            brightness). A colour such as ``[1.0, 0.55, 0.0]`` (orange) sets it apart in hue
+            but is shaded face by face; at 16 x 16 each colour measured lowered the colour
+            ceiling of the segmentation (docs/results/ocssm_video.md, "A coloured pusher").
         context: T, context frames per clip.
         rollout: H, frames to roll out (the longest; see ``curriculum``).
         curriculum: ``[[start_step, rollout_length], ...]`` (e.g. ``[[0, 1], [200000, 3],

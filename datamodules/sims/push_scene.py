@@ -93,8 +93,10 @@ class PushSceneSettings:
     object's pixels are such blends).
     ``pusher_rgb``: one RGB colour (0-1) for every part of the pusher (rod, palm, fingers); None
     keeps the variant's (simple: near-black 0.05, on the grey 0.62 table; full: a grey rod and a
-    near-black hand). A saturated colour outside the objects' palettes (for example orange,
-    ``(1.0, 0.55, 0.0)``) sets the pusher apart from the table in hue, not only in brightness.
+    near-black hand). A coloured pusher differs from the table in hue, not only in brightness,
+    but is shaded face by face where the near-black one is not: on the 16 x 16 simple scene every
+    colour measured (purple, orange, lime, white) lowers the nearest-colour fg-ARI of
+    ``scripts/colour_ceiling.py`` (0.61-0.75 against 0.78; docs/results/ocssm_video.md).
     """
 
     image_size: int = 64
