@@ -75,6 +75,26 @@ def decode(decoder: SpatialBroadcastDecoder, latents: torch.Tensor):
     return rgb.view(n, k, 3, size, size), torch.log_softmax(logits, dim=1)
 
 
+def noisy(latents: torch.Tensor, std: float) -> torch.Tensor:
+    """``latents`` plus independent N(0, std^2) noise (the same tensor when ``std`` is 0)."""
+    return latents if std == 0 else latents + std * torch.randn_like(latents)
+
+
+def noisy_scores(decoder, frames, labels, latents, args) -> dict[str, float]:
+    """fg-ARI and NLL of the decoder on one noisy draw of the test frames' latents (a fixed
+    generator, so every evaluation draws the same noise): how well it draws the segments from
+    latents sampled as a posterior's are."""
+    generator = torch.Generator().manual_seed(4321)
+    draw = latents + args.latent_noise * torch.randn(latents.shape, generator=generator)
+    rgb, mask_logprobs = decode(decoder, draw)
+    log_sigmas = slot_log_sigmas(args.slots)
+    nll = gaussian_mixture_nll(frames, rgb, mask_logprobs, log_sigmas, args.mixture)
+    return {
+        "noisy_fg_ari": foreground_ari(labels, mask_logprobs.exp()[:, :, 0]).mean().item(),
+        "noisy_nll": nll.mean().item(),
+    }
+
+
 def gradient_inference(
     decoder: SpatialBroadcastDecoder,
     frames: torch.Tensor,
@@ -129,6 +149,14 @@ def main() -> None:
         help="start from a saved decoder (--save-decoder); with --steps 0 only evaluate it",
     )
     parser.add_argument(
+        "--latent-noise",
+        type=float,
+        default=0.0,
+        help="train on each latent plus N(0, s^2) noise, s this value (0: exact latents), so "
+        "the decoder also draws the segments from sampled latents, as the posterior's are; "
+        "evaluation decodes both the exact latents and one noisy draw (noisy_fg_ari, noisy_nll)",
+    )
+    parser.add_argument(
         "--gradient-inference",
         type=int,
         default=0,
@@ -136,6 +164,8 @@ def main() -> None:
         "through the frozen decoder (logged as gradient_inference_fg_ari / _nll)",
     )
     args = parser.parse_args()
+    if args.latent_noise < 0:
+        raise SystemExit(f"--latent-noise {args.latent_noise}: a standard deviation, >= 0")
 
     torch.manual_seed(args.seed)
     rng = np.random.default_rng(args.seed)
@@ -167,7 +197,8 @@ def main() -> None:
         for step in range(args.steps + 1):
             if step > 0:
                 index = torch.from_numpy(rng.integers(0, len(train), args.batch))
-                rgb, mask_logprobs = decode(decoder, train_z[index])
+                latents = train_z[index]
+                rgb, mask_logprobs = decode(decoder, noisy(latents, args.latent_noise))
                 loss = gaussian_mixture_nll(
                     train[index], rgb, mask_logprobs, log_sigmas, args.mixture
                 ).mean()
@@ -188,10 +219,18 @@ def main() -> None:
                         **nll_by_kind(test_labels, test, rgb, mask_logprobs, log_sigmas),
                         "seconds": time.perf_counter() - started,
                     }
+                    if args.latent_noise > 0:
+                        metrics.update(noisy_scores(decoder, test, test_labels, test_z, args))
                 mlflow.log_metrics(metrics, step=step)
                 print(
                     f"step {step:6d}  {metrics['seconds']:6.0f} s  fg-ARI {metrics['fg_ari']:.3f}  "
-                    f"mask entropy {metrics['mask_entropy']:.3f}  NLL {metrics['nll']:8.0f}",
+                    f"mask entropy {metrics['mask_entropy']:.3f}  NLL {metrics['nll']:8.0f}"
+                    + (
+                        f"  noisy fg-ARI {metrics['noisy_fg_ari']:.3f}  "
+                        f"noisy NLL {metrics['noisy_nll']:8.0f}"
+                        if "noisy_fg_ari" in metrics
+                        else ""
+                    ),
                     flush=True,
                 )
         title = f"decoder given the answer, {args.steps} steps"

@@ -5,6 +5,10 @@ The discovery probe and the decoder oracle log one MLflow run each; this draws t
 
     .venv/bin/python scripts/probe_curves.py --experiment ocssm-discovery-probe \\
         --runs 16px-factorised-pytorch-init 16px-pytorch-lr1e-3-seed0 --out curves.png
+
+With ``--onset T`` it also prints, for each run, the first logged step at which the metric
+exceeds T: with ``--metric object_iou --onset 0.1``, the step at which discovery leaves the
+table-only state (there the objects' best slot IoU stays near 0.04).
 """
 
 from __future__ import annotations
@@ -45,6 +49,22 @@ def run_curves(experiment: str, names: list[str], metric: str) -> dict[str, list
     return curves
 
 
+def onset_step(points: list[tuple], threshold: float) -> int | None:
+    """The first step of ``[(step, value), ...]`` (sorted by step) whose value exceeds
+    ``threshold``; None when no value does."""
+    return next((step for step, value in points if value > threshold), None)
+
+
+def onset_table(curves: dict[str, list[tuple]], metric: str, threshold: float) -> str:
+    """One line a run: its name, the onset step (or "not yet") and the last step logged."""
+    lines = [f"first step with {metric} > {threshold:g}:"]
+    for name, points in curves.items():
+        step = onset_step(points, threshold)
+        found = "not yet" if step is None else f"{step:,}"
+        lines.append(f"  {name}: {found} (last step logged {points[-1][0]:,})")
+    return "\n".join(lines)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--experiment", default="ocssm-discovery-probe")
@@ -52,11 +72,18 @@ def main() -> None:
     parser.add_argument("--labels", nargs="+", default=None, help="legend text, one per run")
     parser.add_argument("--metric", default="fg_ari")
     parser.add_argument("--title", default=None)
-    parser.add_argument("--out", type=Path, required=True)
+    parser.add_argument("--onset", type=float, default=None, help="print each run's onset step")
+    parser.add_argument("--out", type=Path, default=None, help="write the figure here")
     args = parser.parse_args()
+    if args.out is None and args.onset is None:
+        raise SystemExit("nothing to do: give --out (a figure), --onset (a table) or both")
     if args.labels is not None and len(args.labels) != len(args.runs):
         raise SystemExit(f"--labels has {len(args.labels)} entries for {len(args.runs)} --runs")
     curves = run_curves(args.experiment, args.runs, args.metric)
+    if args.onset is not None:
+        print(onset_table(curves, args.metric, args.onset))
+    if args.out is None:
+        return
     figure, axes = plt.subplots(figsize=(6.4, 3.8))
     for i, (name, points) in enumerate(curves.items()):
         steps, values = zip(*points)

@@ -145,3 +145,27 @@ def test_gradient_inference_lowers_the_map_objective_and_leaves_the_decoder():
     assert all(p.requires_grad for p in decoder.parameters())
     for name, tensor in decoder.state_dict().items():
         assert torch.equal(tensor, before[name]), name
+
+
+def test_latent_noise_is_added_in_training_and_scored_on_a_fixed_draw(monkeypatch, tmp_path):
+    latents = torch.arange(12.0).view(2, 2, 3)
+    assert decoder_oracle.noisy(latents, 0.0) is latents
+    torch.manual_seed(0)
+    drawn = torch.stack([decoder_oracle.noisy(latents, 0.5) - latents for _ in range(2000)])
+    assert abs(drawn.mean().item()) < 0.02 and abs(drawn.std().item() - 0.5) < 0.02
+    uri = f"sqlite:///{tmp_path}/mlruns/mlflow.db"
+    monkeypatch.setenv("MLFLOW_TRACKING_URI", uri)
+    argv = ["decoder_oracle.py", "--video", str(video(tmp_path / "v.h5", masks=True))]
+    argv += ["--steps", "2", "--eval-every", "2", "--batch", "2", "--slots", "2"]
+    argv += ["--decoder-channels", "4", "--eval-frames", "4"]
+    monkeypatch.setattr(sys, "argv", [*argv, "--latent-noise", "-0.1"])
+    with pytest.raises(SystemExit, match="--latent-noise -0.1: a standard deviation"):
+        decoder_oracle.main()
+    monkeypatch.setattr(sys, "argv", [*argv, "--latent-noise", "0.2"])
+    decoder_oracle.main()
+    client = mlflow.tracking.MlflowClient(uri)
+    (run,) = mlflow.search_runs(experiment_names=["ocssm-decoder-oracle"], output_format="list")
+    clean = client.get_metric_history(run.info.run_id, "nll")[-1].value
+    noisy = client.get_metric_history(run.info.run_id, "noisy_nll")[-1].value
+    assert [m.step for m in client.get_metric_history(run.info.run_id, "noisy_fg_ari")] == [2]
+    assert noisy != clean  # a different input: the noisy draw is really decoded

@@ -32,3 +32,30 @@ def test_curves_come_back_in_step_order_and_are_drawn(monkeypatch, tmp_path):
     monkeypatch.setattr(sys, "argv", argv)
     probe_curves.main()
     assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_onset_is_the_first_step_above_the_threshold_and_printed(monkeypatch, tmp_path, capsys):
+    points = [(500, 0.04), (1000, 0.05), (1500, 0.12), (2000, 0.08), (2500, 0.3)]
+    assert probe_curves.onset_step(points, 0.1) == 1500
+    assert probe_curves.onset_step(points, 0.12) == 2500  # strictly above
+    assert probe_curves.onset_step(points, 0.5) is None
+    table = probe_curves.onset_table({"a": points, "b": points[:2]}, "object_iou", 0.1)
+    assert table.splitlines() == [
+        "first step with object_iou > 0.1:",
+        "  a: 1,500 (last step logged 2,500)",
+        "  b: not yet (last step logged 1,000)",
+    ]
+    uri = f"sqlite:///{tmp_path}/mlflow.db"
+    monkeypatch.setenv("MLFLOW_TRACKING_URI", uri)
+    mlflow.set_tracking_uri(uri)
+    mlflow.set_experiment("probes")
+    with mlflow.start_run(run_name="a"):
+        for step, value in points:
+            mlflow.log_metric("object_iou", value, step=step)
+    argv = ["probe_curves.py", "--experiment", "probes", "--runs", "a", "--metric", "object_iou"]
+    monkeypatch.setattr(sys, "argv", [*argv, "--onset", "0.1"])
+    probe_curves.main()  # a table and no figure: --out is optional with --onset
+    assert "a: 1,500 (last step logged 2,500)" in capsys.readouterr().out
+    monkeypatch.setattr(sys, "argv", argv)
+    with pytest.raises(SystemExit, match="give --out"):
+        probe_curves.main()
