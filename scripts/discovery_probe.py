@@ -205,8 +205,21 @@ def load_decoder(decoder: torch.nn.Module, path: Path) -> None:
 # arguments a resumed probe may change; every other one must equal the saved run's
 FREE_ON_RESUME = {"steps", "resume", "figure", "run_name", "evaluate_only"}
 # arguments added after states were first written: a state without one was run at this value
-ADDED_ARGUMENTS = {"mixture": "channel"}
+ADDED_ARGUMENTS = {"mixture": "channel", "decoder_lr": "None"}
 STATE_FIELDS = ("step", "model", "optimiser", "numpy_rng", "torch_rng", "run_id", "seconds", "args")
+
+
+def parameter_groups(model: ObjectCentricSSM, decoder_lr: float | None):
+    """Adam's parameter groups: all parameters at one rate when ``decoder_lr`` is None (the
+    optimiser states of earlier probes hold this one group), else the decoder's at
+    ``decoder_lr`` and the rest (refinement network, lambda_0) at the optimiser's default."""
+    if decoder_lr is None:
+        return list(model.parameters())
+    if decoder_lr <= 0:
+        raise SystemExit(f"--decoder-lr {decoder_lr}: a learning rate, > 0")
+    decoder = {id(p) for p in model.decoder.parameters()}
+    rest = [p for p in model.parameters() if id(p) not in decoder]
+    return [{"params": rest}, {"params": list(model.decoder.parameters()), "lr": decoder_lr}]
 
 
 def probe_arguments(args: argparse.Namespace) -> dict[str, str]:
@@ -272,6 +285,13 @@ def main() -> None:
         "the decoder cannot fall back to the table alone",
     )
     parser.add_argument(
+        "--decoder-lr",
+        type=float,
+        default=None,
+        help="Adam's learning rate for the decoder alone (default: --lr, one rate for all): "
+        "does the decoder forget what it draws faster than inference learns to use it?",
+    )
+    parser.add_argument(
         "--resume",
         type=Path,
         default=None,
@@ -314,7 +334,7 @@ def main() -> None:
         load_decoder(model.decoder, args.decoder_from)
     if args.freeze_decoder:
         model.decoder.requires_grad_(False)  # z still gets its gradient through it
-    optimiser = torch.optim.Adam(model.parameters(), lr=args.lr)
+    optimiser = torch.optim.Adam(parameter_groups(model, args.decoder_lr), lr=args.lr)
     first, run_id, offset = 1, None, 0.0
     if args.resume is not None and args.resume.exists():
         state = load_state(args.resume, args)

@@ -11,6 +11,7 @@ import pytest
 import torch
 
 from datamodules.formats.towel_pick_h5 import write_towel_pick
+from lightning_modules.object_centric_ssm import ObjectCentricSSM
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "scripts"))
 import discovery_probe  # noqa: E402
@@ -179,9 +180,26 @@ def test_a_state_written_before_an_argument_existed_resumes_at_its_old_value(mon
     state = tmp_path / "state.pt"
     run_probe(monkeypatch, tmp_path, file, "--resume", str(state), "--steps", "2")
     saved = torch.load(state, weights_only=True)
-    del saved["args"]["mixture"]  # as written before --mixture was added
+    del saved["args"]["mixture"]  # as written before --mixture and --decoder-lr were added
+    del saved["args"]["decoder_lr"]
     torch.save(saved, state)
     run_probe(monkeypatch, tmp_path, file, "--resume", str(state), "--steps", "4")
     assert torch.load(state, weights_only=True)["step"] == 4
     with pytest.raises(SystemExit, match=r"other arguments.*--mixture channel"):
         run_probe(monkeypatch, tmp_path, file, "--resume", str(state), "--mixture", "pixel")
+
+
+def test_decoder_lr_puts_the_decoder_in_a_group_of_its_own(monkeypatch, tmp_path):
+    model = ObjectCentricSSM(slots=2, latent_dim=4, image_size=16, decoder_channels=4)
+    assert discovery_probe.parameter_groups(model, None) == list(model.parameters())
+    rest, decoder = discovery_probe.parameter_groups(model, 1e-4)
+    assert decoder["lr"] == 1e-4 and "lr" not in rest
+    assert {id(p) for p in decoder["params"]} == {id(p) for p in model.decoder.parameters()}
+    every = [id(p) for p in rest["params"] + decoder["params"]]
+    assert sorted(every) == sorted(id(p) for p in model.parameters())  # each exactly once
+    with pytest.raises(SystemExit, match="--decoder-lr 0.0: a learning rate"):
+        discovery_probe.parameter_groups(model, 0.0)
+    file, state = video(tmp_path / "v.h5", masks=True), tmp_path / "state.pt"
+    run_probe(monkeypatch, tmp_path, file, "--decoder-lr", "1e-5", "--resume", str(state))
+    groups = torch.load(state, weights_only=True)["optimiser"]["param_groups"]
+    assert [g["lr"] for g in groups] == [3e-4, 1e-5]  # --lr's default, then the decoder's
