@@ -75,19 +75,23 @@ def decode(decoder: SpatialBroadcastDecoder, latents: torch.Tensor):
     return rgb.view(n, k, 3, size, size), torch.log_softmax(logits, dim=1)
 
 
-def noisy(latents: torch.Tensor, std: float) -> torch.Tensor:
-    """``latents`` plus independent N(0, std^2) noise (the same tensor when ``std`` is 0)."""
-    return latents if std == 0 else latents + std * torch.randn_like(latents)
+def noisy(
+    latents: torch.Tensor, std: float, generator: torch.Generator | None = None
+) -> torch.Tensor:
+    """``latents`` plus independent N(0, std^2) noise drawn from ``generator`` (torch's global
+    one when None); the same tensor when ``std`` is 0."""
+    if std == 0:
+        return latents
+    noise = torch.randn(latents.shape, generator=generator, dtype=latents.dtype)
+    return latents + std * noise
 
 
-def noisy_scores(decoder, frames, labels, latents, args) -> dict[str, float]:
+def noisy_scores(decoder, frames, labels, latents, log_sigmas, args) -> dict[str, float]:
     """fg-ARI and NLL of the decoder on one noisy draw of the test frames' latents (a fixed
     generator, so every evaluation draws the same noise): how well it draws the segments from
     latents sampled as a posterior's are."""
-    generator = torch.Generator().manual_seed(4321)
-    draw = latents + args.latent_noise * torch.randn(latents.shape, generator=generator)
+    draw = noisy(latents, args.latent_noise, torch.Generator().manual_seed(4321))
     rgb, mask_logprobs = decode(decoder, draw)
-    log_sigmas = slot_log_sigmas(args.slots)
     nll = gaussian_mixture_nll(frames, rgb, mask_logprobs, log_sigmas, args.mixture)
     return {
         "noisy_fg_ari": foreground_ari(labels, mask_logprobs.exp()[:, :, 0]).mean().item(),
@@ -197,8 +201,7 @@ def main() -> None:
         for step in range(args.steps + 1):
             if step > 0:
                 index = torch.from_numpy(rng.integers(0, len(train), args.batch))
-                latents = train_z[index]
-                rgb, mask_logprobs = decode(decoder, noisy(latents, args.latent_noise))
+                rgb, mask_logprobs = decode(decoder, noisy(train_z[index], args.latent_noise))
                 loss = gaussian_mixture_nll(
                     train[index], rgb, mask_logprobs, log_sigmas, args.mixture
                 ).mean()
@@ -220,19 +223,20 @@ def main() -> None:
                         "seconds": time.perf_counter() - started,
                     }
                     if args.latent_noise > 0:
-                        metrics.update(noisy_scores(decoder, test, test_labels, test_z, args))
+                        metrics.update(
+                            noisy_scores(decoder, test, test_labels, test_z, log_sigmas, args)
+                        )
                 mlflow.log_metrics(metrics, step=step)
-                print(
+                line = (
                     f"step {step:6d}  {metrics['seconds']:6.0f} s  fg-ARI {metrics['fg_ari']:.3f}  "
                     f"mask entropy {metrics['mask_entropy']:.3f}  NLL {metrics['nll']:8.0f}"
-                    + (
+                )
+                if "noisy_fg_ari" in metrics:
+                    line += (
                         f"  noisy fg-ARI {metrics['noisy_fg_ari']:.3f}  "
                         f"noisy NLL {metrics['noisy_nll']:8.0f}"
-                        if "noisy_fg_ari" in metrics
-                        else ""
-                    ),
-                    flush=True,
-                )
+                    )
+                print(line, flush=True)
         title = f"decoder given the answer, {args.steps} steps"
         figure = slot_decomposition_strip(
             test[:8], (masks * rgb).sum(1)[:8], masks[:8], rgb[:8], title=title
