@@ -205,8 +205,19 @@ def load_decoder(decoder: torch.nn.Module, path: Path) -> None:
 # arguments a resumed probe may change; every other one must equal the saved run's
 FREE_ON_RESUME = {"steps", "resume", "figure", "run_name", "evaluate_only"}
 # arguments added after states were first written: a state without one was run at this value
-ADDED_ARGUMENTS = {"mixture": "channel", "decoder_lr": "None"}
+ADDED_ARGUMENTS = {"mixture": "channel", "decoder_lr": "None", "model_from": "None"}
 STATE_FIELDS = ("step", "model", "optimiser", "numpy_rng", "torch_rng", "run_id", "seconds", "args")
+# the arguments that shape the model's tensors: a --model-from state must share them
+ARCHITECTURE = (
+    "slots",
+    "latent_dim",
+    "hidden",
+    "decoder_channels",
+    "decoder_kernel",
+    "decoder_first_layer",
+    "refinement_channels",
+    "refinement_kernel",
+)
 
 
 def parameter_groups(model: ObjectCentricSSM, decoder_lr: float | None):
@@ -260,6 +271,32 @@ def load_state(path: Path, args: argparse.Namespace) -> dict:
     return state
 
 
+def load_model_from(path: Path, model: ObjectCentricSSM, args: argparse.Namespace) -> int:
+    """Load the model (decoder, refinement network, lambda_0, GECO's state) of a probe state into
+    ``model`` for a new run, and return the step it was saved at (the new run counts on from it).
+
+    The optimiser, the random streams and the MLflow run are the new run's own; only the
+    architecture's arguments must equal the saved run's (any other, --freeze-decoder or --lr for
+    example, may change: that is what the new run is for). A different architecture, or a file
+    that is not a probe state, is refused naming the file and the arguments."""
+    state = read_saved(path, "--model-from")
+    missing = [
+        f for f in ("step", "model", "args") if not isinstance(state, dict) or f not in state
+    ]
+    if missing:
+        raise SystemExit(f"{path}: not a discovery-probe state (no {', '.join(missing)})")
+    now = probe_arguments(args)
+    differing = [k for k in ARCHITECTURE if state["args"].get(k) != now[k]]
+    if differing:
+        named = ", ".join(f"--{k.replace('_', '-')} {state['args'].get(k)}" for k in differing)
+        raise SystemExit(f"{path}: a model of another shape ({named}); start with those")
+    try:
+        model.load_state_dict(state["model"])
+    except (RuntimeError, TypeError, AttributeError) as error:
+        raise SystemExit(f"{path}: its model does not load into this probe's: {error}") from error
+    return int(state["step"])
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     add_shared_arguments(parser, first_layer="tiled", eval_every=250)
@@ -292,6 +329,14 @@ def main() -> None:
         "does the decoder forget what it draws faster than inference learns to use it?",
     )
     parser.add_argument(
+        "--model-from",
+        type=Path,
+        default=None,
+        help="start from the model of another probe's state file (its --resume), in a new run "
+        "that counts steps on from it with a fresh optimiser: for example a --freeze-decoder "
+        "probe's state trained on with the decoder free",
+    )
+    parser.add_argument(
         "--resume",
         type=Path,
         default=None,
@@ -307,8 +352,14 @@ def main() -> None:
     args = parser.parse_args()
     if args.evaluate_only and (args.resume is None or not args.resume.exists()):
         raise SystemExit("--evaluate-only needs --resume with an existing state file")
-    if args.freeze_decoder and args.decoder_from is None:  # refused before any data is read
-        raise SystemExit("--freeze-decoder needs --decoder-from (a decoder that can draw)")
+    if args.freeze_decoder and args.decoder_from is None and args.model_from is None:
+        raise SystemExit(  # refused before any data is read
+            "--freeze-decoder needs --decoder-from or --model-from (a decoder that can draw)"
+        )
+    if args.model_from is not None and args.decoder_from is not None:
+        raise SystemExit("--model-from holds a decoder already; give it or --decoder-from")
+    if args.model_from is not None and not args.model_from.exists():
+        raise SystemExit(f"--model-from {args.model_from}: no such file")
 
     torch.manual_seed(args.seed)
     rng = np.random.default_rng(args.seed)
@@ -330,12 +381,16 @@ def main() -> None:
         geco_step_size=args.geco_step_size,
         mixture=args.mixture,
     )
+    first = 1
     if args.decoder_from is not None:
         load_decoder(model.decoder, args.decoder_from)
+    if args.model_from is not None:
+        first = load_model_from(args.model_from, model, args) + 1
+        print(f"{args.model_from}: its model after step {first - 1}, trained on in a new run")
     if args.freeze_decoder:
         model.decoder.requires_grad_(False)  # z still gets its gradient through it
     optimiser = torch.optim.Adam(parameter_groups(model, args.decoder_lr), lr=args.lr)
-    first, run_id, offset = 1, None, 0.0
+    run_id, offset = None, 0.0
     if args.resume is not None and args.resume.exists():
         state = load_state(args.resume, args)
         model.load_state_dict(state["model"])

@@ -203,3 +203,58 @@ def test_decoder_lr_puts_the_decoder_in_a_group_of_its_own(monkeypatch, tmp_path
     run_probe(monkeypatch, tmp_path, file, "--decoder-lr", "1e-5", "--resume", str(state))
     groups = torch.load(state, weights_only=True)["optimiser"]["param_groups"]
     assert [g["lr"] for g in groups] == [3e-4, 1e-5]  # --lr's default, then the decoder's
+
+
+def test_model_from_trains_another_probes_model_on_in_a_new_run(monkeypatch, tmp_path):
+    file, saved, new = video(tmp_path / "v.h5", masks=True), tmp_path / "a.pt", tmp_path / "b.pt"
+    run_probe(monkeypatch, tmp_path, file, "--resume", str(saved), "--steps", "2")
+    run_probe(
+        monkeypatch,
+        tmp_path,
+        file,
+        *("--model-from", str(saved), "--freeze-decoder", "--resume", str(new)),
+    )
+    before, after = torch.load(saved, weights_only=True), torch.load(new, weights_only=True)
+    assert after["step"] == 4 and after["run_id"] != before["run_id"]
+    decoder = [k for k in before["model"] if k.startswith("decoder.")]
+    rest = [k for k in before["model"] if not k.startswith("decoder.") and "geco" not in k]
+    assert decoder and rest
+    # the decoder is the saved one, held; the refinement network trained on from its saved state
+    assert all(torch.equal(before["model"][k], after["model"][k]) for k in decoder)
+    assert not all(torch.equal(before["model"][k], after["model"][k]) for k in rest)
+    # and it is not a fresh one: two steps of Adam moved every decoder tensor from its init
+    torch.manual_seed(0)
+    initial = ObjectCentricSSM(
+        slots=3,
+        latent_dim=4,
+        image_size=16,
+        hidden=8,
+        decoder_channels=4,
+        refinement_channels=4,
+        decoder_first_layer="tiled",
+    ).state_dict()
+    assert initial.keys() == after["model"].keys()
+    assert not any(torch.equal(initial[k], after["model"][k]) for k in decoder if "weight" in k)
+    client = mlflow.tracking.MlflowClient(f"sqlite:///{tmp_path}/mlruns/mlflow.db")
+    assert [m.step for m in client.get_metric_history(after["run_id"], "fg_ari")] == [4]
+    assert client.get_run(after["run_id"]).data.params["model_from"] == str(saved)
+    # the new run resumes like any other, with --model-from as one of its arguments
+    with pytest.raises(SystemExit, match=r"other arguments.*--model-from"):
+        run_probe(monkeypatch, tmp_path, file, "--resume", str(new))
+
+
+def test_model_from_refuses_another_shape_a_second_decoder_and_a_missing_file(
+    monkeypatch, tmp_path
+):
+    file, saved = video(tmp_path / "v.h5", masks=True), tmp_path / "a.pt"
+    run_probe(monkeypatch, tmp_path, file, "--resume", str(saved), "--steps", "2")
+    with pytest.raises(SystemExit, match=r"a.pt: a model of another shape \(--latent-dim 4\)"):
+        run_probe(monkeypatch, tmp_path, file, "--model-from", str(saved), "--latent-dim", "5")
+    with pytest.raises(SystemExit, match="--model-from holds a decoder already"):
+        run_probe(monkeypatch, tmp_path, file, "--model-from", str(saved), "--decoder-from", "x")
+    with pytest.raises(SystemExit, match=r"--model-from .*gone.pt: no such file"):
+        run_probe(monkeypatch, tmp_path, file, "--model-from", str(tmp_path / "gone.pt"))
+    junk = tmp_path / "junk.pt"
+    torch.save({"weights": {}}, junk)
+    with pytest.raises(SystemExit, match=r"junk.pt: not a discovery-probe state \(no step"):
+        run_probe(monkeypatch, tmp_path, file, "--model-from", str(junk))
