@@ -43,7 +43,7 @@ from torch.distributions import Normal, kl_divergence
 from lightning_modules.components.broadcast_decoder import SpatialBroadcastDecoder
 from lightning_modules.components.interaction_network import InteractionNetwork
 from lightning_modules.components.refinement_network import RefinementNetwork, refinement_inputs
-from lightning_modules.components.variance import softplus_std
+from lightning_modules.components.variance import raw_for_std, softplus_std
 from lightning_modules.components.weight_init import xavier_normal_small
 from lightning_modules.objectives.best_of_many import best_of_many
 from lightning_modules.objectives.image_likelihood import (
@@ -89,6 +89,11 @@ class ObjectCentricSSM(VideoWorldModel):
         weight_init: ``pytorch`` (each layer's default) or ``xavier_small`` (normal Xavier with
             gain 0.02 and zero biases on the decoder, refinement and dynamics layers, as the
             authors' code initialises them; :mod:`lightning_modules.components.weight_init`).
+        discovery_std_init: the discovery posterior's standard deviation sigma_O at the start of
+            training (section 3: sigma_O^2 is one static learned variance, and lambda_0's
+            variance). ``None``: raw variance 1, sigma_O = 1.15, as the authors' code starts it,
+            wider than the t = 0 prior N(0, 1); a small value (0.05) lets the first posteriors'
+            samples carry what the refinement network puts in their means.
     """
 
     def __init__(
@@ -112,6 +117,7 @@ class ObjectCentricSSM(VideoWorldModel):
         eval_chunk: PositiveInt = 25,
         weight_init: Literal["pytorch", "xavier_small"] = "pytorch",
         channels_last: bool = True,
+        discovery_std_init: float | None = None,
         **shared,
     ) -> None:
         super().__init__(**shared)
@@ -159,7 +165,13 @@ class ObjectCentricSSM(VideoWorldModel):
                 xavier_normal_small(net)
         # lambda_0 = (mu_0, raw sigma_O^2): the t = 0 guess; its variance is the static sigma_O^2
         self.initial_mean = nn.Parameter(torch.zeros(latent_dim))
-        self.discovery_raw_variance = nn.Parameter(torch.ones(latent_dim))
+        if discovery_std_init is not None and discovery_std_init <= 0.0032:
+            raise ValueError(
+                f"model.discovery_std_init must be above 0.0032 (the variance floor's std) "
+                f"or null (the authors' start), got {discovery_std_init}"
+            )
+        raw = 1.0 if discovery_std_init is None else raw_for_std(discovery_std_init)
+        self.discovery_raw_variance = nn.Parameter(torch.full((latent_dim,), raw))
         self.register_buffer("log_sigmas", slot_log_sigmas(slots, *slot_sigmas), persistent=False)
 
     # -- decoding ---------------------------------------------------------------------------------

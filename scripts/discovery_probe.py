@@ -205,7 +205,12 @@ def load_decoder(decoder: torch.nn.Module, path: Path) -> None:
 # arguments a resumed probe may change; every other one must equal the saved run's
 FREE_ON_RESUME = {"steps", "resume", "figure", "run_name", "evaluate_only"}
 # arguments added after states were first written: a state without one was run at this value
-ADDED_ARGUMENTS = {"mixture": "channel", "decoder_lr": "None", "model_from": "None"}
+ADDED_ARGUMENTS = {
+    "mixture": "channel",
+    "decoder_lr": "None",
+    "model_from": "None",
+    "discovery_std_init": "None",
+}
 STATE_FIELDS = ("step", "model", "optimiser", "numpy_rng", "torch_rng", "run_id", "seconds", "args")
 # the arguments that shape the model's tensors: a --model-from state must share them
 ARCHITECTURE = (
@@ -329,6 +334,13 @@ def main() -> None:
         "does the decoder forget what it draws faster than inference learns to use it?",
     )
     parser.add_argument(
+        "--discovery-std-init",
+        type=float,
+        default=None,
+        help="the posterior's std sigma_O at step 0 (default: the authors' start, 1.15): do "
+        "the first posteriors carry anything when their samples are not mostly noise?",
+    )
+    parser.add_argument(
         "--model-from",
         type=Path,
         default=None,
@@ -380,6 +392,7 @@ def main() -> None:
         geco_warm_start=args.geco_warm_start,
         geco_step_size=args.geco_step_size,
         mixture=args.mixture,
+        discovery_std_init=args.discovery_std_init,
     )
     first = 1
     if args.decoder_from is not None:

@@ -443,3 +443,21 @@ def test_the_model_scores_frames_with_the_mixture_it_is_given():
         assert torch.allclose(model.image_nll(image, rgb, logp), expected)
     with pytest.raises(ValueError, match="model.mixture"):
         ObjectCentricSSM(**TINY, mixture="slot")
+
+
+def test_discovery_std_init_sets_sigma_o_and_refuses_the_floor():
+    from lightning_modules.components.variance import raw_for_std, softplus_std
+
+    # the authors' start: raw 1, sigma_O = sqrt(softplus(1) + 1e-5) = sqrt(1.31327) = 1.14598
+    assert raw_for_std(math.sqrt(math.log1p(math.e) + 1e-5)) == pytest.approx(1.0, abs=1e-6)
+    small = dict(slots=2, latent_dim=3, image_size=16, decoder_channels=4, refinement_channels=4)
+    default = ObjectCentricSSM(**small, hidden=8)
+    assert softplus_std(default.discovery_raw_variance).tolist() == pytest.approx([1.14598] * 3)
+    model = ObjectCentricSSM(**small, hidden=8, discovery_std_init=0.05)
+    prior, guess = model.first_frame_prior(4)
+    assert guess.shape == (4, 2, 6)
+    assert softplus_std(guess[..., 3:]).flatten().tolist() == pytest.approx([0.05] * 24)
+    assert prior.stddev.unique().tolist() == [1.0]  # the t = 0 prior stays N(0, 1)
+    assert model.discovery_raw_variance.requires_grad  # still learnt
+    with pytest.raises(ValueError, match="model.discovery_std_init must be above 0.0032"):
+        ObjectCentricSSM(**small, hidden=8, discovery_std_init=0.003)
