@@ -32,6 +32,7 @@ from datamodules.formats.towel_pick_h5 import TowelPickFile
 from datamodules.sims.push_scene import PUSHER_LABEL, SLOT_NAMES
 from intentlab.tracking import active_tracking_uri, ensure_store
 from lightning_modules.checkpoint_file import read_weights_only
+from lightning_modules.components.variance import softplus_std
 from lightning_modules.metrics.segmentation import (
     best_slot_iou,
     foreground_ari,
@@ -151,9 +152,10 @@ def nll_by_kind(labels, frames, rgb, mask_logprobs, log_sigmas) -> dict[str, flo
 
 
 def evaluate(model, frames, labels, iterations: int, step: int, batch: int) -> dict[str, float]:
-    """Scores of discovery on held-out frames: fg-ARI, mask entropy, NLL, KL,
-    :func:`segment_scores` and :func:`nll_by_kind`."""
-    aris, entropies, nlls, kls, rgbs, logprobs = [], [], [], [], [], []
+    """Scores of discovery on held-out frames: fg-ARI, mask entropy, NLL, KL, the posteriors'
+    mean std after refinement (``posterior_std``) and the learnt sigma_O they start from
+    (``sigma_o``), :func:`segment_scores` and :func:`nll_by_kind`."""
+    aris, entropies, nlls, kls, rgbs, logprobs, stds = [], [], [], [], [], [], []
     for start in range(0, len(frames), batch):
         out = discover(model, frames[start : start + batch], iterations, step)
         rgbs.append(out["rgb"].detach())
@@ -163,12 +165,15 @@ def evaluate(model, frames, labels, iterations: int, step: int, batch: int) -> d
         entropies.append(mask_entropy(masks))
         nlls.append(out["nll"].detach())
         kls.append(out["kl"].detach())
+        stds.append(softplus_std(out["lam"].detach().chunk(2, dim=-1)[1]).flatten())
     mask_logprobs = torch.cat(logprobs)
     return {
         "fg_ari": torch.cat(aris).mean().item(),
         "mask_entropy": torch.cat(entropies).mean().item(),
         "nll": torch.cat(nlls).mean().item(),
         "kl": torch.cat(kls).mean().item(),
+        "posterior_std": torch.cat(stds).mean().item(),
+        "sigma_o": softplus_std(model.discovery_raw_variance.detach()).mean().item(),
         **segment_scores(labels, mask_logprobs.exp()[:, :, 0]),
         **nll_by_kind(labels, frames, torch.cat(rgbs), mask_logprobs, model.log_sigmas),
     }
@@ -443,7 +448,8 @@ def main() -> None:
                 print(
                     f"step {step:6d}  {metrics['seconds']:7.0f} s  fg-ARI {metrics['fg_ari']:.3f}  "
                     f"mask entropy {metrics['mask_entropy']:.3f}  NLL {metrics['nll']:8.0f}  "
-                    f"KL {metrics['kl']:6.1f}  GECO weight {metrics['geco_weight']:.2f}  "
+                    f"KL {metrics['kl']:6.1f}  posterior std {metrics['posterior_std']:.3f}  "
+                    f"GECO weight {metrics['geco_weight']:.2f}  "
                     f"IoU pusher {metrics['pusher_iou']:.2f} objects {metrics['object_iou']:.2f}",
                     flush=True,
                 )

@@ -63,6 +63,10 @@ def test_probe_logs_segmentation_metrics_and_figures(monkeypatch, tmp_path):
     assert all(-1.0 <= m.value <= 1.0 for m in history)
     entropy = client.get_metric_history(run.info.run_id, "mask_entropy")[-1].value
     assert 0.0 <= entropy <= np.log(3) + 1e-6
+    # sigma_O starts at the authors' 1.14598 (raw 1); four Adam steps at 3e-4 move raw by <= 1.2e-3
+    sigma_o = client.get_metric_history(run.info.run_id, "sigma_o")[-1].value
+    assert sigma_o == pytest.approx(1.14598, abs=1e-3) and sigma_o != pytest.approx(1.14598, 1e-7)
+    assert client.get_metric_history(run.info.run_id, "posterior_std")[-1].value > 0.0
     artifacts = {a.path for a in client.list_artifacts(run.info.run_id)}
     assert artifacts == {"slots_step000002.png", "slots_step000004.png"}
     assert figure.stat().st_size > 0
