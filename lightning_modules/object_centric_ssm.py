@@ -94,6 +94,9 @@ class ObjectCentricSSM(VideoWorldModel):
             variance). ``None``: raw variance 1, sigma_O = 1.15, as the authors' code starts it,
             wider than the t = 0 prior N(0, 1); a small value (0.05) lets the first posteriors'
             samples carry what the refinement network puts in their means.
+        kl_weight: the weight of eq. 2's KL term as a schedule [[step, weight], ...] (default
+            [[0, 1]], the paper's objective). A KL warm-up such as [[0, 0], [2000, 1]] lets the
+            posteriors narrow before the decoder has learnt to draw anything from them.
     """
 
     def __init__(
@@ -118,6 +121,7 @@ class ObjectCentricSSM(VideoWorldModel):
         weight_init: Literal["pytorch", "xavier_small"] = "pytorch",
         channels_last: bool = True,
         discovery_std_init: float | None = None,
+        kl_weight: list[list[float]] | None = None,
         **shared,
     ) -> None:
         super().__init__(**shared)
@@ -140,6 +144,7 @@ class ObjectCentricSSM(VideoWorldModel):
             raise ValueError(
                 f"model.weight_init must be 'pytorch' or 'xavier_small', got {weight_init!r}"
             )
+        self.kl_schedule = check_schedule(kl_weight or [[0, 1.0]], "model.kl_weight", minimum=0)
         self.rollout_schedule = check_schedule(
             train_rollouts or [[0, 5]], "model.train_rollouts (J)", minimum=1
         )
@@ -204,6 +209,7 @@ class ObjectCentricSSM(VideoWorldModel):
         image [B, 3, H, W]; prior over [B, K, D]; guess lambda^(1) [B, K, 2D]."""
         b, k, two_d = guess.shape
         lam = guess
+        beta = schedule_value(self.kl_schedule, step)
         state = self.refinement.initial_state(b * k, image.device, image.dtype)
         weighted = image.new_zeros(())
         for i in range(steps):
@@ -213,7 +219,7 @@ class ObjectCentricSSM(VideoWorldModel):
             rgb, mask_logprobs = self.decode(z)
             nll = self.image_nll(image, rgb, mask_logprobs)
             kl = kl_divergence(posterior, prior).sum(dim=(1, 2))
-            loss = kl.mean() + self.geco.reconstruction_term(nll.mean(), step)
+            loss = beta * kl.mean() + self.geco.reconstruction_term(nll.mean(), step)
             weighted = weighted + (i + 1) / steps * loss
             if i < steps - 1:
                 image_in, vector_in = refinement_inputs(

@@ -215,6 +215,8 @@ ADDED_ARGUMENTS = {
     "decoder_lr": "None",
     "model_from": "None",
     "discovery_std_init": "None",
+    "kl_warmup": "0",
+    "kl_warmup_weight": "0.0",
 }
 STATE_FIELDS = ("step", "model", "optimiser", "numpy_rng", "torch_rng", "run_id", "seconds", "args")
 # the arguments that shape the model's tensors: a --model-from state must share them
@@ -279,6 +281,15 @@ def load_state(path: Path, args: argparse.Namespace) -> dict:
             "or give a new --resume file"
         )
     return state
+
+
+def kl_schedule(warmup: int, weight: float) -> list[list[float]]:
+    """The model's ``kl_weight`` schedule for ``--kl-warmup`` steps at ``weight``, then 1."""
+    if warmup < 0:
+        raise SystemExit(f"--kl-warmup {warmup}: a number of steps, >= 0")
+    if weight < 0:
+        raise SystemExit(f"--kl-warmup-weight {weight}: a weight, >= 0")
+    return [[0, 1.0]] if warmup == 0 else [[0, weight], [warmup, 1.0]]
 
 
 def load_model_from(path: Path, model: ObjectCentricSSM, args: argparse.Namespace) -> int:
@@ -346,6 +357,18 @@ def main() -> None:
         "the first posteriors carry anything when their samples are not mostly noise?",
     )
     parser.add_argument(
+        "--kl-warmup",
+        type=int,
+        default=0,
+        help="steps before the KL term gets its full weight (0: from the start, the paper's)",
+    )
+    parser.add_argument(
+        "--kl-warmup-weight",
+        type=float,
+        default=0.0,
+        help="the KL term's weight during --kl-warmup",
+    )
+    parser.add_argument(
         "--model-from",
         type=Path,
         default=None,
@@ -373,6 +396,7 @@ def main() -> None:
         raise SystemExit(  # refused before any data is read
             "--freeze-decoder needs --decoder-from or --model-from (a decoder that can draw)"
         )
+    kl_weight = kl_schedule(args.kl_warmup, args.kl_warmup_weight)
     if args.model_from is not None and args.decoder_from is not None:
         raise SystemExit("--model-from holds a decoder already; give it or --decoder-from")
     if args.model_from is not None and not args.model_from.exists():
@@ -398,6 +422,7 @@ def main() -> None:
         geco_step_size=args.geco_step_size,
         mixture=args.mixture,
         discovery_std_init=args.discovery_std_init,
+        kl_weight=kl_weight,
     )
     first = 1
     if args.decoder_from is not None:

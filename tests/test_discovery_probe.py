@@ -262,3 +262,12 @@ def test_model_from_refuses_another_shape_a_second_decoder_and_a_missing_file(
     torch.save({"weights": {}}, junk)
     with pytest.raises(SystemExit, match=r"junk.pt: not a discovery-probe state \(no step"):
         run_probe(monkeypatch, tmp_path, file, "--model-from", str(junk))
+
+
+def test_kl_warmup_becomes_the_models_schedule_and_bad_values_are_refused():
+    assert discovery_probe.kl_schedule(0, 0.0) == [[0, 1.0]]
+    assert discovery_probe.kl_schedule(2000, 0.1) == [[0, 0.1], [2000, 1.0]]
+    with pytest.raises(SystemExit, match="--kl-warmup -1: a number of steps"):
+        discovery_probe.kl_schedule(-1, 0.0)
+    with pytest.raises(SystemExit, match="--kl-warmup-weight -0.5: a weight"):
+        discovery_probe.kl_schedule(10, -0.5)

@@ -461,3 +461,23 @@ def test_discovery_std_init_sets_sigma_o_and_refuses_the_floor():
     assert model.discovery_raw_variance.requires_grad  # still learnt
     with pytest.raises(ValueError, match="model.discovery_std_init must be above 0.0032"):
         ObjectCentricSSM(**small, hidden=8, discovery_std_init=0.003)
+
+
+def test_kl_weight_schedule_scales_the_discovery_kl_and_validates():
+    small = dict(slots=2, latent_dim=3, image_size=16, decoder_channels=4, refinement_channels=4)
+    full = ObjectCentricSSM(**small, hidden=8)
+    warm = ObjectCentricSSM(**small, hidden=8, kl_weight=[[0, 0.0], [5, 0.5], [10, 1.0]])
+    warm.load_state_dict(full.state_dict())
+    images = torch.rand(2, 3, 16, 16)
+    prior, guess = full.first_frame_prior(2)
+
+    def loss(model, step):
+        torch.manual_seed(1)  # the same posterior sample for both models
+        out = model.discover(images, prior, guess, 1, step)
+        return out["loss"].item(), out["kl"].mean().item()
+
+    for step, beta in ((0, 0.0), (7, 0.5), (10, 1.0)):
+        (with_kl, kl), (weighted, _) = loss(full, step), loss(warm, step)
+        assert with_kl - weighted == pytest.approx((1 - beta) * kl, rel=1e-4, abs=1e-4), step
+    with pytest.raises(ValueError, match=r"model.kl_weight: every value must be >= 0"):
+        ObjectCentricSSM(**small, hidden=8, kl_weight=[[0, -0.1]])
