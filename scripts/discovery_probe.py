@@ -265,13 +265,20 @@ def save_state(path: Path, model, optimiser, rng, step: int, run_id: str, second
     atomic_write(path, lambda handle: torch.save(state, handle))
 
 
+def read_probe_state(path: Path, option: str, fields: tuple[str, ...]) -> dict:
+    """A state file ``save_state`` wrote, read weights-only; one without any of ``fields`` is
+    refused, naming the file and the fields it lacks."""
+    state = read_saved(path, option)
+    missing = [f for f in fields if not isinstance(state, dict) or f not in state]
+    if missing:
+        raise SystemExit(f"{path}: not a discovery-probe state (no {', '.join(missing)})")
+    return state
+
+
 def load_state(path: Path, args: argparse.Namespace) -> dict:
     """A state written by ``save_state`` (tensors and plain values only), checked against this
     run's arguments; any difference other than --steps is refused, naming the arguments."""
-    state = read_saved(path, "--resume")
-    missing = [f for f in STATE_FIELDS if not isinstance(state, dict) or f not in state]
-    if missing:
-        raise SystemExit(f"{path}: not a discovery-probe state (no {', '.join(missing)})")
+    state = read_probe_state(path, "--resume", STATE_FIELDS)
     now, saved = probe_arguments(args), {**ADDED_ARGUMENTS, **state["args"]}
     differing = sorted(k for k in now.keys() | saved.keys() if now.get(k) != saved.get(k))
     if differing:
@@ -300,12 +307,7 @@ def load_model_from(path: Path, model: ObjectCentricSSM, args: argparse.Namespac
     architecture's arguments must equal the saved run's (any other, --freeze-decoder or --lr for
     example, may change: that is what the new run is for). A different architecture, or a file
     that is not a probe state, is refused naming the file and the arguments."""
-    state = read_saved(path, "--model-from")
-    missing = [
-        f for f in ("step", "model", "args") if not isinstance(state, dict) or f not in state
-    ]
-    if missing:
-        raise SystemExit(f"{path}: not a discovery-probe state (no {', '.join(missing)})")
+    state = read_probe_state(path, "--model-from", ("step", "model", "args"))
     now = probe_arguments(args)
     differing = [k for k in ARCHITECTURE if state["args"].get(k) != now[k]]
     if differing:

@@ -450,23 +450,21 @@ def test_discovery_std_init_sets_sigma_o_and_refuses_the_floor():
 
     # the authors' start: raw 1, sigma_O = sqrt(softplus(1) + 1e-5) = sqrt(1.31327) = 1.14598
     assert raw_for_std(math.sqrt(math.log1p(math.e) + 1e-5)) == pytest.approx(1.0, abs=1e-6)
-    small = dict(slots=2, latent_dim=3, image_size=16, decoder_channels=4, refinement_channels=4)
-    default = ObjectCentricSSM(**small, hidden=8)
-    assert softplus_std(default.discovery_raw_variance).tolist() == pytest.approx([1.14598] * 3)
-    model = ObjectCentricSSM(**small, hidden=8, discovery_std_init=0.05)
+    default = ObjectCentricSSM(**TINY)
+    assert softplus_std(default.discovery_raw_variance).tolist() == pytest.approx([1.14598] * 8)
+    model = ObjectCentricSSM(**TINY, discovery_std_init=0.05)
     prior, guess = model.first_frame_prior(4)
-    assert guess.shape == (4, 2, 6)
-    assert softplus_std(guess[..., 3:]).flatten().tolist() == pytest.approx([0.05] * 24)
+    assert guess.shape == (4, 3, 16)
+    assert softplus_std(guess[..., 8:]).flatten().tolist() == pytest.approx([0.05] * 96)
     assert prior.stddev.unique().tolist() == [1.0]  # the t = 0 prior stays N(0, 1)
     assert model.discovery_raw_variance.requires_grad  # still learnt
     with pytest.raises(ValueError, match="model.discovery_std_init must be above 0.0032"):
-        ObjectCentricSSM(**small, hidden=8, discovery_std_init=0.003)
+        ObjectCentricSSM(**TINY, discovery_std_init=0.003)
 
 
 def test_kl_weight_schedule_scales_the_discovery_kl_and_validates():
-    small = dict(slots=2, latent_dim=3, image_size=16, decoder_channels=4, refinement_channels=4)
-    full = ObjectCentricSSM(**small, hidden=8)
-    warm = ObjectCentricSSM(**small, hidden=8, kl_weight=[[0, 0.0], [5, 0.5], [10, 1.0]])
+    full = ObjectCentricSSM(**TINY)
+    warm = ObjectCentricSSM(**TINY, kl_weight=[[0, 0.0], [5, 0.5], [10, 1.0]])
     warm.load_state_dict(full.state_dict())
     images = torch.rand(2, 3, 16, 16)
     prior, guess = full.first_frame_prior(2)
@@ -480,4 +478,4 @@ def test_kl_weight_schedule_scales_the_discovery_kl_and_validates():
         (with_kl, kl), (weighted, _) = loss(full, step), loss(warm, step)
         assert with_kl - weighted == pytest.approx((1 - beta) * kl, rel=1e-4, abs=1e-4), step
     with pytest.raises(ValueError, match=r"model.kl_weight: every value must be >= 0"):
-        ObjectCentricSSM(**small, hidden=8, kl_weight=[[0, -0.1]])
+        ObjectCentricSSM(**TINY, kl_weight=[[0, -0.1]])
