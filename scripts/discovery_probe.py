@@ -32,6 +32,7 @@ from datamodules.formats.towel_pick_h5 import TowelPickFile
 from datamodules.sims.push_scene import PUSHER_LABEL, SLOT_NAMES
 from intentlab.tracking import active_tracking_uri, ensure_store
 from lightning_modules.checkpoint_file import read_weights_only
+from lightning_modules.components.broadcast_decoder import widened_state
 from lightning_modules.components.variance import softplus_std
 from lightning_modules.metrics.segmentation import (
     best_slot_iou,
@@ -299,22 +300,48 @@ def kl_schedule(warmup: int, weight: float) -> list[list[float]]:
     return [[0, 1.0]] if warmup == 0 else [[0, weight], [warmup, 1.0]]
 
 
+def widened_model_state(weights: dict, kernel_size: int, decoder) -> dict:
+    """A model's state with its ``kernel_size`` decoder carried into ``decoder``'s wider kernels
+    (``widened_state``: the same image inside a border ring of ``layers - 1`` pixels)."""
+    prefix = "decoder."
+    narrow = {k[len(prefix) :]: v for k, v in weights.items() if k.startswith(prefix)}
+    wide = widened_state(narrow, kernel_size, decoder)
+    rest = {k: v for k, v in weights.items() if not k.startswith(prefix)}
+    return {**rest, **{prefix + k: v for k, v in wide.items()}}
+
+
 def load_model_from(path: Path, model: ObjectCentricSSM, args: argparse.Namespace) -> int:
     """Load the model (decoder, refinement network, lambda_0, GECO's state) of a probe state into
     ``model`` for a new run, and return the step it was saved at (the new run counts on from it).
 
     The optimiser, the random streams and the MLflow run are the new run's own; only the
     architecture's arguments must equal the saved run's (any other, --freeze-decoder or --lr for
-    example, may change: that is what the new run is for). A different architecture, or a file
+    example, may change: that is what the new run is for), except that --decoder-kernel may grow:
+    the saved decoder is then widened (``widened_state``). A different architecture, or a file
     that is not a probe state, is refused naming the file and the arguments."""
     state = read_probe_state(path, "--model-from", ("step", "model", "args"))
     now = probe_arguments(args)
-    differing = [k for k in ARCHITECTURE if state["args"].get(k) != now[k]]
+    saved_kernel = int(state["args"].get("decoder_kernel", now["decoder_kernel"]))
+    widen = saved_kernel < args.decoder_kernel
+    differing = [
+        k
+        for k in ARCHITECTURE
+        if state["args"].get(k) != now[k] and not (k == "decoder_kernel" and widen)
+    ]
     if differing:
         named = ", ".join(f"--{k.replace('_', '-')} {state['args'].get(k)}" for k in differing)
-        raise SystemExit(f"{path}: a model of another shape ({named}); start with those")
+        raise SystemExit(
+            f"{path}: a model of another shape ({named}); start with those "
+            "(only --decoder-kernel may grow)"
+        )
+    weights = state["model"]
+    if widen:
+        weights = widened_model_state(weights, saved_kernel, model.decoder)
+        print(
+            f"{path}: its {saved_kernel} x {saved_kernel} decoder widened to {args.decoder_kernel}"
+        )
     try:
-        model.load_state_dict(state["model"])
+        model.load_state_dict(weights)
     except (RuntimeError, TypeError, AttributeError) as error:
         raise SystemExit(f"{path}: its model does not load into this probe's: {error}") from error
     return int(state["step"])

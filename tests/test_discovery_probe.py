@@ -264,6 +264,23 @@ def test_model_from_refuses_another_shape_a_second_decoder_and_a_missing_file(
         run_probe(monkeypatch, tmp_path, file, "--model-from", str(junk))
 
 
+def test_model_from_widens_a_narrower_decoder_and_refuses_a_narrowing(monkeypatch, tmp_path):
+    file, saved, new = video(tmp_path / "v.h5", masks=True), tmp_path / "a.pt", tmp_path / "b.pt"
+    run_probe(monkeypatch, tmp_path, file, "--resume", str(saved), "--steps", "2")
+    wide_args = ("--model-from", str(saved), "--decoder-kernel", "5", "--freeze-decoder")
+    run_probe(monkeypatch, tmp_path, file, *wide_args, "--resume", str(new))
+    before, after = torch.load(saved, weights_only=True), torch.load(new, weights_only=True)
+    assert after["args"]["decoder_kernel"] == "5" and after["step"] == 4
+    weight = "decoder.net.1.weight"
+    assert before["model"][weight].shape[-1] == 3 and after["model"][weight].shape[-1] == 5
+    # the saved taps sit at the centre of the frozen 5 x 5 kernel, zeros around them
+    torch.testing.assert_close(after["model"][weight][..., 1:-1, 1:-1], before["model"][weight])
+    assert after["model"][weight][..., 0, :].abs().sum() == 0
+    narrowed = tmp_path / "c.pt"
+    with pytest.raises(SystemExit, match=r"b.pt: a model of another shape \(--decoder-kernel 5\)"):
+        run_probe(monkeypatch, tmp_path, file, "--model-from", str(new), "--resume", str(narrowed))
+
+
 def test_kl_warmup_becomes_the_models_schedule_and_bad_values_are_refused():
     assert discovery_probe.kl_schedule(0, 0.0) == [[0, 1.0]]
     assert discovery_probe.kl_schedule(2000, 0.1) == [[0, 0.1], [2000, 1.0]]

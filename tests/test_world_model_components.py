@@ -6,7 +6,7 @@ import math
 import pytest
 import torch
 
-from lightning_modules.components.broadcast_decoder import SpatialBroadcastDecoder
+from lightning_modules.components.broadcast_decoder import SpatialBroadcastDecoder, widened_state
 from lightning_modules.components.interaction_network import InteractionNetwork
 from lightning_modules.components.refinement_network import RefinementNetwork, refinement_inputs
 from lightning_modules.conditional_vrnn import ConditionalVRNN
@@ -79,6 +79,35 @@ def test_tiled_first_layer_is_the_factorised_function_with_k2_separate_taps():
     assert tiled.first.weight[:, :6].numel() == 9 * factorised.latent_part.weight.numel()
     with pytest.raises(ValueError, match="first_layer"):
         SpatialBroadcastDecoder(6, 16, first_layer="dense")
+
+
+@pytest.mark.parametrize("first_layer", ["factorised", "tiled"])
+def test_a_widened_decoder_draws_the_narrow_ones_image_inside_the_border_ring(first_layer):
+    torch.manual_seed(0)
+    narrow = SpatialBroadcastDecoder(
+        6, 16, channels=8, layers=4, kernel_size=3, first_layer=first_layer
+    )
+    wide = SpatialBroadcastDecoder(
+        6, 16, channels=8, layers=4, kernel_size=5, first_layer=first_layer
+    )
+    wide.load_state_dict(widened_state(narrow.state_dict(), 3, wide))
+    z = torch.randn(5, 6)
+    (rgb_n, mask_n), (rgb_w, mask_w) = narrow(z), wide(z)
+    ring = narrow.layers - 1  # pixels whose later layers reached the narrow decoder's padding
+    inner = (..., slice(ring, -ring), slice(ring, -ring))
+    torch.testing.assert_close(rgb_w[inner], rgb_n[inner])
+    torch.testing.assert_close(mask_w[inner], mask_n[inner])
+    # the border ring does differ: the narrow decoder saw zeros there, the wide one its grid
+    assert (rgb_w - rgb_n).abs().max() > 1e-3
+    # without the coordinates' rescale the interior would move too
+    unscaled = {
+        k: torch.nn.functional.pad(v, (1, 1, 1, 1)) if v.dim() == 4 and v.shape[-1] == 3 else v
+        for k, v in narrow.state_dict().items()
+    }
+    wide.load_state_dict(unscaled)
+    assert (wide(z)[0][inner] - rgb_n[inner]).abs().max() > 1e-4
+    with pytest.raises(ValueError, match="kernel_size 5: odd and narrower than the decoder's 5"):
+        widened_state(wide.state_dict(), 5, wide)
 
 
 def test_interaction_network_is_slot_equivariant():

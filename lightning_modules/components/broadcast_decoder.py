@@ -59,6 +59,8 @@ class SpatialBroadcastDecoder(nn.Module):
         if layers < 1:
             raise ValueError(f"layers must be >= 1, got {layers}")
         self.image_size = image_size
+        self.kernel_size = kernel_size
+        self.layers = layers
         # first layer valid (trims k - 1), the others padding 1 (trim k - 3 each)
         self.grid_size = image_size + (kernel_size - 1) + (layers - 1) * (kernel_size - 3)
         self.first_layer = first_layer
@@ -88,3 +90,41 @@ class SpatialBroadcastDecoder(nn.Module):
             first = self.coordinate_part(grid) + self.latent_part(z)[:, :, None, None]
         out = self.net(first.contiguous(memory_format=self.memory_format))
         return torch.sigmoid(out[:, :-1]), out[:, -1:]
+
+
+def widened_state(
+    state: dict[str, torch.Tensor], kernel_size: int, decoder: SpatialBroadcastDecoder
+):
+    """The weights of a ``kernel_size`` decoder carried into ``decoder``, a wider-kernel one of the
+    same channels, layers and first layer: each convolution's kernel zero-padded around its
+    centre, the coordinates' taps scaled to the wider decoder's finer grid.
+
+    The wider decoder broadcasts z over a larger grid (``grid_size``) spanning the same [-1, 1],
+    so a pixel's coordinates shrink by ``(k_grid - 1) / (K_grid - 1)``; the first layer is linear
+    in them, and scaling its coordinate taps by the inverse gives every image pixel the first
+    activations it had. Later layers then equal the narrow decoder's wherever their receptive
+    field stays inside the image: within ``layers - 1`` pixels of the border the narrow decoder's
+    zero padding is replaced by the activations the wider grid computes there, so the border
+    ring differs (``tests/test_world_model_components.py`` checks the interior exactly).
+
+    Args:
+        state: ``state_dict()`` of a ``SpatialBroadcastDecoder`` with ``kernel_size``.
+        kernel_size: that decoder's kernel, odd and smaller than ``decoder``'s.
+        decoder: the wider decoder the returned state loads into.
+    """
+    wide = decoder.kernel_size
+    if kernel_size % 2 == 0 or kernel_size >= wide:
+        raise ValueError(f"kernel_size {kernel_size}: odd and narrower than the decoder's {wide}")
+    narrow_grid = decoder.image_size + (kernel_size - 1) + (decoder.layers - 1) * (kernel_size - 3)
+    scale = (decoder.grid_size - 1) / (narrow_grid - 1)
+    pad = (wide - kernel_size) // 2
+    out = {}
+    for name, tensor in state.items():
+        if tensor.dim() == 4 and tensor.shape[-1] == kernel_size:
+            tensor = torch.nn.functional.pad(tensor, (pad, pad, pad, pad))
+            if name == "coordinate_part.weight":
+                tensor = tensor * scale
+            elif name == "first.weight":
+                tensor = torch.cat([tensor[:, :-2], tensor[:, -2:] * scale], dim=1)
+        out[name] = tensor.clone()
+    return out
