@@ -347,6 +347,31 @@ def load_model_from(path: Path, model: ObjectCentricSSM, args: argparse.Namespac
     return int(state["step"])
 
 
+def log_evaluation(model, test, labels, args: argparse.Namespace, step: int, started: float):
+    """Score ``model`` on the test frames at ``step``: metrics and the slot figure into the active
+    MLflow run, one line printed; returns the metrics."""
+    metrics = evaluate(model, test, labels, args.iterations, step, 32)
+    metrics["geco_weight"] = float(model.geco.weight)
+    metrics["seconds"] = time.perf_counter() - started
+    mlflow.log_metrics(metrics, step=step)
+    print(
+        f"step {step:6d}  {metrics['seconds']:7.0f} s  fg-ARI {metrics['fg_ari']:.3f}  "
+        f"mask entropy {metrics['mask_entropy']:.3f}  NLL {metrics['nll']:8.0f}  "
+        f"KL {metrics['kl']:6.1f}  posterior std {metrics['posterior_std']:.3f}  "
+        f"GECO weight {metrics['geco_weight']:.2f}  "
+        f"IoU pusher {metrics['pusher_iou']:.2f} objects {metrics['object_iou']:.2f}",
+        flush=True,
+    )
+    figure = decomposition_figure(
+        model, test, args.iterations, step, f"discovery after {step} steps"
+    )
+    mlflow.log_figure(figure, f"slots_step{step:06d}.png")
+    if args.figure is not None:
+        figure.savefig(args.figure, dpi=120, bbox_inches="tight")
+    plt.close(figure)
+    return metrics
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     add_shared_arguments(parser, first_layer="tiled", eval_every=250)
@@ -481,6 +506,8 @@ def main() -> None:
     with mlflow.start_run(run_id=run_id, run_name=None if run_id else args.run_name) as run:
         if run_id is None:
             mlflow.log_params({k: str(v) for k, v in vars(args).items()})
+            if args.model_from is not None:  # the new run's curve starts at the loaded model
+                log_evaluation(model, test, labels, args, first - 1, started)
         if args.evaluate_only:
             metrics = evaluate(model, test, labels, args.iterations, first - 1, 32)
             mlflow.log_metrics(metrics, step=first - 1)
@@ -495,25 +522,7 @@ def main() -> None:
             optimiser.step()
             model.geco.update(out["nll"].mean().detach(), step)
             if step % args.eval_every == 0 or step == args.steps:
-                metrics = evaluate(model, test, labels, args.iterations, step, 32)
-                metrics["geco_weight"] = float(model.geco.weight)
-                metrics["seconds"] = time.perf_counter() - started
-                mlflow.log_metrics(metrics, step=step)
-                print(
-                    f"step {step:6d}  {metrics['seconds']:7.0f} s  fg-ARI {metrics['fg_ari']:.3f}  "
-                    f"mask entropy {metrics['mask_entropy']:.3f}  NLL {metrics['nll']:8.0f}  "
-                    f"KL {metrics['kl']:6.1f}  posterior std {metrics['posterior_std']:.3f}  "
-                    f"GECO weight {metrics['geco_weight']:.2f}  "
-                    f"IoU pusher {metrics['pusher_iou']:.2f} objects {metrics['object_iou']:.2f}",
-                    flush=True,
-                )
-                figure = decomposition_figure(
-                    model, test, args.iterations, step, f"discovery after {step} steps"
-                )
-                mlflow.log_figure(figure, f"slots_step{step:06d}.png")
-                if args.figure is not None:
-                    figure.savefig(args.figure, dpi=120, bbox_inches="tight")
-                plt.close(figure)
+                metrics = log_evaluation(model, test, labels, args, step, started)
                 if args.resume is not None:
                     save_state(
                         args.resume,

@@ -240,7 +240,8 @@ def test_model_from_trains_another_probes_model_on_in_a_new_run(monkeypatch, tmp
     assert initial.keys() == after["model"].keys()
     assert not any(torch.equal(initial[k], after["model"][k]) for k in decoder if "weight" in k)
     client = mlflow.tracking.MlflowClient(f"sqlite:///{tmp_path}/mlruns/mlflow.db")
-    assert [m.step for m in client.get_metric_history(after["run_id"], "fg_ari")] == [4]
+    # the new run's curve starts at the loaded model (step 2), then its own evaluation at 4
+    assert [m.step for m in client.get_metric_history(after["run_id"], "fg_ari")] == [2, 4]
     assert client.get_run(after["run_id"]).data.params["model_from"] == str(saved)
     # the new run resumes like any other, with --model-from as one of its arguments
     with pytest.raises(SystemExit, match=r"other arguments.*--model-from"):
