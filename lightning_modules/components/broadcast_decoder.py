@@ -37,6 +37,12 @@ def coordinate_grid(height: int, width: int, device=None, dtype=None) -> torch.T
     return torch.stack([xx, yy])
 
 
+def broadcast_grid_size(image_size: int, kernel_size: int, layers: int) -> int:
+    """The side of the grid z is broadcast over: the first layer is valid (trims k - 1), the
+    others use padding 1 (trim k - 3 each), so the last layer's output is the image."""
+    return image_size + (kernel_size - 1) + (layers - 1) * (kernel_size - 3)
+
+
 class SpatialBroadcastDecoder(nn.Module):
     """``[N, latent_dim] -> (rgb [N, 3, H, W] in (0, 1), mask_logits [N, 1, H, W])``."""
 
@@ -61,8 +67,7 @@ class SpatialBroadcastDecoder(nn.Module):
         self.image_size = image_size
         self.kernel_size = kernel_size
         self.layers = layers
-        # first layer valid (trims k - 1), the others padding 1 (trim k - 3 each)
-        self.grid_size = image_size + (kernel_size - 1) + (layers - 1) * (kernel_size - 3)
+        self.grid_size = broadcast_grid_size(image_size, kernel_size, layers)
         self.first_layer = first_layer
         self.memory_format = torch.channels_last if channels_last else torch.contiguous_format
         if first_layer == "tiled":
@@ -115,7 +120,7 @@ def widened_state(
     wide = decoder.kernel_size
     if kernel_size % 2 == 0 or kernel_size >= wide:
         raise ValueError(f"kernel_size {kernel_size}: odd and narrower than the decoder's {wide}")
-    narrow_grid = decoder.image_size + (kernel_size - 1) + (decoder.layers - 1) * (kernel_size - 3)
+    narrow_grid = broadcast_grid_size(decoder.image_size, kernel_size, decoder.layers)
     scale = (decoder.grid_size - 1) / (narrow_grid - 1)
     pad = (wide - kernel_size) // 2
     out = {}
