@@ -218,6 +218,7 @@ ADDED_ARGUMENTS = {
     "discovery_std_init": "None",
     "kl_warmup": "0",
     "kl_warmup_weight": "0.0",
+    "keep_optimiser": "False",
 }
 STATE_FIELDS = ("step", "model", "optimiser", "numpy_rng", "torch_rng", "run_id", "seconds", "args")
 # the arguments that shape the model's tensors: a --model-from state must share them
@@ -321,7 +322,10 @@ def load_model_from(path: Path, model: ObjectCentricSSM, args: argparse.Namespac
     that is not a probe state, is refused naming the file and the arguments."""
     state = read_probe_state(path, "--model-from", ("step", "model", "args"))
     now = probe_arguments(args)
-    saved_kernel = int(state["args"].get("decoder_kernel", now["decoder_kernel"]))
+    saved_kernel = state["args"].get("decoder_kernel", now["decoder_kernel"])
+    if not str(saved_kernel).isdigit():
+        raise SystemExit(f"{path}: its decoder_kernel {saved_kernel!r} is not a kernel size")
+    saved_kernel = int(saved_kernel)
     widen = saved_kernel < args.decoder_kernel
     differing = [
         k
@@ -345,6 +349,31 @@ def load_model_from(path: Path, model: ObjectCentricSSM, args: argparse.Namespac
     except (RuntimeError, TypeError, AttributeError) as error:
         raise SystemExit(f"{path}: its model does not load into this probe's: {error}") from error
     return int(state["step"])
+
+
+def load_optimiser_from(path: Path, optimiser: torch.optim.Optimizer, args) -> None:
+    """Load Adam's moments from the probe state at ``path`` into ``optimiser``, keeping this
+    run's learning rates (--lr, --decoder-lr): a change of rate is then the only change from the
+    saved run. A widened decoder (moments of other shapes) or other parameter groups than the
+    saved run's are refused, naming the file and the argument."""
+    state = read_probe_state(path, "--model-from", ("optimiser", "args"))
+    saved = {**ADDED_ARGUMENTS, **state["args"]}
+    mismatched = {
+        "decoder_kernel": saved["decoder_kernel"] != str(args.decoder_kernel),  # shapes
+        "decoder_lr": (saved["decoder_lr"] == "None") != (args.decoder_lr is None),  # groups
+    }
+    for name in (name for name, differs in mismatched.items() if differs):
+        raise SystemExit(
+            f"{path}: --keep-optimiser needs the saved run's parameter shapes and groups "
+            f"(--{name.replace('_', '-')} {saved[name]} there, {getattr(args, name)} here)"
+        )
+    rates = [group["lr"] for group in optimiser.param_groups]
+    try:
+        optimiser.load_state_dict(state["optimiser"])
+    except (ValueError, KeyError, TypeError) as error:
+        raise SystemExit(f"{path}: its optimiser does not fit this probe's: {error}") from error
+    for group, rate in zip(optimiser.param_groups, rates, strict=True):
+        group["lr"] = rate  # load_state_dict brings the saved rates back; this run's are kept
 
 
 def log_evaluation(model, test, labels, args: argparse.Namespace, step: int, started: float):
@@ -431,6 +460,12 @@ def main() -> None:
         "probe's state trained on with the decoder free",
     )
     parser.add_argument(
+        "--keep-optimiser",
+        action="store_true",
+        help="with --model-from: carry its Adam moments over too, at this run's --lr, so that "
+        "the learning rate is the one thing changed (does a lower rate lift a slow climb?)",
+    )
+    parser.add_argument(
         "--resume",
         type=Path,
         default=None,
@@ -453,6 +488,8 @@ def main() -> None:
     kl_weight = kl_schedule(args.kl_warmup, args.kl_warmup_weight)
     if args.model_from is not None and args.decoder_from is not None:
         raise SystemExit("--model-from holds a decoder already; give it or --decoder-from")
+    if args.keep_optimiser and args.model_from is None:
+        raise SystemExit("--keep-optimiser needs --model-from (the state whose moments to keep)")
     if args.model_from is not None and not args.model_from.exists():
         raise SystemExit(f"--model-from {args.model_from}: no such file")
 
@@ -487,6 +524,8 @@ def main() -> None:
     if args.freeze_decoder:
         model.decoder.requires_grad_(False)  # z still gets its gradient through it
     optimiser = torch.optim.Adam(parameter_groups(model, args.decoder_lr), lr=args.lr)
+    if args.keep_optimiser:
+        load_optimiser_from(args.model_from, optimiser, args)
     run_id, offset = None, 0.0
     if args.resume is not None and args.resume.exists():
         state = load_state(args.resume, args)

@@ -289,3 +289,45 @@ def test_kl_warmup_becomes_the_models_schedule_and_bad_values_are_refused():
         discovery_probe.kl_schedule(-1, 0.0)
     with pytest.raises(SystemExit, match="--kl-warmup-weight -0.5: a weight"):
         discovery_probe.kl_schedule(10, -0.5)
+
+
+def test_keep_optimiser_carries_adams_moments_at_the_new_rate(monkeypatch, tmp_path):
+    file, saved, new = video(tmp_path / "v.h5", masks=True), tmp_path / "a.pt", tmp_path / "b.pt"
+    run_probe(monkeypatch, tmp_path, file, "--resume", str(saved), "--steps", "2")
+    moments = torch.load(saved, weights_only=True)["optimiser"]["state"]
+    kept = discovery_probe.argparse.Namespace(decoder_kernel=3, decoder_lr=None)
+    model = ObjectCentricSSM(
+        slots=3,
+        latent_dim=4,
+        image_size=16,
+        hidden=8,
+        decoder_channels=4,
+        refinement_channels=4,
+        decoder_first_layer="tiled",  # the probe's default
+    )
+    optimiser = torch.optim.Adam(model.parameters(), lr=1e-5)
+    discovery_probe.load_optimiser_from(saved, optimiser, kept)
+    assert optimiser.param_groups[0]["lr"] == 1e-5  # this run's rate, not the saved 3e-4
+    assert optimiser.state_dict()["state"][0]["step"] == moments[0]["step"] == 2
+    torch.testing.assert_close(optimiser.state_dict()["state"][0]["exp_avg"], moments[0]["exp_avg"])
+    # through the probe: the new run's Adam counts on from the saved run's two steps
+    args = ("--model-from", str(saved), "--keep-optimiser", "--lr", "1e-5", "--resume", str(new))
+    run_probe(monkeypatch, tmp_path, file, *args)
+    after = torch.load(new, weights_only=True)["optimiser"]
+    assert after["param_groups"][0]["lr"] == 1e-5 and after["state"][0]["step"] == 4
+    with pytest.raises(SystemExit, match=r"a.pt: --keep-optimiser .*\(--decoder-lr None there"):
+        run_probe(monkeypatch, tmp_path, file, *args[:3], "--decoder-lr", "1e-4")
+    with pytest.raises(SystemExit, match=r"--keep-optimiser .*\(--decoder-kernel 3 there, 5 here"):
+        run_probe(monkeypatch, tmp_path, file, *args[:3], "--decoder-kernel", "5")
+    with pytest.raises(SystemExit, match="--keep-optimiser needs --model-from"):
+        run_probe(monkeypatch, tmp_path, file, "--keep-optimiser")
+
+
+def test_model_from_refuses_a_kernel_size_that_is_not_a_number(monkeypatch, tmp_path):
+    file, saved = video(tmp_path / "v.h5", masks=True), tmp_path / "a.pt"
+    run_probe(monkeypatch, tmp_path, file, "--resume", str(saved), "--steps", "2")
+    state = torch.load(saved, weights_only=True)
+    state["args"]["decoder_kernel"] = "five"
+    torch.save(state, saved)
+    with pytest.raises(SystemExit, match=r"a.pt: its decoder_kernel 'five' is not a kernel size"):
+        run_probe(monkeypatch, tmp_path, file, "--model-from", str(saved), "--decoder-kernel", "5")
