@@ -35,6 +35,8 @@ from lightning_modules.checkpoint_file import read_weights_only
 from lightning_modules.components.broadcast_decoder import widened_state
 from lightning_modules.components.variance import softplus_std
 from lightning_modules.metrics.segmentation import (
+    background_edge,
+    background_slot_weight,
     best_slot_iou,
     foreground_ari,
     mask_entropy,
@@ -139,15 +141,19 @@ SEGMENT_KINDS = {"background": (0,), "pusher": (PUSHER_LABEL,), "objects": OBJEC
 
 def nll_by_kind(labels, frames, rgb, mask_logprobs, log_sigmas) -> dict[str, float]:
     """Where the NLL is paid: the mean NLL a pixel (nats, summed over its colour channels) on
-    background, pusher and object pixels (``nll_<kind>_<mixture>``), under each slot mixture of
+    background, pusher and object pixels (``nll_<kind>_<mixture>``), and on the background
+    split into its edge (next to a part, :func:`background_edge`) and the plain table
+    (``nll_background_edge_*``, ``nll_background_plain_*``), under each slot mixture of
     :data:`MIXTURES` whichever one the model trains with, for frames [N, 3, H, W], labels
     [N, H, W] and the model's rgb [N, K, 3, H, W] and mask_logprobs [N, K, 1, H, W]. A kind
     absent from every frame scores NaN."""
+    regions = {kind: torch.isin(labels, torch.tensor(v)) for kind, v in SEGMENT_KINDS.items()}
+    edge = background_edge(labels)
+    regions["background_edge"], regions["background_plain"] = edge, regions["background"] & ~edge
     scores = {}
     for mixture in MIXTURES:
         nll = gaussian_mixture_nll_map(frames, rgb, mask_logprobs, log_sigmas, mixture)
-        for kind, values in SEGMENT_KINDS.items():
-            where = torch.isin(labels, torch.tensor(values))
+        for kind, where in regions.items():
             scores[f"nll_{kind}_{mixture}"] = nll[where].mean().item()
     return scores
 
@@ -155,7 +161,8 @@ def nll_by_kind(labels, frames, rgb, mask_logprobs, log_sigmas) -> dict[str, flo
 def evaluate(model, frames, labels, iterations: int, step: int, batch: int) -> dict[str, float]:
     """Scores of discovery on held-out frames: fg-ARI, mask entropy, NLL, KL, the posteriors'
     mean std after refinement (``posterior_std``) and the learnt sigma_O they start from
-    (``sigma_o``), :func:`segment_scores` and :func:`nll_by_kind`."""
+    (``sigma_o``), :func:`segment_scores`, the table's slot's mask weight on the plain table
+    (``background_weight_plain``, :func:`background_slot_weight`) and :func:`nll_by_kind`."""
     aris, entropies, nlls, kls, rgbs, logprobs, stds = [], [], [], [], [], [], []
     for start in range(0, len(frames), batch):
         out = discover(model, frames[start : start + batch], iterations, step)
@@ -176,6 +183,9 @@ def evaluate(model, frames, labels, iterations: int, step: int, batch: int) -> d
         "posterior_std": torch.cat(stds).mean().item(),
         "sigma_o": softplus_std(model.discovery_raw_variance.detach()).mean().item(),
         **segment_scores(labels, mask_logprobs.exp()[:, :, 0]),
+        "background_weight_plain": background_slot_weight(labels, mask_logprobs.exp()[:, :, 0])
+        .nanmean()
+        .item(),
         **nll_by_kind(labels, frames, torch.cat(rgbs), mask_logprobs, model.log_sigmas),
     }
 

@@ -129,7 +129,13 @@ def test_evaluate_only_scores_a_saved_state_without_training_it(monkeypatch, tmp
         assert torch.equal(tensor, after["model"][name]), name
     client = mlflow.tracking.MlflowClient(f"sqlite:///{tmp_path}/mlruns/mlflow.db")
     # one more evaluation, at the saved step, in the probe's own run
-    for name in ("fg_ari", "object_iou", "objects_found", "objects_in_background"):
+    for name in (
+        "fg_ari",
+        "object_iou",
+        "objects_found",
+        "objects_in_background",
+        "background_weight_plain",
+    ):
         history = client.get_metric_history(before["run_id"], name)
         assert [m.step for m in history] == [2, 2], name
         assert all(0.0 <= m.value <= 1.0 for m in history if name != "fg_ari"), name
@@ -137,7 +143,7 @@ def test_evaluate_only_scores_a_saved_state_without_training_it(monkeypatch, tmp
     assert np.isnan(client.get_metric_history(before["run_id"], "pusher_iou")[-1].value)
     assert len(mlflow.search_runs(experiment_names=["ocssm-discovery-probe"])) == 1
     # where the NLL is paid, under both mixtures whichever one the probe trained with
-    for name in ("nll_background_channel", "nll_objects_pixel"):
+    for name in ("nll_background_channel", "nll_objects_pixel", "nll_background_plain_pixel"):
         assert len(client.get_metric_history(before["run_id"], name)) == 2, name
 
 
@@ -176,6 +182,9 @@ def test_nll_by_kind_against_hand_computation():
     assert scores["nll_background_channel"] == pytest.approx(background_channel, rel=1e-5)
     assert scores["nll_background_pixel"] == pytest.approx(background_pixel, rel=1e-5)
     assert scores["nll_objects_pixel"] - scores["nll_objects_channel"] > 6
+    # the background pixel touches the object: it is the edge, and no plain table is left
+    assert scores["nll_background_edge_pixel"] == pytest.approx(background_pixel, rel=1e-5)
+    assert np.isnan(scores["nll_background_plain_pixel"])
     assert np.isnan(scores["nll_pusher_pixel"])  # no pusher in the frame
 
 

@@ -7,6 +7,8 @@ import torch
 
 from lightning_modules.metrics.segmentation import (
     adjusted_rand_index,
+    background_edge,
+    background_slot_weight,
     best_slot_iou,
     foreground_ari,
     foreground_segment_iou,
@@ -115,3 +117,32 @@ def test_share_in_background_slot_against_hand_counts():
     assert math.isnan(float(share[1, 1]))  # no pusher in image 1
     with pytest.raises(ValueError, match="masks"):
         share_in_background_slot(labels, masks[0], [1])
+
+
+def test_background_edge_is_the_eight_neighbours_of_the_foreground():
+    labels = torch.zeros(1, 4, 4, dtype=torch.long)
+    labels[0, 0, 0] = 3  # a corner pixel: three neighbours
+    labels[0, 3, 3] = 9
+    edge = background_edge(labels)
+    expected = torch.zeros(1, 4, 4, dtype=torch.bool)
+    expected[0, [0, 1, 1], [1, 0, 1]] = True
+    expected[0, [2, 2, 3], [2, 3, 2]] = True
+    assert torch.equal(edge, expected)  # never a foreground pixel itself
+
+
+def test_background_slot_weight_on_the_plain_background_against_a_hand_count():
+    labels = torch.zeros(2, 5, 5, dtype=torch.long)
+    labels[0, 2, 2] = 1  # its 8 neighbours are the edge: 16 plain pixels remain
+    labels[1] = 1  # no background at all
+    masks = torch.zeros(2, 2, 5, 5)
+    masks[:, 0] = 1.0
+    masks[0, 0, 0, :] = 0.75  # the top row (5 plain pixels) shared with slot 1
+    masks[0, 1, 0, :] = 0.25
+    masks[0, 0, 1:4, 1:4] = 0.1  # the part and its edge mostly in slot 1: not counted
+    masks[0, 1, 1:4, 1:4] = 0.9
+    weight = background_slot_weight(labels, masks)
+    assert float(weight[0]) == pytest.approx((5 * 0.75 + 11 * 1.0) / 16)
+    assert math.isnan(float(weight[1]))
+    # the background's slot is found by arg-max, whichever index it has
+    swapped = background_slot_weight(labels, masks.flip(1))
+    assert float(swapped[0]) == pytest.approx(float(weight[0]))

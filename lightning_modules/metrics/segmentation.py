@@ -12,6 +12,8 @@ report them).
   that covers it best (averaged over segments, the unweighted mean segmentation covering that
   GENESIS reports): which parts of the scene have a slot of their own, where one ARI averages
   over them.
+* :func:`share_in_background_slot`, :func:`background_slot_weight` -- how much of each part
+  the table's slot has swallowed, and how much of the plain table other slots' masks cover.
 """
 
 from __future__ import annotations
@@ -129,9 +131,7 @@ def share_in_background_slot(
     check_labels_and_masks(true_labels, masks)
     slot = masks.argmax(1).flatten(1)  # [B, P]
     flat = true_labels.flatten(1)
-    k = masks.shape[1]
-    counts = torch.nn.functional.one_hot(slot, k) * (flat == background).unsqueeze(-1)
-    in_background = slot == counts.sum(1).argmax(1, keepdim=True)  # [B, P]
+    in_background = slot == background_slot(true_labels, masks, background).unsqueeze(1)
     has_background = (flat == background).any(1)
     out = []
     for label in labels:
@@ -141,3 +141,41 @@ def share_in_background_slot(
         present = (pixels > 0) & has_background
         out.append(torch.where(present, share, torch.full_like(share, torch.nan)))
     return torch.stack(out, 1)
+
+
+def background_slot(
+    true_labels: torch.Tensor, masks: torch.Tensor, background: int = 0
+) -> torch.Tensor:
+    """Per image, the index of the background's slot: the slot that is the arg-max of most of
+    the image's ``background`` pixels (``[B]``; slot 0 for an image without background)."""
+    check_labels_and_masks(true_labels, masks)
+    slot = masks.argmax(1).flatten(1)
+    counts = torch.nn.functional.one_hot(slot, masks.shape[1])
+    counts = counts * (true_labels.flatten(1) == background).unsqueeze(-1)
+    return counts.sum(1).argmax(1)
+
+
+def background_edge(true_labels: torch.Tensor, background: int = 0) -> torch.Tensor:
+    """The ``background`` pixels with a foreground pixel among their 8 neighbours (``[B, H, W]``,
+    bool): where a slot's blurred outline of a part spills onto the table. The other background
+    pixels are the plain background."""
+    foreground = (true_labels != background).float().unsqueeze(1)
+    near = torch.nn.functional.max_pool2d(foreground, 3, stride=1, padding=1)[:, 0] > 0
+    return near & (true_labels == background)
+
+
+def background_slot_weight(
+    true_labels: torch.Tensor, masks: torch.Tensor, background: int = 0
+) -> torch.Tensor:
+    """Per image, the mean mask weight of the background's slot (:func:`background_slot`) on the
+    plain background (background pixels not on :func:`background_edge`): 1 when the table's slot
+    alone covers the plain table, less when other slots' masks leak over it, each such pixel
+    then paying about -log of this weight in NLL. ``masks [B, K, H, W]`` are the slots' mixing
+    weights (summing to 1 over K); NaN for an image without plain background."""
+    check_labels_and_masks(true_labels, masks)
+    plain = (true_labels == background) & ~background_edge(true_labels, background)
+    slot = background_slot(true_labels, masks, background)
+    weight = masks[torch.arange(masks.shape[0]), slot]  # [B, H, W]
+    total = (weight * plain).flatten(1).sum(1)
+    count = plain.flatten(1).sum(1)
+    return torch.where(count > 0, total / count.clamp(min=1), torch.full_like(total, torch.nan))
