@@ -52,6 +52,19 @@ def run_probe(monkeypatch, tmp_path, file: Path, *extra: str) -> None:
     discovery_probe.main()
 
 
+def probe_model() -> ObjectCentricSSM:
+    """The model ``run_probe``'s arguments build (the probe's default first layer is tiled)."""
+    return ObjectCentricSSM(
+        slots=3,
+        latent_dim=4,
+        image_size=16,
+        hidden=8,
+        decoder_channels=4,
+        refinement_channels=4,
+        decoder_first_layer="tiled",
+    )
+
+
 def test_probe_logs_segmentation_metrics_and_figures(monkeypatch, tmp_path):
     figure = tmp_path / "slots.png"
     run_probe(monkeypatch, tmp_path, video(tmp_path / "v.h5", masks=True), "--figure", str(figure))
@@ -237,15 +250,7 @@ def test_model_from_trains_another_probes_model_on_in_a_new_run(monkeypatch, tmp
     assert not all(torch.equal(before["model"][k], after["model"][k]) for k in rest)
     # and it is not a fresh one: two steps of Adam moved every decoder tensor from its init
     torch.manual_seed(0)
-    initial = ObjectCentricSSM(
-        slots=3,
-        latent_dim=4,
-        image_size=16,
-        hidden=8,
-        decoder_channels=4,
-        refinement_channels=4,
-        decoder_first_layer="tiled",
-    ).state_dict()
+    initial = probe_model().state_dict()
     assert initial.keys() == after["model"].keys()
     assert not any(torch.equal(initial[k], after["model"][k]) for k in decoder if "weight" in k)
     client = mlflow.tracking.MlflowClient(f"sqlite:///{tmp_path}/mlruns/mlflow.db")
@@ -305,15 +310,7 @@ def test_keep_optimiser_carries_adams_moments_at_the_new_rate(monkeypatch, tmp_p
     run_probe(monkeypatch, tmp_path, file, "--resume", str(saved), "--steps", "2")
     moments = torch.load(saved, weights_only=True)["optimiser"]["state"]
     kept = discovery_probe.argparse.Namespace(decoder_kernel=3, decoder_lr=None)
-    model = ObjectCentricSSM(
-        slots=3,
-        latent_dim=4,
-        image_size=16,
-        hidden=8,
-        decoder_channels=4,
-        refinement_channels=4,
-        decoder_first_layer="tiled",  # the probe's default
-    )
+    model = probe_model()
     optimiser = torch.optim.Adam(model.parameters(), lr=1e-5)
     discovery_probe.load_optimiser_from(saved, optimiser, kept)
     assert optimiser.param_groups[0]["lr"] == 1e-5  # this run's rate, not the saved 3e-4
