@@ -175,6 +175,7 @@ def evaluate(model, frames, labels, iterations: int, step: int, batch: int) -> d
         kls.append(out["kl"].detach())
         stds.append(softplus_std(out["lam"].detach().chunk(2, dim=-1)[1]).flatten())
     mask_logprobs = torch.cat(logprobs)
+    slot_masks = mask_logprobs.exp()[:, :, 0]  # every frame's, where ``masks`` is a batch's
     return {
         "fg_ari": torch.cat(aris).mean().item(),
         "mask_entropy": torch.cat(entropies).mean().item(),
@@ -182,10 +183,8 @@ def evaluate(model, frames, labels, iterations: int, step: int, batch: int) -> d
         "kl": torch.cat(kls).mean().item(),
         "posterior_std": torch.cat(stds).mean().item(),
         "sigma_o": softplus_std(model.discovery_raw_variance.detach()).mean().item(),
-        **segment_scores(labels, mask_logprobs.exp()[:, :, 0]),
-        "background_weight_plain": background_slot_weight(labels, mask_logprobs.exp()[:, :, 0])
-        .nanmean()
-        .item(),
+        **segment_scores(labels, slot_masks),
+        "background_weight_plain": background_slot_weight(labels, slot_masks).nanmean().item(),
         **nll_by_kind(labels, frames, torch.cat(rgbs), mask_logprobs, model.log_sigmas),
     }
 
@@ -321,16 +320,18 @@ def widened_model_state(weights: dict, kernel_size: int, decoder) -> dict:
     return {**rest, **{prefix + k: v for k, v in wide.items()}}
 
 
-def load_model_from(path: Path, model: ObjectCentricSSM, args: argparse.Namespace) -> int:
-    """Load the model (decoder, refinement network, lambda_0, GECO's state) of a probe state into
-    ``model`` for a new run, and return the step it was saved at (the new run counts on from it).
+def load_model_from(
+    path: Path, state: dict, model: ObjectCentricSSM, args: argparse.Namespace
+) -> int:
+    """Load the model (decoder, refinement network, lambda_0, GECO's state) of the probe state
+    ``state``, read from ``path`` by :func:`read_probe_state`, into ``model`` for a new run, and
+    return the step it was saved at (the new run counts on from it).
 
     The optimiser, the random streams and the MLflow run are the new run's own; only the
     architecture's arguments must equal the saved run's (any other, --freeze-decoder or --lr for
     example, may change: that is what the new run is for), except that --decoder-kernel may grow:
     the saved decoder is then widened (``widened_state``). A different architecture, or a file
     that is not a probe state, is refused naming the file and the arguments."""
-    state = read_probe_state(path, "--model-from", ("step", "model", "args"))
     now = probe_arguments(args)
     saved_kernel = state["args"].get("decoder_kernel", now["decoder_kernel"])
     if not str(saved_kernel).isdigit():
@@ -361,18 +362,19 @@ def load_model_from(path: Path, model: ObjectCentricSSM, args: argparse.Namespac
     return int(state["step"])
 
 
-def load_optimiser_from(path: Path, optimiser: torch.optim.Optimizer, args) -> None:
-    """Load Adam's moments from the probe state at ``path`` into ``optimiser``, keeping this
-    run's learning rates (--lr, --decoder-lr): a change of rate is then the only change from the
-    saved run. A widened decoder (moments of other shapes) or other parameter groups than the
-    saved run's are refused, naming the file and the argument."""
-    state = read_probe_state(path, "--model-from", ("optimiser", "args"))
+def load_optimiser_from(path: Path, state: dict, optimiser: torch.optim.Optimizer, args) -> None:
+    """Load Adam's moments from the probe state ``state`` (read from ``path``) into
+    ``optimiser``, keeping this run's learning rates (--lr, --decoder-lr): a change of rate is
+    then the only change from the saved run. A widened decoder (moments of other shapes) or
+    other parameter groups than the saved run's are refused, naming the file and the argument."""
     saved = {**ADDED_ARGUMENTS, **state["args"]}
     mismatched = {
         "decoder_kernel": saved["decoder_kernel"] != str(args.decoder_kernel),  # shapes
         "decoder_lr": (saved["decoder_lr"] == "None") != (args.decoder_lr is None),  # groups
     }
-    for name in (name for name, differs in mismatched.items() if differs):
+    differing = [name for name, differs in mismatched.items() if differs]
+    if differing:
+        name = differing[0]
         raise SystemExit(
             f"{path}: --keep-optimiser needs the saved run's parameter shapes and groups "
             f"(--{name.replace('_', '-')} {saved[name]} there, {getattr(args, name)} here)"
@@ -528,14 +530,16 @@ def main() -> None:
     first = 1
     if args.decoder_from is not None:
         load_decoder(model.decoder, args.decoder_from)
-    if args.model_from is not None:
-        first = load_model_from(args.model_from, model, args) + 1
+    if args.model_from is not None:  # read once, for the model and (kept) the optimiser
+        fields = ("step", "model", "args") + (("optimiser",) if args.keep_optimiser else ())
+        saved_state = read_probe_state(args.model_from, "--model-from", fields)
+        first = load_model_from(args.model_from, saved_state, model, args) + 1
         print(f"{args.model_from}: its model after step {first - 1}, trained on in a new run")
     if args.freeze_decoder:
         model.decoder.requires_grad_(False)  # z still gets its gradient through it
     optimiser = torch.optim.Adam(parameter_groups(model, args.decoder_lr), lr=args.lr)
     if args.keep_optimiser:
-        load_optimiser_from(args.model_from, optimiser, args)
+        load_optimiser_from(args.model_from, saved_state, optimiser, args)
     run_id, offset = None, 0.0
     if args.resume is not None and args.resume.exists():
         state = load_state(args.resume, args)

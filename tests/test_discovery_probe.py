@@ -312,7 +312,8 @@ def test_keep_optimiser_carries_adams_moments_at_the_new_rate(monkeypatch, tmp_p
     kept = discovery_probe.argparse.Namespace(decoder_kernel=3, decoder_lr=None)
     model = probe_model()
     optimiser = torch.optim.Adam(model.parameters(), lr=1e-5)
-    discovery_probe.load_optimiser_from(saved, optimiser, kept)
+    state = torch.load(saved, weights_only=True)
+    discovery_probe.load_optimiser_from(saved, state, optimiser, kept)
     assert optimiser.param_groups[0]["lr"] == 1e-5  # this run's rate, not the saved 3e-4
     assert optimiser.state_dict()["state"][0]["step"] == moments[0]["step"] == 2
     torch.testing.assert_close(optimiser.state_dict()["state"][0]["exp_avg"], moments[0]["exp_avg"])
