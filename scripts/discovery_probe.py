@@ -95,14 +95,27 @@ def load_frames(path: Path, eval_frames: int, rng: np.random.Generator):
     """(train frames, their labels, ``eval_frames`` held-out test frames, their labels) of a
     generated video; the test frames are the same for every probe (a fixed generator). A file
     without ground-truth masks is refused, naming it."""
-    video = TowelPickFile(path)
-    train, train_labels = frames_of(video, "train", None, rng)
-    test, test_labels = frames_of(video, "test", eval_frames, np.random.default_rng(1234))
-    if train_labels is None or test_labels is None:
-        raise SystemExit(
-            f"{path}: no 'masks' dataset; generate the video with intentlab data video"
-        )
+    train, train_labels = frames_of(TowelPickFile(path), "train", None, rng)
+    test, test_labels = held_out_frames(path, eval_frames)
+    if train_labels is None:
+        raise no_masks(path)
     return train, train_labels, test, test_labels
+
+
+def held_out_frames(path: Path, eval_frames: int) -> tuple[torch.Tensor, torch.Tensor]:
+    """The ``eval_frames`` held-out test frames of a generated video and their labels, the same
+    for every probe (a fixed generator); a file without ground-truth masks is refused."""
+    test, test_labels = frames_of(
+        TowelPickFile(path), "test", eval_frames, np.random.default_rng(1234)
+    )
+    if test_labels is None:
+        raise no_masks(path)
+    return test, test_labels
+
+
+def no_masks(path: Path) -> SystemExit:
+    """The refusal of a video without ground-truth masks, naming it and the fix."""
+    return SystemExit(f"{path}: no 'masks' dataset; generate the video with intentlab data video")
 
 
 def discover(model: ObjectCentricSSM, images: torch.Tensor, steps: int, step: int) -> dict:
@@ -413,7 +426,9 @@ def log_evaluation(model, test, labels, args: argparse.Namespace, step: int, sta
     return metrics
 
 
-def main() -> None:
+def probe_parser() -> argparse.ArgumentParser:
+    """The probe's command line (also how ``inference_gap.py`` reads a saved state's arguments
+    back with their types)."""
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     add_shared_arguments(parser, first_layer="tiled", eval_every=250)
     parser.add_argument("--latent-dim", type=int, default=32)
@@ -490,28 +505,15 @@ def main() -> None:
         help="with --resume: score the saved state once (every metric, logged in its MLflow run "
         "at its step) and train nothing; for metrics added after the probe ran",
     )
-    args = parser.parse_args()
-    if args.evaluate_only and (args.resume is None or not args.resume.exists()):
-        raise SystemExit("--evaluate-only needs --resume with an existing state file")
-    if args.freeze_decoder and args.decoder_from is None and args.model_from is None:
-        raise SystemExit(  # refused before any data is read
-            "--freeze-decoder needs --decoder-from or --model-from (a decoder that can draw)"
-        )
-    kl_weight = kl_schedule(args.kl_warmup, args.kl_warmup_weight)
-    if args.model_from is not None and args.decoder_from is not None:
-        raise SystemExit("--model-from holds a decoder already; give it or --decoder-from")
-    if args.keep_optimiser and args.model_from is None:
-        raise SystemExit("--keep-optimiser needs --model-from (the state whose moments to keep)")
-    if args.model_from is not None and not args.model_from.exists():
-        raise SystemExit(f"--model-from {args.model_from}: no such file")
+    return parser
 
-    torch.manual_seed(args.seed)
-    rng = np.random.default_rng(args.seed)
-    train, _, test, labels = load_frames(args.video, args.eval_frames, rng)
-    model = ObjectCentricSSM(
+
+def build_model(args: argparse.Namespace, image_size: int) -> ObjectCentricSSM:
+    """The untrained model the probe's arguments describe (discovery's part of it is used)."""
+    return ObjectCentricSSM(
         slots=args.slots,
         latent_dim=args.latent_dim,
-        image_size=train.shape[-1],
+        image_size=image_size,
         refinement_steps=(args.iterations, 1),
         decoder_channels=args.decoder_channels,
         decoder_kernel=args.decoder_kernel,
@@ -525,8 +527,30 @@ def main() -> None:
         geco_step_size=args.geco_step_size,
         mixture=args.mixture,
         discovery_std_init=args.discovery_std_init,
-        kl_weight=kl_weight,
+        kl_weight=kl_schedule(args.kl_warmup, args.kl_warmup_weight),
     )
+
+
+def main() -> None:
+    args = probe_parser().parse_args()
+    if args.evaluate_only and (args.resume is None or not args.resume.exists()):
+        raise SystemExit("--evaluate-only needs --resume with an existing state file")
+    if args.freeze_decoder and args.decoder_from is None and args.model_from is None:
+        raise SystemExit(  # refused before any data is read
+            "--freeze-decoder needs --decoder-from or --model-from (a decoder that can draw)"
+        )
+    kl_schedule(args.kl_warmup, args.kl_warmup_weight)  # refused before any data is read
+    if args.model_from is not None and args.decoder_from is not None:
+        raise SystemExit("--model-from holds a decoder already; give it or --decoder-from")
+    if args.keep_optimiser and args.model_from is None:
+        raise SystemExit("--keep-optimiser needs --model-from (the state whose moments to keep)")
+    if args.model_from is not None and not args.model_from.exists():
+        raise SystemExit(f"--model-from {args.model_from}: no such file")
+
+    torch.manual_seed(args.seed)
+    rng = np.random.default_rng(args.seed)
+    train, _, test, labels = load_frames(args.video, args.eval_frames, rng)
+    model = build_model(args, train.shape[-1])
     first = 1
     if args.decoder_from is not None:
         load_decoder(model.decoder, args.decoder_from)
