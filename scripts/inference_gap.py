@@ -89,14 +89,26 @@ def amortised_posteriors(model, frames, iterations: int, step: int, batch: int =
     return torch.cat(means), torch.cat(stds)
 
 
-def objective(model: ObjectCentricSSM, frames, z, std, step: int) -> torch.Tensor:
-    """Discovery's loss a frame [N] at the latents ``z`` (decoded as they are) with posterior std
-    ``std``: beta KL(N(z, std) || N(0, 1)) + GECO's weight x NLL (the constant C dropped)."""
+def objective_terms(model: ObjectCentricSSM, frames, z, std):
+    """(mask log-probabilities, NLL [N], KL [N]) at the latents ``z`` (decoded as they are) with
+    posterior std ``std``, the KL to the model's t = 0 prior."""
     rgb, mask_logprobs = model.decode(z)
-    nll = model.image_nll(frames, rgb, mask_logprobs)
-    kl = kl_divergence(Normal(z, std), Normal(torch.zeros_like(z), torch.ones_like(z)))
+    prior, _ = model.first_frame_prior(z.shape[0])
+    kl = kl_divergence(Normal(z, std), prior).sum(dim=(1, 2))
+    return mask_logprobs, model.image_nll(frames, rgb, mask_logprobs), kl
+
+
+def weighted(model: ObjectCentricSSM, nll, kl, step: int) -> torch.Tensor:
+    """Discovery's loss a frame from its terms: beta KL + GECO's weight x NLL (C dropped)."""
     weight = model.geco.weight.detach() if model.geco.active(step) else 1.0
-    return schedule_value(model.kl_schedule, step) * kl.sum(dim=(1, 2)) + weight * nll
+    return schedule_value(model.kl_schedule, step) * kl + weight * nll
+
+
+def objective(model: ObjectCentricSSM, frames, z, std, step: int) -> torch.Tensor:
+    """Discovery's loss a frame [N] at the latents ``z`` with posterior std ``std``: beta
+    KL(N(z, std) || N(0, 1)) + GECO's weight x NLL (the constant C dropped)."""
+    _, nll, kl = objective_terms(model, frames, z, std)
+    return weighted(model, nll, kl, step)
 
 
 def optimised_latents(model, frames, mean, std, step: int, steps: int, lr: float, every: int):
@@ -119,11 +131,9 @@ def scores(model, frames, labels, z, std, step: int) -> dict[str, float]:
     """fg-ARI, best-slot IoUs, the table slot's weight on the plain table, NLL, KL and the loss a
     frame, decoding the latents ``z`` as they are."""
     with torch.no_grad():
-        rgb, mask_logprobs = model.decode(z)
-        masks = mask_logprobs.exp()[:, :, 0]
-        nll = model.image_nll(frames, rgb, mask_logprobs)
-        kl = kl_divergence(Normal(z, std), Normal(torch.zeros_like(z), torch.ones_like(z)))
-        loss = objective(model, frames, z, std, step)
+        mask_logprobs, nll, kl = objective_terms(model, frames, z, std)
+        loss = weighted(model, nll, kl, step)
+    masks = mask_logprobs.exp()[:, :, 0]
     segments = probe.segment_scores(labels, masks)
     return {
         "fg_ari": foreground_ari(labels, masks).mean().item(),
@@ -131,7 +141,7 @@ def scores(model, frames, labels, z, std, step: int) -> dict[str, float]:
         "pusher_iou": segments["pusher_iou"],
         "background_weight_plain": background_slot_weight(labels, masks).nanmean().item(),
         "nll": nll.mean().item(),
-        "kl": kl.sum(dim=(1, 2)).mean().item(),
+        "kl": kl.mean().item(),
         "loss": loss.mean().item(),
     }
 
@@ -200,8 +210,8 @@ def main() -> None:
         raise SystemExit(f"no such state file: {', '.join(missing)}")
     rows = []
     for path in args.states:
-        rows += gap_rows(path, args)
-        print(table([r for r in rows if r["state"] == str(path)]), flush=True)
+        rows += (new := gap_rows(path, args))
+        print(table(new), flush=True)
     if args.out is not None:
         atomic_write(args.out, lambda f: json.dump(rows, f, indent=1), mode="w")
 
