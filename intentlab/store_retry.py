@@ -12,15 +12,22 @@ sqlite's 5 s busy timeout), and inside Lightning's loop that would end the fit.
   tries them again at its next write and, patiently, when the run ends. If the store never
   returns they are written to ``unwritten_metrics-<run id>.jsonl`` before the run fails, so no
   value is lost.
+* :func:`sigint_deferred` holds a Ctrl-C that arrives during one store write until the write is
+  done. Raised inside SQLAlchemy, the KeyboardInterrupt would leave a transaction open on a pooled
+  sqlite connection: the process keeps the database locked, and its own next write (the run's
+  KILLED status) waits for itself until the store wait runs out.
 """
 
 from __future__ import annotations
 
 import json
 import os
+import signal
 import sys
+import threading
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
@@ -70,6 +77,47 @@ def first_line(err: BaseException) -> str:
     return (lines[0] if lines else type(err).__name__)[:160]
 
 
+_deferring = threading.local()
+
+
+@contextmanager
+def sigint_deferred() -> Iterator[None]:
+    """Hold SIGINT (Ctrl-C) for the length of the block, then deliver it to the handler that was
+    there before (Python's default raises KeyboardInterrupt). A second Ctrl-C within the block is
+    not held. Outside the main thread (where no signal arrives), in a nested block, or when SIGINT
+    is ignored or handled outside Python, the block runs as it is."""
+    previous = signal.getsignal(signal.SIGINT)
+    if (
+        threading.current_thread() is not threading.main_thread()
+        or getattr(_deferring, "active", False)
+        or previous in (signal.SIG_IGN, None)
+    ):
+        yield
+        return
+    held: list[int] = []
+
+    def hold(signum: int, frame: Any) -> None:
+        if held:  # pressed again: the user does not want to wait for the write
+            signal.signal(signal.SIGINT, previous)
+            if callable(previous):
+                previous(signum, frame)
+            else:
+                signal.raise_signal(signum)
+            return
+        held.append(signum)
+
+    signal.signal(signal.SIGINT, hold)
+    _deferring.active = True
+    try:
+        yield
+    finally:
+        _deferring.active = False
+        if signal.getsignal(signal.SIGINT) is hold:
+            signal.signal(signal.SIGINT, previous)
+            if held:
+                signal.raise_signal(signal.SIGINT)
+
+
 def call_with_retry(
     fn: Callable[..., Any],
     store: str,
@@ -78,12 +126,15 @@ def call_with_retry(
     *args: Any,
     **kwargs: Any,
 ) -> Any:
-    """``fn(*args, **kwargs)``, retried while the store is unavailable, for up to ``wait_s`` seconds."""
+    """``fn(*args, **kwargs)``, retried while the store is unavailable, for up to ``wait_s`` seconds.
+    Each attempt holds Ctrl-C until it returns (:func:`sigint_deferred`); the pauses between
+    attempts do not."""
     wait_s = store_wait_s() if wait_s is None else wait_s
     started, pause, said = time.monotonic(), 0.5, False
     while True:
         try:
-            result = fn(*args, **kwargs)
+            with sigint_deferred():
+                result = fn(*args, **kwargs)
         except Exception as err:
             if not store_unavailable(err):
                 raise
@@ -155,7 +206,8 @@ class PendingMetrics:
                 if time.monotonic() - self._last_try < self.retry_every_s:
                     return
                 try:
-                    write(batch)
+                    with sigint_deferred():
+                        write(batch)
                 except Exception as err:
                     if not store_unavailable(err):
                         raise

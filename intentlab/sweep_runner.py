@@ -179,10 +179,13 @@ class SweepRunner:
         if self._client is None:
             from mlflow import MlflowClient
 
+            from intentlab.store_retry import RetryingClient
             from intentlab.tracking import ensure_store
 
             ensure_store(self.tracking_uri)
-            self._client = MlflowClient(self.tracking_uri)
+            # children write to the same store: wait out their locks, and hold a Ctrl-C until
+            # the write under way is done (it would leave the store locked)
+            self._client = RetryingClient(MlflowClient(self.tracking_uri), self.tracking_uri)
         return self._client
 
     # ---- MLflow bookkeeping ------------------------------------------------------------------

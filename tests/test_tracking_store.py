@@ -11,7 +11,12 @@ import pytest
 from conftest import TINY_GOAL, default_sigint, goal_configs, run_cli
 from mlflow import MlflowClient
 
-from intentlab.store_retry import TrackingStoreUnavailable, call_with_retry, store_unavailable
+from intentlab.store_retry import (
+    TrackingStoreUnavailable,
+    call_with_retry,
+    sigint_deferred,
+    store_unavailable,
+)
 from intentlab.tracking import IntentlabMLFlowLogger
 
 CALLBACKS_ENV = {"PYTHONPATH": str(Path(__file__).parent)}
@@ -62,6 +67,52 @@ def test_a_store_that_stays_unavailable_fails_the_run_naming_it_and_keeps_the_va
     assert '"key": "train/loss"' in saved and '"value": 0.5' in saved and '"step": 1' in saved
     client = MlflowClient(uri)
     assert [m.value for m in client.get_metric_history(logger.run_id, "train/loss")] == [1.5]
+
+
+@pytest.fixture
+def ctrl_c_raises():
+    """SIGINT handled as Python's default (KeyboardInterrupt), whatever the suite inherited."""
+    before = signal.signal(signal.SIGINT, signal.default_int_handler)
+    yield
+    signal.signal(signal.SIGINT, before)
+
+
+def test_a_ctrl_c_during_a_store_write_is_raised_once_the_write_is_done(workdir, ctrl_c_raises):
+    # raised inside SQLAlchemy, the KeyboardInterrupt left the sqlite store locked by the process
+    # itself: its KILLED status then waited out the whole store wait
+    logger = IntentlabMLFlowLogger(experiment_name="ctrl-c", run_name="r")
+    logger.log_metrics({"train/loss": 1.5}, step=0)
+    real_write, done = logger._raw_client.log_batch, []
+
+    def write_pressed_once(*args, **kwargs):
+        signal.raise_signal(signal.SIGINT)  # Ctrl-C arrives mid-write
+        real_write(*args, **kwargs)
+        done.append(1)
+
+    logger._raw_client.log_batch = write_pressed_once
+    with pytest.raises(KeyboardInterrupt):
+        logger.log_metrics({"train/loss": 0.5}, step=1)
+    assert done == [1] and signal.getsignal(signal.SIGINT) is signal.default_int_handler
+    logger._raw_client.log_batch = real_write
+    logger.interrupted = True
+    logger.finalize("failed")
+    client = MlflowClient(os.environ["MLFLOW_TRACKING_URI"])
+    assert [m.value for m in client.get_metric_history(logger.run_id, "train/loss")] == [1.5, 0.5]
+    assert client.get_run(logger.run_id).info.status == "KILLED"
+
+
+def test_a_second_ctrl_c_during_a_write_is_not_held(ctrl_c_raises):
+    reached = []
+    with pytest.raises(KeyboardInterrupt), sigint_deferred():
+        signal.raise_signal(signal.SIGINT)
+        reached.append("first held")
+        signal.raise_signal(signal.SIGINT)
+        reached.append("second held")
+    assert reached == ["first held"]
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+    with sigint_deferred():  # a block without Ctrl-C raises nothing and restores the handler
+        pass
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
 
 
 @pytest.mark.slow
