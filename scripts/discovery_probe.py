@@ -544,7 +544,9 @@ def main() -> None:
         raise SystemExit("--model-from holds a decoder already; give it or --decoder-from")
     if args.keep_optimiser and args.model_from is None:
         raise SystemExit("--keep-optimiser needs --model-from (the state whose moments to keep)")
-    if args.model_from is not None and not args.model_from.exists():
+    # a resumed run's state holds everything: what it started from is not read again
+    resuming = args.resume is not None and args.resume.exists()
+    if args.model_from is not None and not args.model_from.exists() and not resuming:
         raise SystemExit(f"--model-from {args.model_from}: no such file")
 
     torch.manual_seed(args.seed)
@@ -552,9 +554,9 @@ def main() -> None:
     train, _, test, labels = load_frames(args.video, args.eval_frames, rng)
     model = build_model(args, train.shape[-1])
     first = 1
-    if args.decoder_from is not None:
+    if args.decoder_from is not None and not resuming:
         load_decoder(model.decoder, args.decoder_from)
-    if args.model_from is not None:  # read once, for the model and (kept) the optimiser
+    if args.model_from is not None and not resuming:  # read once: model and (kept) optimiser
         fields = ("step", "model", "args") + (("optimiser",) if args.keep_optimiser else ())
         saved_state = read_probe_state(args.model_from, "--model-from", fields)
         first = load_model_from(args.model_from, saved_state, model, args) + 1
@@ -562,10 +564,10 @@ def main() -> None:
     if args.freeze_decoder:
         model.decoder.requires_grad_(False)  # z still gets its gradient through it
     optimiser = torch.optim.Adam(parameter_groups(model, args.decoder_lr), lr=args.lr)
-    if args.keep_optimiser:
+    if args.keep_optimiser and not resuming:
         load_optimiser_from(args.model_from, saved_state, optimiser, args)
     run_id, offset = None, 0.0
-    if args.resume is not None and args.resume.exists():
+    if resuming:
         state = load_state(args.resume, args)
         model.load_state_dict(state["model"])
         optimiser.load_state_dict(state["optimiser"])

@@ -100,8 +100,7 @@ def objective_terms(model: ObjectCentricSSM, frames, z, std):
 
 def weighted(model: ObjectCentricSSM, nll, kl, step: int) -> torch.Tensor:
     """Discovery's loss a frame from its terms: beta KL + GECO's weight x NLL (C dropped)."""
-    weight = model.geco.weight.detach() if model.geco.active(step) else 1.0
-    return schedule_value(model.kl_schedule, step) * kl + weight * nll
+    return schedule_value(model.kl_schedule, step) * kl + model.geco.nll_weight(step) * nll
 
 
 def objective(model: ObjectCentricSSM, frames, z, std, step: int) -> torch.Tensor:

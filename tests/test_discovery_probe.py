@@ -260,6 +260,13 @@ def test_model_from_trains_another_probes_model_on_in_a_new_run(monkeypatch, tmp
     # the new run resumes like any other, with --model-from as one of its arguments
     with pytest.raises(SystemExit, match=r"other arguments.*--model-from"):
         run_probe(monkeypatch, tmp_path, file, "--resume", str(new))
+    # from its own state alone: the file it started from is not read again
+    saved.rename(tmp_path / "moved.pt")
+    args = ("--model-from", str(saved), "--freeze-decoder", "--resume", str(new), "--steps", "6")
+    run_probe(monkeypatch, tmp_path, file, *args)
+    resumed = torch.load(new, weights_only=True)
+    assert resumed["step"] == 6 and resumed["run_id"] == after["run_id"]
+    assert all(torch.equal(before["model"][k], resumed["model"][k]) for k in decoder)
 
 
 def test_model_from_refuses_another_shape_a_second_decoder_and_a_missing_file(

@@ -234,6 +234,7 @@ def test_geco_update_matches_hand_computed_steps():
     assert term.item() == pytest.approx(weight * 49.7, rel=1e-5)  # value from C_EMA
     term.backward()
     assert nll.grad.item() == pytest.approx(weight, rel=1e-5)  # gradient of softplus(zeta) * NLL
+    assert geco.nll_weight(1) == 1.0 and float(geco.nll_weight(3)) == pytest.approx(weight)
     for _ in range(2000):  # reconstruction better than C: zeta falls to the floor, weight 1
         geco.update(-200.0, step=4)
     assert float(geco.zeta) == pytest.approx(0.55) and float(geco.weight) == pytest.approx(

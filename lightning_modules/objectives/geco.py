@@ -44,13 +44,18 @@ class GECO(nn.Module):
     def active(self, step: int) -> bool:
         return step >= self.warm_start
 
+    def nll_weight(self, step: int) -> torch.Tensor | float:
+        """The factor on the NLL's gradient at ``step``: 1 during the warm start, then
+        softplus(zeta) (detached: zeta moves only by :meth:`update`)."""
+        return self.weight.detach() if self.active(step) else 1.0
+
     def reconstruction_term(self, nll: torch.Tensor, step: int) -> torch.Tensor:
         """The term that replaces the NLL in the loss: NLL itself during the warm start, else
         softplus(zeta) * (NLL - C) shifted so that its value is -softplus(zeta) * C_EMA."""
         if not self.active(step):
             return nll
         constraint = self.target - nll
-        return -self.weight.detach() * (constraint + (self.c_ema - constraint).detach())
+        return -self.nll_weight(step) * (constraint + (self.c_ema - constraint).detach())
 
     @torch.no_grad()
     def update(self, nll: torch.Tensor | float, step: int) -> None:
