@@ -77,20 +77,17 @@ def first_line(err: BaseException) -> str:
     return (lines[0] if lines else type(err).__name__)[:160]
 
 
-_deferring = threading.local()
-
-
 @contextmanager
 def sigint_deferred() -> Iterator[None]:
     """Hold SIGINT (Ctrl-C) for the length of the block, then deliver it to the handler that was
-    there before (Python's default raises KeyboardInterrupt). A second Ctrl-C within the block is
-    not held. Outside the main thread (where no signal arrives), in a nested block, or when SIGINT
-    is ignored or handled outside Python, the block runs as it is."""
+    there before (Python's default raises KeyboardInterrupt; a nested block's is the outer block's
+    hold, which keeps it in turn). A second Ctrl-C within the block is not held. Outside the main
+    thread (where no signal arrives), or when SIGINT is ignored or handled outside Python, the
+    block runs as it is."""
     previous = signal.getsignal(signal.SIGINT)
-    if (
-        threading.current_thread() is not threading.main_thread()
-        or getattr(_deferring, "active", False)
-        or previous in (signal.SIG_IGN, None)
+    if threading.current_thread() is not threading.main_thread() or previous in (
+        signal.SIG_IGN,
+        None,
     ):
         yield
         return
@@ -107,11 +104,9 @@ def sigint_deferred() -> Iterator[None]:
         held.append(signum)
 
     signal.signal(signal.SIGINT, hold)
-    _deferring.active = True
     try:
         yield
     finally:
-        _deferring.active = False
         if signal.getsignal(signal.SIGINT) is hold:
             signal.signal(signal.SIGINT, previous)
             if held:
