@@ -29,9 +29,9 @@ from intentlab.tracking import (
     IntentlabMLFlowLogger,
     LogConfigToMLflow,
     RunRecorder,
-    active_tracking_uri,
     mlflow_logger,
 )
+from intentlab.tracking_store import active_tracking_uri
 from lightning_modules.checkpoint_file import checkpoint_classes, read_checkpoint
 
 LOGGER_CLASS = f"{IntentlabMLFlowLogger.__module__}.{IntentlabMLFlowLogger.__name__}"

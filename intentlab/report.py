@@ -106,7 +106,7 @@ def collect(sweep_name: str, metrics: list[str] | None = None):
     """The latest parent run of the sweep, its metric list and one Row per variant (FINISHED children)."""
     from mlflow import MlflowClient
 
-    from intentlab.tracking import active_tracking_uri, ensure_store
+    from intentlab.tracking_store import active_tracking_uri, ensure_store
 
     ensure_store(active_tracking_uri())
     client = MlflowClient(active_tracking_uri())
@@ -337,7 +337,7 @@ def main(argv: list[str] | None = None) -> None:
 
 
 def dashboard_command() -> str:
-    from intentlab.tracking import active_tracking_uri
+    from intentlab.tracking_store import active_tracking_uri
 
     uri = active_tracking_uri()
     if uri.startswith("sqlite:///"):

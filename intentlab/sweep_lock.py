@@ -25,7 +25,7 @@ class SweepAlreadyRunning(RuntimeError):
 
 def lock_path(sweep_name: str, tracking_uri: str) -> Path:
     """Where the lock of ``sweep_name`` lives for the store at ``tracking_uri``."""
-    from intentlab.tracking import sqlite_store_dir
+    from intentlab.tracking_store import sqlite_store_dir
 
     safe = "".join(ch if ch.isalnum() or ch in "-_." else "_" for ch in sweep_name)
     folder = sqlite_store_dir(tracking_uri)

@@ -154,7 +154,7 @@ class SweepRunner:
         poll_s: float = 0.5,
         only: list[str] | None = None,
     ) -> None:
-        from intentlab.tracking import active_tracking_uri
+        from intentlab.tracking_store import active_tracking_uri
 
         self.sweep = sweep
         self.children = children
@@ -180,7 +180,7 @@ class SweepRunner:
             from mlflow import MlflowClient
 
             from intentlab.store_retry import RetryingClient
-            from intentlab.tracking import ensure_store
+            from intentlab.tracking_store import ensure_store
 
             ensure_store(self.tracking_uri)
             # children write to the same store: wait out their locks, and hold a Ctrl-C until
@@ -191,7 +191,7 @@ class SweepRunner:
     # ---- MLflow bookkeeping ------------------------------------------------------------------
     def experiment_id(self) -> str:
         """The sweep's experiment, looked up (or created) once."""
-        from intentlab.tracking import active_tracking_uri, default_artifact_location
+        from intentlab.tracking_store import active_tracking_uri, default_artifact_location
 
         if self._experiment_id is None:
             exp = self.client.get_experiment_by_name(self.sweep.name)

@@ -1,7 +1,8 @@
 """MLflow tracking: where runs go, what each run records, and how a resumed fit continues its run.
 
 * Store: ``$MLFLOW_TRACKING_URI`` if set, else ``sqlite:///mlruns/mlflow.db`` with artifacts under
-  ``mlruns/artifacts/`` (MLflow 3 no longer accepts a plain ``./mlruns`` file store).
+  ``mlruns/artifacts/`` (MLflow 3 no longer accepts a plain ``./mlruns`` file store); see
+  :mod:`intentlab.tracking_store`.
 * :class:`IntentlabMLFlowLogger` -- Lightning's MLFlowLogger with those defaults; when given a
   ``run_id`` (a resumed fit) it marks that run RUNNING again and keeps logging into it, one value
   per step: the steps replayed between the checkpoint and the crash are not logged twice. Its
@@ -17,7 +18,6 @@
 
 from __future__ import annotations
 
-import os
 import re
 import subprocess
 import time
@@ -32,57 +32,10 @@ from lightning.pytorch.utilities import rank_zero_only
 from lightning.pytorch.utilities.exceptions import SIGTERMException
 
 from intentlab.store_retry import PendingMetrics, RetryingClient, TrackingStoreUnavailable
+from intentlab.tracking_store import active_tracking_uri, default_artifact_location, ensure_store
 
-DEFAULT_TRACKING_URI = "sqlite:///mlruns/mlflow.db"
 RUN_ID_KEY = "mlflow_run_id"
 MAX_PARAM_LENGTH = 6000  # MLflow 3's limit on a parameter value
-
-
-def active_tracking_uri() -> str:
-    """``$MLFLOW_TRACKING_URI`` if set, else the project store ``sqlite:///mlruns/mlflow.db``."""
-    return os.environ.get("MLFLOW_TRACKING_URI") or DEFAULT_TRACKING_URI
-
-
-def sqlite_store_dir(uri: str) -> Path | None:
-    """The folder holding a ``sqlite:///`` store, created if missing; None for other stores."""
-    if not uri.startswith("sqlite:///"):
-        return None
-    folder = Path(uri[len("sqlite:///") :]).parent
-    folder.mkdir(parents=True, exist_ok=True)
-    return folder.resolve()
-
-
-_READY_STORES: set[str] = set()
-
-
-def ensure_store(uri: str) -> None:
-    """Create a ``sqlite:///`` store's schema under an exclusive lock, once per process.
-
-    Two processes opening a fresh store at once (two ``intentlab fit`` started together) would
-    both run MLflow's schema migrations and one would fail ("duplicate column name"); with the
-    lock the second waits and finds the schema made. Other stores are left to their server."""
-    folder = sqlite_store_dir(uri)
-    if folder is None or uri in _READY_STORES:
-        return
-    import fcntl
-
-    from mlflow.tracking import MlflowClient
-
-    lock = folder / "locks" / "store-schema.lock"
-    lock.parent.mkdir(parents=True, exist_ok=True)
-    with open(lock, "a+") as handle:
-        fcntl.flock(handle.fileno(), fcntl.LOCK_EX)  # released when the file closes
-        MlflowClient(uri).search_experiments(max_results=1)
-    _READY_STORES.add(uri)
-
-
-def default_artifact_location(uri: str, experiment_name: str) -> str | None:
-    """Artifacts of a local sqlite store live beside it, in ``artifacts/<experiment>``."""
-    folder = sqlite_store_dir(uri)
-    if folder is None:
-        return None  # a tracking server decides for itself
-    safe = "".join(ch if ch.isalnum() or ch in "-_." else "_" for ch in experiment_name)
-    return (folder / "artifacts" / safe).as_uri()
 
 
 class IntentlabMLFlowLogger(MLFlowLogger):

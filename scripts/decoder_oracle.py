@@ -29,7 +29,7 @@ import numpy as np
 import torch
 
 from datamodules.formats.dataset_cache import atomic_write
-from intentlab.tracking import active_tracking_uri, ensure_store
+from intentlab.tracking_store import active_tracking_uri, ensure_store
 from lightning_modules.components.broadcast_decoder import SpatialBroadcastDecoder
 from lightning_modules.components.weight_init import xavier_normal_small
 from lightning_modules.metrics.segmentation import foreground_ari, mask_entropy

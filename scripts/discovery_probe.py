@@ -30,7 +30,7 @@ import torch
 from datamodules.formats.dataset_cache import atomic_write
 from datamodules.formats.towel_pick_h5 import TowelPickFile
 from datamodules.sims.push_scene import PUSHER_LABEL, SLOT_NAMES
-from intentlab.tracking import active_tracking_uri, ensure_store
+from intentlab.tracking_store import active_tracking_uri, ensure_store
 from lightning_modules.checkpoint_file import read_weights_only
 from lightning_modules.components.broadcast_decoder import widened_state
 from lightning_modules.components.variance import softplus_std

@@ -22,7 +22,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import mlflow  # noqa: E402
 
-from intentlab.tracking import active_tracking_uri  # noqa: E402
+from intentlab.tracking_store import active_tracking_uri  # noqa: E402
 
 
 def run_curves(experiment: str, names: list[str], metric: str) -> dict[str, list[tuple]]:

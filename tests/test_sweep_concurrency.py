@@ -110,7 +110,7 @@ def test_processes_opening_a_fresh_store_together_all_find_its_schema(tmp_path):
     with "duplicate column name" (checked: it does)."""
     uri = f"sqlite:///{tmp_path}/mlruns/mlflow.db"
     code = (
-        "import sys; from intentlab.tracking import ensure_store; ensure_store(sys.argv[1]);"
+        "import sys; from intentlab.tracking_store import ensure_store; ensure_store(sys.argv[1]);"
         "from mlflow import MlflowClient; c = MlflowClient(sys.argv[1]);"
         "c.create_run(c.create_experiment(sys.argv[2])); print('ok')"
     )

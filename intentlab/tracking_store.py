@@ -1,0 +1,61 @@
+"""Where runs go: the MLflow store, without Lightning.
+
+``$MLFLOW_TRACKING_URI`` if set, else ``sqlite:///mlruns/mlflow.db`` with artifacts beside it under
+``mlruns/artifacts/``. What only reads or prepares the store (the report, the sweep runner's parent
+run and lock) imports this and not :mod:`intentlab.tracking`, whose Lightning import costs about
+10 s of a process's start.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+DEFAULT_TRACKING_URI = "sqlite:///mlruns/mlflow.db"
+
+
+def active_tracking_uri() -> str:
+    """``$MLFLOW_TRACKING_URI`` if set, else the project store ``sqlite:///mlruns/mlflow.db``."""
+    return os.environ.get("MLFLOW_TRACKING_URI") or DEFAULT_TRACKING_URI
+
+
+def sqlite_store_dir(uri: str) -> Path | None:
+    """The folder holding a ``sqlite:///`` store, created if missing; None for other stores."""
+    if not uri.startswith("sqlite:///"):
+        return None
+    folder = Path(uri[len("sqlite:///") :]).parent
+    folder.mkdir(parents=True, exist_ok=True)
+    return folder.resolve()
+
+
+_READY_STORES: set[str] = set()
+
+
+def ensure_store(uri: str) -> None:
+    """Create a ``sqlite:///`` store's schema under an exclusive lock, once per process.
+
+    Two processes opening a fresh store at once (two ``intentlab fit`` started together) would
+    both run MLflow's schema migrations and one would fail ("duplicate column name"); with the
+    lock the second waits and finds the schema made. Other stores are left to their server."""
+    folder = sqlite_store_dir(uri)
+    if folder is None or uri in _READY_STORES:
+        return
+    import fcntl
+
+    from mlflow.tracking import MlflowClient
+
+    lock = folder / "locks" / "store-schema.lock"
+    lock.parent.mkdir(parents=True, exist_ok=True)
+    with open(lock, "a+") as handle:
+        fcntl.flock(handle.fileno(), fcntl.LOCK_EX)  # released when the file closes
+        MlflowClient(uri).search_experiments(max_results=1)
+    _READY_STORES.add(uri)
+
+
+def default_artifact_location(uri: str, experiment_name: str) -> str | None:
+    """Artifacts of a local sqlite store live beside it, in ``artifacts/<experiment>``."""
+    folder = sqlite_store_dir(uri)
+    if folder is None:
+        return None  # a tracking server decides for itself
+    safe = "".join(ch if ch.isalnum() or ch in "-_." else "_" for ch in experiment_name)
+    return (folder / "artifacts" / safe).as_uri()
