@@ -5,6 +5,12 @@ from pathlib import Path
 
 import pytest
 
+if os.environ.get("PYTEST_XDIST_WORKER"):
+    # Each of the suite's workers (pytest-xdist, one a core) and the CLI runs it starts use one
+    # thread: the models here are tiny, and threads contending for the same cores slow them down.
+    os.environ.setdefault("OMP_NUM_THREADS", "1")
+    os.environ.setdefault("MKL_NUM_THREADS", "1")
+
 REPO = Path(__file__).resolve().parents[1]
 GOAL = REPO / "configs" / "isnn" / "goal"
 
@@ -29,6 +35,17 @@ TINY_GOAL = [
     "--trainer.enable_model_summary",
     "false",
 ]
+
+
+def pytest_collection_modifyitems(items):
+    """Modules with end-to-end runs first, most of them first: the suite's workers (``-n auto
+    --dist loadscope``, a module to a worker) then start on the long modules, and the quick ones
+    fill in at the end instead of one long module running alone."""
+    slow = {}
+    for item in items:
+        slow[item.module] = slow.get(item.module, 0) + (item.get_closest_marker("slow") is not None)
+    order = {module: i for i, module in enumerate(slow)}
+    items.sort(key=lambda item: (-slow[item.module], order[item.module]))
 
 
 def goal_configs(method: str) -> list[str]:
@@ -67,5 +84,41 @@ def run_cli(
     if check and proc.returncode != 0:
         raise AssertionError(
             f"intentlab {' '.join(args)} failed ({proc.returncode}):\n{proc.stdout[-3000:]}\n{proc.stderr[-5000:]}"
+        )
+    return proc
+
+
+def run_here(args: list[str], cwd: Path, check: bool = True) -> subprocess.CompletedProcess:
+    """``intentlab ARGS`` in this process: the code path of ``run_cli`` without the 10-12 s a fresh
+    interpreter spends importing Lightning. For runs whose own process is not what a test is
+    about (no signal, no kill, no second runner); their children, a sweep's, are still processes.
+    Returns what ``run_cli`` returns: the exit code, and what went to stdout and stderr (an
+    uncaught error's traceback included, as a process would print it)."""
+    import contextlib
+    import io
+    import traceback
+
+    from intentlab.cli import main
+
+    out, err, code = io.StringIO(), io.StringIO(), 0
+    previous = os.getcwd()
+    os.chdir(cwd)
+    try:
+        with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+            try:
+                main(list(args))
+            except SystemExit as stop:
+                if isinstance(stop.code, str):  # what the interpreter prints for SystemExit(msg)
+                    print(stop.code, file=sys.stderr)
+                code = stop.code if isinstance(stop.code, int) else int(stop.code is not None)
+            except Exception:
+                traceback.print_exc()
+                code = 1
+    finally:
+        os.chdir(previous)
+    proc = subprocess.CompletedProcess(["intentlab", *args], code, out.getvalue(), err.getvalue())
+    if check and code != 0:
+        raise AssertionError(
+            f"intentlab {' '.join(args)} failed ({code}):\n{proc.stdout[-3000:]}\n{proc.stderr[-5000:]}"
         )
     return proc

@@ -4,7 +4,7 @@ import os
 
 import pytest
 import torch
-from conftest import REPO, TINY_GOAL, goal_configs, run_cli
+from conftest import REPO, TINY_GOAL, goal_configs, run_here
 from mlflow import MlflowClient
 
 from intentlab.cli import IntentlabCLI
@@ -75,7 +75,7 @@ def test_a_sweep_does_not_run_code_from_a_crafted_last_ckpt(workdir):
 @pytest.fixture
 def goal_checkpoint(workdir):
     """A finished tiny goal run and its last checkpoint."""
-    run_cli(["fit", *goal_configs("ids"), *TINY_GOAL], workdir)
+    run_here(["fit", *goal_configs("ids"), *TINY_GOAL], workdir)
     client = MlflowClient(os.environ["MLFLOW_TRACKING_URI"])
     (run,) = client.search_runs([client.get_experiment_by_name("isnn-goal").experiment_id])
     assert run.info.status == "FINISHED"
@@ -111,11 +111,12 @@ def test_a_checkpoint_of_another_family_is_refused_before_its_run_is_touched(
 
 @pytest.mark.slow
 def test_a_checkpoint_whose_run_is_not_in_the_store_resumes_into_a_new_run(
-    goal_checkpoint, workdir
+    goal_checkpoint, workdir, monkeypatch
 ):
     ckpt, _, old_run = goal_checkpoint
     other_store = f"sqlite:///{workdir}/elsewhere/mlflow.db"
-    proc = run_cli(
+    monkeypatch.setenv("MLFLOW_TRACKING_URI", other_store)
+    proc = run_here(
         [
             "fit",
             *goal_configs("ids"),
@@ -126,7 +127,6 @@ def test_a_checkpoint_whose_run_is_not_in_the_store_resumes_into_a_new_run(
             str(ckpt),
         ],
         workdir,
-        env={"MLFLOW_TRACKING_URI": other_store},
     )
     assert f"belongs to MLflow run {old_run.info.run_id}, which is not in the store" in proc.stderr
     client = MlflowClient(other_store)

@@ -4,7 +4,7 @@ import signal
 
 import pytest
 import yaml
-from conftest import TINY_GOAL, goal_configs, run_cli
+from conftest import TINY_GOAL, goal_configs, run_cli, run_here
 from mlflow import MlflowClient
 
 pytestmark = pytest.mark.slow  # end-to-end runs through the real CLI
@@ -23,7 +23,7 @@ def only_run(workdir, experiment="isnn-goal"):
 
 
 def test_fit_writes_an_mlflow_run_with_params_metrics_config_and_figure(workdir):
-    run_cli(
+    run_here(
         [
             "fit",
             *goal_configs("ids"),
@@ -76,7 +76,7 @@ def test_fit_writes_an_mlflow_run_with_params_metrics_config_and_figure(workdir)
 
 
 def test_print_config_shows_the_resolved_config(workdir):
-    out = run_cli(
+    out = run_here(
         ["fit", *goal_configs("snn"), *TINY_GOAL, "--data.num_targets", "3", "--print_config"],
         workdir,
     ).stdout
@@ -109,11 +109,11 @@ def test_killed_fit_resumes_the_same_mlflow_run_with_one_value_per_step(workdir)
     c, run = only_run(workdir)
     assert run.info.status == "RUNNING"  # killed: nobody could close it
     # resuming on other data (another generation seed: another fingerprint) is refused
-    other = run_cli(
+    other = run_here(
         [*args, "--ckpt_path", "last", "--data.init_args.seed", "7"], workdir, check=False
     )
     assert other.returncode != 0 and "was trained on data" in other.stderr, other.stderr[-2000:]
-    run_cli([*args, "--ckpt_path", "last"], workdir)
+    run_here([*args, "--ckpt_path", "last"], workdir)
     c, resumed = only_run(workdir)  # still exactly one run
     assert resumed.info.run_id == run.info.run_id and resumed.info.status == "FINISHED"
     # no gap: epoch 0 was logged before the kill, epochs 1 and 2 after the resume
@@ -130,11 +130,11 @@ def test_a_test_with_other_model_options_uses_them_and_a_run_of_its_own(workdir)
     """Lightning puts a checkpoint's hyper-parameters over the command line; for ``test`` an
     explicit model option wins, and its metrics go to a new run, not into the trained one."""
     args = ["fit", *goal_configs("ids"), *TINY_GOAL, "--trainer.max_epochs", "1"]
-    run_cli(args, workdir)
+    run_here(args, workdir)
     c, trained = only_run(workdir)
     before = dict(trained.data.metrics)
     ckpt = workdir / "checkpoints" / "isnn-goal" / "goal-ids" / "last.ckpt"
-    out = run_cli(
+    out = run_here(
         [
             "test",
             *goal_configs("ids"),

@@ -5,7 +5,7 @@ with a broken file fails before training, naming the file and the column."""
 import pandas as pd
 import pytest
 import yaml
-from conftest import REPO, run_cli
+from conftest import REPO, run_here
 from mlflow import MlflowClient
 
 pytestmark = pytest.mark.slow  # end-to-end runs through the real CLI
@@ -38,7 +38,7 @@ TINY = {
 def test_maairl_fit_logs_table1_metrics_and_figures(workdir):
     tiny = workdir / "tiny.yaml"
     tiny.write_text(yaml.safe_dump(TINY))
-    run_cli(
+    run_here(
         [
             "fit",
             "--config",
@@ -75,7 +75,7 @@ def test_maairl_fit_logs_table1_metrics_and_figures(workdir):
 def test_a_broken_highd_folder_fails_before_training(workdir):
     tiny = workdir / "tiny.yaml"
     tiny.write_text(yaml.safe_dump(TINY))
-    run_cli(
+    run_here(
         ["data", "traffic", "--recordings", "3", "--duration", "12", "--section_length", "200"],
         workdir,
     )
@@ -86,7 +86,7 @@ def test_a_broken_highd_folder_fails_before_training(workdir):
         (highd / f.name).write_bytes(f.read_bytes())
     tracks = pd.read_csv(highd / "02_tracks.csv").drop(columns=["laneId"])
     tracks.to_csv(highd / "02_tracks.csv", index=False)
-    proc = run_cli(
+    proc = run_here(
         [
             "fit",
             "--config",

@@ -8,8 +8,10 @@ import h5py
 import numpy as np
 import pytest
 import yaml
-from conftest import REPO, run_cli
+from conftest import REPO, run_here
 from mlflow import MlflowClient
+
+from lightning_modules.metrics.video import FVDNotComputedWarning
 
 OCSSM = REPO / "configs" / "ocssm"
 TINY = {
@@ -71,8 +73,8 @@ def latest_run(workdir):
 )
 def test_fit_logs_table1_metrics_and_figures(workdir, variant, extra):
     tiny = tiny_config(workdir, extra)
-    proc = run_cli(["fit", *model_configs(variant), "--config", str(tiny)], workdir)
-    assert "FVD is NOT computed" in proc.stderr
+    with pytest.warns(FVDNotComputedWarning, match="FVD is NOT computed"):
+        run_here(["fit", *model_configs(variant), "--config", str(tiny)], workdir)
     client, run = latest_run(workdir)
     assert run.info.status == "FINISHED"
     m = run.data.metrics
@@ -113,7 +115,7 @@ def test_a_malformed_h5_file_fails_before_training(workdir):
             f.create_dataset(f"{split}/imgs", data=np.zeros((6, 3, 16, 16, 3), np.uint8))
             f.create_dataset(f"{split}/actions", data=np.zeros((6, 3, 5), np.float32))  # 5 != 4
     tiny = tiny_config(workdir, {"slots": 3, "hidden": 16})
-    proc = run_cli(
+    proc = run_here(
         [
             "fit",
             *model_configs("ours"),
@@ -133,7 +135,7 @@ def test_a_malformed_h5_file_fails_before_training(workdir):
 @pytest.mark.slow
 def test_inference_mode_is_refused_with_the_fix(workdir):
     tiny = tiny_config(workdir, {"slots": 3, "hidden": 16})
-    proc = run_cli(
+    proc = run_here(
         ["fit", *model_configs("ours"), "--config", str(tiny), "--trainer.inference_mode", "true"],
         workdir,
         check=False,

@@ -13,7 +13,7 @@ import urllib.request
 
 import pytest
 import yaml
-from conftest import GOAL, default_sigint, run_cli
+from conftest import GOAL, default_sigint, run_here
 from mlflow import MlflowClient
 
 from intentlab.sweep import main as sweep_main
@@ -134,7 +134,9 @@ def killed_and_rerun_sweep(tmp_path_factory):
     proc.send_signal(signal.SIGINT)  # Ctrl-C
     first_out, _ = proc.communicate(timeout=180)
     after_kill = children(client, "tiny")
-    rerun = subprocess.run(cmd, cwd=folder, env=env, capture_output=True, text=True, timeout=600)
+    with pytest.MonkeyPatch.context() as patch:  # the rerun's own process is not under test
+        patch.setenv("MLFLOW_TRACKING_URI", uri)
+        rerun = run_here(cmd[3:], folder, check=False)
     assert rerun.returncode == 0, rerun.stdout[-3000:] + rerun.stderr[-3000:]
     return {
         "folder": folder,
@@ -310,7 +312,7 @@ def test_failing_variant_is_failed_with_its_error_and_the_others_finish(workdir)
         },
         seeds=[0],
     )
-    proc = run_cli(["sweep", str(path), "--workers", "2"], workdir, check=False)
+    proc = run_here(["sweep", str(path), "--workers", "2"], workdir, check=False)
     assert proc.returncode == 1
     client = MlflowClient(os.environ["MLFLOW_TRACKING_URI"])
     status = {r.data.tags["variant"]: r for r in children(client, "failing")}
@@ -326,37 +328,6 @@ def test_executors_get_the_requested_time_limit(tmp_path, kind):
     executor = make_executor(kind, tmp_path, timeout_min=600)
     # submitit's local default would be 2
     assert executor._executor.parameters["timeout_min"] == 600
-
-
-def test_a_variant_starts_from_the_checkpoint_of_an_earlier_one(workdir):
-    """``checkpoints`` passes the named variant's last.ckpt (same seed) and runs after it."""
-    path = write_sweep(
-        workdir,
-        "chained",
-        {
-            "nn": {"configs": [str(GOAL / "nn.yaml")]},
-            "ids-from-nn": {
-                "configs": [str(GOAL / "ids.yaml")],
-                "checkpoints": {"model.init_args.init_trunk_from": "nn"},
-            },
-        },
-        seeds=[0],
-        keep_order=True,
-    )
-    proc = run_cli(["sweep", str(path), "--workers", "2"], workdir, check=False)
-    assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
-    client = MlflowClient(os.environ["MLFLOW_TRACKING_URI"])
-    runs = {r.data.tags["variant"]: r for r in children(client, "chained")}
-    assert runs["nn"].info.status == runs["ids-from-nn"].info.status == "FINISHED"
-    assert runs["nn"].info.end_time <= runs["ids-from-nn"].info.start_time  # waited for its source
-    import torch
-
-    nn_dir = next((workdir / "checkpoints" / "chained").glob("nn-seed0-*"))
-    ids_dir = next((workdir / "checkpoints" / "chained").glob("ids-from-nn-seed0-*"))
-    hparams = torch.load(ids_dir / "last.ckpt", map_location="cpu", weights_only=False)[
-        "hyper_parameters"
-    ]
-    assert hparams["init_trunk_from"] == str(nn_dir.relative_to(workdir) / "last.ckpt")
 
 
 def test_checkpoints_must_name_an_earlier_variant(workdir):
@@ -384,11 +355,11 @@ def test_a_changed_sweep_file_reruns_its_children_afresh_under_the_new_parent(wo
     again under it, not resume the earlier parent's finished checkpoint into the earlier run."""
     variants = {"nn": {"configs": [str(GOAL / "nn.yaml")]}}
     path = write_sweep(workdir, "grown", variants, seeds=[0])
-    assert run_cli(["sweep", str(path)], workdir, check=False).returncode == 0
+    assert run_here(["sweep", str(path)], workdir, check=False).returncode == 0
     client = MlflowClient(os.environ["MLFLOW_TRACKING_URI"])
     (first,) = children(client, "grown")
     write_sweep(workdir, "grown", variants, seeds=[0, 1])
-    proc = run_cli(["sweep", str(path)], workdir, check=False)
+    proc = run_here(["sweep", str(path)], workdir, check=False)
     assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
     runs = children(client, "grown")
     assert len(runs) == 3 and all(r.info.status == "FINISHED" for r in runs)
@@ -427,9 +398,9 @@ def test_only_runs_the_named_variants_with_their_sources_and_the_rest_later(work
         seeds=[0],
         keep_order=True,
     )
-    bad = run_cli(["sweep", str(path), "--only", "ids"], workdir, check=False)
+    bad = run_here(["sweep", str(path), "--only", "ids"], workdir, check=False)
     assert bad.returncode != 0 and "no variant ids in this sweep" in bad.stderr
-    proc = run_cli(
+    proc = run_here(
         ["sweep", str(path), "--only", "ids-from-nn", "--no-report"], workdir, check=False
     )
     assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
@@ -442,7 +413,7 @@ def test_only_runs_the_named_variants_with_their_sources_and_the_rest_later(work
         r for r in client.search_runs([exp.experiment_id]) if "sweep_parent" in r.data.tags
     ]
     assert parent.info.status == "KILLED"
-    proc = run_cli(["sweep", str(path), "--no-report"], workdir, check=False)
+    proc = run_here(["sweep", str(path), "--no-report"], workdir, check=False)
     assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
     runs = children(client, "partial")
     assert sorted(r.data.tags["variant"] for r in runs) == ["cvae", "ids-from-nn", "nn"]

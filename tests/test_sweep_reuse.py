@@ -6,7 +6,7 @@ import os
 
 import pytest
 import yaml
-from conftest import GOAL, run_cli
+from conftest import GOAL, run_here
 from mlflow import MlflowClient
 from test_sweep import children, write_sweep
 
@@ -53,6 +53,7 @@ def test_reuse_must_name_existing_sweep_files(workdir):
 
 @pytest.mark.slow  # end-to-end runs through the real CLI
 def test_a_sweep_adopts_the_same_children_another_finished_and_trains_the_rest(workdir):
+    """The first sweep also shows ``checkpoints:`` at work; the second adopts its two children."""
     chain = {
         "nn": {"configs": [str(GOAL / "nn.yaml")]},
         "ids-from-nn": {
@@ -61,8 +62,22 @@ def test_a_sweep_adopts_the_same_children_another_finished_and_trains_the_rest(w
         },
     }
     first = write_sweep(workdir, "first", chain, seeds=[0], keep_order=True)
-    proc = run_cli(["sweep", str(first), "--workers", "1"], workdir, check=False)
+    proc = run_here(["sweep", str(first), "--workers", "2"], workdir, check=False)
     assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
+    # ``checkpoints:`` hands ids-from-nn the last.ckpt of nn (same seed), which ran first though
+    # two workers were free
+    client = MlflowClient(os.environ["MLFLOW_TRACKING_URI"])
+    source = {r.data.tags["variant"]: r for r in children(client, "first")}
+    assert source["nn"].info.status == source["ids-from-nn"].info.status == "FINISHED"
+    assert source["nn"].info.end_time <= source["ids-from-nn"].info.start_time
+    import torch
+
+    nn_dir = next((workdir / "checkpoints" / "first").glob("nn-seed0-*"))
+    ids_dir = next((workdir / "checkpoints" / "first").glob("ids-from-nn-seed0-*"))
+    hparams = torch.load(ids_dir / "last.ckpt", map_location="cpu", weights_only=False)
+    assert hparams["hyper_parameters"]["init_trunk_from"] == str(
+        nn_dir.relative_to(workdir) / "last.ckpt"
+    )
     more = {
         **chain,
         "ids-from-nn-alpha": {
@@ -74,10 +89,8 @@ def test_a_sweep_adopts_the_same_children_another_finished_and_trains_the_rest(w
     second = with_reuse(
         write_sweep(workdir, "second", more, seeds=[0], keep_order=True), [str(first)]
     )
-    proc = run_cli(["sweep", str(second), "--workers", "1"], workdir, check=False)
+    proc = run_here(["sweep", str(second), "--workers", "1"], workdir, check=False)
     assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
-    client = MlflowClient(os.environ["MLFLOW_TRACKING_URI"])
-    source = {r.data.tags["variant"]: r for r in children(client, "first")}
     runs = {r.data.tags["variant"]: r for r in children(client, "second")}
     assert set(runs) == {"nn", "ids-from-nn", "ids-from-nn-alpha"}
     assert all(r.info.status == "FINISHED" for r in runs.values())
@@ -97,14 +110,12 @@ def test_a_sweep_adopts_the_same_children_another_finished_and_trains_the_rest(w
         assert (folder / "last.ckpt").is_file()
     # the new variant trained here, from the adopted trunk in this sweep's own folder
     assert REUSED_TAG not in runs["ids-from-nn-alpha"].data.tags
-    import torch
-
     trained = next((workdir / "checkpoints" / "second").glob("ids-from-nn-alpha-seed0-*"))
     hparams = torch.load(trained / "last.ckpt", map_location="cpu", weights_only=False)
     assert hparams["hyper_parameters"]["init_trunk_from"].startswith("checkpoints/second/nn-seed0-")
     assert proc.stdout.count("reused first's") == 2
     # run again: nothing left to do, nothing adopted twice
-    proc = run_cli(["sweep", str(second), "--workers", "1"], workdir, check=False)
+    proc = run_here(["sweep", str(second), "--workers", "1"], workdir, check=False)
     assert proc.returncode == 0 and "reused" not in proc.stdout
     assert len(children(client, "second")) == 3
     assert parent == runs["nn"].data.tags["mlflow.parentRunId"]
