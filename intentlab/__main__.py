@@ -1,3 +1,3 @@
-from intentlab.cli import main
+from intentlab.commands import main
 
 main()

@@ -292,26 +292,3 @@ class IntentlabCLI(LightningCLI):
         self.trainer.test(
             self.model, datamodule=self.datamodule, ckpt_path=best or None, weights_only=True
         )
-
-
-def main(argv: list[str] | None = None) -> None:
-    from_command_line = argv is None
-    argv = list(sys.argv[1:] if argv is None else argv)
-    if argv and argv[0] == "sweep":
-        from intentlab.sweep import main as sweep_main
-
-        sweep_main(argv[1:])
-    elif argv and argv[0] == "data":
-        from intentlab.data import main as data_main
-
-        data_main(argv[1:])
-    elif argv and argv[0] == "report":
-        from intentlab.report import main as report_main
-
-        report_main(argv[1:])
-    else:
-        IntentlabCLI(args=None if from_command_line else argv)
-
-
-if __name__ == "__main__":
-    main()

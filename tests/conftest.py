@@ -98,7 +98,7 @@ def run_here(args: list[str], cwd: Path, check: bool = True) -> subprocess.Compl
     import io
     import traceback
 
-    from intentlab.cli import main
+    from intentlab.commands import main
 
     out, err, code = io.StringIO(), io.StringIO(), 0
     previous = os.getcwd()
