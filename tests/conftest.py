@@ -93,7 +93,8 @@ def run_here(args: list[str], cwd: Path, check: bool = True) -> subprocess.Compl
     interpreter spends importing Lightning. For runs whose own process is not what a test is
     about (no signal, no kill, no second runner); their children, a sweep's, are still processes.
     Returns what ``run_cli`` returns: the exit code, and what went to stdout and stderr (an
-    uncaught error's traceback included, as a process would print it)."""
+    uncaught error's traceback included, as a process would print it). Python warnings go to
+    pytest's own record here, not to stderr: check them with ``pytest.warns``."""
     import contextlib
     import io
     import traceback
