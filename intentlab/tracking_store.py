@@ -59,3 +59,32 @@ def default_artifact_location(uri: str, experiment_name: str) -> str | None:
         return None  # a tracking server decides for itself
     safe = "".join(ch if ch.isalnum() or ch in "-_." else "_" for ch in experiment_name)
     return (folder / "artifacts" / safe).as_uri()
+
+
+def use_experiment(name: str, uri: str | None = None) -> str:
+    """Make ``name`` the active MLflow experiment of the store ``uri`` (default: the active store)
+    and return its id. A new experiment gets its artifacts beside a sqlite store
+    (:func:`default_artifact_location`), as a fit's do; ``mlflow.set_experiment`` alone would put
+    them under ``./mlruns`` of whatever folder the process runs in."""
+    import mlflow
+    from mlflow.exceptions import MlflowException
+
+    uri = uri or active_tracking_uri()
+    ensure_store(uri)
+    mlflow.set_tracking_uri(uri)
+    client = mlflow.tracking.MlflowClient(uri)
+    found = client.get_experiment_by_name(name)
+    if found is not None:
+        experiment_id = found.experiment_id
+    else:
+        try:
+            experiment_id = client.create_experiment(
+                name, artifact_location=default_artifact_location(uri, name)
+            )
+        except MlflowException:  # another process created it first
+            found = client.get_experiment_by_name(name)
+            if found is None:
+                raise
+            experiment_id = found.experiment_id
+    mlflow.set_experiment(experiment_id=experiment_id)
+    return experiment_id

@@ -29,7 +29,7 @@ import numpy as np
 import torch
 
 from datamodules.formats.dataset_cache import atomic_write
-from intentlab.tracking_store import active_tracking_uri, ensure_store
+from intentlab.tracking_store import use_experiment
 from lightning_modules.components.broadcast_decoder import SpatialBroadcastDecoder
 from lightning_modules.components.weight_init import xavier_normal_small
 from lightning_modules.metrics.segmentation import foreground_ari, mask_entropy
@@ -191,10 +191,7 @@ def main() -> None:
         load_decoder(decoder, args.decoder_from)
     log_sigmas = slot_log_sigmas(args.slots)
     optimiser = torch.optim.Adam(decoder.parameters(), lr=args.lr)
-    uri = active_tracking_uri()
-    ensure_store(uri)
-    mlflow.set_tracking_uri(uri)
-    mlflow.set_experiment("ocssm-decoder-oracle")
+    use_experiment("ocssm-decoder-oracle")
     started = time.perf_counter()
     with mlflow.start_run(run_name=args.run_name):
         mlflow.log_params({k: str(v) for k, v in vars(args).items()})

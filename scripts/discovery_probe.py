@@ -30,7 +30,7 @@ import torch
 from datamodules.formats.dataset_cache import atomic_write
 from datamodules.formats.towel_pick_h5 import TowelPickFile
 from datamodules.sims.push_scene import PUSHER_LABEL, SLOT_NAMES
-from intentlab.tracking_store import active_tracking_uri, ensure_store
+from intentlab.tracking_store import use_experiment
 from lightning_modules.checkpoint_file import read_weights_only
 from lightning_modules.components.broadcast_decoder import widened_state
 from lightning_modules.components.variance import softplus_std
@@ -575,10 +575,7 @@ def main() -> None:
         torch.set_rng_state(state["torch_rng"])
         first, run_id, offset = state["step"] + 1, state["run_id"], state["seconds"]
         print(f"{args.resume}: resuming after step {state['step']}", flush=True)
-    uri = active_tracking_uri()
-    ensure_store(uri)
-    mlflow.set_tracking_uri(uri)
-    mlflow.set_experiment("ocssm-discovery-probe")
+    use_experiment("ocssm-discovery-probe")
     started = time.perf_counter() - offset
     # a stopped probe ends its MLflow run as failed instead of leaving it "running"
     signal.signal(signal.SIGTERM, lambda *_: sys.exit(143))

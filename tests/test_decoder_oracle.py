@@ -58,6 +58,8 @@ def test_oracle_logs_metrics_and_figure(monkeypatch, tmp_path):
     nll = client.get_metric_history(run.info.run_id, "nll")[-1].value
     assert 16 * 16 * 3 * math.log(0.09) <= nll < float("inf")
     assert {a.path for a in client.list_artifacts(run.info.run_id)} == {"slots_oracle.png"}
+    beside = tmp_path / "mlruns" / "artifacts" / "ocssm-decoder-oracle" / run.info.run_id
+    assert (beside / "artifacts" / "slots_oracle.png").is_file()  # beside the store, not ./mlruns
     assert figure.stat().st_size > 0
 
 

@@ -82,6 +82,10 @@ def test_probe_logs_segmentation_metrics_and_figures(monkeypatch, tmp_path):
     assert client.get_metric_history(run.info.run_id, "posterior_std")[-1].value > 0.0
     artifacts = {a.path for a in client.list_artifacts(run.info.run_id)}
     assert artifacts == {"slots_step000002.png", "slots_step000004.png"}
+    # beside the store, not under ./mlruns of the folder the probe ran in
+    beside = (tmp_path / "mlruns" / "artifacts" / "ocssm-discovery-probe").as_uri()
+    assert client.get_experiment(run.info.experiment_id).artifact_location == beside
+    assert (tmp_path / "mlruns" / "artifacts" / "ocssm-discovery-probe" / run.info.run_id).is_dir()
     assert figure.stat().st_size > 0
     assert run.data.params["slots"] == "3"
 
