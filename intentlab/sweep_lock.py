@@ -25,9 +25,9 @@ class SweepAlreadyRunning(RuntimeError):
 
 def lock_path(sweep_name: str, tracking_uri: str) -> Path:
     """Where the lock of ``sweep_name`` lives for the store at ``tracking_uri``."""
-    from intentlab.tracking_store import sqlite_store_dir
+    from intentlab.tracking_store import safe_name, sqlite_store_dir
 
-    safe = "".join(ch if ch.isalnum() or ch in "-_." else "_" for ch in sweep_name)
+    safe = safe_name(sweep_name)
     folder = sqlite_store_dir(tracking_uri)
     return (folder / "locks" if folder is not None else Path("logs") / safe) / f"sweep-{safe}.lock"
 

@@ -191,18 +191,10 @@ class SweepRunner:
     # ---- MLflow bookkeeping ------------------------------------------------------------------
     def experiment_id(self) -> str:
         """The sweep's experiment, looked up (or created) once."""
-        from intentlab.tracking_store import active_tracking_uri, default_artifact_location
+        from intentlab.tracking_store import experiment_id
 
         if self._experiment_id is None:
-            exp = self.client.get_experiment_by_name(self.sweep.name)
-            self._experiment_id = (
-                exp.experiment_id
-                if exp is not None
-                else self.client.create_experiment(
-                    self.sweep.name,
-                    default_artifact_location(active_tracking_uri(), self.sweep.name),
-                )
-            )
+            self._experiment_id = experiment_id(self.client, self.sweep.name, self.tracking_uri)
         return self._experiment_id
 
     def open_parent(self) -> str:

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import os
 from pathlib import Path
+from typing import Any
 
 DEFAULT_TRACKING_URI = "sqlite:///mlruns/mlflow.db"
 
@@ -52,13 +53,35 @@ def ensure_store(uri: str) -> None:
     _READY_STORES.add(uri)
 
 
+def safe_name(name: str) -> str:
+    """``name`` as a file name: letters, digits and ``-_.`` kept, anything else ``_``."""
+    return "".join(ch if ch.isalnum() or ch in "-_." else "_" for ch in name)
+
+
 def default_artifact_location(uri: str, experiment_name: str) -> str | None:
     """Artifacts of a local sqlite store live beside it, in ``artifacts/<experiment>``."""
     folder = sqlite_store_dir(uri)
     if folder is None:
         return None  # a tracking server decides for itself
-    safe = "".join(ch if ch.isalnum() or ch in "-_." else "_" for ch in experiment_name)
-    return (folder / "artifacts" / safe).as_uri()
+    return (folder / "artifacts" / safe_name(experiment_name)).as_uri()
+
+
+def experiment_id(client: Any, name: str, uri: str) -> str:
+    """The id of experiment ``name`` in the store ``uri``, read through ``client`` (an
+    ``MlflowClient`` or one that wraps it); created if missing, with its artifacts beside a sqlite
+    store (:func:`default_artifact_location`). Another process creating it first is no error."""
+    from mlflow.exceptions import MlflowException
+
+    found = client.get_experiment_by_name(name)
+    if found is not None:
+        return found.experiment_id
+    try:
+        return client.create_experiment(name, default_artifact_location(uri, name))
+    except MlflowException:  # another process created it first
+        found = client.get_experiment_by_name(name)
+        if found is None:
+            raise
+        return found.experiment_id
 
 
 def use_experiment(name: str, uri: str | None = None) -> str:
@@ -67,24 +90,10 @@ def use_experiment(name: str, uri: str | None = None) -> str:
     (:func:`default_artifact_location`), as a fit's do; ``mlflow.set_experiment`` alone would put
     them under ``./mlruns`` of whatever folder the process runs in."""
     import mlflow
-    from mlflow.exceptions import MlflowException
 
     uri = uri or active_tracking_uri()
     ensure_store(uri)
     mlflow.set_tracking_uri(uri)
-    client = mlflow.tracking.MlflowClient(uri)
-    found = client.get_experiment_by_name(name)
-    if found is not None:
-        experiment_id = found.experiment_id
-    else:
-        try:
-            experiment_id = client.create_experiment(
-                name, artifact_location=default_artifact_location(uri, name)
-            )
-        except MlflowException:  # another process created it first
-            found = client.get_experiment_by_name(name)
-            if found is None:
-                raise
-            experiment_id = found.experiment_id
-    mlflow.set_experiment(experiment_id=experiment_id)
-    return experiment_id
+    found = experiment_id(mlflow.tracking.MlflowClient(uri), name, uri)
+    mlflow.set_experiment(experiment_id=found)
+    return found

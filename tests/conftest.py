@@ -81,6 +81,13 @@ def run_cli(
         text=True,
         timeout=600,
     )
+    return checked(proc, args, check)
+
+
+def checked(
+    proc: subprocess.CompletedProcess, args: list[str], check: bool
+) -> subprocess.CompletedProcess:
+    """``proc``, or an AssertionError with the ends of its output when ``check`` and it failed."""
     if check and proc.returncode != 0:
         raise AssertionError(
             f"intentlab {' '.join(args)} failed ({proc.returncode}):\n{proc.stdout[-3000:]}\n{proc.stderr[-5000:]}"
@@ -118,8 +125,4 @@ def run_here(args: list[str], cwd: Path, check: bool = True) -> subprocess.Compl
     finally:
         os.chdir(previous)
     proc = subprocess.CompletedProcess(["intentlab", *args], code, out.getvalue(), err.getvalue())
-    if check and code != 0:
-        raise AssertionError(
-            f"intentlab {' '.join(args)} failed ({code}):\n{proc.stdout[-3000:]}\n{proc.stderr[-5000:]}"
-        )
-    return proc
+    return checked(proc, args, check)
