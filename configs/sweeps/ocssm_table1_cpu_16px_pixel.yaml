@@ -1,18 +1,19 @@
-# Table 1 of the object-centric world-model paper with the likelihood mixing whole pixels
-# (model.mixture: pixel, the paper's p(o | s) = sum_k pi_k N(o; mu_k, sigma^2) with o the RGB pixel,
-# as IODINE and GENESIS compute it) instead of each colour channel separately (the authors' code,
-# our default). With the per-channel mixture, discovery explains the coloured objects' pixels with
-# uniform "palette" slots, channel by channel, and no object gets a slot (docs/results/ocssm_video.md,
-# "Why the objects stay unmodelled"); with the per-pixel mixture discovery alone gives the objects
-# slots of their own, from about step 9,000 of 16 frames at Adam 1e-3.
-# Otherwise the regime of ocssm_table1_cpu_16px.yaml (16 x 16, PyTorch's default init, Adam 1e-3,
-# batches of 16 clips, GECO C = -1,625 per frame), trained longer because the per-pixel mixture
-# leaves the table-only state later: 20,000 steps, H = 1 for the first 17,000, then H = 2 and 4.
+# Table 1 of the object-centric world-model paper in the regime where discovery segments best on
+# this machine (docs/results/ocssm_video.md, "Looking for a CPU regime where the slots segment"):
+# the likelihood mixing whole pixels (model.mixture: pixel, the paper's p(o | s) = sum_k pi_k
+# N(o; mu_k, sigma^2) with o the RGB pixel, as IODINE and GENESIS compute it) instead of each colour
+# channel separately (the authors' code, our default, which leaves the coloured objects in no slot);
+# K = 5 slots (table, gripper, two objects and one spare); I = 6 refinement steps at t = 0 (the
+# authors' 4, the base's 3; discovery alone with I = 6 reaches fg-ARI 0.56 +- 0.03 at step 10,000,
+# 3 seeds, against 0.27 +- 0.09 with I = 3) and I = 2 at later frames, as the authors.
+# Otherwise the regime of ocssm_table1_cpu_16px.yaml: 16 x 16, PyTorch's default init, Adam 1e-3,
+# batches of 16 clips, GECO C = -1,625 per frame. 10,000 steps, the goal's 90 minutes of discovery
+# alone on a core: H = 1 to step 8,500, then H = 2 and, from step 9,250, H = 4.
 # The VRNN has no slot mixture; it trains as long, on its own likelihood.
-# Cost here (estimated from the 6,000-step sweep's 0.39 s a step for ours, 0.3 for OP3-style, 0.1 for
-# the VRNN, one thread each, two children at a time): ours about 2.2 h, OP3-style 1.7 h, the VRNN
-# 0.6 h a seed; the 9 children about 7 h with --workers 2. Seed-major and resumable (a killed child
-# goes on from its last.ckpt): run it again to continue.
+# Cost here (one thread a child, two children at a time): ours about 1.4 s a step beside two other
+# jobs, so about 2.5 h a seed alone on its core; OP3-style (J = 1) less, the VRNN about 0.3 h; the 9
+# children about 7 h with --workers 2. Seed-major and resumable (a killed child goes on from its
+# last.ckpt): run it again to continue.
 name: ocssm-table1-cpu-16px-pixel
 base: [configs/ocssm/base.yaml]
 overrides:
@@ -20,18 +21,26 @@ overrides:
   data.init_args.batch_size: 16
   model.init_args.image_size: 16
   model.init_args.lr: 0.001
-  trainer.max_steps: 20000
+  trainer.max_steps: 10000
   trainer.max_epochs: 10000
   trainer.val_check_interval: 1000
   trainer.check_val_every_n_epoch: null
-  data.init_args.curriculum: [[0, 1], [17000, 2], [18500, 4]]
+  data.init_args.curriculum: [[0, 1], [8500, 2], [9250, 4]]
 variants:
   ours:
     configs: [configs/ocssm/ssm.yaml, configs/ocssm/ours.yaml]
-    overrides: {model.init_args.geco_target: [[0, -1625.0]], model.init_args.mixture: pixel}
+    overrides:
+      model.init_args.geco_target: [[0, -1625.0]]
+      model.init_args.mixture: pixel
+      model.init_args.slots: 5
+      model.init_args.refinement_steps: [6, 2]
   op3:
     configs: [configs/ocssm/ssm.yaml, configs/ocssm/op3.yaml]
-    overrides: {model.init_args.geco_target: [[0, -1625.0]], model.init_args.mixture: pixel}
+    overrides:
+      model.init_args.geco_target: [[0, -1625.0]]
+      model.init_args.mixture: pixel
+      model.init_args.slots: 5
+      model.init_args.refinement_steps: [6, 2]
   vrnn:
     configs: [configs/ocssm/vrnn.yaml]
     overrides: {model.init_args.geco_target: [[0, -875.0]]}
