@@ -5,7 +5,7 @@
 # literal exp(-L1) with b = 1: L in metres per step (loss_units: data, each axis's error times the
 # demonstrations' per-axis action std), i.e. a much softer posterior than b = 1 in standardised units.
 # Takes about 115 min a seed on 2 cores (7 runs of 16-18 min alone: the NN, then the six I-SNN
-# stages); seed-major and resumable: run it again to continue, one seed per session if need be.
+# stages); seed-major and resumable: run it again to continue, one seed at a time if need be.
 name: reach-snn-temperature-cpu
 base: [configs/isnn/reach/base.yaml]
 variants:
