@@ -25,7 +25,8 @@ def restore_tracking_uri():
     mlflow.set_tracking_uri(previous)
 
 
-def video(path: Path, masks: bool) -> Path:
+def video(path: Path, masks: bool, label: int = 1) -> Path:
+    """A tiny generated-video file: a red square on grey at random places, labelled ``label``."""
     rng = np.random.default_rng(0)
     splits = {}
     for split, episodes in (("train", 3), ("test", 2)):
@@ -35,7 +36,7 @@ def video(path: Path, masks: bool) -> Path:
             for e in range(episodes):
                 y, x = rng.integers(0, 10, 2)
                 imgs[t, e, y : y + 5, x : x + 5] = (255, 0, 0)
-                labels[t, e, y : y + 5, x : x + 5] = 1
+                labels[t, e, y : y + 5, x : x + 5] = label
         splits[split] = {"imgs": imgs, "actions": np.zeros((4, episodes, 4), np.float32)}
         if masks:
             splits[split]["masks"] = labels
