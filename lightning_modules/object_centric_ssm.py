@@ -140,6 +140,10 @@ class ObjectCentricSSM(VideoWorldModel):
             )
         if mixture not in MIXTURES:
             raise ValueError(f"model.mixture must be one of {MIXTURES}, got {mixture!r}")
+        if len(slot_sigmas) != 2 or min(slot_sigmas) <= 0:
+            raise ValueError(
+                f"model.slot_sigmas must be [sigma_1, sigma_2:K], both > 0, got {slot_sigmas}"
+            )
         if weight_init not in ("pytorch", "xavier_small"):
             raise ValueError(
                 f"model.weight_init must be 'pytorch' or 'xavier_small', got {weight_init!r}"

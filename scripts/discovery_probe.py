@@ -241,6 +241,8 @@ ADDED_ARGUMENTS = {
     "kl_warmup": "0",
     "kl_warmup_weight": "0.0",
     "keep_optimiser": "False",
+    "slot_sigma_first": "0.09",
+    "slot_sigma_rest": "0.11",
 }
 STATE_FIELDS = ("step", "model", "optimiser", "numpy_rng", "torch_rng", "run_id", "seconds", "args")
 # the arguments that shape the model's tensors: a --model-from state must share them
@@ -479,6 +481,16 @@ def probe_parser() -> argparse.ArgumentParser:
         help="the KL term's weight during --kl-warmup",
     )
     parser.add_argument(
+        "--slot-sigma-first",
+        type=float,
+        default=0.09,
+        help="the likelihood's sigma for slot 1 (appendix B.2: 0.09, so that one slot takes the "
+        "background); equal to --slot-sigma-rest makes the slots alike",
+    )
+    parser.add_argument(
+        "--slot-sigma-rest", type=float, default=0.11, help="the sigma for slots 2..K"
+    )
+    parser.add_argument(
         "--model-from",
         type=Path,
         default=None,
@@ -510,6 +522,12 @@ def probe_parser() -> argparse.ArgumentParser:
 
 def build_model(args: argparse.Namespace, image_size: int) -> ObjectCentricSSM:
     """The untrained model the probe's arguments describe (discovery's part of it is used)."""
+    sigmas = (args.slot_sigma_first, args.slot_sigma_rest)
+    if min(sigmas) <= 0:
+        raise SystemExit(
+            f"--slot-sigma-first {sigmas[0]} / --slot-sigma-rest {sigmas[1]}: "
+            "standard deviations, > 0"
+        )
     return ObjectCentricSSM(
         slots=args.slots,
         latent_dim=args.latent_dim,
@@ -526,6 +544,7 @@ def build_model(args: argparse.Namespace, image_size: int) -> ObjectCentricSSM:
         geco_warm_start=args.geco_warm_start,
         geco_step_size=args.geco_step_size,
         mixture=args.mixture,
+        slot_sigmas=sigmas,
         discovery_std_init=args.discovery_std_init,
         kl_weight=kl_schedule(args.kl_warmup, args.kl_warmup_weight),
     )

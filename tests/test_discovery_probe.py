@@ -211,8 +211,8 @@ def test_a_state_written_before_an_argument_existed_resumes_at_its_old_value(mon
     state = tmp_path / "state.pt"
     run_probe(monkeypatch, tmp_path, file, "--resume", str(state), "--steps", "2")
     saved = torch.load(state, weights_only=True)
-    del saved["args"]["mixture"]  # as written before --mixture and --decoder-lr were added
-    del saved["args"]["decoder_lr"]
+    for name in ("mixture", "decoder_lr", "slot_sigma_first", "slot_sigma_rest"):
+        del saved["args"][name]  # as written before these options were added
     torch.save(saved, state)
     run_probe(monkeypatch, tmp_path, file, "--resume", str(state), "--steps", "4")
     assert torch.load(state, weights_only=True)["step"] == 4
@@ -306,6 +306,17 @@ def test_model_from_widens_a_narrower_decoder_and_refuses_a_narrowing(monkeypatc
     narrowed = tmp_path / "c.pt"
     with pytest.raises(SystemExit, match=r"b.pt: a model of another shape \(--decoder-kernel 5\)"):
         run_probe(monkeypatch, tmp_path, file, "--model-from", str(new), "--resume", str(narrowed))
+
+
+def test_slot_sigmas_reach_the_model_and_bad_ones_are_refused():
+    parse = discovery_probe.probe_parser().parse_args
+    base = ["--video", "v.h5", "--slots", "3", "--latent-dim", "4", "--hidden", "8"]
+    equal = discovery_probe.build_model(parse([*base, "--slot-sigma-first", "0.11"]), 16)
+    assert equal.log_sigmas.exp().tolist() == pytest.approx([0.11, 0.11, 0.11])
+    default = discovery_probe.build_model(parse(base), 16)
+    assert default.log_sigmas.exp().tolist() == pytest.approx([0.09, 0.11, 0.11])
+    with pytest.raises(SystemExit, match="--slot-sigma-rest -0.1: standard deviations"):
+        discovery_probe.build_model(parse([*base, "--slot-sigma-rest", "-0.1"]), 16)
 
 
 def test_kl_warmup_becomes_the_models_schedule_and_bad_values_are_refused():

@@ -475,6 +475,16 @@ def test_the_model_scores_frames_with_the_mixture_it_is_given():
         ObjectCentricSSM(**TINY, mixture="slot")
 
 
+def test_slot_sigmas_set_the_likelihood_and_are_checked():
+    model = ObjectCentricSSM(**TINY, slot_sigmas=(0.11, 0.11))
+    assert model.log_sigmas.exp().tolist() == pytest.approx([0.11] * 3)
+    assert ObjectCentricSSM(**TINY).log_sigmas.exp().tolist() == pytest.approx([0.09, 0.11, 0.11])
+    with pytest.raises(
+        ValueError, match=r"model.slot_sigmas must be .* both > 0, got \(0.0, 0.11\)"
+    ):
+        ObjectCentricSSM(**TINY, slot_sigmas=(0.0, 0.11))
+
+
 def test_discovery_std_init_sets_sigma_o_and_refuses_the_floor():
     from lightning_modules.components.variance import raw_for_std, softplus_std
 
