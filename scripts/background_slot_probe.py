@@ -10,10 +10,10 @@ to the next on the same frame: a paired experiment.
 
 For each discovery-probe state (``discovery_probe.py --resume`` file), discovery is run ``--draws``
 times on the probe's held-out test frames; per frame and draw it records whether the table's slot
-(the slot holding most table pixels) is slot 1 (index 0 in the code), the share of the gripper's pixels drawn in it, and fg-ARI. Over
-the frames on which the table landed in slot 1 in some draws and elsewhere in others, it reports
-the mean within-frame difference (slot 1 minus elsewhere) of the gripper's share and of fg-ARI,
-with a one-sample t-test over those frames. This measures the sigma's pull at inference under a
+(the slot holding most table pixels) is slot 1 (index 0 in the code), the share of the gripper's
+pixels drawn in it, and fg-ARI. Over the frames on which the table landed in slot 1 in some draws
+and elsewhere in others, it reports the mean within-frame difference (slot 1 minus elsewhere) of
+the gripper's share and of fg-ARI, with a one-sample t-test over those frames. This measures the sigma's pull at inference under a
 model trained with it; a model trained with equal sigmas is another experiment.
 
     .venv/bin/python scripts/background_slot_probe.py checkpoints/ocssm-probe/NAME.pt \\
