@@ -13,8 +13,9 @@ times on the probe's held-out test frames; per frame and draw it records whether
 (the slot holding most table pixels) is slot 1 (index 0 in the code), the share of the gripper's
 pixels drawn in it, and fg-ARI. Over the frames on which the table landed in slot 1 in some draws
 and elsewhere in others, it reports the mean within-frame difference (slot 1 minus elsewhere) of
-the gripper's share and of fg-ARI, with a one-sample t-test over those frames. This measures the sigma's pull at inference under a
-model trained with it; a model trained with equal sigmas is another experiment.
+the gripper's share and of fg-ARI, with a one-sample t-test over those frames. This measures the
+sigma's pull at inference under a model trained with it; a model trained with equal sigmas is
+another experiment.
 
     .venv/bin/python scripts/background_slot_probe.py checkpoints/ocssm-probe/NAME.pt \\
         --draws 8 --out logs/background_slot.json
