@@ -41,7 +41,12 @@ from lightning_modules.metrics.segmentation import (
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import discovery_probe as probe  # noqa: E402
-from inference_gap import saved_arguments, trained_model  # noqa: E402
+from inference_gap import (  # noqa: E402
+    refuse_missing_states,
+    saved_arguments,
+    state_file_parser,
+    trained_model,
+)
 
 
 def draw_outcomes(model, frames, labels, iterations: int, step: int, draws: int, batch: int = 32):
@@ -122,20 +127,14 @@ def table(rows: list[dict]) -> str:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("states", type=Path, nargs="+", help="discovery-probe state files")
-    parser.add_argument("--video", type=Path, default=None, help="default: each state's own")
-    parser.add_argument("--eval-frames", type=int, default=128)
+    parser = state_file_parser(__doc__.split("\n\n")[0])
     parser.add_argument("--draws", type=int, default=8, help="draws of discovery's noise a frame")
-    parser.add_argument("--out", type=Path, default=None, help="also write the rows here (JSON)")
     args = parser.parse_args()
     if args.eval_frames < 1:
         raise SystemExit(f"--eval-frames {args.eval_frames}: at least 1")
     if args.draws < 2:
         raise SystemExit(f"--draws {args.draws}: at least 2, to compare draws of one frame")
-    missing = [str(p) for p in args.states if not p.exists()]
-    if missing:
-        raise SystemExit(f"no such state file: {', '.join(missing)}")
+    refuse_missing_states(args.states)
     rows = [state_row(path, args) for path in args.states]
     print(table(rows), flush=True)
     if args.out is not None:

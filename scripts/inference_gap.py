@@ -186,27 +186,39 @@ def table(rows: list[dict]) -> str:
     return "\n".join(lines)
 
 
-def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+def state_file_parser(description: str) -> argparse.ArgumentParser:
+    """The command line every script that scores saved probe states shares: the state files,
+    ``--video`` (default: each state's own), ``--eval-frames`` and ``--out`` (JSON rows)."""
+    parser = argparse.ArgumentParser(description=description)
     parser.add_argument("states", type=Path, nargs="+", help="discovery-probe state files")
     parser.add_argument("--video", type=Path, default=None, help="default: each state's own")
     parser.add_argument("--eval-frames", type=int, default=128)
+    parser.add_argument("--out", type=Path, default=None, help="also write the rows here (JSON)")
+    return parser
+
+
+def refuse_missing_states(states: list[Path]) -> None:
+    """Stop before any work when a state file does not exist, naming each missing one."""
+    missing = [str(p) for p in states if not p.exists()]
+    if missing:
+        raise SystemExit(f"no such state file: {', '.join(missing)}")
+
+
+def main() -> None:
+    parser = state_file_parser(__doc__.split("\n\n")[0])
     parser.add_argument(
         "--iterations", type=int, nargs="*", default=[], help="other refinement step counts"
     )
     parser.add_argument("--optimise-steps", type=int, default=300)
     parser.add_argument("--optimise-lr", type=float, default=0.05, help="Adam's rate on z")
     parser.add_argument("--every", type=int, default=100, help="score the optimised means every")
-    parser.add_argument("--out", type=Path, default=None, help="also write the rows here (JSON)")
     args = parser.parse_args()
     for name in ("eval_frames", "optimise_steps", "every"):
         if getattr(args, name) < (0 if name == "optimise_steps" else 1):
             raise SystemExit(f"--{name.replace('_', '-')} {getattr(args, name)}: out of range")
     if any(i < 1 for i in args.iterations):
         raise SystemExit(f"--iterations {args.iterations}: each >= 1")
-    missing = [str(p) for p in args.states if not p.exists()]
-    if missing:
-        raise SystemExit(f"no such state file: {', '.join(missing)}")
+    refuse_missing_states(args.states)
     rows = []
     for path in args.states:
         rows += (new := gap_rows(path, args))
