@@ -48,6 +48,7 @@ from intentlab.sweep import (
     child_checkpoint_dir,
     content_hash,
 )
+from intentlab.sweep_status import RunningChild, StatusPrinter
 
 ERROR_TAG = "error"
 LOG_TAIL_LINES = 40
@@ -409,14 +410,16 @@ class SweepRunner:
         running: dict[Any, tuple[Child, float, Path]] = {}
         failed: set[str] = set()
         status = "KILLED"
+        interactive = sys.stderr.isatty()  # a terminal gets a bar, a log file plain lines
         bar = tqdm(
             total=counts.total,
             initial=counts.skipped,
             desc=self.sweep.name,
             unit="run",
             dynamic_ncols=True,
+            disable=not interactive,
         )
-        refresh_every = 1.0 if sys.stderr.isatty() else 30.0  # a log file gets a line every 30 s
+        lines = None if interactive else StatusPrinter(self.sweep.name, sys.stderr)
         last_refresh, last_counts = 0.0, None
         try:
             while todo or running:
@@ -453,7 +456,15 @@ class SweepRunner:
                     bar.update(1)
                 counts.running = len(running)
                 state = (counts.done, counts.running, counts.failed, counts.left)
-                if state != last_counts or time.time() - last_refresh > refresh_every:
+                if lines is not None:
+                    lines.update(
+                        counts.total,
+                        counts.skipped + counts.done,
+                        counts.failed,
+                        counts.left,
+                        [RunningChild(c.name, start, log) for c, start, log in running.values()],
+                    )
+                elif state != last_counts or time.time() - last_refresh > 1.0:
                     bar.set_postfix(
                         done=counts.done,
                         running=counts.running,

@@ -1,0 +1,61 @@
+"""A sweep's plain-line progress for log files: the last validation step read from a child's log."""
+
+import io
+import time
+
+from intentlab.sweep_status import RunningChild, StatusPrinter, last_step, status_line
+
+EPOCH = (
+    "epoch {e}/10000 step {s} (1144s): train/loss=1409.9559 val/fg_ari=0.0011 val/loss=1998.1051\n"
+)
+
+
+def test_last_step_is_the_last_validation_line_of_the_log(tmp_path):
+    log = tmp_path / "ours-seed0.log"
+    assert last_step(log) is None  # not written yet
+    log.write_text("$ intentlab fit ...\nSeed set to 0\n")
+    assert last_step(log) is None  # started, no validation yet
+    log.write_text(
+        "$ intentlab fit ...\n"
+        + EPOCH.format(e=19, s=1000)
+        + "UserWarning: something about step 5000 \n"  # not a validation line
+        + EPOCH.format(e=37, s=2000)
+        + "$ intentlab fit ... --ckpt_path last\n"  # resumed: the step it resumed from
+    )
+    assert last_step(log) == 2000
+
+
+def test_last_step_reads_only_the_tail_of_a_long_log(tmp_path):
+    log = tmp_path / "long.log"
+    log.write_text(EPOCH.format(e=1, s=1000) + "x" * 200_000 + "\n" + EPOCH.format(e=2, s=3000))
+    assert last_step(log) == 3000
+
+
+def test_status_line_counts_and_each_running_child(tmp_path):
+    log = tmp_path / "op3-seed1.log"
+    log.write_text(EPOCH.format(e=55, s=3000))
+    now = time.time()
+    running = [
+        RunningChild("op3-seed1", now - 41 * 60, log),
+        RunningChild("ours-seed1", now - 90, tmp_path / "missing.log"),
+    ]
+    line = status_line("table1", total=9, done=2, failed=1, left=4, running=running, now=now)
+    clock = time.strftime("%H:%M:%S", time.localtime(now))
+    assert line == (
+        f"[{clock}] table1: 2 of 9 done, 1 failed, 4 to run; "
+        "running: op3-seed1 (41 min, step 3000), ours-seed1 (2 min)"
+    )
+    assert status_line("t", 1, 1, 0, 0, [], now=now).endswith("t: 1 of 1 done, 0 failed, 0 to run")
+
+
+def test_printer_writes_on_a_change_or_after_its_interval_only():
+    out = io.StringIO()
+    printer = StatusPrinter("s", out, every_s=3600)
+    assert printer.update(4, 0, 0, 4, [])
+    assert not printer.update(4, 0, 0, 4, [])  # nothing changed, interval not passed
+    assert printer.update(4, 1, 0, 3, [])  # a child finished
+    printer.every_s = 0.0
+    assert printer.update(4, 1, 0, 3, [])  # interval passed
+    lines = out.getvalue().splitlines()
+    assert len(lines) == 3 and "\r" not in out.getvalue()
+    assert lines[1].endswith("s: 1 of 4 done, 0 failed, 3 to run")
