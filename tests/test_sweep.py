@@ -319,10 +319,10 @@ def test_failing_variant_is_failed_with_its_error_and_the_others_finish(workdir)
     assert status["ok"].info.status == "FINISHED"
     assert status["broken"].info.status == "FAILED"
     assert "action_dim" in status["broken"].data.tags["error"]
-    # stderr is not a terminal: plain status lines, not the runner's bar (unit run/s) redrawn
-    assert "run/s" not in proc.stderr
+    # stderr is not a terminal: plain status lines, no bar redrawn with carriage returns (the
+    # runner's, unit run/s, nor MLflow's as the report fetches the logged sweep file)
+    assert "\r" not in proc.stderr and "run/s" not in proc.stderr
     status_lines = [line for line in proc.stderr.splitlines() if "] failing: " in line]
-    assert "\r" not in "".join(status_lines)
     assert status_lines[-1].endswith("failing: 1 of 2 done, 1 failed, 0 to run")
 
 
