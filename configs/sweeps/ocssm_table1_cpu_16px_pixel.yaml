@@ -10,9 +10,10 @@
 # batches of 16 clips, GECO C = -1,625 per frame. 10,000 steps, the goal's 90 minutes of discovery
 # alone on a core: H = 1 to step 8,500, then H = 2 and, from step 9,250, H = 4.
 # The VRNN has no slot mixture; it trains as long, on its own likelihood.
-# Cost here (one thread a child, two children at a time, measured at H = 1): ours 0.98 s a step,
-# about 2.8 h to step 10,000; OP3-style (J = 1) 0.82 s, about 2.3 h; the VRNN about 0.3 h; the 9
-# children about 8 h with --workers 2. Seed-major and resumable (a killed child goes on from its
+# Cost here (one thread a child, two children at a time), measured in this sweep's own runs:
+# ours 1.14-1.22 s a step at H = 1, OP3-style 0.92-1.01 s (1.09 at H = 2), validation about 9 s
+# each 1,000 steps; about 3.4 h and 2.8 h a child to step 10,000, the VRNN about 0.4 h; the 9
+# children about 10 h with --workers 2. Seed-major and resumable (a killed child goes on from its
 # last.ckpt, written at every validation, each 1,000 steps): run it again to continue.
 name: ocssm-table1-cpu-16px-pixel
 base: [configs/ocssm/base.yaml]
