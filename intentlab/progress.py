@@ -6,6 +6,8 @@ import time
 
 import lightning.pytorch as pl
 
+from intentlab.epoch_line import epoch_line
+
 
 class EpochSummary(pl.Callback):
     def __init__(self) -> None:
@@ -26,9 +28,11 @@ class EpochSummary(pl.Callback):
             for k, v in trainer.callback_metrics.items()
             if k.startswith(("val/", "train/loss"))
         }
-        values = " ".join(f"{k}={v:.4f}" for k, v in sorted(shown.items()))
-        print(
-            f"epoch {trainer.current_epoch + 1}/{trainer.max_epochs} step {trainer.global_step} "
-            f"({time.time() - self.started:.0f}s): {values}",
-            flush=True,
+        line = epoch_line(
+            trainer.current_epoch + 1,
+            trainer.max_epochs,
+            trainer.global_step,
+            time.time() - self.started,
+            shown,
         )
+        print(line, flush=True)

@@ -8,18 +8,18 @@ line like ::
     step 3000), op3-seed1 (41 min, step 4000)
 
 when a child starts or ends and every ``every_s`` seconds between. The step is that of the last
-validation the child printed (``intentlab.progress.EpochSummary``'s ``epoch A/B step N`` lines);
+validation the child printed (:mod:`intentlab.epoch_line`);
 a child resumed from its ``last.ckpt`` shows the step it resumed from until its next one.
 """
 
 from __future__ import annotations
 
-import re
 import time
 from dataclasses import dataclass
 from pathlib import Path
 
-EPOCH_LINE = re.compile(r"^epoch \d+/\d+ step (\d+) ", re.MULTILINE)
+from intentlab.epoch_line import EPOCH_LINE
+
 TAIL_BYTES = 64 * 1024  # a validation line is a few hundred bytes; warnings between are fewer
 
 

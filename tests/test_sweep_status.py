@@ -2,7 +2,12 @@
 
 import io
 import time
+from types import SimpleNamespace
 
+import torch
+
+from intentlab.epoch_line import epoch_line
+from intentlab.progress import EpochSummary
 from intentlab.sweep_status import RunningChild, StatusPrinter, last_step, status_line
 
 EPOCH = (
@@ -59,3 +64,25 @@ def test_printer_writes_on_a_change_or_after_its_interval_only():
     lines = out.getvalue().splitlines()
     assert len(lines) == 3 and "\r" not in out.getvalue()
     assert lines[1].endswith("s: 1 of 4 done, 0 failed, 3 to run")
+
+
+def test_the_line_a_child_prints_is_the_line_the_status_reads(tmp_path, capsys):
+    assert epoch_line(
+        19, 10000, 1000, 1144.4, {"val/fg_ari": 0.00114, "train/loss": 1409.95594}
+    ) == ("epoch 19/10000 step 1000 (1144s): train/loss=1409.9559 val/fg_ari=0.0011")
+    trainer = SimpleNamespace(
+        progress_bar_callback=None,
+        sanity_checking=False,
+        global_rank=0,
+        current_epoch=36,
+        max_epochs=10000,
+        global_step=2000,
+        callback_metrics={"val/loss": torch.tensor(1998.1), "train/loss": 1.5, "lr": 0.001},
+    )
+    EpochSummary().on_validation_epoch_end(trainer, None)
+    printed = capsys.readouterr().out
+    assert printed.startswith("epoch 37/10000 step 2000 (") and "lr=" not in printed
+    assert printed.rstrip().endswith("train/loss=1.5000 val/loss=1998.1000")
+    log = tmp_path / "child.log"
+    log.write_text(EPOCH.format(e=19, s=1000) + printed)
+    assert last_step(log) == 2000
