@@ -20,15 +20,12 @@ from __future__ import annotations
 import argparse
 import csv
 import math
-import os
 import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 
 from intentlab.metric_names import current_metric_name
 from intentlab.sweep import PARENT_TAG, SEED_TAG, VARIANT_TAG, WALL_TAG, Sweep
-
-DOWNLOAD_BAR = "MLFLOW_ENABLE_ARTIFACTS_PROGRESS_BAR"
 
 
 @dataclass
@@ -97,16 +94,7 @@ def logged_sweep(client, parent) -> Sweep | None:
             a.path for a in client.list_artifacts(parent.info.run_id) if a.path.endswith(".yaml")
         ]
         if sweep_files:
-            # one small file: MLflow's download bar would only add carriage returns to a log
-            previous = os.environ.get(DOWNLOAD_BAR)
-            os.environ[DOWNLOAD_BAR] = "false"
-            try:
-                local = client.download_artifacts(parent.info.run_id, sweep_files[0])
-            finally:
-                if previous is None:
-                    os.environ.pop(DOWNLOAD_BAR)
-                else:
-                    os.environ[DOWNLOAD_BAR] = previous
+            local = client.download_artifacts(parent.info.run_id, sweep_files[0])
             return Sweep.load(local, check_configs=False)
     except Exception:
         return None

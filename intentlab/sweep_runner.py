@@ -48,7 +48,7 @@ from intentlab.sweep import (
     child_checkpoint_dir,
     content_hash,
 )
-from intentlab.sweep_status import RunningChild, StatusPrinter
+from intentlab.sweep_status import STATUS_EVERY_S, RunningChild, Throttle, status_line
 
 ERROR_TAG = "error"
 LOG_TAIL_LINES = 40
@@ -376,6 +376,30 @@ class SweepRunner:
                 return child
         return None
 
+    def show_status(self, counts: Counts, running: dict, bar) -> None:
+        """Redraw the terminal's bar, or (``bar`` None: stderr is a file) print one status line."""
+        if bar is not None:
+            bar.set_postfix(
+                done=counts.done,
+                running=counts.running,
+                failed=counts.failed,
+                left=counts.left,
+                skipped=counts.skipped,
+                refresh=False,
+            )
+            bar.refresh()
+            return
+        children_now = [RunningChild(c.name, t, log) for c, t, log in running.values()]
+        line = status_line(
+            self.sweep.name,
+            counts.total,
+            counts.skipped + counts.done,
+            counts.failed,
+            counts.left,
+            children_now,
+        )
+        print(line, file=sys.stderr, flush=True)
+
     def run(self) -> Counts:
         """Run the children not yet finished, holding the sweep's lock (a second runner is refused)."""
         from intentlab.sweep_lock import SweepLock, lock_path
@@ -419,8 +443,7 @@ class SweepRunner:
             dynamic_ncols=True,
             disable=not interactive,
         )
-        lines = None if interactive else StatusPrinter(self.sweep.name, sys.stderr)
-        last_refresh, last_counts = 0.0, None
+        throttle = Throttle(1.0 if interactive else STATUS_EVERY_S)
         try:
             while todo or running:
                 while todo and len(running) < self.workers:
@@ -456,25 +479,8 @@ class SweepRunner:
                     bar.update(1)
                 counts.running = len(running)
                 state = (counts.done, counts.running, counts.failed, counts.left)
-                if lines is not None:
-                    lines.update(
-                        counts.total,
-                        counts.skipped + counts.done,
-                        counts.failed,
-                        counts.left,
-                        [RunningChild(c.name, start, log) for c, start, log in running.values()],
-                    )
-                elif state != last_counts or time.time() - last_refresh > 1.0:
-                    bar.set_postfix(
-                        done=counts.done,
-                        running=counts.running,
-                        failed=counts.failed,
-                        left=counts.left,
-                        skipped=counts.skipped,
-                        refresh=False,
-                    )
-                    bar.refresh()
-                    last_refresh, last_counts = time.time(), state
+                if throttle.due(state):
+                    self.show_status(counts, running, bar if interactive else None)
                 if running:
                     time.sleep(self.poll_s)
             status = "FINISHED" if counts.failed == 0 else "FAILED"

@@ -7,7 +7,7 @@ line like ::
     [18:40:12] ocssm-table1: 2 of 9 done, 0 failed, 5 to run; running: ours-seed1 (41 min,
     step 3000), op3-seed1 (41 min, step 4000)
 
-when a child starts or ends and every ``every_s`` seconds between. The step is that of the last
+when a child starts or ends and every ``STATUS_EVERY_S`` seconds between. The step is that of the last
 validation the child printed (:mod:`intentlab.epoch_line`);
 a child resumed from its ``last.ckpt`` shows the step it resumed from until its next one.
 """
@@ -20,6 +20,7 @@ from pathlib import Path
 
 from intentlab.epoch_line import EPOCH_LINE
 
+STATUS_EVERY_S = 600.0  # a log file's line between a child's start and end
 TAIL_BYTES = 64 * 1024  # a validation line is a few hundred bytes; warnings between are fewer
 
 
@@ -71,28 +72,22 @@ def status_line(
     return line
 
 
-class StatusPrinter:
-    """Prints :func:`status_line` when the counts change and at least every ``every_s`` seconds."""
+class Throttle:
+    """Says when to show the sweep's state again: when it changed, or ``every_s`` after last time.
 
-    def __init__(self, sweep: str, stream, every_s: float = 600.0) -> None:
-        self.sweep = sweep
-        self.stream = stream
+    The runner polls its children every few seconds; a terminal's bar is redrawn at most every
+    second, a log file gets a line at most every ``STATUS_EVERY_S`` unless a child started or ended.
+    """
+
+    def __init__(self, every_s: float) -> None:
         self.every_s = every_s
         self.last_time = float("-inf")
-        self.last_counts: tuple[int, ...] | None = None
+        self.last_state: tuple | None = None
 
-    def update(
-        self, total: int, done: int, failed: int, left: int, running: list[RunningChild]
-    ) -> bool:
-        """Print a line if the counts changed or ``every_s`` passed; returns whether it did."""
-        now = time.time()
-        counts = (done, failed, left, len(running))
-        if counts == self.last_counts and now - self.last_time < self.every_s:
+    def due(self, state: tuple, now: float | None = None) -> bool:
+        """Whether to show ``state`` now; a True counts as shown."""
+        now = time.time() if now is None else now
+        if state == self.last_state and now - self.last_time < self.every_s:
             return False
-        print(
-            status_line(self.sweep, total, done, failed, left, running, now),
-            file=self.stream,
-            flush=True,
-        )
-        self.last_time, self.last_counts = now, counts
+        self.last_time, self.last_state = now, state
         return True

@@ -1,14 +1,16 @@
 """A sweep's plain-line progress for log files: the last validation step read from a child's log."""
 
 import io
+import os
 import time
 from types import SimpleNamespace
 
+import pytest
 import torch
 
 from intentlab.epoch_line import epoch_line
 from intentlab.progress import EpochSummary
-from intentlab.sweep_status import RunningChild, StatusPrinter, last_step, status_line
+from intentlab.sweep_status import RunningChild, Throttle, last_step, status_line
 
 EPOCH = (
     "epoch {e}/10000 step {s} (1144s): train/loss=1409.9559 val/fg_ari=0.0011 val/loss=1998.1051\n"
@@ -53,17 +55,13 @@ def test_status_line_counts_and_each_running_child(tmp_path):
     assert status_line("t", 1, 1, 0, 0, [], now=now).endswith("t: 1 of 1 done, 0 failed, 0 to run")
 
 
-def test_printer_writes_on_a_change_or_after_its_interval_only():
-    out = io.StringIO()
-    printer = StatusPrinter("s", out, every_s=3600)
-    assert printer.update(4, 0, 0, 4, [])
-    assert not printer.update(4, 0, 0, 4, [])  # nothing changed, interval not passed
-    assert printer.update(4, 1, 0, 3, [])  # a child finished
-    printer.every_s = 0.0
-    assert printer.update(4, 1, 0, 3, [])  # interval passed
-    lines = out.getvalue().splitlines()
-    assert len(lines) == 3 and "\r" not in out.getvalue()
-    assert lines[1].endswith("s: 1 of 4 done, 0 failed, 3 to run")
+def test_throttle_is_due_on_a_change_or_after_its_interval_only():
+    throttle = Throttle(every_s=600)
+    assert throttle.due((0, 2, 0, 4), now=1000.0)  # first time
+    assert not throttle.due((0, 2, 0, 4), now=1599.0)  # nothing changed, interval not passed
+    assert throttle.due((1, 1, 0, 4), now=1599.5)  # a child finished
+    assert not throttle.due((1, 1, 0, 4), now=2199.0)  # 599.5 s after the last shown
+    assert throttle.due((1, 1, 0, 4), now=2199.5)  # 600 s after it
 
 
 def test_the_line_a_child_prints_is_the_line_the_status_reads(tmp_path, capsys):
@@ -86,3 +84,17 @@ def test_the_line_a_child_prints_is_the_line_the_status_reads(tmp_path, capsys):
     log = tmp_path / "child.log"
     log.write_text(EPOCH.format(e=19, s=1000) + printed)
     assert last_step(log) == 2000
+
+
+def test_a_command_writing_to_a_file_turns_mlflows_download_bar_off(monkeypatch, capsys):
+    from intentlab.commands import DOWNLOAD_BAR, main
+
+    monkeypatch.delenv(DOWNLOAD_BAR, raising=False)
+    monkeypatch.setattr("sys.stderr", io.StringIO())  # not a terminal
+    with pytest.raises(SystemExit):
+        main(["report", "--help"])
+    assert os.environ[DOWNLOAD_BAR] == "false"
+    monkeypatch.setenv(DOWNLOAD_BAR, "true")  # the user's own choice is kept
+    with pytest.raises(SystemExit):
+        main(["report", "--help"])
+    assert os.environ[DOWNLOAD_BAR] == "true"
