@@ -115,6 +115,19 @@ class ConditionalVRNN(VideoWorldModel):
         }
 
     @torch.no_grad()
+    def filtered_frames(self, images: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
+        """Every frame [B, T, 3, H, W] decoded from its posterior, each frame seen (as in
+        training): what the decoder draws when the model knows the answer."""
+        state = self.initial_state(images.shape[0], images.device, images.dtype)
+        drawn = []
+        for t in range(images.shape[1]):
+            phi_x = self.encoder(images[:, t])
+            mean, _, _, phi_z = self.step(phi_x, self.previous_action(actions, t), state)
+            state = self.lstm(torch.cat([phi_x, phi_z], dim=-1), state)
+            drawn.append(mean)
+        return torch.stack(drawn, 1).clamp(0.0, 1.0)
+
+    @torch.no_grad()
     def sample_rollouts(
         self, images: torch.Tensor, actions: torch.Tensor, horizon: int, samples: int
     ) -> torch.Tensor:

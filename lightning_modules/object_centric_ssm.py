@@ -250,16 +250,18 @@ class ObjectCentricSSM(VideoWorldModel):
         return prior, torch.cat([self.initial_mean.expand(batch, k, d), raw], dim=-1)
 
     def infer_context(
-        self, images: torch.Tensor, actions: torch.Tensor, step: int
+        self, images: torch.Tensor, actions: torch.Tensor, step: int, frames: int | None = None
     ) -> tuple[list[dict], torch.Tensor]:
-        """Discovery over the T context frames; returns the per-frame results and the interaction
-        network's state after the last one."""
+        """Discovery over the T context frames (the first ``frames`` frames of the clip when given:
+        filtering, each frame seen); returns the per-frame results and the interaction network's
+        state after the last one."""
         b = images.shape[0]
         k, d = self.hparams.slots, self.hparams.latent_dim
         static_raw = self.discovery_raw_variance.expand(b, k, d)
         state = self.dynamics.initial_state(b, k, images.device, images.dtype)
+        count = self.hparams.context if frames is None else frames
         frames = []
-        for t in range(self.hparams.context):
+        for t in range(count):
             if t == 0:
                 prior, guess = self.first_frame_prior(b)
                 steps = self.hparams.refinement_steps[0]
@@ -358,6 +360,16 @@ class ObjectCentricSSM(VideoWorldModel):
                 self.roll_out(z, state, actions, self.hparams.context, horizon, n)["images"]
             )
         return torch.cat(chunks, dim=1).clamp(0.0, 1.0)
+
+    @torch.no_grad()
+    def filtered_frames(self, images: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
+        """Every frame [B, T, 3, H, W] as the model draws it having seen it and the frames before:
+        discovery at t = 0, then the dynamics' prior refined on the frame itself (eq. 2), each
+        posterior decoded and composed. No rollout is expected to draw a future frame better."""
+        with torch.enable_grad():
+            frames, _ = self.infer_context(images, actions, self.global_step, images.shape[1])
+        drawn = [self.compose(f["rgb"].detach(), f["mask_logprobs"].detach()) for f in frames]
+        return torch.stack(drawn, 1).clamp(0.0, 1.0)
 
     @torch.no_grad()
     def context_masks(self, images: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:

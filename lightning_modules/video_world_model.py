@@ -8,13 +8,17 @@ A subclass implements
   (the reconstruction NLL per frame that drives GECO) and any scalars to log;
 * ``sample_rollouts(images, actions, horizon, samples) -> [B, samples, horizon, 3, H, W]``: infer
   from the ``context`` frames, then roll out ``samples`` futures under the model's prior;
+* ``filtered_frames(images, actions) -> [B, T, 3, H, W]``: every frame drawn from the posterior
+  that has seen it, the test's ceiling for the rollouts;
 * optionally ``decompose(images, actions)`` for the slot figures.
 
 Shared here: Adam (3e-4, betas 0.9 / 0.999, no weight decay; clip the gradient norm at 5 with the
 trainer's ``gradient_clip_val``), GECO (appendix B.1) with its target schedule, the rollout-length
 curriculum read from the data module (appendix B.2), the Table 1 metrics on the test set
 (``test/ssim_best``, ``test/psnr_best``, ``test/diversity_ssim``, ``test/fvd``, and the floor
-``test/copy_last_ssim`` / ``test/copy_last_psnr`` of holding the last context frame still), object
+``test/copy_last_ssim`` / ``test/copy_last_psnr`` of holding the last context frame still, and the
+ceiling ``test/filtered_ssim`` / ``test/filtered_psnr`` of the future frames as the model draws them
+having seen them: its decoder's and inference's best, which no rollout is expected to beat), object
 discovery for slot models (``val/fg_ari``, ``test/fg_ari`` against the generated data's ground-truth
 masks, and ``val/mask_entropy``, ``test/mask_entropy``) and the figures.
 """
@@ -245,6 +249,7 @@ class VideoWorldModel(pl.LightningModule):
 
         self._test_metrics = BestOfKVideoMetrics().to(self.device)
         self._copy_last = BestOfKVideoMetrics().to(self.device)
+        self._filtered = BestOfKVideoMetrics().to(self.device)
         self._fvd = fvd_metric_or_none(self.hparams.i3d_path)
         if self._fvd is not None:
             self._fvd = self._fvd.to(self.device)
@@ -266,6 +271,8 @@ class VideoWorldModel(pl.LightningModule):
         # the floor every model should clear: the last context frame held still over the future
         still = images[:, context - 1 : context, None].expand(-1, 1, horizon, -1, -1, -1)
         self._copy_last.update(still, target)
+        # the ceiling: each future frame drawn by the model after seeing it (filtering)
+        self._filtered.update(self.filtered_frames(images, actions)[:, None, context:], target)
         if self._fvd is not None:
             # realism of one sampled future per clip, context frames included (as the FVD protocol)
             self._fvd.update(images, torch.cat([images[:, :context], rollouts[:, 0]], dim=1))
@@ -276,11 +283,13 @@ class VideoWorldModel(pl.LightningModule):
     def on_test_epoch_end(self) -> None:
         results = self._test_metrics.compute()
         self.log_dict({f"test/{k}": float(v) for k, v in results.items() if k != "num_sequences"})
-        still = self._copy_last.compute()
+        still, filtered = self._copy_last.compute(), self._filtered.compute()
         self.log_dict(
             {
                 "test/copy_last_ssim": float(still["ssim_best"]),
                 "test/copy_last_psnr": float(still["psnr_best"]),
+                "test/filtered_ssim": float(filtered["ssim_best"]),
+                "test/filtered_psnr": float(filtered["psnr_best"]),
             }
         )
         if self._fvd is not None:
@@ -333,4 +342,8 @@ class VideoWorldModel(pl.LightningModule):
     def sample_rollouts(
         self, images: torch.Tensor, actions: torch.Tensor, horizon: int, samples: int
     ) -> torch.Tensor:
+        raise NotImplementedError
+
+    def filtered_frames(self, images: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
+        """Every frame [B, T, 3, H, W] as the model draws it after seeing it (and those before)."""
         raise NotImplementedError

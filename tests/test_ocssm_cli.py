@@ -86,11 +86,14 @@ def test_fit_logs_table1_metrics_and_figures(workdir, variant, extra):
         "train/geco_weight",
         "test/copy_last_ssim",
         "test/copy_last_psnr",
+        "test/filtered_ssim",
+        "test/filtered_psnr",
     ):
         assert key in m, key
     assert "test/fvd" not in m  # never a number without I3D weights
     assert 0.0 <= m["test/diversity_ssim"] <= 1.0 and m["test/ssim_best"] >= m["test/ssim_worst"]
     assert 0.0 < m["test/copy_last_ssim"] <= 1.0 and 5.0 < m["test/copy_last_psnr"] < 100.0
+    assert 0.0 < m["test/filtered_ssim"] <= 1.0 and 5.0 < m["test/filtered_psnr"] < 100.0
     horizons = [p.value for p in client.get_metric_history(run.info.run_id, "train/horizon")]
     assert horizons and horizons[0] == 1.0  # the curriculum starts with one rollout frame
     figures = {a.path for a in client.list_artifacts(run.info.run_id, "figures")}

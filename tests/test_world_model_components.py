@@ -337,6 +337,17 @@ def test_ssm_variants_losses_rollouts_and_decomposition():
         and slots.shape == (5, 3, 3, 16, 16)
     )
     assert torch.allclose(masks.sum(dim=1), torch.ones(5, 1, 16, 16), atol=1e-5)
+    # filtering: every frame seen; the context frames are discovery's own, drawn the same way
+    torch.manual_seed(3)
+    filtered = model.filtered_frames(images, actions)
+    torch.manual_seed(3)
+    with torch.enable_grad():
+        context, _ = model.infer_context(images, actions, step=0)
+    assert filtered.shape == (2, 5, 3, 16, 16) and 0.0 <= filtered.min() <= filtered.max() <= 1.0
+    drawn = model.compose(context[1]["rgb"], context[1]["mask_logprobs"]).detach().clamp(0, 1)
+    assert len(context) == model.hparams.context and torch.allclose(
+        filtered[:, 1], drawn, atol=1e-6
+    )
 
 
 def test_ssm_decoding_and_rollouts_are_slot_equivariant(monkeypatch):
@@ -384,6 +395,15 @@ def test_vrnn_loss_and_rollouts():
     rollouts = model.sample_rollouts(images, actions, horizon=3, samples=4)
     assert rollouts.shape == (2, 4, 3, 3, 16, 16)
     assert not torch.allclose(rollouts[:, 0], rollouts[:, 1])
+    torch.manual_seed(5)
+    filtered = model.filtered_frames(images, actions)
+    torch.manual_seed(5)
+    with torch.no_grad():  # frame 0 by hand: the posterior given the frame, decoded
+        first, _, _, _ = model.step(
+            model.encoder(images[:, 0]), torch.zeros(2, 4), model.initial_state(2, None, None)
+        )
+    assert filtered.shape == (2, 5, 3, 16, 16)
+    assert torch.allclose(filtered[:, 0], first.clamp(0, 1), atol=1e-6)
 
 
 def test_missing_i3d_weights_fail_at_construction(tmp_path):
