@@ -56,3 +56,5 @@ metrics:
   - test/segments_found
   - test/copy_last_ssim
   - test/copy_last_psnr
+  - test/filtered_ssim   # the future frames drawn after seeing them: the models' own ceiling
+  - test/filtered_psnr
