@@ -32,6 +32,7 @@ from intentlab.tracking import (
     mlflow_logger,
 )
 from intentlab.tracking_store import active_tracking_uri
+from intentlab.training_clock import TrainingClock
 from lightning_modules.checkpoint_file import checkpoint_classes, read_checkpoint
 
 LOGGER_CLASS = f"{IntentlabMLFlowLogger.__module__}.{IntentlabMLFlowLogger.__name__}"
@@ -189,6 +190,7 @@ class IntentlabCLI(LightningCLI):
         trainer.callbacks += [
             RunRecorder(),
             EpochSummary(),
+            TrainingClock(),
         ]
         return trainer
 

@@ -1,18 +1,18 @@
 """``intentlab report SWEEP``: the paper-style table of a sweep, read back from MLflow.
 
-Rows are variants, columns the sweep file's metrics as ``mean ± std`` over seeds (sample std;
-a variant with one seed shows its value alone, since one run has no spread) and, from three seeds
-on, the 95 % bootstrap interval of the mean in brackets, plus the number of seeds and the mean
-wall time of a child. With a reference variant (the sweep file's ``reference``, or
-``--reference``) a second table gives every other variant's difference to it and the p-value of
-Welch's t-test (:mod:`intentlab.significance`), so the report says whether its ordering is
-resolved; a sweep whose variants start from an upstream child's checkpoint (``checkpoints``,
-``restarts``) adds the same comparison per upstream seed (trunk) with a paired t-test over the
-trunks, since the children of one trunk are paired and its restarts not independent, and a
-test with the trunks held fixed (the restarts' spread inside a trunk as the error). The
-tables are printed, written as Markdown and CSV with a bar plot (every run a dot on its
-variant's bar, coloured by its upstream seed) to ``reports/<sweep>/`` and logged to the parent
-run.
+Rows are variants, columns the sweep file's metrics as ``mean ± std`` over seeds (sample std; a
+variant with one seed shows its value alone, since one run has no spread) and, from three seeds on,
+the 95 % bootstrap interval of the mean in brackets, plus the number of seeds and the mean wall
+time of a child (its training time over every attempt, resumes included, where the run logged
+``train_time_s``; else the runner's wall time of its last attempt). With a reference variant (the
+sweep file's ``reference``, or ``--reference``) a second table gives every other variant's
+difference to it and the p-value of Welch's t-test (:mod:`intentlab.significance`), so the report
+says whether its ordering is resolved; a sweep whose variants start from an upstream child's
+checkpoint (``checkpoints``, ``restarts``) adds the same comparison per upstream seed (trunk) with
+a paired t-test over the trunks, since the children of one trunk are paired and its restarts not
+independent, and a test with the trunks held fixed (the restarts' spread inside a trunk as the
+error). The tables are printed, written as Markdown and CSV with a bar plot (every run a dot on its
+variant's bar, coloured by its upstream seed) to ``reports/<sweep>/`` and logged to the parent run.
 """
 
 from __future__ import annotations
@@ -25,7 +25,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from intentlab.metric_names import current_metric_name
-from intentlab.sweep import PARENT_TAG, SEED_TAG, VARIANT_TAG, WALL_TAG, Sweep
+from intentlab.sweep import PARENT_TAG, SEED_TAG, TRAIN_TIME_TAG, VARIANT_TAG, WALL_TAG, Sweep
 
 
 @dataclass
@@ -135,7 +135,9 @@ def collect(sweep_name: str, metrics: list[str] | None = None):
         variant = child.data.tags.get(VARIANT_TAG, child.info.run_name)
         row = rows.setdefault(variant, Row(variant, {}, [], []))
         row.seeds.append(child.data.tags.get(SEED_TAG, "?"))
-        if WALL_TAG in child.data.tags:
+        if TRAIN_TIME_TAG in child.data.tags:  # training over every attempt, resumes included
+            row.wall_s.append(float(child.data.tags[TRAIN_TIME_TAG]))
+        elif WALL_TAG in child.data.tags:  # the runner's last attempt, test included
             row.wall_s.append(float(child.data.tags[WALL_TAG]))
         elif child.info.end_time and child.info.start_time:
             row.wall_s.append((child.info.end_time - child.info.start_time) / 1000)

@@ -7,6 +7,8 @@ import yaml
 from conftest import TINY_GOAL, goal_configs, run_cli, run_here
 from mlflow import MlflowClient
 
+from lightning_modules.checkpoint_file import read_checkpoint
+
 pytestmark = pytest.mark.slow  # end-to-end runs through the real CLI
 
 
@@ -113,8 +115,13 @@ def test_killed_fit_resumes_the_same_mlflow_run_with_one_value_per_step(workdir)
         [*args, "--ckpt_path", "last", "--data.init_args.seed", "7"], workdir, check=False
     )
     assert other.returncode != 0 and "was trained on data" in other.stderr, other.stderr[-2000:]
+    # the training time so far is in the checkpoint and on the run
+    last = next(workdir.glob("checkpoints/**/last.ckpt"))
+    before = read_checkpoint(last)["callbacks"]["TrainingClock"]["seconds"]
+    assert 0 < before == pytest.approx(float(run.data.tags["train_time_s"]), abs=0.1)
     run_here([*args, "--ckpt_path", "last"], workdir)
     c, resumed = only_run(workdir)  # still exactly one run
+    assert float(resumed.data.tags["train_time_s"]) > before  # the attempts' times add up
     assert resumed.info.run_id == run.info.run_id and resumed.info.status == "FINISHED"
     # no gap: epoch 0 was logged before the kill, epochs 1 and 2 after the resume
     for key in ("train/loss_epoch", "val/min_dist"):
