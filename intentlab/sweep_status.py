@@ -7,9 +7,9 @@ line like ::
     [18:40:12] ocssm-table1: 2 of 9 done, 0 failed, 5 to run; running: ours-seed1 (41 min,
     step 3000), op3-seed1 (41 min, step 4000)
 
-when a child starts or ends and every ``STATUS_EVERY_S`` seconds between. The step is that of the last
-validation the child printed (:mod:`intentlab.epoch_line`);
-a child resumed from its ``last.ckpt`` shows the step it resumed from until its next one.
+when a child starts or ends and every ``STATUS_EVERY_S`` seconds between. The step is that of
+the last validation the child printed (:mod:`intentlab.epoch_line`); a child resumed from its
+``last.ckpt`` shows the step it resumed from until its next one.
 """
 
 from __future__ import annotations

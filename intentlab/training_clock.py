@@ -47,6 +47,7 @@ class TrainingClock(pl.Callback):
         self.record(trainer)
 
     def on_fit_end(self, trainer: pl.Trainer, pl_module: pl.LightningModule) -> None:
+        self.before, self.started = self.elapsed(), None  # stopped: the test after is not training
         self.record(trainer)
 
     def record(self, trainer: pl.Trainer) -> None:

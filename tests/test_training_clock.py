@@ -1,6 +1,7 @@
 """The training time over a fit's attempts: kept in checkpoints, added back on a resume."""
 
 import math
+from types import SimpleNamespace
 
 import pytest
 
@@ -22,6 +23,9 @@ def test_a_resumed_clock_adds_the_earlier_attempts_seconds(monkeypatch):
     resumed.on_fit_start(None, None)
     now[0] += 40.0
     assert resumed.elapsed() == 290.0  # 250 + 40, not the hour between
+    resumed.on_fit_end(SimpleNamespace(loggers=[], global_rank=0), None)  # no logger to tag
+    now[0] += 500.0  # the final test
+    assert resumed.elapsed() == 290.0 and resumed.state_dict() == {"seconds": 290.0}
 
 
 @pytest.mark.parametrize("bad", [None, -1.0, math.nan, "12", math.inf])
