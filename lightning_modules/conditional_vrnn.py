@@ -93,19 +93,30 @@ class ConditionalVRNN(VideoWorldModel):
         zeros = torch.zeros(batch, self.hparams.hidden, device=device, dtype=dtype)
         return zeros, zeros.clone()
 
-    def loss(self, images: torch.Tensor, actions: torch.Tensor, horizon: int, step: int) -> dict:
-        frames = self.hparams.context + horizon
+    def filter(self, images: torch.Tensor, actions: torch.Tensor, frames: int):
+        """The first ``frames`` frames, each seen: per frame the mean image decoded from a
+        posterior sample, the posterior and the prior; and the LSTM state after the last frame."""
         state = self.initial_state(images.shape[0], images.device, images.dtype)
-        total, nlls, kls = images.new_zeros(()), [], []
+        means, posteriors, priors = [], [], []
         for t in range(frames):
             phi_x = self.encoder(images[:, t])
             mean, posterior, prior, phi_z = self.step(
                 phi_x, self.previous_action(actions, t), state
             )
-            nll = gaussian_nll(images[:, t], mean, self.hparams.sigma)
-            kl = kl_divergence(posterior, prior).sum(dim=-1)
-            total = total + kl.mean() + self.geco.reconstruction_term(nll.mean(), step)
             state = self.lstm(torch.cat([phi_x, phi_z], dim=-1), state)
+            means.append(mean)
+            posteriors.append(posterior)
+            priors.append(prior)
+        return means, posteriors, priors, state
+
+    def loss(self, images: torch.Tensor, actions: torch.Tensor, horizon: int, step: int) -> dict:
+        frames = self.hparams.context + horizon
+        means, posteriors, priors, _ = self.filter(images, actions, frames)
+        total, nlls, kls = images.new_zeros(()), [], []
+        for t in range(frames):
+            nll = gaussian_nll(images[:, t], means[t], self.hparams.sigma)
+            kl = kl_divergence(posteriors[t], priors[t]).sum(dim=-1)
+            total = total + kl.mean() + self.geco.reconstruction_term(nll.mean(), step)
             nlls.append(nll.mean())
             kls.append(kl.mean())
         return {
@@ -118,14 +129,8 @@ class ConditionalVRNN(VideoWorldModel):
     def filtered_frames(self, images: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
         """Every frame [B, T, 3, H, W] decoded from its posterior, each frame seen (as in
         training): what the decoder draws when the model knows the answer."""
-        state = self.initial_state(images.shape[0], images.device, images.dtype)
-        drawn = []
-        for t in range(images.shape[1]):
-            phi_x = self.encoder(images[:, t])
-            mean, _, _, phi_z = self.step(phi_x, self.previous_action(actions, t), state)
-            state = self.lstm(torch.cat([phi_x, phi_z], dim=-1), state)
-            drawn.append(mean)
-        return torch.stack(drawn, 1).clamp(0.0, 1.0)
+        means, _, _, _ = self.filter(images, actions, images.shape[1])
+        return torch.stack(means, 1).clamp(0.0, 1.0)
 
     @torch.no_grad()
     def sample_rollouts(
@@ -133,11 +138,7 @@ class ConditionalVRNN(VideoWorldModel):
     ) -> torch.Tensor:
         b = images.shape[0]
         context = self.hparams.context
-        state = self.initial_state(b, images.device, images.dtype)
-        for t in range(context):
-            phi_x = self.encoder(images[:, t])
-            _, _, _, phi_z = self.step(phi_x, self.previous_action(actions, t), state)
-            state = self.lstm(torch.cat([phi_x, phi_z], dim=-1), state)
+        _, _, _, state = self.filter(images, actions, context)
         state = tuple(s.repeat_interleave(samples, dim=0) for s in state)
         acts = actions.repeat_interleave(samples, dim=0)
         future = []

@@ -250,16 +250,16 @@ class ObjectCentricSSM(VideoWorldModel):
         return prior, torch.cat([self.initial_mean.expand(batch, k, d), raw], dim=-1)
 
     def infer_context(
-        self, images: torch.Tensor, actions: torch.Tensor, step: int, frames: int | None = None
+        self, images: torch.Tensor, actions: torch.Tensor, step: int, count: int | None = None
     ) -> tuple[list[dict], torch.Tensor]:
-        """Discovery over the T context frames (the first ``frames`` frames of the clip when given:
+        """Discovery over the T context frames (the first ``count`` frames of the clip when given:
         filtering, each frame seen); returns the per-frame results and the interaction network's
         state after the last one."""
         b = images.shape[0]
         k, d = self.hparams.slots, self.hparams.latent_dim
         static_raw = self.discovery_raw_variance.expand(b, k, d)
         state = self.dynamics.initial_state(b, k, images.device, images.dtype)
-        count = self.hparams.context if frames is None else frames
+        count = self.hparams.context if count is None else count
         frames = []
         for t in range(count):
             if t == 0:
