@@ -31,7 +31,7 @@ from intentlab.tracking import (
     RunRecorder,
     mlflow_logger,
 )
-from intentlab.tracking_store import active_tracking_uri
+from intentlab.tracking_store import TESTED_FROM_TAG, active_tracking_uri
 from intentlab.training_clock import TrainingClock
 from lightning_modules.checkpoint_file import checkpoint_classes, read_checkpoint
 
@@ -239,10 +239,10 @@ class IntentlabCLI(LightningCLI):
         if getattr(self, "_evaluation_overrides", None):
             # another evaluation than the run's own: its metrics go to a run of their own, so the
             # trained run (and the sweep tables read from it) keep the numbers they were made with
-            logger_args.tags = {**(_get(logger_args, "tags") or {}), "tested_from_run_id": run_id}
+            logger_args.tags = {**(_get(logger_args, "tags") or {}), TESTED_FROM_TAG: run_id}
             print(
                 f"note: {', '.join(self._evaluation_overrides)} differ from the checkpoint's: "
-                f"testing into a new MLflow run tagged tested_from_run_id={run_id}",
+                f"testing into a new MLflow run tagged {TESTED_FROM_TAG}={run_id}",
                 file=sys.stderr,
             )
             return

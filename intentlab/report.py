@@ -13,6 +13,8 @@ a paired t-test over the trunks, since the children of one trunk are paired and 
 independent, and a test with the trunks held fixed (the restarts' spread inside a trunk as the
 error). The tables are printed, written as Markdown and CSV with a bar plot (every run a dot on its
 variant's bar, coloured by its upstream seed) to ``reports/<sweep>/`` and logged to the parent run.
+With ``--retests`` a metric added after a child ran comes from a later ``intentlab test`` of its
+checkpoint (a run tagged ``tested_from_run_id``), the cell marked and the run named.
 """
 
 from __future__ import annotations
@@ -26,6 +28,18 @@ from pathlib import Path
 
 from intentlab.metric_names import current_metric_name
 from intentlab.sweep import PARENT_TAG, SEED_TAG, TRAIN_TIME_TAG, VARIANT_TAG, WALL_TAG, Sweep
+from intentlab.tracking_store import TESTED_FROM_TAG
+
+RETEST_MARK = "†"
+
+
+@dataclass
+class Retest:
+    """Metrics a child's own test did not log, filled from a later test of its checkpoint."""
+
+    run_id: str
+    metrics: list[str]
+    differences: list[str]  # "key child -> retest" for the model and data settings that differ
 
 
 @dataclass
@@ -35,6 +49,7 @@ class Row:
     seeds: list[str]
     wall_s: list[float]
     by_seed: dict[str, dict[str, float]] = field(default_factory=dict)  # seed label -> metrics
+    retests: dict[str, Retest] = field(default_factory=dict)  # seed label -> what it filled
 
 
 def mean_std(values: list[float]) -> tuple[float, float]:
@@ -87,6 +102,53 @@ def newest_per_variant_and_seed(children: list) -> list:
     return sorted(chosen.values(), key=lambda c: order[id(c)])
 
 
+def newest_retest(client, run_id: str, experiment_ids: list[str]):
+    """The newest FINISHED run tagged ``tested_from_run_id=run_id`` in any of the experiments: an
+    ``intentlab test --ckpt_path`` of the run's checkpoint with other evaluation options, which
+    logs into a run of its own (cli.py); None if there is none."""
+    runs = client.search_runs(
+        experiment_ids,
+        f"tags.{TESTED_FROM_TAG} = '{run_id}'",
+        order_by=["attributes.end_time DESC"],
+        max_results=100,
+    )
+    finished = [r for r in runs if r.info.status == "FINISHED"]
+    return finished[0] if finished else None
+
+
+def evaluation_differences(child, retest) -> list[str]:
+    """The model, data and seed settings (logged parameters) in which ``retest`` differs from the
+    run whose checkpoint it tested, as ``key child -> retest``: what could make a filled-in number
+    other than what the child's own test would have logged."""
+    a, b = child.data.params, retest.data.params
+    keys = sorted(
+        k for k in set(a) | set(b) if k.startswith(("model.", "data.")) or k == "seed_everything"
+    )
+    return [f"{k} {a.get(k)} -> {b.get(k)}" for k in keys if a.get(k) != b.get(k)]
+
+
+def retest_notes(metrics: list[str], rows: list[Row]) -> str:
+    """The Markdown paragraph naming, per marked cell's run, the retest run, the metrics it filled
+    and the settings it changed; an empty string when no shown metric was filled."""
+    lines = []
+    for row in rows:
+        for seed, retest in row.retests.items():
+            shown = [m for m in retest.metrics if m in metrics]
+            if shown:
+                changed = "; ".join(retest.differences) or "none"
+                lines.append(
+                    f"- {row.variant} seed {seed}: {', '.join(shown)} from run {retest.run_id} "
+                    f"(model and data settings changed: {changed})"
+                )
+    if not lines:
+        return ""
+    return (
+        f"\n\n{RETEST_MARK}: the cell includes values that a later `intentlab test` of a child's "
+        "checkpoint logged (`--retests`), for metrics the child's own test did not log:\n\n"
+        + "\n".join(lines)
+    )
+
+
 def logged_sweep(client, parent) -> Sweep | None:
     """The sweep file logged to the parent run, or None (none logged, or unreadable)."""
     try:
@@ -101,8 +163,11 @@ def logged_sweep(client, parent) -> Sweep | None:
     return None
 
 
-def collect(sweep_name: str, metrics: list[str] | None = None):
-    """The latest parent run of the sweep, its metric list and one Row per variant (FINISHED children)."""
+def collect(sweep_name: str, metrics: list[str] | None = None, retests: bool = False):
+    """The latest parent run of the sweep, its metric list and one Row per variant (FINISHED
+    children). With ``retests``, a metric a child did not log is taken from the newest finished
+    run that tested the child's checkpoint later (:func:`newest_retest`), if that run logged it;
+    the child's own numbers are never replaced."""
     from mlflow import MlflowClient
 
     from intentlab.tracking_store import active_tracking_uri, ensure_store
@@ -130,6 +195,9 @@ def collect(sweep_name: str, metrics: list[str] | None = None):
         order_by=["start_time ASC"],
         max_results=10000,
     )
+    everywhere = (
+        [e.experiment_id for e in client.search_experiments(max_results=50000)] if retests else []
+    )
     rows: dict[str, Row] = {}
     for child in newest_per_variant_and_seed(children):
         variant = child.data.tags.get(VARIANT_TAG, child.info.run_name)
@@ -142,6 +210,20 @@ def collect(sweep_name: str, metrics: list[str] | None = None):
         elif child.info.end_time and child.info.start_time:
             row.wall_s.append((child.info.end_time - child.info.start_time) / 1000)
         logged = {current_metric_name(k): v for k, v in child.data.metrics.items()}
+        retest = newest_retest(client, child.info.run_id, everywhere) if retests else None
+        if retest is not None:
+            added = {
+                name: value
+                for name, value in (
+                    (current_metric_name(k), v) for k, v in retest.data.metrics.items()
+                )
+                if name not in logged
+            }
+            if added:
+                logged.update(added)
+                row.retests[row.seeds[-1]] = Retest(
+                    retest.info.run_id, sorted(added), evaluation_differences(child, retest)
+                )
         row.by_seed[row.seeds[-1]] = logged
         for key, value in sorted(logged.items()):  # all of them: the report names what it lacks
             row.values.setdefault(key, []).append(value)
@@ -172,7 +254,11 @@ def table(metrics: list[str], rows: list[Row]) -> tuple[str, list[list[str]]]:
     body = []
     for row in rows:
         cells = [row.variant]
-        cells += [metric_cell(row.values.get(m, [])) for m in metrics]
+        cells += [
+            metric_cell(row.values.get(m, []))
+            + (f" {RETEST_MARK}" if any(m in r.metrics for r in row.retests.values()) else "")
+            for m in metrics
+        ]
         wall = mean_std(row.wall_s)[0]
         cells += [
             f"{len(row.seeds)} ({','.join(row.seeds)})",
@@ -292,6 +378,14 @@ def main(argv: list[str] | None = None) -> None:
         default=None,
         help="variant to test the others against (default: the sweep file's reference)",
     )
+    parser.add_argument(
+        "--retests",
+        action="store_true",
+        help="fill a metric a child's own test did not log (one added since it ran) from the "
+        "newest finished run tagged tested_from_run_id with the child's run id (a later "
+        "`intentlab test --ckpt_path` of its checkpoint); such cells are marked and the runs and "
+        "their changed settings listed",
+    )
     args = parser.parse_args(argv)
     metrics, reference = args.metrics, args.reference
     name, sweep = args.sweep, None
@@ -302,7 +396,7 @@ def main(argv: list[str] | None = None) -> None:
             metrics or sweep.metrics,
             reference or sweep.reference,
         )
-    client, parent, metrics, rows = collect(name, metrics)
+    client, parent, metrics, rows = collect(name, metrics, retests=args.retests)
     warn_unlogged(metrics, rows)
     if sweep is None:
         sweep = logged_sweep(client, parent)
@@ -312,6 +406,7 @@ def main(argv: list[str] | None = None) -> None:
         (spec or {}).get("checkpoints") for spec in sweep.variants.values()
     )
     md, cells = table(metrics, rows)
+    md += retest_notes(metrics, rows)
     if reference is not None and rows:
         versus_md, versus = comparison(metrics, rows, reference)
         md += f"\n\nDifference to {reference} (mean over seeds) and Welch's t-test p-value:\n\n{versus_md}"

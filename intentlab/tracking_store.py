@@ -13,6 +13,8 @@ from pathlib import Path
 from typing import Any
 
 DEFAULT_TRACKING_URI = "sqlite:///mlruns/mlflow.db"
+# the tag of a run that tested another run's checkpoint with other evaluation options (cli.py)
+TESTED_FROM_TAG = "tested_from_run_id"
 
 
 def active_tracking_uri() -> str:
