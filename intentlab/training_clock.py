@@ -4,12 +4,16 @@ A sweep child killed with its runner and resumed later is three processes; the r
 ``wall_time_s`` tag is the last one's. :class:`TrainingClock` keeps the seconds spent in ``fit``
 in every checkpoint it writes (Lightning's callback state) and adds them back on a resume, and
 sets the MLflow tag ``train_time_s`` to the running total at each checkpoint and at the fit's end.
-``intentlab report`` shows it in the "wall time / run" column where a run has it.
+``intentlab report`` shows it in the "wall time / run" column where a run has it. A fit resumed
+from a checkpoint written without the clock (an older one) cannot know its earlier attempts'
+time: it says so, keeps that in its own checkpoints, and sets no tag, so the report falls back
+to the runner's wall time instead of showing a part of the training as the whole.
 """
 
 from __future__ import annotations
 
 import math
+import sys
 import time
 from typing import Any
 
@@ -22,6 +26,8 @@ class TrainingClock(pl.Callback):
     def __init__(self) -> None:
         self.before = 0.0  # seconds of earlier attempts, from the checkpoint resumed
         self.started: float | None = None
+        self.restored = False  # the state came from the checkpoint resumed
+        self.complete = True  # False: resumed from a checkpoint without a clock, time unknown
 
     def elapsed(self) -> float:
         """Seconds of training so far, earlier attempts included."""
@@ -29,10 +35,17 @@ class TrainingClock(pl.Callback):
         return self.before + since
 
     def on_fit_start(self, trainer: pl.Trainer, pl_module: pl.LightningModule) -> None:
+        if getattr(trainer, "ckpt_path", None) and not self.restored and self.complete:
+            self.complete = False
+            print(
+                f"note: {trainer.ckpt_path} holds no training clock (written before it existed): "
+                f"the time of the attempts before it is unknown, so no {TRAIN_TIME_TAG} tag is set",
+                file=sys.stderr,
+            )
         self.started = time.time()
 
     def state_dict(self) -> dict[str, Any]:
-        return {"seconds": self.elapsed()}
+        return {"seconds": self.elapsed(), "complete": self.complete}
 
     def load_state_dict(self, state_dict: dict[str, Any]) -> None:
         seconds = state_dict.get("seconds")
@@ -41,7 +54,13 @@ class TrainingClock(pl.Callback):
                 f"checkpoint field callbacks.TrainingClock.seconds = {seconds!r}: expected the "
                 "non-negative number of seconds trained; the checkpoint is damaged or was edited"
             )
-        self.before = float(seconds)
+        complete = state_dict.get("complete", True)  # the first clocks kept only the seconds
+        if not isinstance(complete, bool):
+            raise ValueError(
+                f"checkpoint field callbacks.TrainingClock.complete = {complete!r}: expected true "
+                "or false; the checkpoint is damaged or was edited"
+            )
+        self.before, self.complete, self.restored = float(seconds), complete, True
 
     def on_save_checkpoint(self, trainer, pl_module, checkpoint: dict[str, Any]) -> None:
         self.record(trainer)
@@ -54,5 +73,5 @@ class TrainingClock(pl.Callback):
         from intentlab.tracking import mlflow_logger
 
         logger = mlflow_logger(trainer)
-        if logger is not None and trainer.global_rank == 0:
+        if logger is not None and self.complete and trainer.global_rank == 0:
             logger.experiment.set_tag(logger.run_id, TRAIN_TIME_TAG, f"{self.elapsed():.1f}")
