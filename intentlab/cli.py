@@ -23,6 +23,7 @@ from lightning.pytorch.cli import LightningArgumentParser, LightningCLI
 from lightning.pytorch.utilities.model_helpers import is_overridden
 
 from intentlab.config_files import config_file_problem
+from intentlab.periodic_checkpoint import PeriodicLastCheckpoint
 from intentlab.progress import EpochSummary
 from intentlab.tracking import (
     RUN_ID_KEY,
@@ -192,6 +193,8 @@ class IntentlabCLI(LightningCLI):
             EpochSummary(),
             TrainingClock(),
         ]
+        if not any(isinstance(c, PeriodicLastCheckpoint) for c in trainer.callbacks):
+            trainer.callbacks.append(PeriodicLastCheckpoint())  # unless the config sets its own
         return trainer
 
     # ---- run naming, checkpoint folder, resume --------------------------------------------------
