@@ -4,7 +4,8 @@
 LightningCLI (OmegaConf parser mode, so configs may interpolate ``${...}``), set up so that every
 run is tracked in MLflow (see :mod:`intentlab.tracking`), checkpoints go to
 ``checkpoints/<experiment>/<run name>/`` and ``fit --ckpt_path last`` resumes both the training
-state and the same MLflow run. ``fit`` ends with a test on the best checkpoint unless
+state (from the newer of ``last.ckpt`` and ``resume.ckpt``, :mod:`intentlab.resume_point`) and the
+same MLflow run. ``fit`` ends with a test on the best checkpoint unless
 ``--test_after_fit false``.
 
 ``intentlab sweep FILE``, ``intentlab report SWEEP`` and ``intentlab data NAME`` are documented in
@@ -23,8 +24,9 @@ from lightning.pytorch.cli import LightningArgumentParser, LightningCLI
 from lightning.pytorch.utilities.model_helpers import is_overridden
 
 from intentlab.config_files import config_file_problem
-from intentlab.periodic_checkpoint import PeriodicLastCheckpoint
+from intentlab.periodic_checkpoint import PeriodicCheckpoint
 from intentlab.progress import EpochSummary
+from intentlab.resume_point import newest_resume_point
 from intentlab.tracking import (
     RUN_ID_KEY,
     IntentlabMLFlowLogger,
@@ -193,8 +195,8 @@ class IntentlabCLI(LightningCLI):
             EpochSummary(),
             TrainingClock(),
         ]
-        if not any(isinstance(c, PeriodicLastCheckpoint) for c in trainer.callbacks):
-            trainer.callbacks.append(PeriodicLastCheckpoint())  # unless the config sets its own
+        if not any(isinstance(c, PeriodicCheckpoint) for c in trainer.callbacks):
+            trainer.callbacks.append(PeriodicCheckpoint())  # unless the config sets its own
         return trainer
 
     # ---- run naming, checkpoint folder, resume --------------------------------------------------
@@ -221,13 +223,13 @@ class IntentlabCLI(LightningCLI):
         if _get(cfg.checkpoint, "dirpath") is None:
             cfg.checkpoint.dirpath = str(CHECKPOINT_ROOT / experiment / (run_name or "run"))
         ckpt_path = _get(cfg, "ckpt_path")
+        if ckpt_path == "last":
+            newest = newest_resume_point(cfg.checkpoint.dirpath)
+            if newest is not None:  # the newer of last.ckpt and resume.ckpt, for Lightning too
+                cfg.ckpt_path = ckpt_path = str(newest)
         if ckpt_path is None or logger_args is None or _get(logger_args, "run_id") is not None:
             return
-        path = (
-            Path(cfg.checkpoint.dirpath) / "last.ckpt"
-            if ckpt_path == "last"
-            else Path(str(ckpt_path))
-        )
+        path = Path(str(ckpt_path))
         if ckpt_path in ("best", "last", "hpc", "registry") and not path.is_file():
             return  # Lightning resolves it (or says what is missing)
         if not path.is_file():

@@ -1,13 +1,17 @@
-"""``last.ckpt`` every few minutes of training, not only at validation.
+"""A resume point every few minutes of training, not only at validation.
 
 A fit's checkpoint callback (``checkpoint`` in the config) writes ``last.ckpt`` when it validates,
 which in a long CPU run can be half an hour apart; a machine that stops loses everything since.
-:class:`PeriodicLastCheckpoint` also writes it after the first optimizer step that ends
-``every_s`` seconds after the previous save, into the same file and through the same callback's
-bookkeeping (its ``last_model_path``), so ``--ckpt_path last`` and a sweep's resume pick it up as
-before and the checkpoint callback's own saves (best and last) are unchanged. It is always on
-(``intentlab fit``); list it under ``trainer.callbacks`` with another ``every_s`` to change the
-interval.
+:class:`PeriodicCheckpoint` writes the full training state to ``resume.ckpt`` in the same folder
+after the first optimizer step that ends ``every_s`` seconds after its previous save, and
+removes the file when the fit ends. ``--ckpt_path last`` (and a sweep's resume) takes the newer
+of ``last.ckpt`` and ``resume.ckpt`` (:mod:`intentlab.resume_point`). The checkpoint callback's
+own files are untouched: ``last.ckpt`` stays the state at the last validation (what a variant
+started from another's checkpoint reads), the best checkpoints are its own.
+
+It never saves on a batch that a validation follows: a fit stopped during that validation and
+resumed from such a save would skip it. It is always on in ``intentlab fit``; list it under
+``trainer.callbacks`` with another ``every_s`` to change the interval.
 """
 
 from __future__ import annotations
@@ -17,43 +21,65 @@ from pathlib import Path
 
 import lightning.pytorch as pl
 
-LAST_CHECKPOINT_EVERY_S = 600.0
+from intentlab.resume_point import RESUME_FILE
+
+RESUME_EVERY_S = 600.0
 
 
-class PeriodicLastCheckpoint(pl.Callback):
-    """Writes the checkpoint callback's ``last.ckpt`` every ``every_s`` seconds of training.
+def validation_follows(trainer: pl.Trainer, batch_idx: int) -> bool:
+    """Whether the fit may validate after this training batch (the last batch of an epoch, or
+    every ``val_check_interval`` batches); erring on the side of yes only delays a save."""
+    loop = trainer.fit_loop.epoch_loop
+    if loop.batch_progress.is_last_batch:
+        return True
+    every = trainer.val_check_batch
+    if every is None or every == float("inf"):
+        return False
+    index = loop.total_batch_idx if trainer.check_val_every_n_epoch is None else batch_idx
+    return (index + 1) % int(every) == 0
+
+
+class PeriodicCheckpoint(pl.Callback):
+    """Writes ``resume.ckpt`` beside the checkpoint callback's files every ``every_s`` seconds of
+    training, at optimizer steps, and removes it when the fit ends.
 
     Args:
         every_s: seconds of training between two saves (0: after every optimizer step).
     """
 
-    def __init__(self, every_s: float = LAST_CHECKPOINT_EVERY_S) -> None:
+    def __init__(self, every_s: float = RESUME_EVERY_S) -> None:
         if not every_s >= 0:
             raise ValueError(f"every_s = {every_s!r}: expected seconds >= 0 between two saves")
         self.every_s = float(every_s)
         self.since: float | None = None
         self.step_seen = -1
 
+    @staticmethod
+    def path(trainer: pl.Trainer) -> Path | None:
+        """``resume.ckpt`` in the checkpoint callback's folder; None without one."""
+        callback = trainer.checkpoint_callback
+        folder = getattr(callback, "dirpath", None)
+        return None if folder is None else Path(folder) / RESUME_FILE
+
     def on_train_start(self, trainer: pl.Trainer, pl_module: pl.LightningModule) -> None:
         self.since, self.step_seen = time.monotonic(), trainer.global_step
 
-    def on_save_checkpoint(self, trainer, pl_module, checkpoint) -> None:
-        self.since = time.monotonic()  # any save restarts the interval
+    def on_train_batch_end(self, trainer: pl.Trainer, pl_module, outputs, batch, batch_idx) -> None:
+        if trainer.global_step == self.step_seen:
+            return  # no optimizer step (a micro-batch of an accumulation): nothing to resume
+        self.step_seen = trainer.global_step  # the same on every rank
+        due = (
+            self.since is not None
+            and time.monotonic() - self.since >= self.every_s
+            and not validation_follows(trainer, batch_idx)
+        )
+        path = self.path(trainer)
+        if path is None or not trainer.strategy.broadcast(due):  # rank 0 decides for all
+            return
+        trainer.save_checkpoint(path)  # the whole training state, whatever the callback keeps
+        self.since = time.monotonic()
 
-    def on_train_batch_end(self, trainer: pl.Trainer, *args) -> None:
-        stepped = (
-            trainer.global_step > self.step_seen
-        )  # an optimizer step, not a partial accumulation
-        self.step_seen = trainer.global_step
-        due = stepped and self.since is not None and time.monotonic() - self.since >= self.every_s
-        if not trainer.strategy.broadcast(due):  # rank 0 decides, so no rank waits alone
-            return
-        callback = trainer.checkpoint_callback
-        if callback is None or not callback.save_last or callback.dirpath is None:
-            return
-        names = {"epoch": trainer.current_epoch, "step": trainer.global_step}
-        path = callback.format_checkpoint_name(names, callback.CHECKPOINT_NAME_LAST)
-        # the callback then treats the file as its own: it overwrites it instead of writing last-v1
-        callback.last_model_path = path
-        Path(path).parent.mkdir(parents=True, exist_ok=True)
-        trainer.save_checkpoint(path, callback.save_weights_only)
+    def on_train_end(self, trainer: pl.Trainer, pl_module: pl.LightningModule) -> None:
+        path = self.path(trainer)
+        if path is not None and trainer.is_global_zero:
+            path.unlink(missing_ok=True)  # finished: last.ckpt is the end of training

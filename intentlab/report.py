@@ -4,7 +4,8 @@ Rows are variants, columns the sweep file's metrics as ``mean ± std`` over seed
 variant with one seed shows its value alone, since one run has no spread) and, from three seeds on,
 the 95 % bootstrap interval of the mean in brackets, plus the number of seeds and the mean wall
 time of a child (its training time over every attempt, resumes included, where the run logged
-``train_time_s``; else the runner's wall time of its last attempt). With a reference variant (the
+``train_time_s``; a lower bound, ``>= N s``, for one resumed from a checkpoint older than that
+clock; else the runner's wall time of its last attempt). With a reference variant (the
 sweep file's ``reference``, or ``--reference``) a second table gives every other variant's
 difference to it and the p-value of Welch's t-test (:mod:`intentlab.significance`), so the report
 says whether its ordering is resolved; a sweep whose variants start from an upstream child's
@@ -27,7 +28,16 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from intentlab.metric_names import current_metric_name
-from intentlab.sweep import PARENT_TAG, SEED_TAG, TRAIN_TIME_TAG, VARIANT_TAG, WALL_TAG, Sweep
+from intentlab.sweep import (
+    PARENT_TAG,
+    SEED_TAG,
+    TRAIN_TIME_PARTIAL_TAG,
+    TRAIN_TIME_TAG,
+    VARIANT_TAG,
+    WALL_TAG,
+    Sweep,
+)
+from intentlab.sweep_reuse import REUSED_TAG
 from intentlab.tracking_store import TESTED_FROM_TAG
 
 RETEST_MARK = "†"
@@ -40,6 +50,7 @@ class Retest:
     run_id: str
     metrics: list[str]
     differences: list[str]  # "key child -> retest" for the model and data settings that differ
+    checkpoint: str  # the file it tested
 
 
 @dataclass
@@ -50,6 +61,7 @@ class Row:
     wall_s: list[float]
     by_seed: dict[str, dict[str, float]] = field(default_factory=dict)  # seed label -> metrics
     retests: dict[str, Retest] = field(default_factory=dict)  # seed label -> what it filled
+    wall_lower_bound: bool = False  # a run's training time is known only in part
 
 
 def mean_std(values: list[float]) -> tuple[float, float]:
@@ -80,11 +92,13 @@ def metric_cell(values: list[float]) -> str:
 
 def newest_per_variant_and_seed(children: list) -> list:
     """The FINISHED child runs, one per (variant, seed): the newest where the store holds several
-    (two runners at once, a rerun by hand), with a note, so n and the spread count each seed once."""
+    (two runners at once, a rerun by hand), with a note, so n and the spread count each seed once.
+    A later test of a child's checkpoint (tag ``tested_from_run_id``) is not a child, even when it
+    was run from the child's logged config and so carries its parent and tags."""
     chosen: dict[tuple[str, str], object] = {}
     repeats: dict[tuple[str, str], int] = {}
     for child in children:
-        if child.info.status != "FINISHED":
+        if child.info.status != "FINISHED" or TESTED_FROM_TAG in child.data.tags:
             continue
         key = (
             child.data.tags.get(VARIANT_TAG, child.info.run_name),
@@ -102,18 +116,41 @@ def newest_per_variant_and_seed(children: list) -> list:
     return sorted(chosen.values(), key=lambda c: order[id(c)])
 
 
-def newest_retest(client, run_id: str, experiment_ids: list[str]):
-    """The newest FINISHED run tagged ``tested_from_run_id=run_id`` in any of the experiments: an
-    ``intentlab test --ckpt_path`` of the run's checkpoint with other evaluation options, which
-    logs into a run of its own (cli.py); None if there is none."""
-    runs = client.search_runs(
-        experiment_ids,
-        f"tags.{TESTED_FROM_TAG} = '{run_id}'",
-        order_by=["attributes.end_time DESC"],
-        max_results=100,
-    )
-    finished = [r for r in runs if r.info.status == "FINISHED"]
-    return finished[0] if finished else None
+def tested_runs(client, child) -> list:
+    """The child and, for one adopted from another sweep (tag ``reused_from``), the runs it was
+    copied from, nearest first: its checkpoint still holds the first run's id, so a later test of
+    it is tagged with that id."""
+    runs, seen = [child], {child.info.run_id}
+    source = child.data.tags.get(REUSED_TAG)
+    while source and source not in seen:
+        seen.add(source)
+        try:
+            run = client.get_run(source)
+        except Exception:  # the source was deleted from the store
+            break
+        runs.append(run)
+        source = run.data.tags.get(REUSED_TAG)
+    return runs
+
+
+def newest_retest(client, child, experiment_ids: list[str]):
+    """The newest FINISHED run, in any of the experiments, that tested the child's checkpoint
+    after the child (or the run it was copied from) had finished: tagged ``tested_from_run_id``
+    with that run's id by ``intentlab test --ckpt_path`` with other evaluation options (cli.py).
+    A test started while the run still trained tested an earlier state and is passed over. None
+    if there is none."""
+    newest = None
+    for tested in tested_runs(client, child):
+        for run in client.search_runs(
+            experiment_ids, f"tags.{TESTED_FROM_TAG} = '{tested.info.run_id}'", max_results=1000
+        ):
+            if run.info.status != "FINISHED":
+                continue
+            if (run.info.start_time or 0) < (tested.info.end_time or math.inf):
+                continue
+            if newest is None or (run.info.end_time or 0) > (newest.info.end_time or 0):
+                newest = run
+    return newest
 
 
 def evaluation_differences(child, retest) -> list[str]:
@@ -137,8 +174,8 @@ def retest_notes(metrics: list[str], rows: list[Row]) -> str:
             if shown:
                 changed = "; ".join(retest.differences) or "none"
                 lines.append(
-                    f"- {row.variant} seed {seed}: {', '.join(shown)} from run {retest.run_id} "
-                    f"(model and data settings changed: {changed})"
+                    f"- {row.variant} seed {seed}: {', '.join(shown)} from run {retest.run_id}, "
+                    f"a test of {retest.checkpoint} (model and data settings changed: {changed})"
                 )
     if not lines:
         return ""
@@ -205,12 +242,17 @@ def collect(sweep_name: str, metrics: list[str] | None = None, retests: bool = F
         row.seeds.append(child.data.tags.get(SEED_TAG, "?"))
         if TRAIN_TIME_TAG in child.data.tags:  # training over every attempt, resumes included
             row.wall_s.append(float(child.data.tags[TRAIN_TIME_TAG]))
+        elif TRAIN_TIME_PARTIAL_TAG in child.data.tags:  # resumed from a checkpoint without a clock
+            seen = [float(child.data.tags[TRAIN_TIME_PARTIAL_TAG])]
+            seen += [float(child.data.tags[WALL_TAG])] if WALL_TAG in child.data.tags else []
+            row.wall_s.append(max(seen))
+            row.wall_lower_bound = True
         elif WALL_TAG in child.data.tags:  # the runner's last attempt, test included
             row.wall_s.append(float(child.data.tags[WALL_TAG]))
         elif child.info.end_time and child.info.start_time:
             row.wall_s.append((child.info.end_time - child.info.start_time) / 1000)
         logged = {current_metric_name(k): v for k, v in child.data.metrics.items()}
-        retest = newest_retest(client, child.info.run_id, everywhere) if retests else None
+        retest = newest_retest(client, child, everywhere) if retests else None
         if retest is not None:
             added = {
                 name: value
@@ -222,7 +264,10 @@ def collect(sweep_name: str, metrics: list[str] | None = None, retests: bool = F
             if added:
                 logged.update(added)
                 row.retests[row.seeds[-1]] = Retest(
-                    retest.info.run_id, sorted(added), evaluation_differences(child, retest)
+                    retest.info.run_id,
+                    sorted(added),
+                    evaluation_differences(child, retest),
+                    retest.data.params.get("ckpt_path", "?"),
                 )
         row.by_seed[row.seeds[-1]] = logged
         for key, value in sorted(logged.items()):  # all of them: the report names what it lacks
@@ -262,7 +307,7 @@ def table(metrics: list[str], rows: list[Row]) -> tuple[str, list[list[str]]]:
         wall = mean_std(row.wall_s)[0]
         cells += [
             f"{len(row.seeds)} ({','.join(row.seeds)})",
-            "n/a" if math.isnan(wall) else f"{wall:.0f} s",
+            "n/a" if math.isnan(wall) else f"{'>= ' if row.wall_lower_bound else ''}{wall:.0f} s",
         ]
         body.append(cells)
     return markdown([header, *body]), [header, *body]

@@ -49,6 +49,8 @@ from intentlab.metric_names import checked_metric_name
 SWEEP_TAG, VARIANT_TAG, SEED_TAG, HASH_TAG = "sweep", "variant", "seed", "config_hash"
 PARENT_TAG, WALL_TAG, SWEEP_HASH_TAG = "sweep_parent", "wall_time_s", "sweep_hash"
 TRAIN_TIME_TAG = "train_time_s"  # a fit's training seconds over all attempts (training_clock.py)
+# the seconds a clock saw after a resume from a checkpoint without one: a lower bound
+TRAIN_TIME_PARTIAL_TAG = "train_time_partial_s"
 RESTART_SEED_STEP = 1000  # restart r of seed s trains with seed_everything = s + 1000 r
 
 

@@ -11,7 +11,8 @@ State lives in MLflow, so the runner is crash-safe and idempotent:
 * a child that a sweep named under ``reuse:`` has finished is adopted from it, not trained
   (:mod:`intentlab.sweep_reuse`);
 * a child left RUNNING by a runner that died is marked KILLED at the next start, and is then
-  rerun -- resuming from its ``last.ckpt`` into the same MLflow run when it got that far; a
+  rerun -- resuming from its ``last.ckpt`` (or a newer ``resume.ckpt``,
+  :mod:`intentlab.resume_point`) into the same MLflow run when it got that far; a
   ``last.ckpt`` of a child of another parent run (an earlier version of the sweep file) is set
   aside as ``<dir>.superseded-<time>`` and the child starts afresh;
 * a child that exits non-zero is marked FAILED with the tail of its log as tag ``error``
@@ -35,6 +36,7 @@ from typing import Any
 
 from tqdm.auto import tqdm
 
+from intentlab.resume_point import newest_resume_point
 from intentlab.sweep import (
     HASH_TAG,
     PARENT_TAG,
@@ -313,7 +315,7 @@ class SweepRunner:
             "--trainer.enable_progress_bar",
             "false",
         ]
-        if (ckpt_dir / "last.ckpt").is_file():
+        if newest_resume_point(ckpt_dir) is not None:
             # a killed attempt got this far: resume it, same MLflow run
             cmd += [
                 "--ckpt_path",
@@ -325,8 +327,8 @@ class SweepRunner:
         """Before launching ``child``: move its checkpoint folder to ``<dir>.superseded-<time>``
         when its ``last.ckpt`` is not resumable under this parent, so the child starts afresh."""
         ckpt_dir = self.checkpoint_dir(child)
-        last = ckpt_dir / "last.ckpt"
-        if not last.is_file() or self.resumable(last):
+        last = newest_resume_point(ckpt_dir)
+        if last is None or self.resumable(last):
             return
         superseded = ckpt_dir.with_name(
             f"{ckpt_dir.name}.superseded-{time.strftime('%Y%m%d-%H%M%S')}"

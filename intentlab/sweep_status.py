@@ -9,8 +9,8 @@ line like ::
 
 when a child starts or ends and every ``STATUS_EVERY_S`` seconds between. The step is that of
 the last validation the child printed (:mod:`intentlab.epoch_line`); a child resumed from its
-``last.ckpt`` (which may be newer, :mod:`intentlab.periodic_checkpoint`) shows its last validation
-before the stop until its next one.
+``last.ckpt`` or a newer ``resume.ckpt`` (:mod:`intentlab.resume_point`) shows its last
+validation before the stop until its next one.
 """
 
 from __future__ import annotations

@@ -6,8 +6,8 @@ in every checkpoint it writes (Lightning's callback state) and adds them back on
 sets the MLflow tag ``train_time_s`` to the running total at each checkpoint and at the fit's end.
 ``intentlab report`` shows it in the "wall time / run" column where a run has it. A fit resumed
 from a checkpoint written without the clock (an older one) cannot know its earlier attempts'
-time: it says so, keeps that in its own checkpoints, and sets no tag, so the report falls back
-to the runner's wall time instead of showing a part of the training as the whole.
+time: it says so, keeps that in its own checkpoints, and tags the seconds it saw as
+``train_time_partial_s`` instead, which the report shows as a lower bound (``>= N s``).
 """
 
 from __future__ import annotations
@@ -19,7 +19,7 @@ from typing import Any
 
 import lightning.pytorch as pl
 
-from intentlab.sweep import TRAIN_TIME_TAG
+from intentlab.sweep import TRAIN_TIME_PARTIAL_TAG, TRAIN_TIME_TAG
 
 
 class TrainingClock(pl.Callback):
@@ -39,7 +39,8 @@ class TrainingClock(pl.Callback):
             self.complete = False
             print(
                 f"note: {trainer.ckpt_path} holds no training clock (written before it existed): "
-                f"the time of the attempts before it is unknown, so no {TRAIN_TIME_TAG} tag is set",
+                f"the time of the attempts before it is unknown, so the seconds from here on are "
+                f"tagged {TRAIN_TIME_PARTIAL_TAG}, a lower bound, not {TRAIN_TIME_TAG}",
                 file=sys.stderr,
             )
         self.started = time.time()
@@ -73,5 +74,6 @@ class TrainingClock(pl.Callback):
         from intentlab.tracking import mlflow_logger
 
         logger = mlflow_logger(trainer)
-        if logger is not None and self.complete and trainer.global_rank == 0:
-            logger.experiment.set_tag(logger.run_id, TRAIN_TIME_TAG, f"{self.elapsed():.1f}")
+        if logger is not None and trainer.global_rank == 0:
+            tag = TRAIN_TIME_TAG if self.complete else TRAIN_TIME_PARTIAL_TAG
+            logger.experiment.set_tag(logger.run_id, tag, f"{self.elapsed():.1f}")

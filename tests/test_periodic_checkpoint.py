@@ -1,6 +1,9 @@
-"""``last.ckpt`` every few minutes of training (intentlab/periodic_checkpoint.py): written at
-optimizer steps only, through the checkpoint callback's own file, so a crash between two
-validations resumes from the newest save and the callback's best and last saves are unchanged."""
+"""A resume point every few minutes of training (intentlab/periodic_checkpoint.py): written to
+``resume.ckpt`` at optimizer steps, never on a batch a validation follows, removed when the fit
+ends; ``--ckpt_path last`` takes the newer of it and ``last.ckpt`` (intentlab/resume_point.py),
+so a crash between two validations resumes from the newest save and loses no validation."""
+
+import os
 
 import pytest
 import torch
@@ -8,7 +11,8 @@ from lightning.pytorch import LightningModule, Trainer
 from lightning.pytorch.callbacks import Callback, ModelCheckpoint
 from torch.utils.data import DataLoader
 
-from intentlab.periodic_checkpoint import PeriodicLastCheckpoint
+from intentlab.periodic_checkpoint import PeriodicCheckpoint
+from intentlab.resume_point import newest_resume_point
 from lightning_modules.checkpoint_file import read_checkpoint
 
 
@@ -26,7 +30,7 @@ class Tiny(LightningModule):
     def configure_optimizers(self):
         return torch.optim.SGD(self.parameters(), lr=0.1)
 
-    def train_dataloader(self):
+    def train_dataloader(self):  # 16 batches an epoch
         return DataLoader(
             torch.randn(64, 2, generator=torch.Generator().manual_seed(0)), batch_size=4
         )
@@ -37,12 +41,14 @@ class Tiny(LightningModule):
         )
 
 
-class Clock(Callback):
-    """One second of fake time a batch; records the global step of every checkpoint saved; raises
-    after batch ``crash_at`` (a machine that stops)."""
+class Spy(Callback):
+    """One second of fake time a batch; records the global step of every checkpoint saved and of
+    every validation; raises (a machine that stops) after the training batch that makes global
+    step ``crash_at``, or inside the validation at that step with ``in_validation``."""
 
-    def __init__(self, now, crash_at=None):
-        self.now, self.crash_at, self.saved_at = now, crash_at, []
+    def __init__(self, now, crash_at=None, in_validation=False):
+        self.now, self.crash_at, self.in_validation = now, crash_at, in_validation
+        self.saved_at, self.validated_at = [], []
 
     def on_train_batch_start(self, *args):
         self.now[0] += 1.0
@@ -50,26 +56,45 @@ class Clock(Callback):
     def on_save_checkpoint(self, trainer, pl_module, checkpoint):
         self.saved_at.append(trainer.global_step)
 
-    def on_train_batch_end(self, trainer, *args):
-        if self.crash_at is not None and trainer.global_step == self.crash_at:
+    def on_validation_end(self, trainer, pl_module):
+        if not trainer.sanity_checking:
+            self.validated_at.append(trainer.global_step)
+
+    def crash(self, trainer, validating):
+        if trainer.global_step == self.crash_at and validating == self.in_validation:
             raise RuntimeError("the machine stopped")
 
+    def on_train_batch_end(self, trainer, *args):
+        self.crash(trainer, validating=False)
 
-def fit(folder, periodic, clock, max_steps=20, accumulate=1, ckpt_path=None, validate=True):
-    checkpoint = ModelCheckpoint(dirpath=folder, monitor="val_loss", save_last=True)
+    def on_validation_batch_end(self, trainer, *args):
+        if not trainer.sanity_checking:
+            self.crash(trainer, validating=True)
+
+
+def fit(folder, periodic, spy, max_steps=20, accumulate=1, ckpt_path=None, validate=True):
     trainer = Trainer(
         max_steps=max_steps,
         val_check_interval=10,
         accumulate_grad_batches=accumulate,
         limit_val_batches=1.0 if validate else 0,
+        num_sanity_val_steps=0,
         logger=False,
         enable_progress_bar=False,
         enable_model_summary=False,
         default_root_dir=folder,
-        callbacks=[checkpoint, periodic, clock],
+        callbacks=[
+            ModelCheckpoint(dirpath=folder, monitor="val_loss", save_last=True),
+            periodic,
+            spy,
+        ],
     )
     trainer.fit(Tiny(), ckpt_path=ckpt_path)
-    return trainer, checkpoint
+    return trainer
+
+
+def step_of(path):
+    return read_checkpoint(path)["global_step"]
 
 
 @pytest.fixture
@@ -79,58 +104,76 @@ def now(monkeypatch):
     return now
 
 
-def test_saves_every_interval_and_any_save_restarts_it_then_a_crash_resumes_from_the_newest(
-    tmp_path, now
-):
-    clock = Clock(now, crash_at=15)
+def test_saves_every_interval_and_a_crash_resumes_from_the_newest_then_the_file_goes(tmp_path, now):
+    spy = Spy(now, crash_at=15)
     with pytest.raises(RuntimeError, match="machine stopped"):
-        fit(tmp_path, PeriodicLastCheckpoint(every_s=3), clock)
-    # steps 3, 6, 9; validation's saves at step 10 (best, then last) restart the interval: 13
-    assert clock.saved_at == [3, 6, 9, 10, 10, 13]
+        fit(tmp_path, PeriodicCheckpoint(every_s=3), spy)
+    # resume.ckpt at steps 3, 6, 9, 12, 15; validation's own saves (best, last) at step 10
+    assert spy.saved_at == [3, 6, 9, 10, 10, 12, 15] and spy.validated_at == [10]
+    assert step_of(tmp_path / "last.ckpt") == 10  # the checkpoint callback's file, untouched
+    newest = newest_resume_point(tmp_path)
+    assert newest == tmp_path / "resume.ckpt" and step_of(newest) == 15
+    resumed = Spy(now)
+    trainer = fit(tmp_path, PeriodicCheckpoint(every_s=3), resumed, ckpt_path=newest)
+    assert trainer.global_step == 20 and resumed.validated_at == []  # the next is at step 26
+    assert resumed.saved_at == [18, 20]  # 3 s after the resume; the end's last.ckpt
+    # finished: the resume point is gone and last.ckpt is the end of training
     assert sorted(p.name for p in tmp_path.glob("*.ckpt")) == ["epoch=0-step=10.ckpt", "last.ckpt"]
-    assert read_checkpoint(tmp_path / "last.ckpt")["global_step"] == 13
-    resumed = Clock(now)
-    trainer, checkpoint = fit(
-        tmp_path, PeriodicLastCheckpoint(every_s=3), resumed, ckpt_path=tmp_path / "last.ckpt"
-    )
-    assert trainer.global_step == 20 and resumed.saved_at[0] == 16  # 3 s after the resume
-    assert checkpoint.last_model_path == str(tmp_path / "last.ckpt")
-    assert read_checkpoint(tmp_path / "last.ckpt")["global_step"] == 20
-    assert not list(tmp_path.glob("last-v*.ckpt"))  # one last file, never a versioned copy
+    assert newest_resume_point(tmp_path) == tmp_path / "last.ckpt"
+    assert step_of(tmp_path / "last.ckpt") == 20
 
 
-def test_a_save_due_before_the_first_validation_is_the_callbacks_last_file(tmp_path, now):
-    clock = Clock(now, crash_at=4)
+def test_a_stop_inside_a_validation_resumes_before_it_and_runs_it(tmp_path, now):
+    spy = Spy(now, crash_at=10, in_validation=True)
     with pytest.raises(RuntimeError):
-        fit(tmp_path, PeriodicLastCheckpoint(every_s=2), clock)
-    assert [p.name for p in tmp_path.glob("*.ckpt")] == ["last.ckpt"]
-    assert read_checkpoint(tmp_path / "last.ckpt")["global_step"] == 4
-    clock = Clock(now)
-    fit(tmp_path, PeriodicLastCheckpoint(every_s=1000), clock, ckpt_path=tmp_path / "last.ckpt")
-    assert sorted(p.name for p in tmp_path.glob("*.ckpt")) == [
-        "epoch=0-step=10.ckpt",
-        "last.ckpt",
-    ]  # validation's last overwrote the periodic one instead of writing last-v1.ckpt
+        fit(tmp_path, PeriodicCheckpoint(every_s=0), spy)
+    # every optimizer step but the one the validation follows (step 10)
+    assert spy.saved_at == list(range(1, 10)) and spy.validated_at == []
+    newest = newest_resume_point(tmp_path)
+    assert newest.name == "resume.ckpt" and step_of(newest) == 9
+    resumed = Spy(now)
+    fit(tmp_path, PeriodicCheckpoint(every_s=1000), resumed, ckpt_path=newest)
+    assert resumed.validated_at == [10]  # the interrupted validation runs, none is skipped
+    reference = Spy(now)
+    fit(tmp_path / "uninterrupted", PeriodicCheckpoint(every_s=1000), reference, max_steps=30)
+    assert reference.validated_at == [10, 26]
+    again = Spy(now)
+    fit(tmp_path, PeriodicCheckpoint(every_s=1000), again, max_steps=30, ckpt_path="last")
+    assert spy.validated_at + resumed.validated_at + again.validated_at == reference.validated_at
 
 
 def test_only_at_optimizer_steps_when_gradients_accumulate(tmp_path, now):
-    clock = Clock(now)
-    fit(tmp_path, PeriodicLastCheckpoint(every_s=0), clock, 6, accumulate=2, validate=False)
-    # once per optimizer step (every second batch), none after a micro-batch alone
-    assert clock.saved_at[:6] == [1, 2, 3, 4, 5, 6] and set(clock.saved_at) == {1, 2, 3, 4, 5, 6}
+    spy = Spy(now)
+    fit(tmp_path, PeriodicCheckpoint(every_s=0), spy, 6, accumulate=2, validate=False)
+    # once per optimizer step (every second batch), none after a micro-batch alone; not at step 5,
+    # whose batch (the 10th) is a validation batch; the 6s at the end are the callback's own save
+    assert spy.saved_at[:5] == [1, 2, 3, 4, 6] and set(spy.saved_at) == {1, 2, 3, 4, 6}
+    assert not (tmp_path / "resume.ckpt").exists()
 
 
 def test_no_save_when_not_due(tmp_path, now):
-    clock = Clock(now, crash_at=8)
+    spy = Spy(now, crash_at=8)
     with pytest.raises(RuntimeError):
-        fit(tmp_path, PeriodicLastCheckpoint(every_s=1000), clock)
-    assert clock.saved_at == [] and not list(tmp_path.glob("*.ckpt"))
+        fit(tmp_path, PeriodicCheckpoint(every_s=1000), spy)
+    assert spy.saved_at == [] and newest_resume_point(tmp_path) is None
+
+
+def test_the_newest_of_last_and_resume_is_the_resume_point(tmp_path):
+    assert newest_resume_point(tmp_path) is None
+    (tmp_path / "last.ckpt").write_bytes(b"")
+    assert newest_resume_point(tmp_path) == tmp_path / "last.ckpt"
+    (tmp_path / "resume.ckpt").write_bytes(b"")
+    os.utime(tmp_path / "resume.ckpt", ns=(1, 2_000_000_000))
+    os.utime(tmp_path / "last.ckpt", ns=(1, 3_000_000_000))
+    assert newest_resume_point(tmp_path) == tmp_path / "last.ckpt"
+    os.utime(tmp_path / "resume.ckpt", ns=(1, 4_000_000_000))
+    assert newest_resume_point(tmp_path) == tmp_path / "resume.ckpt"
 
 
 @pytest.mark.parametrize("bad", [-1.0, float("nan")])
 def test_a_negative_interval_is_refused(bad):
     with pytest.raises(ValueError, match="every_s"):
-        PeriodicLastCheckpoint(every_s=bad)
+        PeriodicCheckpoint(every_s=bad)
 
 
 def test_intentlab_fit_always_has_one_and_a_configs_own_replaces_it(workdir):
@@ -140,9 +183,8 @@ def test_intentlab_fit_always_has_one_and_a_configs_own_replaces_it(workdir):
 
     def periodic(extra):
         cli = IntentlabCLI([*goal_configs("ids"), *TINY_GOAL, *extra], run=False)
-        found = [c for c in cli.trainer.callbacks if isinstance(c, PeriodicLastCheckpoint)]
-        return [c.every_s for c in found]
+        return [c.every_s for c in cli.trainer.callbacks if isinstance(c, PeriodicCheckpoint)]
 
     assert periodic([]) == [600.0]
-    own = "--trainer.callbacks+=intentlab.periodic_checkpoint.PeriodicLastCheckpoint"
+    own = "--trainer.callbacks+=intentlab.periodic_checkpoint.PeriodicCheckpoint"
     assert periodic([own, "--trainer.callbacks.every_s=30"]) == [30.0]

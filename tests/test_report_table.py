@@ -28,6 +28,8 @@ def test_table_shows_a_single_seed_without_a_spread():
     assert one == ["one", "0.500", "1 (0)", "12 s"]
     assert none == ["none", "n/a", "1 (0)", "n/a"]
     assert md.splitlines()[3] == "| one | 0.500 | 1 (0) | 12 s |"
+    partial = Row("resumed", {"test/a": [0.5]}, ["0"], [12.0], wall_lower_bound=True)
+    assert table(["test/a"], [partial])[1][1][-1] == ">= 12 s"  # a time known only in part
 
 
 def test_bootstrap_interval_brackets_the_mean_and_is_repeatable():
@@ -172,3 +174,34 @@ def test_the_bar_plot_shows_every_run_as_a_dot_coloured_by_its_trunk():
     assert not np.allclose(dots["seed 0"].get_facecolor(), dots["seed 1"].get_facecolor())
     assert [t.get_text() for t in ax.get_legend().get_texts()] == ["seed 0", "seed 1"]
     plt.close(fig)
+
+
+def test_a_time_known_only_in_part_is_a_lower_bound_the_larger_of_what_was_seen(
+    tmp_path, monkeypatch
+):
+    from mlflow import MlflowClient
+
+    from intentlab.report import collect
+    from intentlab.sweep import PARENT_TAG, SEED_TAG, VARIANT_TAG
+
+    uri = f"sqlite:///{tmp_path}/mlflow.db"
+    monkeypatch.setenv("MLFLOW_TRACKING_URI", uri)
+    client = MlflowClient(uri)
+    exp = client.create_experiment("times", artifact_location=str(tmp_path / "a"))
+    parent = client.create_run(exp, tags={PARENT_TAG: "times"}).info.run_id
+    for variant, seed, times in [
+        ("whole", 0, {"train_time_s": "300.0", "wall_time_s": "100.0"}),
+        ("whole", 1, {"train_time_s": "500.0"}),
+        ("resumed", 0, {"train_time_partial_s": "80.0", "wall_time_s": "120.0"}),
+        ("resumed", 1, {"train_time_partial_s": "200.0", "wall_time_s": "150.0"}),
+    ]:
+        tags = {"mlflow.parentRunId": parent, VARIANT_TAG: variant, SEED_TAG: str(seed), **times}
+        run = client.create_run(exp, tags=tags).info.run_id
+        client.log_metric(run, "test/a", 1.0)
+        client.set_terminated(run)
+    _, _, metrics, rows = collect("times", ["test/a"])
+    by_name = {row.variant: row for row in rows}
+    assert by_name["whole"].wall_s == [300.0, 500.0] and not by_name["whole"].wall_lower_bound
+    assert by_name["resumed"].wall_s == [120.0, 200.0] and by_name["resumed"].wall_lower_bound
+    cells = {c[0]: c[-1] for c in table(metrics, rows)[1][1:]}
+    assert cells == {"whole": "400 s", "resumed": ">= 160 s"}

@@ -37,9 +37,11 @@ def test_a_damaged_seconds_field_is_refused_naming_it(bad):
         TrainingClock().load_state_dict({"seconds": bad})
 
 
-def test_a_resume_from_a_checkpoint_without_a_clock_sets_no_tag_now_or_later(monkeypatch, capsys):
-    """The earlier attempts' time is unknown: tagging the seconds since the resume would show a
-    part of the training as the whole."""
+def test_a_resume_from_a_checkpoint_without_a_clock_tags_a_lower_bound_now_and_later(
+    monkeypatch, capsys
+):
+    """The earlier attempts' time is unknown: the seconds since the resume go to their own tag, a
+    lower bound, so they are not shown as the whole training."""
     now = [0.0]
     monkeypatch.setattr("intentlab.training_clock.time.time", lambda: now[0])
     tags = []
@@ -56,18 +58,20 @@ def test_a_resume_from_a_checkpoint_without_a_clock_sets_no_tag_now_or_later(mon
     now[0] += 100.0
     clock.on_save_checkpoint(trainer, None, {})
     saved = clock.state_dict()
-    assert saved == {"seconds": 100.0, "complete": False} and tags == []
+    assert saved == {"seconds": 100.0, "complete": False}
+    assert tags == [("r", "train_time_partial_s", "100.0")]
     again = TrainingClock()  # resumed from that checkpoint: still unknown
     again.load_state_dict(saved)
     again.on_fit_start(trainer, None)
     now[0] += 5.0
     again.on_fit_end(trainer, None)
-    assert tags == [] and again.state_dict() == {"seconds": 105.0, "complete": False}
+    assert tags[1:] == [("r", "train_time_partial_s", "105.0")]
+    assert again.state_dict() == {"seconds": 105.0, "complete": False}
     fresh = TrainingClock()  # a fit from scratch tags as before
     fresh.on_fit_start(SimpleNamespace(ckpt_path=None, global_rank=0), None)
     now[0] += 7.0
     fresh.on_fit_end(SimpleNamespace(ckpt_path=None, global_rank=0), None)
-    assert tags == [("r", "train_time_s", "7.0")]
+    assert tags[2:] == [("r", "train_time_s", "7.0")]
 
 
 def test_a_damaged_complete_field_is_refused_naming_it():
