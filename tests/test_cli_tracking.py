@@ -133,6 +133,35 @@ def test_killed_fit_resumes_the_same_mlflow_run_with_one_value_per_step(workdir)
     assert "test/min_dist" in resumed.data.metrics
 
 
+def test_a_fit_killed_between_validations_resumes_from_its_resume_point(workdir):
+    # 4 steps an epoch, validated at each epoch's end (last.ckpt); a resume point after every
+    # other step (resume.ckpt): SIGKILLed before step 8, it resumes after step 7, not step 4
+    args = ["fit", *goal_configs("ids"), *TINY_GOAL, "--trainer.max_epochs", "3"]
+    args += ["--trainer.log_every_n_steps", "1"]
+    periodic = [
+        "--trainer.callbacks+=intentlab.periodic_checkpoint.PeriodicCheckpoint",
+        "--trainer.callbacks.every_s=0",
+    ]
+    killer = [
+        "--trainer.callbacks+=crash_callback.KillAtStep",
+        "--trainer.callbacks.kill_at_step=7",
+    ]
+    env = {"PYTHONPATH": str(__import__("pathlib").Path(__file__).parent)}
+    first = run_cli([*args, *periodic, *killer], workdir, check=False, env=env)
+    assert first.returncode == -signal.SIGKILL, first.stderr[-2000:]
+    folder = next(workdir.glob("checkpoints/**/last.ckpt")).parent
+    assert read_checkpoint(folder / "last.ckpt")["global_step"] == 4
+    assert read_checkpoint(folder / "resume.ckpt")["global_step"] == 7
+    run_here([*args, *periodic, "--ckpt_path", "last"], workdir)
+    c, run = only_run(workdir)  # the same run, finished
+    assert run.info.status == "FINISHED" and "train_time_s" in run.data.tags
+    # steps 0-6 logged before the kill, 7-11 after: nothing replayed, nothing missing
+    steps = sorted(m.step for m in c.get_metric_history(run.info.run_id, "train/loss_step"))
+    assert steps == list(range(12)), steps
+    assert not (folder / "resume.ckpt").exists()  # finished: last.ckpt is the end
+    assert read_checkpoint(folder / "last.ckpt")["global_step"] == 12
+
+
 def test_a_test_with_other_model_options_uses_them_and_a_run_of_its_own(workdir):
     """Lightning puts a checkpoint's hyper-parameters over the command line; for ``test`` an
     explicit model option wins, and its metrics go to a new run, not into the trained one."""
