@@ -147,6 +147,9 @@ class IntentlabCLI(LightningCLI):
                 parser.error(problem)
         super().parse_arguments(parser, args)
         subcommand = self.config.get("subcommand")
+        # before Lightning reads the checkpoint's hyper-parameters (LightningCLI._parse_ckpt_path),
+        # so that --ckpt_path last is a file by then, checked below like any other
+        self._place_run(self.config[subcommand] if subcommand else self.config)
         if (
             subcommand
             and "weights_only" in self.config[subcommand]
@@ -207,8 +210,10 @@ class IntentlabCLI(LightningCLI):
                 return entry.init_args
         return None
 
-    def before_instantiate_classes(self) -> None:
-        cfg = self.config[self.subcommand] if self.subcommand else self.config
+    def _place_run(self, cfg: Any) -> None:
+        """The run's name (the last config file's stem unless given), its checkpoint folder
+        (``checkpoints/<experiment>/<run name>``) and, for ``--ckpt_path last``, the file in it
+        to resume from (:func:`intentlab.resume_point.newest_resume_point`)."""
         logger_args = self._logger_args(cfg)
         config_files = [Path(str(p)) for p in (_get(cfg, "config") or []) if p is not None]
         experiment = (
@@ -222,11 +227,15 @@ class IntentlabCLI(LightningCLI):
             logger_args.run_name = run_name
         if _get(cfg.checkpoint, "dirpath") is None:
             cfg.checkpoint.dirpath = str(CHECKPOINT_ROOT / experiment / (run_name or "run"))
-        ckpt_path = _get(cfg, "ckpt_path")
-        if ckpt_path == "last":
+        if _get(cfg, "ckpt_path") == "last":
             newest = newest_resume_point(cfg.checkpoint.dirpath)
-            if newest is not None:  # the newer of last.ckpt and resume.ckpt, for Lightning too
-                cfg.ckpt_path = ckpt_path = str(newest)
+            if newest is not None:  # the newest resume point, for Lightning too
+                cfg.ckpt_path = str(newest)
+
+    def before_instantiate_classes(self) -> None:
+        cfg = self.config[self.subcommand] if self.subcommand else self.config
+        logger_args = self._logger_args(cfg)
+        ckpt_path = _get(cfg, "ckpt_path")
         if ckpt_path is None or logger_args is None or _get(logger_args, "run_id") is not None:
             return
         path = Path(str(ckpt_path))

@@ -3,11 +3,13 @@
 A fit's checkpoint callback (``checkpoint`` in the config) writes ``last.ckpt`` when it validates,
 which in a long CPU run can be half an hour apart; a machine that stops loses everything since.
 :class:`PeriodicCheckpoint` writes the full training state to ``resume.ckpt`` in the same folder
-after the first optimizer step that ends ``every_s`` seconds after its previous save, and
-removes the file when the fit ends. ``--ckpt_path last`` (and a sweep's resume) takes the newer
-of ``last.ckpt`` and ``resume.ckpt`` (:mod:`intentlab.resume_point`). The checkpoint callback's
-own files are untouched: ``last.ckpt`` stays the state at the last validation (what a variant
-started from another's checkpoint reads), the best checkpoints are its own.
+after the first optimizer step that ends ``every_s`` seconds after its previous save. It removes
+the file once the checkpoint callback has saved ``last.ckpt`` after it (a validation), when the
+fit ends, and when a fit starts that does not resume from it (one left by an abandoned run).
+``--ckpt_path last`` (and a sweep's resume) takes the newest of ``last*.ckpt`` and
+``resume.ckpt`` (:mod:`intentlab.resume_point`). The checkpoint callback's own files are
+untouched: ``last.ckpt`` stays the state at the last validation (what a variant started from
+another's checkpoint reads), the best checkpoints are its own.
 
 It never saves on a batch that a validation follows: a fit stopped during that validation and
 resumed from such a save would skip it. It is always on in ``intentlab fit``; list it under
@@ -27,15 +29,20 @@ RESUME_EVERY_S = 600.0
 
 
 def validation_follows(trainer: pl.Trainer, batch_idx: int) -> bool:
-    """Whether the fit may validate after this training batch (the last batch of an epoch, or
-    every ``val_check_interval`` batches); erring on the side of yes only delays a save."""
+    """Whether the fit may validate after this training batch, as Lightning's training loop
+    decides it (``_should_check_val_fx``): in an epoch it validates in, the last batch or every
+    ``val_check_interval`` batches, or a stop requested early. Erring towards yes only delays a
+    save. A time-based ``val_check_interval`` is not foreseen."""
+    n = trainer.check_val_every_n_epoch
+    if not trainer.enable_validation or (n is not None and (trainer.current_epoch + 1) % n):
+        return False
     loop = trainer.fit_loop.epoch_loop
-    if loop.batch_progress.is_last_batch:
+    if loop.batch_progress.is_last_batch or trainer.should_stop:
         return True
     every = trainer.val_check_batch
     if every is None or every == float("inf"):
         return False
-    index = loop.total_batch_idx if trainer.check_val_every_n_epoch is None else batch_idx
+    index = loop.total_batch_idx if n is None else batch_idx
     return (index + 1) % int(every) == 0
 
 
@@ -53,6 +60,8 @@ class PeriodicCheckpoint(pl.Callback):
         self.every_s = float(every_s)
         self.since: float | None = None
         self.step_seen = -1
+        self.saving = False  # a save of ours is under way
+        self.superseded = False  # the checkpoint callback saved since our last save
 
     @staticmethod
     def path(trainer: pl.Trainer) -> Path | None:
@@ -63,6 +72,24 @@ class PeriodicCheckpoint(pl.Callback):
 
     def on_train_start(self, trainer: pl.Trainer, pl_module: pl.LightningModule) -> None:
         self.since, self.step_seen = time.monotonic(), trainer.global_step
+        path = self.path(trainer)
+        if path is not None and not (trainer.ckpt_path and Path(trainer.ckpt_path) == path):
+            self.remove(trainer)  # an abandoned run's: a later --ckpt_path last must not take it
+
+    def on_save_checkpoint(self, trainer, pl_module, checkpoint) -> None:
+        callback = trainer.checkpoint_callback
+        if not self.saving and callback is not None and callback.save_last:
+            self.superseded = True  # a validation's save, last.ckpt among it
+
+    def remove(self, trainer: pl.Trainer) -> None:
+        path = self.path(trainer)
+        if path is not None and path.exists():
+            trainer.strategy.remove_checkpoint(path)  # rank 0; a file, or a sharded folder
+
+    def on_train_batch_start(self, trainer: pl.Trainer, *args) -> None:
+        if self.superseded:  # the checkpoint callback's save is complete by now
+            self.superseded = False
+            self.remove(trainer)
 
     def on_train_batch_end(self, trainer: pl.Trainer, pl_module, outputs, batch, batch_idx) -> None:
         if trainer.global_step == self.step_seen:
@@ -76,10 +103,12 @@ class PeriodicCheckpoint(pl.Callback):
         path = self.path(trainer)
         if path is None or not trainer.strategy.broadcast(due):  # rank 0 decides for all
             return
-        trainer.save_checkpoint(path)  # the whole training state, whatever the callback keeps
-        self.since = time.monotonic()
+        self.saving = True
+        try:
+            trainer.save_checkpoint(path)  # the whole training state, whatever the callback keeps
+        finally:
+            self.saving = False
+        self.since, self.superseded = time.monotonic(), False
 
     def on_train_end(self, trainer: pl.Trainer, pl_module: pl.LightningModule) -> None:
-        path = self.path(trainer)
-        if path is not None and trainer.is_global_zero:
-            path.unlink(missing_ok=True)  # finished: last.ckpt is the end of training
+        self.remove(trainer)  # finished: nothing to resume

@@ -28,6 +28,7 @@ class TrainingClock(pl.Callback):
         self.started: float | None = None
         self.restored = False  # the state came from the checkpoint resumed
         self.complete = True  # False: resumed from a checkpoint without a clock, time unknown
+        self.cleared = False  # a stale whole-time tag was looked for on the run
 
     def elapsed(self) -> float:
         """Seconds of training so far, earlier attempts included."""
@@ -74,6 +75,13 @@ class TrainingClock(pl.Callback):
         from intentlab.tracking import mlflow_logger
 
         logger = mlflow_logger(trainer)
-        if logger is not None and trainer.global_rank == 0:
-            tag = TRAIN_TIME_TAG if self.complete else TRAIN_TIME_PARTIAL_TAG
-            logger.experiment.set_tag(logger.run_id, tag, f"{self.elapsed():.1f}")
+        if logger is None or trainer.global_rank != 0:
+            return
+        client, run_id = logger.experiment, logger.run_id
+        if not self.complete and not self.cleared:
+            # an earlier attempt's whole-time tag would outrank this one in the report
+            if TRAIN_TIME_TAG in client.get_run(run_id).data.tags:
+                client.delete_tag(run_id, TRAIN_TIME_TAG)
+            self.cleared = True
+        tag = TRAIN_TIME_TAG if self.complete else TRAIN_TIME_PARTIAL_TAG
+        client.set_tag(run_id, tag, f"{self.elapsed():.1f}")

@@ -135,7 +135,8 @@ def test_killed_fit_resumes_the_same_mlflow_run_with_one_value_per_step(workdir)
 
 def test_a_fit_killed_between_validations_resumes_from_its_resume_point(workdir):
     # 4 steps an epoch, validated at each epoch's end (last.ckpt); a resume point after every
-    # other step (resume.ckpt): SIGKILLed before step 8, it resumes after step 7, not step 4
+    # step but those before a validation (resume.ckpt): SIGKILLed before step 8, it resumes after
+    # step 7, not step 4
     args = ["fit", *goal_configs("ids"), *TINY_GOAL, "--trainer.max_epochs", "3"]
     args += ["--trainer.log_every_n_steps", "1"]
     periodic = [
@@ -162,21 +163,22 @@ def test_a_fit_killed_between_validations_resumes_from_its_resume_point(workdir)
     assert read_checkpoint(folder / "last.ckpt")["global_step"] == 12
 
 
-def test_a_test_with_other_model_options_uses_them_and_a_run_of_its_own(workdir):
+@pytest.mark.parametrize("ckpt", ["file", "last"])
+def test_a_test_with_other_model_options_uses_them_and_a_run_of_its_own(workdir, ckpt):
     """Lightning puts a checkpoint's hyper-parameters over the command line; for ``test`` an
     explicit model option wins, and its metrics go to a new run, not into the trained one."""
     args = ["fit", *goal_configs("ids"), *TINY_GOAL, "--trainer.max_epochs", "1"]
     run_here(args, workdir)
     c, trained = only_run(workdir)
     before = dict(trained.data.metrics)
-    ckpt = workdir / "checkpoints" / "isnn-goal" / "goal-ids" / "last.ckpt"
+    path = workdir / "checkpoints" / "isnn-goal" / "goal-ids" / "last.ckpt"
     out = run_here(
         [
             "test",
             *goal_configs("ids"),
             *TINY_GOAL,
             "--ckpt_path",
-            str(ckpt),
+            str(path) if ckpt == "file" else "last",  # "last": the run's folder's newest
             "--model.init_args.test_sampling",
             "prior",
         ],

@@ -142,12 +142,29 @@ def test_a_stop_inside_a_validation_resumes_before_it_and_runs_it(tmp_path, now)
     assert spy.validated_at + resumed.validated_at + again.validated_at == reference.validated_at
 
 
+def test_a_validations_last_ckpt_supersedes_an_older_resume_point(tmp_path, now):
+    spy = Spy(now, crash_at=11)
+    with pytest.raises(RuntimeError):
+        fit(tmp_path, PeriodicCheckpoint(every_s=3), spy)
+    assert spy.saved_at == [3, 6, 9, 10, 10]  # the next resume point would be at step 12
+    assert not (tmp_path / "resume.ckpt").exists()  # step 9's, removed after step 10's last
+    assert newest_resume_point(tmp_path) == tmp_path / "last.ckpt"
+
+
+def test_a_fresh_fit_removes_an_abandoned_runs_resume_point(tmp_path, now):
+    (tmp_path / "resume.ckpt").write_bytes(b"an abandoned run's")
+    spy = Spy(now, crash_at=2)
+    with pytest.raises(RuntimeError):
+        fit(tmp_path, PeriodicCheckpoint(every_s=1000), spy)
+    assert newest_resume_point(tmp_path) is None  # killed before any save: nothing to resume
+
+
 def test_only_at_optimizer_steps_when_gradients_accumulate(tmp_path, now):
     spy = Spy(now)
     fit(tmp_path, PeriodicCheckpoint(every_s=0), spy, 6, accumulate=2, validate=False)
-    # once per optimizer step (every second batch), none after a micro-batch alone; not at step 5,
-    # whose batch (the 10th) is a validation batch; the 6s at the end are the callback's own save
-    assert spy.saved_at[:5] == [1, 2, 3, 4, 6] and set(spy.saved_at) == {1, 2, 3, 4, 6}
+    # once per optimizer step (every second batch), none after a micro-batch alone (validation
+    # is off, so no batch is skipped for it); the last 6 is the checkpoint callback's own save
+    assert spy.saved_at[:6] == [1, 2, 3, 4, 5, 6] and set(spy.saved_at) == {1, 2, 3, 4, 5, 6}
     assert not (tmp_path / "resume.ckpt").exists()
 
 
@@ -168,6 +185,51 @@ def test_the_newest_of_last_and_resume_is_the_resume_point(tmp_path):
     assert newest_resume_point(tmp_path) == tmp_path / "last.ckpt"
     os.utime(tmp_path / "resume.ckpt", ns=(1, 4_000_000_000))
     assert newest_resume_point(tmp_path) == tmp_path / "resume.ckpt"
+
+
+def test_a_versioned_last_file_counts_and_a_tie_goes_to_last(tmp_path):
+    for name, seconds in [("last.ckpt", 1), ("last-v1.ckpt", 3), ("resume.ckpt", 2)]:
+        (tmp_path / name).write_bytes(b"")
+        os.utime(tmp_path / name, ns=(1, seconds * 1_000_000_000))
+    assert newest_resume_point(tmp_path) == tmp_path / "last-v1.ckpt"  # a fresh fit's last
+    os.utime(tmp_path / "resume.ckpt", ns=(1, 3_000_000_000))
+    assert newest_resume_point(tmp_path) == tmp_path / "last-v1.ckpt"
+
+
+@pytest.mark.parametrize(
+    "every_n_epochs, epoch, last_batch, batch_idx, expected",
+    [
+        (1, 0, False, 9, True),  # the 10th batch: val_check_interval
+        (1, 0, False, 8, False),
+        (1, 0, True, 15, True),  # an epoch's end
+        (2, 0, True, 15, False),  # not an epoch it validates in
+        (2, 0, False, 9, False),
+        (2, 1, False, 9, True),
+        (None, 3, False, 4, True),  # every 10 batches over epochs: total batch 49
+    ],
+)
+def test_validation_follows_as_lightning_decides(
+    every_n_epochs, epoch, last_batch, batch_idx, expected
+):
+    from types import SimpleNamespace
+
+    from intentlab.periodic_checkpoint import validation_follows
+
+    loop = SimpleNamespace(
+        batch_progress=SimpleNamespace(is_last_batch=last_batch),
+        total_batch_idx=epoch * 15 + batch_idx,  # 15 batches an epoch for the None row
+    )
+    trainer = SimpleNamespace(
+        check_val_every_n_epoch=every_n_epochs,
+        enable_validation=True,
+        current_epoch=epoch,
+        should_stop=False,
+        val_check_batch=10,
+        fit_loop=SimpleNamespace(epoch_loop=loop),
+    )
+    assert validation_follows(trainer, batch_idx) is expected
+    trainer.enable_validation = False
+    assert validation_follows(trainer, batch_idx) is False
 
 
 @pytest.mark.parametrize("bad", [-1.0, float("nan")])

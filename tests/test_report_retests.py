@@ -97,3 +97,25 @@ def test_an_adopted_child_finds_the_tests_of_the_run_it_was_copied_from(tmp_path
     )
     _, _, _, (row,) = collect("table", ["test/old", "test/new"], retests=True)
     assert row.values["test/new"] == [4.0] and row.retests["0"].run_id == retest
+
+
+def test_the_sweep_runner_takes_no_retest_for_an_attempt_of_its_child(tmp_path, monkeypatch):
+    """A retest run from the child's logged config carries its parent and hash: it must neither
+    count as the child finished nor be marked KILLED when a runner starts."""
+    from types import SimpleNamespace
+
+    from intentlab.sweep import HASH_TAG
+    from intentlab.sweep_runner import SweepRunner
+
+    client, sweep, _, parent = store(tmp_path, monkeypatch)
+    tags = {"mlflow.parentRunId": parent, VARIANT_TAG: "ours", SEED_TAG: "0", HASH_TAG: "h"}
+    child = client.create_run(sweep, tags=tags).info.run_id  # killed with its runner: RUNNING
+    retest = client.create_run(sweep, tags={**tags, TESTED_FROM_TAG: child}).info.run_id
+    runner = SweepRunner(SimpleNamespace(name="table"), [])
+    runner._client, runner._experiment_id, runner.parent_id = client, sweep, parent
+    assert [r.info.run_id for r in runner.child_runs(child=SimpleNamespace(config_hash="h"))] == [
+        child
+    ]
+    assert runner.mark_running_children() == 1
+    assert client.get_run(child).info.status == "KILLED"
+    assert client.get_run(retest).info.status == "RUNNING"

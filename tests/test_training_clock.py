@@ -44,12 +44,16 @@ def test_a_resume_from_a_checkpoint_without_a_clock_tags_a_lower_bound_now_and_l
     lower bound, so they are not shown as the whole training."""
     now = [0.0]
     monkeypatch.setattr("intentlab.training_clock.time.time", lambda: now[0])
-    tags = []
+    tags, deleted = [], []
+    on_run = {"train_time_s": "50.0"}  # an earlier attempt's, with a clock
+    client = SimpleNamespace(
+        set_tag=lambda *a: tags.append(a),
+        get_run=lambda run_id: SimpleNamespace(data=SimpleNamespace(tags=on_run)),
+        delete_tag=lambda *a: deleted.append(a),
+    )
     monkeypatch.setattr(
         "intentlab.tracking.mlflow_logger",
-        lambda trainer: SimpleNamespace(
-            run_id="r", experiment=SimpleNamespace(set_tag=lambda *a: tags.append(a))
-        ),
+        lambda trainer: SimpleNamespace(run_id="r", experiment=client),
     )
     trainer = SimpleNamespace(ckpt_path="last.ckpt", global_rank=0)
     clock = TrainingClock()  # Lightning restores no state: the checkpoint has none
@@ -60,6 +64,7 @@ def test_a_resume_from_a_checkpoint_without_a_clock_tags_a_lower_bound_now_and_l
     saved = clock.state_dict()
     assert saved == {"seconds": 100.0, "complete": False}
     assert tags == [("r", "train_time_partial_s", "100.0")]
+    assert deleted == [("r", "train_time_s")]  # it would outrank the lower bound in the report
     again = TrainingClock()  # resumed from that checkpoint: still unknown
     again.load_state_dict(saved)
     again.on_fit_start(trainer, None)
