@@ -60,8 +60,7 @@ class PeriodicCheckpoint(pl.Callback):
         self.every_s = float(every_s)
         self.since: float | None = None
         self.step_seen = -1
-        self.saving = False  # a save of ours is under way
-        self.superseded = False  # the checkpoint callback saved since our last save
+        self.superseded = False  # another save (a validation's last.ckpt) came after ours
 
     @staticmethod
     def path(trainer: pl.Trainer) -> Path | None:
@@ -78,8 +77,8 @@ class PeriodicCheckpoint(pl.Callback):
 
     def on_save_checkpoint(self, trainer, pl_module, checkpoint) -> None:
         callback = trainer.checkpoint_callback
-        if not self.saving and callback is not None and callback.save_last:
-            self.superseded = True  # a validation's save, last.ckpt among it
+        if callback is not None and callback.save_last:
+            self.superseded = True  # ours too: reset once our save is written
 
     def remove(self, trainer: pl.Trainer) -> None:
         path = self.path(trainer)
@@ -100,14 +99,12 @@ class PeriodicCheckpoint(pl.Callback):
             and time.monotonic() - self.since >= self.every_s
             and not validation_follows(trainer, batch_idx)
         )
-        path = self.path(trainer)
-        if path is None or not trainer.strategy.broadcast(due):  # rank 0 decides for all
+        if not trainer.strategy.broadcast(due):  # rank 0 decides for all
             return
-        self.saving = True
-        try:
-            trainer.save_checkpoint(path)  # the whole training state, whatever the callback keeps
-        finally:
-            self.saving = False
+        path = self.path(trainer)
+        if path is None:
+            return
+        trainer.save_checkpoint(path)  # the whole training state, whatever the callback keeps
         self.since, self.superseded = time.monotonic(), False
 
     def on_train_end(self, trainer: pl.Trainer, pl_module: pl.LightningModule) -> None:

@@ -254,13 +254,8 @@ def collect(sweep_name: str, metrics: list[str] | None = None, retests: bool = F
         logged = {current_metric_name(k): v for k, v in child.data.metrics.items()}
         retest = newest_retest(client, child, everywhere) if retests else None
         if retest is not None:
-            added = {
-                name: value
-                for name, value in (
-                    (current_metric_name(k), v) for k, v in retest.data.metrics.items()
-                )
-                if name not in logged
-            }
+            retested = {current_metric_name(k): v for k, v in retest.data.metrics.items()}
+            added = {name: value for name, value in retested.items() if name not in logged}
             if added:
                 logged.update(added)
                 row.retests[row.seeds[-1]] = Retest(
