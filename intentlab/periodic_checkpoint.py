@@ -30,15 +30,19 @@ RESUME_EVERY_S = 600.0
 
 def validation_follows(trainer: pl.Trainer, batch_idx: int) -> bool:
     """Whether the fit may validate after this training batch, as Lightning's training loop
-    decides it (``_should_check_val_fx``): in an epoch it validates in, the last batch or every
-    ``val_check_interval`` batches, or a stop requested early. Erring towards yes only delays a
-    save. A time-based ``val_check_interval`` is not foreseen."""
+    decides it (``_should_check_val_fx``): in an epoch it validates in, the last batch, every
+    ``val_check_interval`` batches or, with a time as ``val_check_interval`` ("DD:HH:MM:SS"),
+    once that time has passed since the last validation; or a stop requested early. Erring
+    towards yes only delays a save."""
     n = trainer.check_val_every_n_epoch
     if not trainer.enable_validation or (n is not None and (trainer.current_epoch + 1) % n):
         return False
     loop = trainer.fit_loop.epoch_loop
     if loop.batch_progress.is_last_batch or trainer.should_stop:
         return True
+    interval = getattr(trainer, "_val_check_time_interval", None)  # seconds, Lightning >= 2.6
+    if interval is not None:
+        return time.monotonic() - trainer._last_val_time >= interval
     every = trainer.val_check_batch
     if every is None or every == float("inf"):
         return False

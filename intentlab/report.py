@@ -38,7 +38,7 @@ from intentlab.sweep import (
     Sweep,
 )
 from intentlab.sweep_reuse import REUSED_TAG
-from intentlab.tracking_store import TESTED_FROM_TAG
+from intentlab.tracking_store import TESTED_FROM_TAG, is_retest
 
 RETEST_MARK = "†"
 
@@ -98,7 +98,7 @@ def newest_per_variant_and_seed(children: list) -> list:
     chosen: dict[tuple[str, str], object] = {}
     repeats: dict[tuple[str, str], int] = {}
     for child in children:
-        if child.info.status != "FINISHED" or TESTED_FROM_TAG in child.data.tags:
+        if child.info.status != "FINISHED" or is_retest(child):
             continue
         key = (
             child.data.tags.get(VARIANT_TAG, child.info.run_name),

@@ -51,7 +51,7 @@ from intentlab.sweep import (
     content_hash,
 )
 from intentlab.sweep_status import STATUS_EVERY_S, RunningChild, Throttle, status_line
-from intentlab.tracking_store import TESTED_FROM_TAG
+from intentlab.tracking_store import is_retest
 
 ERROR_TAG = "error"
 LOG_TAIL_LINES = 40
@@ -239,9 +239,7 @@ class SweepRunner:
         if status is not None:
             query += f" and attributes.status = '{status}'"
         runs = self.client.search_runs([self.experiment_id()], query, max_results=10000)
-        # a later test of a child's checkpoint run from its logged config carries its parent and
-        # tags, but is no attempt of the child: it neither finishes it nor is killed with it
-        return [run for run in runs if TESTED_FROM_TAG not in run.data.tags]
+        return [run for run in runs if not is_retest(run)]  # neither finishes nor is killed
 
     def mark_running_children(self, status: str = "KILLED") -> int:
         stale = self.child_runs("RUNNING")

@@ -17,6 +17,14 @@ DEFAULT_TRACKING_URI = "sqlite:///mlruns/mlflow.db"
 TESTED_FROM_TAG = "tested_from_run_id"
 
 
+def is_retest(run: Any) -> bool:
+    """Whether an MLflow run is a later test of another run's checkpoint (tagged
+    ``tested_from_run_id`` by ``intentlab test``), not a fit. Run from a sweep child's logged
+    config it carries the child's parent and tags, yet it is no attempt of the child: the report
+    and the sweep runner both pass over it."""
+    return TESTED_FROM_TAG in run.data.tags
+
+
 def active_tracking_uri() -> str:
     """``$MLFLOW_TRACKING_URI`` if set, else the project store ``sqlite:///mlruns/mlflow.db``."""
     return os.environ.get("MLFLOW_TRACKING_URI") or DEFAULT_TRACKING_URI

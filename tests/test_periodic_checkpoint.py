@@ -72,10 +72,10 @@ class Spy(Callback):
             self.crash(trainer, validating=True)
 
 
-def fit(folder, periodic, spy, max_steps=20, accumulate=1, ckpt_path=None, validate=True):
+def fit(folder, periodic, spy, max_steps=20, accumulate=1, ckpt_path=None, validate=True, every=10):
     trainer = Trainer(
         max_steps=max_steps,
-        val_check_interval=10,
+        val_check_interval=every,
         accumulate_grad_batches=accumulate,
         limit_val_batches=1.0 if validate else 0,
         num_sanity_val_steps=0,
@@ -140,6 +140,14 @@ def test_a_stop_inside_a_validation_resumes_before_it_and_runs_it(tmp_path, now)
     again = Spy(now)
     fit(tmp_path, PeriodicCheckpoint(every_s=1000), again, max_steps=30, ckpt_path="last")
     assert spy.validated_at + resumed.validated_at + again.validated_at == reference.validated_at
+
+
+def test_with_a_time_as_val_check_interval_no_save_on_a_batch_a_validation_follows(tmp_path, now):
+    spy = Spy(now, crash_at=5, in_validation=True)
+    with pytest.raises(RuntimeError):  # validation every 5 s of (fake) time: after step 5
+        fit(tmp_path, PeriodicCheckpoint(every_s=0), spy, every="00:00:00:05")
+    assert spy.saved_at == [1, 2, 3, 4] and spy.validated_at == []
+    assert step_of(newest_resume_point(tmp_path)) == 4
 
 
 def test_a_validations_last_ckpt_supersedes_an_older_resume_point(tmp_path, now):
