@@ -8,9 +8,10 @@ import os
 import pytest
 import torch
 from lightning.pytorch import LightningModule, Trainer
-from lightning.pytorch.callbacks import Callback, ModelCheckpoint
+from lightning.pytorch.callbacks import Callback
 from torch.utils.data import DataLoader
 
+from intentlab.model_checkpoint import ModelCheckpoint
 from intentlab.periodic_checkpoint import PeriodicCheckpoint
 from intentlab.resume_point import newest_resume_point
 from lightning_modules.checkpoint_file import read_checkpoint
@@ -256,5 +257,7 @@ def test_intentlab_fit_always_has_one_and_a_configs_own_replaces_it(workdir):
         return [c.every_s for c in cli.trainer.callbacks if isinstance(c, PeriodicCheckpoint)]
 
     assert periodic([]) == [600.0]
+    cli = IntentlabCLI([*goal_configs("ids"), *TINY_GOAL], run=False)
+    assert type(cli.trainer.checkpoint_callback) is ModelCheckpoint  # last.ckpt each validation
     own = "--trainer.callbacks+=intentlab.periodic_checkpoint.PeriodicCheckpoint"
     assert periodic([own, "--trainer.callbacks.every_s=30"]) == [30.0]

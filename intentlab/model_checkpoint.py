@@ -1,0 +1,47 @@
+"""The fit's checkpoint callback (``checkpoint`` in a config): ``last.ckpt`` at every validation.
+
+Since Lightning 2.6, ``ModelCheckpoint(save_last=True)`` writes ``last.ckpt`` only when it also
+writes a top-k file; with ``save_top_k: 1`` and a monitor, ``last.ckpt`` is then a copy of the
+best checkpoint, and a validation that does not improve the monitor leaves it behind. A resume
+from it repeats the steps since the best (1,000 steps, half an hour of a slot model on CPU, for
+one validation without a new best), a variant started from another child's ``last.ckpt`` starts
+from that child's best state instead of its last, and a fit killed after training but before
+its test resumes from the best and trains the steps after it again.
+
+This :class:`ModelCheckpoint` is Lightning's with ``save_last=True`` meaning what it says: the
+state at every validation (at every training epoch's end where the fit saves there, no
+validation) and at the end of training, whether or not a top-k file was written. Its class name
+is Lightning's, so its state in a checkpoint (best score, best path) is restored from files
+either class wrote. ``save_last: link`` and ``save_last: false`` behave as in Lightning.
+"""
+
+from __future__ import annotations
+
+import lightning.pytorch as pl
+from lightning.pytorch.callbacks import model_checkpoint
+
+
+class ModelCheckpoint(model_checkpoint.ModelCheckpoint):
+    """Lightning's ``ModelCheckpoint``; with ``save_last=True``, ``last.ckpt`` holds the state at
+    the latest validation and at the end of training, not a copy of the newest top-k file.
+    The arguments are Lightning's."""
+
+    def on_validation_end(self, trainer: pl.Trainer, pl_module: pl.LightningModule) -> None:
+        super().on_validation_end(trainer, pl_module)
+        if not self._should_save_on_train_epoch_end(trainer):
+            self._save_last_if_not_saved(trainer)
+
+    def on_train_epoch_end(self, trainer: pl.Trainer, pl_module: pl.LightningModule) -> None:
+        super().on_train_epoch_end(trainer, pl_module)
+        if self._should_save_on_train_epoch_end(trainer):
+            self._save_last_if_not_saved(trainer)
+
+    def on_train_end(self, trainer: pl.Trainer, pl_module: pl.LightningModule) -> None:
+        super().on_train_end(trainer, pl_module)
+        self._save_last_if_not_saved(trainer)
+
+    def _save_last_if_not_saved(self, trainer: pl.Trainer) -> None:
+        """``last.ckpt`` now, unless this callback saved at this step (a top-k file, whose save
+        wrote ``last.ckpt`` too) or must not save (sanity check, not fitting)."""
+        if self.save_last is True and not self._should_skip_saving_checkpoint(trainer):
+            self._save_last_checkpoint(trainer, self._monitor_candidates(trainer))
