@@ -3,36 +3,19 @@
 monitor did not improve (Lightning 2.6's own callback then leaves it a copy of the best)."""
 
 import pytest
-import torch
-from lightning.pytorch import LightningModule, Trainer
+from lightning.pytorch import Trainer
 from lightning.pytorch.callbacks import ModelCheckpoint as LightningModelCheckpoint
-from torch.utils.data import DataLoader
+from tiny_fit import Tiny
 
 from intentlab.model_checkpoint import ModelCheckpoint
 from lightning_modules.checkpoint_file import read_checkpoint
 
 
-class Worsening(LightningModule):
+class Worsening(Tiny):
     """A validation loss that grows with the step: the first validation stays the best."""
-
-    def __init__(self):
-        super().__init__()
-        self.layer = torch.nn.Linear(2, 1)
-
-    def training_step(self, batch, batch_idx):
-        return self.layer(batch).pow(2).mean()
 
     def validation_step(self, batch, batch_idx):
         self.log("val_loss", float(self.global_step))
-
-    def configure_optimizers(self):
-        return torch.optim.SGD(self.parameters(), lr=0.1)
-
-    def train_dataloader(self):  # 16 batches an epoch
-        return DataLoader(torch.randn(64, 2), batch_size=4)
-
-    def val_dataloader(self):
-        return DataLoader(torch.randn(8, 2), batch_size=4)
 
 
 def fit(folder, callback, max_steps, ckpt_path=None, validate=True):

@@ -6,40 +6,14 @@ so a crash between two validations resumes from the newest save and loses no val
 import os
 
 import pytest
-import torch
-from lightning.pytorch import LightningModule, Trainer
+from lightning.pytorch import Trainer
 from lightning.pytorch.callbacks import Callback
-from torch.utils.data import DataLoader
+from tiny_fit import Tiny
 
 from intentlab.model_checkpoint import ModelCheckpoint
 from intentlab.periodic_checkpoint import PeriodicCheckpoint
 from intentlab.resume_point import newest_resume_point
 from lightning_modules.checkpoint_file import read_checkpoint
-
-
-class Tiny(LightningModule):
-    def __init__(self):
-        super().__init__()
-        self.layer = torch.nn.Linear(2, 1)
-
-    def training_step(self, batch, batch_idx):
-        return self.layer(batch).pow(2).mean()
-
-    def validation_step(self, batch, batch_idx):
-        self.log("val_loss", self.layer(batch).pow(2).mean())
-
-    def configure_optimizers(self):
-        return torch.optim.SGD(self.parameters(), lr=0.1)
-
-    def train_dataloader(self):  # 16 batches an epoch
-        return DataLoader(
-            torch.randn(64, 2, generator=torch.Generator().manual_seed(0)), batch_size=4
-        )
-
-    def val_dataloader(self):
-        return DataLoader(
-            torch.randn(8, 2, generator=torch.Generator().manual_seed(1)), batch_size=4
-        )
 
 
 class Spy(Callback):
