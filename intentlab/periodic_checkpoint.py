@@ -42,6 +42,8 @@ def validation_follows(trainer: pl.Trainer, batch_idx: int) -> bool:
         return True
     interval = getattr(trainer, "_val_check_time_interval", None)  # seconds, Lightning >= 2.6
     if interval is not None:
+        # read again after this batch's other hooks: a save that crosses the interval only
+        # postpones that validation on a resume, which restarts the time from its start
         return time.monotonic() - trainer._last_val_time >= interval
     every = trainer.val_check_batch
     if every is None or every == float("inf"):
@@ -111,5 +113,7 @@ class PeriodicCheckpoint(pl.Callback):
         trainer.save_checkpoint(path)  # the whole training state, whatever the callback keeps
         self.since, self.superseded = time.monotonic(), False
 
-    def on_train_end(self, trainer: pl.Trainer, pl_module: pl.LightningModule) -> None:
-        self.remove(trainer)  # finished: nothing to resume
+    def on_fit_end(self, trainer: pl.Trainer, pl_module: pl.LightningModule) -> None:
+        # finished: nothing to resume. Not at on_train_end, where the checkpoint callback (which
+        # Lightning runs after the other callbacks) may still be writing the last last.ckpt
+        self.remove(trainer)

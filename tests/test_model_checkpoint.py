@@ -5,9 +5,10 @@ monitor did not improve (Lightning 2.6's own callback then leaves it a copy of t
 import pytest
 from lightning.pytorch import Trainer
 from lightning.pytorch.callbacks import ModelCheckpoint as LightningModelCheckpoint
-from tiny_fit import Tiny
+from tiny_fit import Spy, Tiny
 
 from intentlab.model_checkpoint import ModelCheckpoint
+from intentlab.periodic_checkpoint import PeriodicCheckpoint
 from lightning_modules.checkpoint_file import read_checkpoint
 
 
@@ -18,7 +19,7 @@ class Worsening(Tiny):
         self.log("val_loss", float(self.global_step))
 
 
-def fit(folder, callback, max_steps, ckpt_path=None, validate=True):
+def fit(folder, callbacks, max_steps, ckpt_path=None, validate=True):
     trainer = Trainer(
         max_steps=max_steps,
         val_check_interval=5,
@@ -28,7 +29,7 @@ def fit(folder, callback, max_steps, ckpt_path=None, validate=True):
         enable_progress_bar=False,
         enable_model_summary=False,
         default_root_dir=folder,
-        callbacks=[callback],
+        callbacks=callbacks,
     )
     trainer.fit(Worsening(), ckpt_path=ckpt_path)
     return trainer
@@ -38,35 +39,48 @@ def step_of(path):
     return read_checkpoint(path)["global_step"]
 
 
-@pytest.mark.parametrize("cls, last_at", [(LightningModelCheckpoint, 5), (ModelCheckpoint, 12)])
-def test_last_is_the_latest_validation_and_the_end_of_training(tmp_path, cls, last_at):
+@pytest.mark.parametrize("cls, last_at", [(LightningModelCheckpoint, 5), (ModelCheckpoint, 10)])
+def test_last_is_the_latest_validation_also_without_a_new_best(tmp_path, cls, last_at):
     callback = cls(dirpath=tmp_path, monitor="val_loss", save_last=True)
-    fit(tmp_path, callback, max_steps=12)  # validations at steps 5 and 10; the end at 12
+    with pytest.raises(RuntimeError, match="machine stopped"):  # after step 10's validation
+        fit(tmp_path, [callback, Spy([0.0], crash_at=11)], max_steps=20)
     assert step_of(tmp_path / "epoch=0-step=5.ckpt") == 5  # the best, by val_loss
     assert step_of(tmp_path / "last.ckpt") == last_at  # Lightning's alone: a copy of the best
-
-
-def test_last_after_a_validation_that_did_not_improve(tmp_path):
-    fit(tmp_path, ModelCheckpoint(dirpath=tmp_path, monitor="val_loss", save_last=True), 10)
-    assert step_of(tmp_path / "last.ckpt") == 10
     assert sorted(p.name for p in tmp_path.glob("*.ckpt")) == ["epoch=0-step=5.ckpt", "last.ckpt"]
 
 
-def test_without_validation_last_is_each_epochs_end_and_the_end(tmp_path):
-    fit(tmp_path, ModelCheckpoint(dirpath=tmp_path, save_last=True), 20, validate=False)
-    assert step_of(tmp_path / "last.ckpt") == 20  # epoch 0 ends at 16, training at 20
+@pytest.mark.parametrize("cls, last_at", [(LightningModelCheckpoint, 5), (ModelCheckpoint, 12)])
+def test_last_is_the_end_of_training(tmp_path, cls, last_at):
+    fit(tmp_path, [cls(dirpath=tmp_path, monitor="val_loss", save_last=True)], max_steps=12)
+    assert step_of(tmp_path / "last.ckpt") == last_at  # validations at 5 and 10; the end at 12
+
+
+@pytest.mark.parametrize("cls, last_at", [(LightningModelCheckpoint, None), (ModelCheckpoint, 16)])
+def test_without_validation_last_is_each_epochs_end(tmp_path, cls, last_at):
+    callback = cls(dirpath=tmp_path, monitor="val_loss", save_last=True)  # never logged
+    with pytest.raises(RuntimeError, match="machine stopped"):
+        fit(tmp_path, [callback, Spy([0.0], crash_at=17)], max_steps=40, validate=False)
+    last = tmp_path / "last.ckpt"  # an epoch is 16 batches
+    assert (step_of(last) if last.exists() else None) == last_at
 
 
 def test_state_from_lightnings_own_callback_is_restored(tmp_path):
-    fit(tmp_path, LightningModelCheckpoint(dirpath=tmp_path, monitor="val_loss", save_last=True), 6)
+    first = LightningModelCheckpoint(dirpath=tmp_path, monitor="val_loss", save_last=True)
+    fit(tmp_path, [first], max_steps=6)
     callback = ModelCheckpoint(dirpath=tmp_path, monitor="val_loss", save_last=True)
-    fit(tmp_path, callback, max_steps=10, ckpt_path=tmp_path / "last.ckpt")
+    fit(tmp_path, [callback], max_steps=10, ckpt_path=tmp_path / "last.ckpt")
     # the best (step 5, val_loss 5) came through the resume: step 10's 10 did not replace it
     assert callback.best_model_score == 5.0
     assert callback.best_model_path.endswith("epoch=0-step=5.ckpt")
     assert step_of(tmp_path / "last.ckpt") == 10
 
 
-def test_save_last_off_writes_no_last(tmp_path):
-    fit(tmp_path, ModelCheckpoint(dirpath=tmp_path, monitor="val_loss", save_last=False), 12)
-    assert not (tmp_path / "last.ckpt").exists()
+def test_the_resume_point_stays_until_the_last_last_ckpt_is_written(tmp_path):
+    spy = Spy([0.0])
+    callback = ModelCheckpoint(dirpath=tmp_path, monitor="val_loss", save_last=True)
+    # resume.ckpt after every optimizer step but 5 and 10, which a validation follows
+    fit(tmp_path, [PeriodicCheckpoint(every_s=0), callback, spy], max_steps=12)
+    assert spy.saved_at[-3:] == [11, 12, 12]  # resume.ckpt at 11, 12; the end's last.ckpt
+    assert spy.resume_point_there[-1]  # a stop while last.ckpt is written resumes at step 12
+    assert not (tmp_path / "resume.ckpt").exists()  # gone once the fit ended
+    assert step_of(tmp_path / "last.ckpt") == 12

@@ -7,44 +7,12 @@ import os
 
 import pytest
 from lightning.pytorch import Trainer
-from lightning.pytorch.callbacks import Callback
-from tiny_fit import Tiny
+from tiny_fit import Spy, Tiny
 
 from intentlab.model_checkpoint import ModelCheckpoint
 from intentlab.periodic_checkpoint import PeriodicCheckpoint
 from intentlab.resume_point import newest_resume_point
 from lightning_modules.checkpoint_file import read_checkpoint
-
-
-class Spy(Callback):
-    """One second of fake time a batch; records the global step of every checkpoint saved and of
-    every validation; raises (a machine that stops) after the training batch that makes global
-    step ``crash_at``, or inside the validation at that step with ``in_validation``."""
-
-    def __init__(self, now, crash_at=None, in_validation=False):
-        self.now, self.crash_at, self.in_validation = now, crash_at, in_validation
-        self.saved_at, self.validated_at = [], []
-
-    def on_train_batch_start(self, *args):
-        self.now[0] += 1.0
-
-    def on_save_checkpoint(self, trainer, pl_module, checkpoint):
-        self.saved_at.append(trainer.global_step)
-
-    def on_validation_end(self, trainer, pl_module):
-        if not trainer.sanity_checking:
-            self.validated_at.append(trainer.global_step)
-
-    def crash(self, trainer, validating):
-        if trainer.global_step == self.crash_at and validating == self.in_validation:
-            raise RuntimeError("the machine stopped")
-
-    def on_train_batch_end(self, trainer, *args):
-        self.crash(trainer, validating=False)
-
-    def on_validation_batch_end(self, trainer, *args):
-        if not trainer.sanity_checking:
-            self.crash(trainer, validating=True)
 
 
 def fit(folder, periodic, spy, max_steps=20, accumulate=1, ckpt_path=None, validate=True, every=10):

@@ -1,7 +1,11 @@
-"""A LightningModule small enough to fit in a second: the checkpoint tests' subject."""
+"""A LightningModule small enough to fit in a second, and a callback that watches its fit and
+stops it: the checkpoint tests' subjects."""
+
+from pathlib import Path
 
 import torch
 from lightning.pytorch import LightningModule
+from lightning.pytorch.callbacks import Callback
 from torch.utils.data import DataLoader
 
 
@@ -30,3 +34,38 @@ class Tiny(LightningModule):
         return DataLoader(
             torch.randn(8, 2, generator=torch.Generator().manual_seed(1)), batch_size=4
         )
+
+
+class Spy(Callback):
+    """One second of fake time a batch; records the global step of every checkpoint saved and of
+    every validation, and whether ``resume.ckpt`` was there at each save; raises (a machine that
+    stops) after the training batch that makes global step ``crash_at``, or inside the
+    validation at that step with ``in_validation``."""
+
+    def __init__(self, now, crash_at=None, in_validation=False):
+        self.now, self.crash_at, self.in_validation = now, crash_at, in_validation
+        self.saved_at, self.validated_at = [], []
+        self.resume_point_there = []  # whether resume.ckpt existed as each save began
+
+    def on_train_batch_start(self, *args):
+        self.now[0] += 1.0
+
+    def on_save_checkpoint(self, trainer, pl_module, checkpoint):
+        self.saved_at.append(trainer.global_step)
+        folder = Path(trainer.checkpoint_callback.dirpath)
+        self.resume_point_there.append((folder / "resume.ckpt").exists())
+
+    def on_validation_end(self, trainer, pl_module):
+        if not trainer.sanity_checking:
+            self.validated_at.append(trainer.global_step)
+
+    def crash(self, trainer, validating):
+        if trainer.global_step == self.crash_at and validating == self.in_validation:
+            raise RuntimeError("the machine stopped")
+
+    def on_train_batch_end(self, trainer, *args):
+        self.crash(trainer, validating=False)
+
+    def on_validation_batch_end(self, trainer, *args):
+        if not trainer.sanity_checking:
+            self.crash(trainer, validating=True)
