@@ -17,14 +17,26 @@ either class wrote. ``save_last: link`` and ``save_last: false`` behave as in Li
 
 from __future__ import annotations
 
+from typing import Any
+
 import lightning.pytorch as pl
 from lightning.pytorch.callbacks import model_checkpoint
+from lightning.pytorch.utilities import rank_zero_warn
 
 
 class ModelCheckpoint(model_checkpoint.ModelCheckpoint):
     """Lightning's ``ModelCheckpoint``; with ``save_last=True``, ``last.ckpt`` holds the state at
     the latest validation and at the end of training, not a copy of the newest top-k file.
     The arguments are Lightning's."""
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        super().__init__(*args, **kwargs)
+        if self.save_last == "link":
+            rank_zero_warn(
+                "checkpoint.save_last = 'link': last.ckpt will link to the newest top-k file, not "
+                "hold the state at every validation, so a resume repeats the steps since the last "
+                "new best; set checkpoint.save_last: true for the state at every validation"
+            )
 
     def on_validation_end(self, trainer: pl.Trainer, pl_module: pl.LightningModule) -> None:
         super().on_validation_end(trainer, pl_module)

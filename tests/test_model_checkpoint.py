@@ -84,3 +84,8 @@ def test_the_resume_point_stays_until_the_last_last_ckpt_is_written(tmp_path):
     assert spy.resume_point_there[-1]  # a stop while last.ckpt is written resumes at step 12
     assert not (tmp_path / "resume.ckpt").exists()  # gone once the fit ended
     assert step_of(tmp_path / "last.ckpt") == 12
+
+
+def test_save_last_link_is_warned_about(tmp_path):
+    with pytest.warns(UserWarning, match="checkpoint.save_last = 'link'"):
+        ModelCheckpoint(dirpath=tmp_path, monitor="val_loss", save_last="link")
