@@ -3,13 +3,11 @@
 monitor did not improve (Lightning 2.6's own callback then leaves it a copy of the best)."""
 
 import pytest
-from lightning.pytorch import Trainer
 from lightning.pytorch.callbacks import ModelCheckpoint as LightningModelCheckpoint
-from tiny_fit import Spy, Tiny
+from tiny_fit import Spy, Tiny, quiet_fit, step_of
 
 from intentlab.model_checkpoint import ModelCheckpoint
 from intentlab.periodic_checkpoint import PeriodicCheckpoint
-from lightning_modules.checkpoint_file import read_checkpoint
 
 
 class Worsening(Tiny):
@@ -20,23 +18,16 @@ class Worsening(Tiny):
 
 
 def fit(folder, callbacks, max_steps, ckpt_path=None, validate=True):
-    trainer = Trainer(
+    return quiet_fit(
+        Worsening(),
+        folder,
+        callbacks,
+        ckpt_path,
         max_steps=max_steps,
         val_check_interval=5,
         limit_val_batches=1.0 if validate else 0,
         num_sanity_val_steps=1,
-        logger=False,
-        enable_progress_bar=False,
-        enable_model_summary=False,
-        default_root_dir=folder,
-        callbacks=callbacks,
     )
-    trainer.fit(Worsening(), ckpt_path=ckpt_path)
-    return trainer
-
-
-def step_of(path):
-    return read_checkpoint(path)["global_step"]
 
 
 @pytest.mark.parametrize("cls, last_at", [(LightningModelCheckpoint, 5), (ModelCheckpoint, 10)])

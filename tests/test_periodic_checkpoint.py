@@ -6,38 +6,26 @@ so a crash between two validations resumes from the newest save and loses no val
 import os
 
 import pytest
-from lightning.pytorch import Trainer
-from tiny_fit import Spy, Tiny
+from tiny_fit import Spy, Tiny, quiet_fit, step_of
 
 from intentlab.model_checkpoint import ModelCheckpoint
 from intentlab.periodic_checkpoint import PeriodicCheckpoint
 from intentlab.resume_point import newest_resume_point
-from lightning_modules.checkpoint_file import read_checkpoint
 
 
 def fit(folder, periodic, spy, max_steps=20, accumulate=1, ckpt_path=None, validate=True, every=10):
-    trainer = Trainer(
+    checkpoint = ModelCheckpoint(dirpath=folder, monitor="val_loss", save_last=True)
+    return quiet_fit(
+        Tiny(),
+        folder,
+        [checkpoint, periodic, spy],
+        ckpt_path,
         max_steps=max_steps,
         val_check_interval=every,
         accumulate_grad_batches=accumulate,
         limit_val_batches=1.0 if validate else 0,
         num_sanity_val_steps=0,
-        logger=False,
-        enable_progress_bar=False,
-        enable_model_summary=False,
-        default_root_dir=folder,
-        callbacks=[
-            ModelCheckpoint(dirpath=folder, monitor="val_loss", save_last=True),
-            periodic,
-            spy,
-        ],
     )
-    trainer.fit(Tiny(), ckpt_path=ckpt_path)
-    return trainer
-
-
-def step_of(path):
-    return read_checkpoint(path)["global_step"]
 
 
 @pytest.fixture
@@ -194,12 +182,14 @@ def test_intentlab_fit_always_has_one_and_a_configs_own_replaces_it(workdir):
 
     from intentlab.cli import IntentlabCLI
 
-    def periodic(extra):
-        cli = IntentlabCLI([*goal_configs("ids"), *TINY_GOAL, *extra], run=False)
-        return [c.every_s for c in cli.trainer.callbacks if isinstance(c, PeriodicCheckpoint)]
+    def trainer(extra):
+        return IntentlabCLI([*goal_configs("ids"), *TINY_GOAL, *extra], run=False).trainer
 
-    assert periodic([]) == [600.0]
-    cli = IntentlabCLI([*goal_configs("ids"), *TINY_GOAL], run=False)
-    assert type(cli.trainer.checkpoint_callback) is ModelCheckpoint  # last.ckpt each validation
+    def periodic(trainer):
+        return [c.every_s for c in trainer.callbacks if isinstance(c, PeriodicCheckpoint)]
+
+    default = trainer([])
+    assert periodic(default) == [600.0]
+    assert type(default.checkpoint_callback) is ModelCheckpoint  # last.ckpt each validation
     own = "--trainer.callbacks+=intentlab.periodic_checkpoint.PeriodicCheckpoint"
-    assert periodic([own, "--trainer.callbacks.every_s=30"]) == [30.0]
+    assert periodic(trainer([own, "--trainer.callbacks.every_s=30"])) == [30.0]

@@ -1,12 +1,14 @@
-"""A LightningModule small enough to fit in a second, and a callback that watches its fit and
-stops it: the checkpoint tests' subjects."""
+"""A LightningModule small enough to fit in a second, a callback that watches its fit and
+stops it, and a quiet fit of it: the checkpoint tests' subjects."""
 
 from pathlib import Path
 
 import torch
-from lightning.pytorch import LightningModule
+from lightning.pytorch import LightningModule, Trainer
 from lightning.pytorch.callbacks import Callback
 from torch.utils.data import DataLoader
+
+from lightning_modules.checkpoint_file import read_checkpoint
 
 
 class Tiny(LightningModule):
@@ -69,3 +71,22 @@ class Spy(Callback):
     def on_validation_batch_end(self, trainer, *args):
         if not trainer.sanity_checking:
             self.crash(trainer, validating=True)
+
+
+def quiet_fit(module, folder, callbacks, ckpt_path=None, **trainer_args):
+    """``module`` fitted in ``folder`` with no logger, progress bar or model summary."""
+    trainer = Trainer(
+        logger=False,
+        enable_progress_bar=False,
+        enable_model_summary=False,
+        default_root_dir=folder,
+        callbacks=callbacks,
+        **trainer_args,
+    )
+    trainer.fit(module, ckpt_path=ckpt_path)
+    return trainer
+
+
+def step_of(path):
+    """The global step a checkpoint file was written at."""
+    return read_checkpoint(path)["global_step"]
