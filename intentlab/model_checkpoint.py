@@ -13,15 +13,26 @@ state at every validation (at every training epoch's end where the fit saves the
 validation) and at the end of training, whether or not a top-k file was written. Its class name
 is Lightning's, so its state in a checkpoint (best score, best path) is restored from files
 either class wrote. ``save_last: link`` and ``save_last: false`` behave as in Lightning.
+
+Beside them it keeps ``best.ckpt``, the same file as the best top-k checkpoint (a hard link; a
+copy where the file system has none): the state the fit's test numbers come from, under a name
+known before the fit ends. A sweep variant that starts from another child (``checkpoints:``,
+e.g. the I-SNN's trunk from the deterministic network's, the I-SNN paper's section 5.2) reads it.
 """
 
 from __future__ import annotations
 
+import os
+import shutil
+from pathlib import Path
 from typing import Any
 
 import lightning.pytorch as pl
 from lightning.pytorch.callbacks import model_checkpoint
 from lightning.pytorch.utilities import rank_zero_warn
+
+BEST_FILE = "best.ckpt"
+_NOT_TOP_K = ("last", "resume", "best")  # stems of the files in a folder that are no top-k file
 
 
 class ModelCheckpoint(model_checkpoint.ModelCheckpoint):
@@ -57,3 +68,46 @@ class ModelCheckpoint(model_checkpoint.ModelCheckpoint):
         wrote ``last.ckpt`` too) or must not save (sanity check, not fitting)."""
         if self.save_last is True and not self._should_skip_saving_checkpoint(trainer):
             self._save_last_checkpoint(trainer, self._monitor_candidates(trainer))
+
+    def _save_topk_checkpoint(self, trainer: pl.Trainer, monitor_candidates: dict) -> None:
+        super()._save_topk_checkpoint(trainer, monitor_candidates)
+        best = Path(self.best_model_path) if self.best_model_path else None
+        if trainer.is_global_zero and best is not None and best.is_file():
+            link_best(best)
+
+
+def link_best(source: Path) -> Path:
+    """Make ``best.ckpt`` in ``source``'s folder the same file as ``source``, atomically (a
+    reader sees the old best or the new one, never part of a file). Returns its path."""
+    target = source.parent / BEST_FILE
+    if target.exists() and os.path.samefile(source, target):
+        return target
+    partial = target.with_name(f".{BEST_FILE}.partial")
+    partial.unlink(missing_ok=True)
+    try:
+        os.link(source, partial)
+    except OSError:  # no hard links here
+        shutil.copyfile(source, partial)
+    os.replace(partial, target)
+    return target
+
+
+def best_checkpoint(folder: Path) -> Path:
+    """``folder``'s ``best.ckpt``; for a folder written before the callback kept it, made from
+    the folder's one top-k file (``save_top_k: 1``, the configs' default).
+
+    Raises:
+        FileNotFoundError: no ``best.ckpt`` and not exactly one top-k file, naming the folder.
+    """
+    folder = Path(folder)
+    target = folder / BEST_FILE
+    if target.is_file():
+        return target
+    top_k = sorted(p for p in folder.glob("*.ckpt") if not p.stem.startswith(_NOT_TOP_K))
+    if len(top_k) != 1:
+        found = ", ".join(p.name for p in top_k) or "none"
+        raise FileNotFoundError(
+            f"{folder}: no {BEST_FILE} and {len(top_k)} top-k checkpoints ({found}), so the "
+            f"best state is not known; link the one to start from as {folder / BEST_FILE}"
+        )
+    return link_best(top_k[0])

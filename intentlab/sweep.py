@@ -10,7 +10,7 @@ A sweep file::
       ids-alpha0.4: {configs: [configs/isnn/goal/ids.yaml], overrides: {model.init_args.alpha: 0.4}}
       ids-pretrained:                    # a variant can start from another variant's checkpoint:
         configs: [configs/isnn/goal/ids.yaml]
-        checkpoints: {model.init_args.init_trunk_from: nn}  # key <- last.ckpt of nn, same seed
+        checkpoints: {model.init_args.init_trunk_from: nn}  # key <- best.ckpt of nn, same seed
         restarts: 3                      # optional: 3 children per seed, all from that seed's nn
     grid:                                # optional: every variant is crossed with every combination
       data.init_args.num_targets: [2, 3, 5]
@@ -22,7 +22,9 @@ A sweep file::
 
 Each child is one ``intentlab fit`` process, tagged with the sweep name, variant, seed and a hash
 of its resolved settings. A variant with ``checkpoints`` runs only after the child it names (same
-seed, same grid point) has finished; the named variant must come earlier in the file.
+seed, same grid point) has finished, and starts from that child's ``best.ckpt``: its state
+selected by the checkpoint monitor, the one its test numbers come from
+(:mod:`intentlab.model_checkpoint`); the named variant must come earlier in the file.
 
 ``restarts: R`` gives a variant R children per seed: restart r trains with seed_everything =
 seed + 1000 r (r = 0 is the plain child) and takes its checkpoints from the same upstream child
@@ -240,6 +242,7 @@ def resolve(sweep: Sweep) -> tuple[list[Child], list[str]]:
     import logging
 
     from intentlab.cli import IntentlabCLI
+    from intentlab.model_checkpoint import BEST_FILE
     from intentlab.sweep_reuse import lineage_key
 
     children, errors = sweep.children(), []
@@ -251,7 +254,7 @@ def resolve(sweep: Sweep) -> tuple[list[Child], list[str]]:
     for child in children:
         upstream_paths = {}
         for key, upstream in child.needs.items():  # resolved earlier: its hash is known
-            path = str(child_checkpoint_dir(sweep.name, by_name[upstream]) / "last.ckpt")
+            path = str(child_checkpoint_dir(sweep.name, by_name[upstream]) / BEST_FILE)
             child.overrides[key] = path
             upstream_paths[path] = by_name[upstream].lineage_key
         args = child.cli_args()

@@ -36,6 +36,7 @@ from typing import Any
 
 from tqdm.auto import tqdm
 
+from intentlab.model_checkpoint import best_checkpoint
 from intentlab.resume_point import newest_resume_point
 from intentlab.sweep import (
     HASH_TAG,
@@ -377,6 +378,15 @@ class SweepRunner:
                 continue
             if all(s.config_hash in finished for s in sources):
                 todo.remove(child)
+                try:  # best.ckpt, also of a source whose folder was written without it
+                    for source in sources:
+                        best_checkpoint(self.checkpoint_dir(source))
+                except FileNotFoundError as err:
+                    counts.failed += 1
+                    failed.add(child.name)
+                    bar.write(f"FAILED {child.name}: not run: {err}")
+                    bar.update(1)
+                    continue
                 return child
         return None
 

@@ -6,7 +6,7 @@ import pytest
 from lightning.pytorch.callbacks import ModelCheckpoint as LightningModelCheckpoint
 from tiny_fit import Spy, Tiny, quiet_fit, step_of
 
-from intentlab.model_checkpoint import ModelCheckpoint
+from intentlab.model_checkpoint import ModelCheckpoint, best_checkpoint
 from intentlab.periodic_checkpoint import PeriodicCheckpoint
 
 
@@ -37,7 +37,10 @@ def test_last_is_the_latest_validation_also_without_a_new_best(tmp_path, cls, la
         fit(tmp_path, [callback, Spy([0.0], crash_at=11)], max_steps=20)
     assert step_of(tmp_path / "epoch=0-step=5.ckpt") == 5  # the best, by val_loss
     assert step_of(tmp_path / "last.ckpt") == last_at  # Lightning's alone: a copy of the best
-    assert sorted(p.name for p in tmp_path.glob("*.ckpt")) == ["epoch=0-step=5.ckpt", "last.ckpt"]
+    names = {"epoch=0-step=5.ckpt", "last.ckpt"} | (
+        {"best.ckpt"} if cls is ModelCheckpoint else set()
+    )
+    assert {p.name for p in tmp_path.glob("*.ckpt")} == names
 
 
 @pytest.mark.parametrize("cls, last_at", [(LightningModelCheckpoint, 5), (ModelCheckpoint, 12)])
@@ -80,3 +83,41 @@ def test_the_resume_point_stays_until_the_last_last_ckpt_is_written(tmp_path):
 def test_save_last_link_is_warned_about(tmp_path):
     with pytest.warns(UserWarning, match="checkpoint.save_last = 'link'"):
         ModelCheckpoint(dirpath=tmp_path, monitor="val_loss", save_last="link")
+
+
+def test_best_ckpt_follows_the_best_top_k_file(tmp_path):
+    class Improving(Tiny):  # val_loss falls with the step, then rises: steps 5, 10 better
+        def validation_step(self, batch, batch_idx):
+            self.log("val_loss", float(abs(self.global_step - 10)))
+
+    callback = ModelCheckpoint(dirpath=tmp_path, monitor="val_loss", save_last=True)
+    spy = Spy([0.0], crash_at=8)
+    with pytest.raises(RuntimeError, match="machine stopped"):
+        quiet_fit(Improving(), tmp_path, [callback, spy], max_steps=20, val_check_interval=5)
+    assert (tmp_path / "best.ckpt").samefile(tmp_path / "epoch=0-step=5.ckpt")
+    callback = ModelCheckpoint(dirpath=tmp_path, monitor="val_loss", save_last=True)
+    quiet_fit(
+        Improving(),
+        tmp_path,
+        [callback],
+        ckpt_path=tmp_path / "last.ckpt",
+        max_steps=15,
+        val_check_interval=5,
+    )  # resumed at 5: 10 is better, 15 worse
+    assert callback.best_model_path.endswith("epoch=0-step=10.ckpt")
+    assert (tmp_path / "best.ckpt").samefile(callback.best_model_path)
+    assert step_of(tmp_path / "best.ckpt") == 10 and step_of(tmp_path / "last.ckpt") == 15
+    assert not (tmp_path / "epoch=0-step=5.ckpt").exists()  # the old best went, its link moved
+    assert not list(tmp_path.glob(".*partial"))
+
+
+def test_best_checkpoint_of_a_folder_without_best_ckpt(tmp_path):
+    for name in ["last.ckpt", "last-v1.ckpt", "resume.ckpt", "epoch=3-step=40.ckpt"]:
+        (tmp_path / name).write_bytes(name.encode())
+    best = best_checkpoint(tmp_path)  # the one top-k file
+    assert best == tmp_path / "best.ckpt" and best.read_bytes() == b"epoch=3-step=40.ckpt"
+    assert best_checkpoint(tmp_path) == best  # kept from now on
+    (tmp_path / "epoch=4-step=50.ckpt").write_bytes(b"x")
+    best.unlink()
+    with pytest.raises(FileNotFoundError, match=r"2 top-k checkpoints \(epoch=3-step=40.ckpt, ep"):
+        best_checkpoint(tmp_path)

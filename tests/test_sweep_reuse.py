@@ -64,7 +64,7 @@ def test_a_sweep_adopts_the_same_children_another_finished_and_trains_the_rest(w
     first = write_sweep(workdir, "first", chain, seeds=[0], keep_order=True)
     proc = run_here(["sweep", str(first), "--workers", "2"], workdir, check=False)
     assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
-    # ``checkpoints:`` hands ids-from-nn the last.ckpt of nn (same seed), which ran first though
+    # ``checkpoints:`` hands ids-from-nn the best.ckpt of nn (same seed), which ran first though
     # two workers were free
     client = MlflowClient(os.environ["MLFLOW_TRACKING_URI"])
     source = {r.data.tags["variant"]: r for r in children(client, "first")}
@@ -76,8 +76,10 @@ def test_a_sweep_adopts_the_same_children_another_finished_and_trains_the_rest(w
     ids_dir = next((workdir / "checkpoints" / "first").glob("ids-from-nn-seed0-*"))
     hparams = torch.load(ids_dir / "last.ckpt", map_location="cpu", weights_only=False)
     assert hparams["hyper_parameters"]["init_trunk_from"] == str(
-        nn_dir.relative_to(workdir) / "last.ckpt"
+        nn_dir.relative_to(workdir) / "best.ckpt"
     )
+    (top_k,) = nn_dir.glob("epoch=*.ckpt")  # nn's state selected by its monitor
+    assert (nn_dir / "best.ckpt").samefile(top_k)
     more = {
         **chain,
         "ids-from-nn-alpha": {

@@ -3,7 +3,7 @@
 # with prior z on the same 10 configurations x 20 trials (eval/optimistic/*, eval/prior/*);
 # eval/* is each method's own choice (IDS: optimistic, SNN: prior, as in the paper).
 # The *_pretrained variants follow the paper's recipe (section 5.2): their conv trunk starts from
-# the nn child's last checkpoint (same seed), so they run after it.
+# the nn child's best checkpoint by its monitor (best.ckpt, same seed), so they run after it.
 name: reach-table1-cpu
 base: [configs/isnn/reach/base.yaml]
 variants:

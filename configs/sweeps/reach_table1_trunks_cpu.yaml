@@ -1,6 +1,6 @@
 # Table 1 of the I-SNN paper on the simulated reach task with enough runs to order the methods:
 # 2 NN trunks (seeds 0, 1) x 3 I-SNN seeds per trunk (restarts: seed_everything = trunk seed +
-# 1000 r), every I-SNN stage starting from its trunk's last checkpoint (the paper's recipe,
+# 1000 r), every I-SNN stage starting from its trunk's best checkpoint (best.ckpt; the paper's recipe,
 # section 5.2). Methods: IDS; SNN at b = 1 in standardised units (nearly a hard max: the
 # configs' default) and at b = 1 on L in metres per step (the paper's literal exp(-L1), a soft
 # posterior: loss_units: data); and the IDS / SNN pair once more with attention gain 1 (the gain
