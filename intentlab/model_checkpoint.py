@@ -4,9 +4,8 @@ Since Lightning 2.6, ``ModelCheckpoint(save_last=True)`` writes ``last.ckpt`` on
 writes a top-k file; with ``save_top_k: 1`` and a monitor, ``last.ckpt`` is then a copy of the
 best checkpoint, and a validation that does not improve the monitor leaves it behind. A resume
 from it repeats the steps since the best (1,000 steps, half an hour of a slot model on CPU, for
-one validation without a new best), a variant started from another child's ``last.ckpt`` starts
-from that child's best state instead of its last, and a fit killed after training but before
-its test resumes from the best and trains the steps after it again.
+one validation without a new best), and a fit killed after training but before its test
+resumes from the best and trains the steps after it again.
 
 This :class:`ModelCheckpoint` is Lightning's with ``save_last=True`` meaning what it says: the
 state at every validation (at every training epoch's end where the fit saves there, no
@@ -22,7 +21,9 @@ e.g. the I-SNN's trunk from the deterministic network's, the I-SNN paper's secti
 
 from __future__ import annotations
 
+import errno
 import os
+import re
 import shutil
 from pathlib import Path
 from typing import Any
@@ -32,7 +33,8 @@ from lightning.pytorch.callbacks import model_checkpoint
 from lightning.pytorch.utilities import rank_zero_warn
 
 BEST_FILE = "best.ckpt"
-_NOT_TOP_K = ("last", "resume", "best")  # stems of the files in a folder that are no top-k file
+_NOT_TOP_K = re.compile(r"(last|best)(-v\d+)?|resume")  # stems of a folder's other files
+_NO_HARD_LINK = {errno.EXDEV, errno.EPERM, errno.ENOTSUP, errno.EOPNOTSUPP, errno.EMLINK}
 
 
 class ModelCheckpoint(model_checkpoint.ModelCheckpoint):
@@ -42,6 +44,7 @@ class ModelCheckpoint(model_checkpoint.ModelCheckpoint):
 
     def __init__(self, *args: Any, **kwargs: Any) -> None:
         super().__init__(*args, **kwargs)
+        self._linked: tuple[str, int] | None = None  # (best file, its mtime) best.ckpt is of
         if self.save_last == "link":
             rank_zero_warn(
                 "checkpoint.save_last = 'link': last.ckpt will link to the newest top-k file, not "
@@ -71,9 +74,16 @@ class ModelCheckpoint(model_checkpoint.ModelCheckpoint):
 
     def _save_topk_checkpoint(self, trainer: pl.Trainer, monitor_candidates: dict) -> None:
         super()._save_topk_checkpoint(trainer, monitor_candidates)
-        best = Path(self.best_model_path) if self.best_model_path else None
-        if trainer.is_global_zero and best is not None and best.is_file():
+        if not trainer.is_global_zero or not self.best_model_path or self.dirpath is None:
+            return
+        best = Path(self.best_model_path)
+        # a best path restored from a run in another folder is not this folder's to link
+        if not best.is_file() or best.parent.resolve() != Path(self.dirpath).resolve():
+            return
+        state = (str(best), best.stat().st_mtime_ns)
+        if state != self._linked or not (best.parent / BEST_FILE).is_file():
             link_best(best)
+            self._linked = state
 
 
 def link_best(source: Path) -> Path:
@@ -86,8 +96,10 @@ def link_best(source: Path) -> Path:
     partial.unlink(missing_ok=True)
     try:
         os.link(source, partial)
-    except OSError:  # no hard links here
-        shutil.copyfile(source, partial)
+    except OSError as err:
+        if err.errno not in _NO_HARD_LINK:
+            raise
+        shutil.copyfile(source, partial)  # a file system without hard links
     os.replace(partial, target)
     return target
 
@@ -103,7 +115,7 @@ def best_checkpoint(folder: Path) -> Path:
     target = folder / BEST_FILE
     if target.is_file():
         return target
-    top_k = sorted(p for p in folder.glob("*.ckpt") if not p.stem.startswith(_NOT_TOP_K))
+    top_k = sorted(p for p in folder.glob("*.ckpt") if not _NOT_TOP_K.fullmatch(p.stem))
     if len(top_k) != 1:
         found = ", ".join(p.name for p in top_k) or "none"
         raise FileNotFoundError(

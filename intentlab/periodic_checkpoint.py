@@ -8,8 +8,8 @@ the file once the checkpoint callback has saved ``last.ckpt`` after it (a valida
 fit ends, and when a fit starts that does not resume from it (one left by an abandoned run).
 ``--ckpt_path last`` (and a sweep's resume) takes the newest of ``last*.ckpt`` and
 ``resume.ckpt`` (:mod:`intentlab.resume_point`). The checkpoint callback's own files are
-untouched: ``last.ckpt`` stays the state at the last validation (what a variant started from
-another's checkpoint reads), the best checkpoints are its own.
+untouched: ``last.ckpt`` stays the state at the last validation, the best checkpoints (and
+``best.ckpt``, what a variant started from another's checkpoint reads) are its own.
 
 It never saves on a batch that a validation follows: a fit stopped during that validation and
 resumed from such a save would skip it. It is always on in ``intentlab fit``; list it under

@@ -13,7 +13,7 @@ A match whose run FINISHED in the other sweep and whose checkpoint folder is sti
 adopted (:func:`adopt`): its MLflow run (parameters, tags, every metric's history, artifacts) is
 copied into this sweep under this sweep's parent, tagged ``reused_from`` with the source run's
 id, and its checkpoint folder is copied (hard links where the file system allows) to this sweep's
-folder, so the variants that start from it find its ``last.ckpt``. Anything else is trained.
+folder, so the variants that start from it find its ``best.ckpt``. Anything else is trained.
 """
 
 from __future__ import annotations

@@ -381,7 +381,7 @@ class SweepRunner:
                 try:  # best.ckpt, also of a source whose folder was written without it
                     for source in sources:
                         best_checkpoint(self.checkpoint_dir(source))
-                except FileNotFoundError as err:
+                except OSError as err:  # none known, or a folder that cannot be written
                     counts.failed += 1
                     failed.add(child.name)
                     bar.write(f"FAILED {child.name}: not run: {err}")

@@ -2,6 +2,8 @@
 ``last.ckpt`` is the state at every validation and at the end of training, also when the
 monitor did not improve (Lightning 2.6's own callback then leaves it a copy of the best)."""
 
+import errno
+
 import pytest
 from lightning.pytorch.callbacks import ModelCheckpoint as LightningModelCheckpoint
 from tiny_fit import Spy, Tiny, quiet_fit, step_of
@@ -85,11 +87,14 @@ def test_save_last_link_is_warned_about(tmp_path):
         ModelCheckpoint(dirpath=tmp_path, monitor="val_loss", save_last="link")
 
 
-def test_best_ckpt_follows_the_best_top_k_file(tmp_path):
-    class Improving(Tiny):  # val_loss falls with the step, then rises: steps 5, 10 better
-        def validation_step(self, batch, batch_idx):
-            self.log("val_loss", float(abs(self.global_step - 10)))
+class Improving(Tiny):
+    """A validation loss that falls to step 10, then rises: step 10's validation is the best."""
 
+    def validation_step(self, batch, batch_idx):
+        self.log("val_loss", float(abs(self.global_step - 10)))
+
+
+def test_best_ckpt_follows_the_best_top_k_file(tmp_path):
     callback = ModelCheckpoint(dirpath=tmp_path, monitor="val_loss", save_last=True)
     spy = Spy([0.0], crash_at=8)
     with pytest.raises(RuntimeError, match="machine stopped"):
@@ -120,4 +125,34 @@ def test_best_checkpoint_of_a_folder_without_best_ckpt(tmp_path):
     (tmp_path / "epoch=4-step=50.ckpt").write_bytes(b"x")
     best.unlink()
     with pytest.raises(FileNotFoundError, match=r"2 top-k checkpoints \(epoch=3-step=40.ckpt, ep"):
+        best_checkpoint(tmp_path)
+
+
+def test_best_ckpt_stays_on_the_best_of_several_top_k_files(tmp_path):
+    callback = ModelCheckpoint(dirpath=tmp_path, monitor="val_loss", save_top_k=2)
+    quiet_fit(Worsening(), tmp_path, [callback], max_steps=15, val_check_interval=5)
+    assert {p.name for p in tmp_path.glob("epoch=*.ckpt")} == {
+        "epoch=0-step=5.ckpt",
+        "epoch=0-step=10.ckpt",  # 15 was no top-2 file
+    }
+    assert (tmp_path / "best.ckpt").samefile(tmp_path / "epoch=0-step=5.ckpt")
+
+
+def test_best_ckpt_is_a_copy_where_hard_links_fail(tmp_path, monkeypatch):
+    def no_links(*args):
+        raise OSError(errno.EXDEV, "no hard links here")
+
+    monkeypatch.setattr("intentlab.model_checkpoint.os.link", no_links)
+    callback = ModelCheckpoint(dirpath=tmp_path, monitor="val_loss")
+    quiet_fit(Improving(), tmp_path, [callback], max_steps=15, val_check_interval=5)
+    best = tmp_path / "best.ckpt"
+    assert not best.samefile(tmp_path / "epoch=0-step=10.ckpt")
+    assert best.read_bytes() == (tmp_path / "epoch=0-step=10.ckpt").read_bytes()
+
+    def other_error(*args):
+        raise OSError(errno.EACCES, "permission denied")
+
+    monkeypatch.setattr("intentlab.model_checkpoint.os.link", other_error)
+    best.unlink()
+    with pytest.raises(PermissionError):  # not taken for a file system without links
         best_checkpoint(tmp_path)

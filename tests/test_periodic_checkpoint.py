@@ -49,7 +49,8 @@ def test_saves_every_interval_and_a_crash_resumes_from_the_newest_then_the_file_
     assert trainer.global_step == 20 and resumed.validated_at == []  # the next is at step 26
     assert resumed.saved_at == [18, 20]  # 3 s after the resume; the end's last.ckpt
     # finished: the resume point is gone and last.ckpt is the end of training
-    assert sorted(p.name for p in tmp_path.glob("*.ckpt")) == ["epoch=0-step=10.ckpt", "last.ckpt"]
+    names = sorted(p.name for p in tmp_path.glob("*.ckpt"))
+    assert names == ["best.ckpt", "epoch=0-step=10.ckpt", "last.ckpt"]
     assert newest_resume_point(tmp_path) == tmp_path / "last.ckpt"
     assert step_of(tmp_path / "last.ckpt") == 20
 

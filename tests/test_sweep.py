@@ -424,3 +424,34 @@ def test_only_runs_the_named_variants_with_their_sources_and_the_rest_later(work
     assert sorted(r.data.tags["variant"] for r in runs) == ["cvae", "ids-from-nn", "nn"]
     assert client.get_run(parent.info.run_id).info.status == "FINISHED"
     assert {r.data.tags["mlflow.parentRunId"] for r in runs} == {parent.info.run_id}
+
+
+def test_a_variant_starts_only_from_a_known_best_checkpoint_of_its_upstream(workdir):
+    """``next_ready``: a finished upstream folder without ``best.ckpt`` (written before the
+    callback kept one) gives its one top-k file as ``best.ckpt``; with two the variant fails
+    unrun, naming the folder."""
+    from collections import deque
+    from types import SimpleNamespace
+
+    from tqdm.auto import tqdm
+
+    from intentlab.sweep import Child
+    from intentlab.sweep_runner import Counts, SweepRunner
+
+    nn = Child("nn", 0, (), config_hash="a" * 16)
+    ids = Child(
+        "ids", 0, (), config_hash="b" * 16, needs={"model.init_args.init_trunk_from": "nn-seed0"}
+    )
+    runner = SweepRunner(SimpleNamespace(name="chain"), [nn, ids], workers=1)
+    folder = runner.checkpoint_dir(nn)
+    folder.mkdir(parents=True)
+    for name in ["last.ckpt", "epoch=0-step=5.ckpt", "epoch=1-step=10.ckpt"]:
+        (folder / name).write_bytes(name.encode())
+    bar = tqdm(disable=True)
+    counts, failed = Counts(total=2), set()
+    assert runner.next_ready(deque([ids]), {nn.config_hash}, failed, counts, bar) is None
+    assert failed == {"ids-seed0"} and counts.failed == 1
+    (folder / "epoch=0-step=5.ckpt").unlink()
+    counts, failed = Counts(total=2), set()
+    assert runner.next_ready(deque([ids]), {nn.config_hash}, failed, counts, bar) is ids
+    assert (folder / "best.ckpt").read_bytes() == b"epoch=1-step=10.ckpt" and not failed

@@ -1,7 +1,8 @@
 # IDS with the conv trunk initialised from the deterministic network. The checkpoint is an input
 # of this variant, not a fixed path: the sweep (configs/sweeps/reach_table1_cpu.yaml) passes the
-# nn child's last.ckpt; by hand, run nn.yaml first and add
-#   --model.init_args.init_trunk_from checkpoints/isnn-reach/reach-nn/last.ckpt
+# nn child's best.ckpt (its state selected by val/best_loss_prior); by hand, run nn.yaml first
+# and add
+#   --model.init_args.init_trunk_from checkpoints/isnn-reach/reach-nn/best.ckpt
 # Without it the run stops before any data is generated, naming this option.
 trainer:
   logger:

@@ -1,7 +1,8 @@
 # SNN with the conv trunk initialised from the deterministic network, as the paper did for both
 # I-SNN training algorithms (section 5.2); prior sampling, as for snn.yaml. The checkpoint is an
-# input (see ids_pretrained.yaml): the sweep passes the nn child's last.ckpt; by hand, add
-#   --model.init_args.init_trunk_from checkpoints/isnn-reach/reach-nn/last.ckpt
+# input (see ids_pretrained.yaml): the sweep passes the nn child's best.ckpt (its state
+# selected by val/best_loss_prior); by hand, add
+#   --model.init_args.init_trunk_from checkpoints/isnn-reach/reach-nn/best.ckpt
 trainer:
   logger:
     init_args:
