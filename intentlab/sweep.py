@@ -46,6 +46,7 @@ from typing import Any
 
 import yaml
 
+from intentlab.best_checkpoint import BEST_FILE
 from intentlab.metric_names import checked_metric_name
 
 SWEEP_TAG, VARIANT_TAG, SEED_TAG, HASH_TAG = "sweep", "variant", "seed", "config_hash"
@@ -242,7 +243,6 @@ def resolve(sweep: Sweep) -> tuple[list[Child], list[str]]:
     import logging
 
     from intentlab.cli import IntentlabCLI
-    from intentlab.model_checkpoint import BEST_FILE
     from intentlab.sweep_reuse import lineage_key
 
     children, errors = sweep.children(), []

@@ -36,7 +36,7 @@ from typing import Any
 
 from tqdm.auto import tqdm
 
-from intentlab.model_checkpoint import best_checkpoint
+from intentlab.best_checkpoint import best_checkpoint
 from intentlab.resume_point import newest_resume_point
 from intentlab.sweep import (
     HASH_TAG,

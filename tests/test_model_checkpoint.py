@@ -8,7 +8,8 @@ import pytest
 from lightning.pytorch.callbacks import ModelCheckpoint as LightningModelCheckpoint
 from tiny_fit import Spy, Tiny, quiet_fit, step_of
 
-from intentlab.model_checkpoint import ModelCheckpoint, best_checkpoint
+from intentlab.best_checkpoint import best_checkpoint
+from intentlab.model_checkpoint import ModelCheckpoint
 from intentlab.periodic_checkpoint import PeriodicCheckpoint
 
 
@@ -142,7 +143,7 @@ def test_best_ckpt_is_a_copy_where_hard_links_fail(tmp_path, monkeypatch):
     def no_links(*args):
         raise OSError(errno.EXDEV, "no hard links here")
 
-    monkeypatch.setattr("intentlab.model_checkpoint.os.link", no_links)
+    monkeypatch.setattr("intentlab.best_checkpoint.os.link", no_links)
     callback = ModelCheckpoint(dirpath=tmp_path, monitor="val_loss")
     quiet_fit(Improving(), tmp_path, [callback], max_steps=15, val_check_interval=5)
     best = tmp_path / "best.ckpt"
@@ -152,7 +153,7 @@ def test_best_ckpt_is_a_copy_where_hard_links_fail(tmp_path, monkeypatch):
     def other_error(*args):
         raise OSError(errno.EACCES, "permission denied")
 
-    monkeypatch.setattr("intentlab.model_checkpoint.os.link", other_error)
+    monkeypatch.setattr("intentlab.best_checkpoint.os.link", other_error)
     best.unlink()
     with pytest.raises(PermissionError):  # not taken for a file system without links
         best_checkpoint(tmp_path)
