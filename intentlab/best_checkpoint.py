@@ -19,20 +19,33 @@ _NOT_TOP_K = re.compile(r"(last|best)(-v\d+)?|resume")  # stems of a folder's ot
 _NO_HARD_LINK = {errno.EXDEV, errno.EPERM, errno.ENOTSUP, errno.EOPNOTSUPP, errno.EMLINK}
 
 
-def link_best(source: Path) -> Path:
-    """Make ``best.ckpt`` in ``source``'s folder the same file as ``source``, atomically (a
-    reader sees the old best or the new one, never part of a file). Returns its path."""
-    target = source.parent / BEST_FILE
-    if target.exists() and os.path.samefile(source, target):
-        return target
-    partial = target.with_name(f".{BEST_FILE}.partial")
-    partial.unlink(missing_ok=True)
+def link_or_copy(source: str | Path, target: str | Path) -> None:
+    """``target`` a hard link to ``source``; a copy with its times (``shutil.copy2``) where the
+    file system has no hard links. Any other error is raised."""
     try:
-        os.link(source, partial)
+        os.link(source, target)
     except OSError as err:
         if err.errno not in _NO_HARD_LINK:
             raise
-        shutil.copyfile(source, partial)  # a file system without hard links
+        shutil.copy2(source, target)
+
+
+def link_best(source: Path) -> Path:
+    """Make ``best.ckpt`` in ``source``'s folder the same file as ``source``, atomically (a
+    reader sees the old best or the new one, never part of a file); nothing is written when it
+    already is (the same file, or a copy of the same size and modification time). Returns its
+    path."""
+    target = source.parent / BEST_FILE
+    if target.exists():
+        now, then = source.stat(), target.stat()
+        if os.path.samestat(now, then) or (now.st_size, now.st_mtime_ns) == (
+            then.st_size,
+            then.st_mtime_ns,
+        ):
+            return target
+    partial = target.with_name(f".{BEST_FILE}.partial")
+    partial.unlink(missing_ok=True)
+    link_or_copy(source, partial)
     os.replace(partial, target)
     return target
 

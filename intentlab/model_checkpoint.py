@@ -28,7 +28,7 @@ import lightning.pytorch as pl
 from lightning.pytorch.callbacks import model_checkpoint
 from lightning.pytorch.utilities import rank_zero_warn
 
-from intentlab.best_checkpoint import BEST_FILE, link_best
+from intentlab.best_checkpoint import link_best
 
 
 class ModelCheckpoint(model_checkpoint.ModelCheckpoint):
@@ -38,7 +38,6 @@ class ModelCheckpoint(model_checkpoint.ModelCheckpoint):
 
     def __init__(self, *args: Any, **kwargs: Any) -> None:
         super().__init__(*args, **kwargs)
-        self._linked: tuple[str, int] | None = None  # (best file, its mtime) best.ckpt is of
         if self.save_last == "link":
             rank_zero_warn(
                 "checkpoint.save_last = 'link': last.ckpt will link to the newest top-k file, not "
@@ -72,9 +71,5 @@ class ModelCheckpoint(model_checkpoint.ModelCheckpoint):
             return
         best = Path(self.best_model_path)
         # a best path restored from a run in another folder is not this folder's to link
-        if not best.is_file() or best.parent.resolve() != Path(self.dirpath).resolve():
-            return
-        state = (str(best), best.stat().st_mtime_ns)
-        if state != self._linked or not (best.parent / BEST_FILE).is_file():
+        if best.is_file() and best.parent.resolve() == Path(self.dirpath).resolve():
             link_best(best)
-            self._linked = state

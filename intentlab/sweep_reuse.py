@@ -19,11 +19,11 @@ folder, so the variants that start from it find its ``best.ckpt``. Anything else
 from __future__ import annotations
 
 import hashlib
-import os
 import shutil
 import tempfile
 from pathlib import Path
 
+from intentlab.best_checkpoint import link_or_copy
 from intentlab.sweep import HASH_TAG, SWEEP_TAG, WALL_TAG, Child, Sweep, child_checkpoint_dir
 
 REUSED_TAG = "reused_from"
@@ -78,12 +78,6 @@ def copy_folder(source: Path, target: Path) -> None:
     target.parent.mkdir(parents=True, exist_ok=True)
     partial = Path(tempfile.mkdtemp(prefix=f".{target.name}.", dir=target.parent))
     partial.rmdir()
-
-    def link_or_copy(src: str, dst: str) -> None:
-        try:
-            os.link(src, dst)
-        except OSError:
-            shutil.copy2(src, dst)
 
     shutil.copytree(source, partial, copy_function=link_or_copy)
     partial.rename(target)

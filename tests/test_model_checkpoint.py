@@ -8,7 +8,7 @@ import pytest
 from lightning.pytorch.callbacks import ModelCheckpoint as LightningModelCheckpoint
 from tiny_fit import Spy, Tiny, quiet_fit, step_of
 
-from intentlab.best_checkpoint import best_checkpoint
+from intentlab.best_checkpoint import best_checkpoint, link_best
 from intentlab.model_checkpoint import ModelCheckpoint
 from intentlab.periodic_checkpoint import PeriodicCheckpoint
 
@@ -149,6 +149,9 @@ def test_best_ckpt_is_a_copy_where_hard_links_fail(tmp_path, monkeypatch):
     best = tmp_path / "best.ckpt"
     assert not best.samefile(tmp_path / "epoch=0-step=10.ckpt")
     assert best.read_bytes() == (tmp_path / "epoch=0-step=10.ckpt").read_bytes()
+    copied = best.stat().st_ino
+    assert link_best(tmp_path / "epoch=0-step=10.ckpt") == best
+    assert best.stat().st_ino == copied  # an up-to-date copy is not written again
 
     def other_error(*args):
         raise OSError(errno.EACCES, "permission denied")
