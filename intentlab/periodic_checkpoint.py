@@ -52,6 +52,12 @@ def validation_follows(trainer: pl.Trainer, batch_idx: int) -> bool:
     return (index + 1) % int(every) == 0
 
 
+def same_file(a: str | Path, b: str | Path) -> bool:
+    """Whether two spellings name one file: the resumed-from path as the user gave it (often
+    relative) and the checkpoint callback's, which Lightning resolves to an absolute path."""
+    return Path(a).resolve() == Path(b).resolve()
+
+
 class PeriodicCheckpoint(pl.Callback):
     """Writes ``resume.ckpt`` beside the checkpoint callback's files every ``every_s`` seconds of
     training, at optimizer steps, and removes it when the fit ends.
@@ -78,7 +84,7 @@ class PeriodicCheckpoint(pl.Callback):
     def on_train_start(self, trainer: pl.Trainer, pl_module: pl.LightningModule) -> None:
         self.since, self.step_seen = time.monotonic(), trainer.global_step
         path = self.path(trainer)
-        if path is not None and not (trainer.ckpt_path and Path(trainer.ckpt_path) == path):
+        if path is not None and not (trainer.ckpt_path and same_file(trainer.ckpt_path, path)):
             self.remove(trainer)  # an abandoned run's: a later --ckpt_path last must not take it
 
     def on_save_checkpoint(self, trainer, pl_module, checkpoint) -> None:

@@ -91,6 +91,29 @@ def test_a_validations_last_ckpt_supersedes_an_older_resume_point(tmp_path, now)
     assert newest_resume_point(tmp_path) == tmp_path / "last.ckpt"
 
 
+def test_a_resume_named_by_a_relative_path_keeps_its_point_until_the_next_save(
+    tmp_path, now, monkeypatch
+):
+    # the sweep runner and `intentlab fit --ckpt_path` name the file relative to the working
+    # folder, while the checkpoint callback resolves its folder: the same file in two spellings
+    monkeypatch.chdir(tmp_path)
+    spy = Spy(now, crash_at=15)
+    with pytest.raises(RuntimeError):
+        fit("run", PeriodicCheckpoint(every_s=3), spy)
+    assert step_of(tmp_path / "run" / "resume.ckpt") == 15
+    again = Spy(now, crash_at=16)  # stopped again before the next resume point (step 18)
+    with pytest.raises(RuntimeError):
+        fit(
+            "run",
+            PeriodicCheckpoint(every_s=3),
+            again,
+            ckpt_path=os.path.join("run", "resume.ckpt"),
+        )
+    assert again.saved_at == []
+    assert newest_resume_point(tmp_path / "run") == tmp_path / "run" / "resume.ckpt"
+    assert step_of(tmp_path / "run" / "resume.ckpt") == 15  # not last.ckpt's step 10
+
+
 def test_a_fresh_fit_removes_an_abandoned_runs_resume_point(tmp_path, now):
     (tmp_path / "resume.ckpt").write_bytes(b"an abandoned run's")
     spy = Spy(now, crash_at=2)
