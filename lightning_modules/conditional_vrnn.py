@@ -12,6 +12,12 @@ Per frame t, with LSTM state h_t-1 and the previous action a_t-1 (zeros at t = 0
 Training is the conditional-VAE objective on every frame of the clip (the posterior sees all of
 them), with GECO on the reconstruction like the other models. Rollouts sample z from the prior
 and feed the decoded frame back through the encoder.
+
+Health: ``train/encoder_spread`` is phi_x's standard deviation over the clips of a batch (mean
+over frames and features). Near 0, every frame gets the same features: the encoder's ELUs sit in
+their saturation at -1, where the gradient exp(x) vanishes, no frame reaches the posterior or the
+LSTM, the KL goes to 0 and the decoder draws one frame for every clip. It happened to one seed of
+three in the per-pixel Table 1 sweep (docs/results/ocssm_video.md).
 """
 
 from __future__ import annotations
@@ -95,11 +101,13 @@ class ConditionalVRNN(VideoWorldModel):
 
     def filter(self, images: torch.Tensor, actions: torch.Tensor, frames: int):
         """The first ``frames`` frames, each seen: per frame the mean image decoded from a
-        posterior sample, the posterior and the prior; and the LSTM state after the last frame."""
+        posterior sample, the posterior and the prior; the LSTM state after the last frame; and
+        the encoder's features of every frame, [frames, B, hidden]."""
         state = self.initial_state(images.shape[0], images.device, images.dtype)
-        means, posteriors, priors = [], [], []
+        means, posteriors, priors, features = [], [], [], []
         for t in range(frames):
             phi_x = self.encoder(images[:, t])
+            features.append(phi_x)
             mean, posterior, prior, phi_z = self.step(
                 phi_x, self.previous_action(actions, t), state
             )
@@ -107,11 +115,11 @@ class ConditionalVRNN(VideoWorldModel):
             means.append(mean)
             posteriors.append(posterior)
             priors.append(prior)
-        return means, posteriors, priors, state
+        return means, posteriors, priors, state, torch.stack(features)
 
     def loss(self, images: torch.Tensor, actions: torch.Tensor, horizon: int, step: int) -> dict:
         frames = self.hparams.context + horizon
-        means, posteriors, priors, _ = self.filter(images, actions, frames)
+        means, posteriors, priors, _, features = self.filter(images, actions, frames)
         total, nlls, kls = images.new_zeros(()), [], []
         for t in range(frames):
             nll = gaussian_nll(images[:, t], means[t], self.hparams.sigma)
@@ -119,17 +127,20 @@ class ConditionalVRNN(VideoWorldModel):
             total = total + kl.mean() + self.geco.reconstruction_term(nll.mean(), step)
             nlls.append(nll.mean())
             kls.append(kl.mean())
-        return {
+        out = {
             "loss": total,
             "nll_per_frame": torch.stack(nlls).mean(),
             "kl": torch.stack(kls).sum(),
         }
+        if images.shape[0] > 1:  # a spread over clips needs two
+            out["encoder_spread"] = features.detach().std(dim=1).mean()
+        return out
 
     @torch.no_grad()
     def filtered_frames(self, images: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
         """Every frame [B, T, 3, H, W] decoded from its posterior, each frame seen (as in
         training): what the decoder draws when the model knows the answer."""
-        means, _, _, _ = self.filter(images, actions, images.shape[1])
+        means, _, _, _, _ = self.filter(images, actions, images.shape[1])
         return torch.stack(means, 1).clamp(0.0, 1.0)
 
     @torch.no_grad()
@@ -138,7 +149,7 @@ class ConditionalVRNN(VideoWorldModel):
     ) -> torch.Tensor:
         b = images.shape[0]
         context = self.hparams.context
-        _, _, _, state = self.filter(images, actions, context)
+        _, _, _, state, _ = self.filter(images, actions, context)
         state = tuple(s.repeat_interleave(samples, dim=0) for s in state)
         acts = actions.repeat_interleave(samples, dim=0)
         future = []

@@ -406,6 +406,25 @@ def test_vrnn_loss_and_rollouts():
     assert torch.allclose(filtered[:, 0], first.clamp(0, 1), atol=1e-6)
 
 
+def test_vrnn_logs_its_encoders_spread_over_clips_and_it_reads_0_when_the_elus_saturate():
+    torch.manual_seed(0)
+    model = ConditionalVRNN(
+        latent_dim=8, hidden=16, image_size=16, decoder_channels=8, geco_target=[[0, -100.0]]
+    )
+    images, actions = torch.rand(3, 4, 3, 16, 16), torch.randn(3, 4, 4)
+    out = model.loss(images, actions, horizon=2, step=0)
+    with torch.no_grad():  # by hand: each frame's features, their std over the 3 clips
+        features = torch.stack([model.encoder(images[:, t]) for t in range(4)])
+    by_hand = features.std(dim=1, unbiased=True).mean()
+    assert by_hand > 1e-3  # random frames through a fresh encoder: small, not 0
+    torch.testing.assert_close(out["encoder_spread"], by_hand)
+    with torch.no_grad():  # the state of the collapsed run: every output ELU at -1
+        model.encoder.net[-2].bias.fill_(-60.0)
+    collapsed = model.loss(images, actions, horizon=2, step=0)
+    assert collapsed["encoder_spread"] < 1e-6
+    assert "encoder_spread" not in model.loss(images[:1], actions[:1], horizon=2, step=0)
+
+
 def test_missing_i3d_weights_fail_at_construction(tmp_path):
     with pytest.raises(FileNotFoundError, match="model.i3d_path"):
         ObjectCentricSSM(**{**TINY, "i3d_path": str(tmp_path / "i3d_torchscript.pt")})
