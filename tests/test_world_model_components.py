@@ -383,11 +383,15 @@ def test_ssm_decoding_and_rollouts_are_slot_equivariant(monkeypatch):
     assert torch.allclose(images, images_p, atol=1e-5)
 
 
-def test_vrnn_loss_and_rollouts():
-    torch.manual_seed(0)
-    model = ConditionalVRNN(
+def tiny_vrnn() -> ConditionalVRNN:
+    return ConditionalVRNN(
         latent_dim=8, hidden=16, image_size=16, decoder_channels=8, geco_target=[[0, -100.0]]
     )
+
+
+def test_vrnn_loss_and_rollouts():
+    torch.manual_seed(0)
+    model = tiny_vrnn()
     images, actions = torch.rand(2, 5, 3, 16, 16), torch.randn(2, 5, 4)
     out = model.loss(images, actions, horizon=3, step=0)
     out["loss"].backward()
@@ -408,9 +412,7 @@ def test_vrnn_loss_and_rollouts():
 
 def test_vrnn_logs_its_encoders_spread_over_clips_and_it_reads_0_when_the_elus_saturate():
     torch.manual_seed(0)
-    model = ConditionalVRNN(
-        latent_dim=8, hidden=16, image_size=16, decoder_channels=8, geco_target=[[0, -100.0]]
-    )
+    model = tiny_vrnn()
     images, actions = torch.rand(3, 4, 3, 16, 16), torch.randn(3, 4, 4)
     out = model.loss(images, actions, horizon=2, step=0)
     with torch.no_grad():  # by hand: each frame's features, their std over the 3 clips
