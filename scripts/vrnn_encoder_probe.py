@@ -46,7 +46,8 @@ def spread(x: torch.Tensor) -> float:
 
 
 @torch.no_grad()
-def probe(path: Path, clips: int) -> None:
+def probe(path: Path, clips: int) -> dict:
+    """The probe's numbers for one checkpoint (see the module's docstring), printed as well."""
     checkpoint = read_checkpoint(path)
     model = ConditionalVRNN(**init_args(checkpoint, "hyper_parameters", path))
     model.load_state_dict(checkpoint["state_dict"])
@@ -61,22 +62,34 @@ def probe(path: Path, clips: int) -> None:
     torch.manual_seed(0)
     _, _, _, state, _ = model.filter(images, actions, 1)
     frame = images[:, 1]
-    print(f"{path} ({images.shape[0]} test clips, frame 1)")
+    result: dict = {"clips": images.shape[0], "elu": []}
     x = frame
     for index, layer in enumerate(model.encoder.net):
         x = layer(x)
         if isinstance(layer, torch.nn.ELU):
-            saturated = (x < -0.99).float().mean().item()
-            print(f"  encoder ELU {index:2d}: spread {spread(x):.6f}, saturated {saturated:6.1%}")
-    features = x
-    mean, _, _, phi_z = model.step(features, model.previous_action(actions, 1), state)
-    print(f"  features spread {spread(features):.2e}, LSTM state spread {spread(state[0]):.2e}")
-    error = (mean - frame).abs().mean().item()
-    print(f"  decoded frame spread {spread(mean):.4f}, mean abs error to the frame {error:.4f}")
+            result["elu"].append((index, spread(x), (x < -0.99).float().mean().item()))
+    mean, _, _, phi_z = model.step(x, model.previous_action(actions, 1), state)
     decoder_input = torch.cat([phi_z, state[0]], dim=-1)
     shuffled = decoder_input[torch.randperm(decoder_input.shape[0])]
     changed, _ = model.decoder(shuffled + 3.0 * torch.randn_like(shuffled))
-    print(f"  decoder's change on a shuffled, perturbed input {(changed - mean).abs().mean():.4f}")
+    result.update(
+        features_spread=spread(x),
+        state_spread=spread(state[0]),
+        frame_spread=spread(mean),
+        frame_error=(mean - frame).abs().mean().item(),
+        decoder_change=(changed - mean).abs().mean().item(),
+    )
+    print(f"{path} ({result['clips']} test clips, frame 1)")
+    for index, layer_spread, saturated in result["elu"]:
+        print(f"  encoder ELU {index:2d}: spread {layer_spread:.6f}, saturated {saturated:6.1%}")
+    print(f"  features spread {result['features_spread']:.2e}, LSTM state spread", end=" ")
+    print(f"{result['state_spread']:.2e}")
+    print(
+        f"  decoded frame spread {result['frame_spread']:.4f}, mean abs error to the frame", end=" "
+    )
+    print(f"{result['frame_error']:.4f}")
+    print(f"  decoder's change on a shuffled, perturbed input {result['decoder_change']:.4f}")
+    return result
 
 
 def main() -> None:
