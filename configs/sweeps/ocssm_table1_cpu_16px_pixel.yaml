@@ -13,8 +13,8 @@
 # Cost here (one thread a child, two children at a time), measured in this sweep's own runs:
 # ours 1.14-1.22 s a step at H = 1, about 1.75 s at H = 2 and 2.3 s at H = 4; OP3-style
 # 0.92-1.04 s at H = 1, 1.1 s at H = 2 and 1.3-1.4 s at H = 4; validation about 9 s each 1,000
-# steps; over seeds 0 and 1, 3.4-3.8 h and
-# 2.6-3.0 h a child to step 10,000, the VRNN about 1 h; the 9 children about 15 h with
+# steps; over seeds 0-2, ours 3.4-4.6 h and OP3-style 2.6-3.8 h a child to step 10,000 (the
+# longest beside the test suite), the VRNN 0.6-1 h; the 9 children about 15 h with
 # --workers 2. Seed-major and resumable (a killed child goes on from the newer of its last.ckpt,
 # written at every validation, and its resume.ckpt, every 10 minutes): run it again to continue.
 name: ocssm-table1-cpu-16px-pixel
