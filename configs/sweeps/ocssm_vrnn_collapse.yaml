@@ -6,8 +6,8 @@
 # KL was at 0.1-0.2 from step 170 on; the other seeds' at 5-15 nats by step 300), at the sweep's
 # Adam 1e-3 and at 3e-4, 10 seeds each. Seeds 0-2 at 1e-3 repeat the Table 1 children's first
 # 600 steps. Read train/encoder_spread (0: collapsed), train/kl and val/nll_per_frame at step 600;
-# no test. Cost here: 190-200 s a child (mean, partly beside the test suite), the 20 children
-# 38 min with --workers 2. Result: 2 of 10 collapse at 1e-3, 0 of 10 at 3e-4.
+# no test. Cost here: about 2.5 min a child, the 20 children 38 min with --workers 2 (the first
+# third beside the test suite). Result: 2 of 10 collapse at 1e-3, 0 of 10 at 3e-4.
 name: ocssm-vrnn-collapse
 base: [configs/ocssm/base.yaml, configs/ocssm/vrnn.yaml]
 overrides:
