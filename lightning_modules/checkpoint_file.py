@@ -10,7 +10,8 @@ error naming the file, the option and the object that was refused.
 
 :func:`checkpoint_classes` reads the model and data classes that LightningCLI stores in a
 checkpoint's hyperparameters (``_class_path``), so a checkpoint of another method family can be
-refused before any run is touched.
+refused before any run is touched; :func:`saved_init_args` reads the arguments they were built
+with, to build them again outside a fit (the probes in ``scripts/``).
 """
 
 from __future__ import annotations
@@ -98,3 +99,16 @@ def checkpoint_classes(checkpoint: dict[str, Any]) -> tuple[str | None, str | No
         return value if isinstance(value, str) else None
 
     return class_path("hyper_parameters"), class_path("datamodule_hyper_parameters")
+
+
+def saved_init_args(checkpoint: dict[str, Any], key: str, path: str | Path) -> dict[str, Any]:
+    """The init arguments stored under ``key`` (``hyper_parameters``, ``datamodule_hyper_parameters``),
+    without LightningCLI's own entries (``_class_path``, ``_instantiator``).
+
+    Raises:
+        ValueError: ``key`` is not a dict in the checkpoint at ``path``.
+    """
+    saved = checkpoint.get(key)
+    if not isinstance(saved, dict):
+        raise ValueError(f"{path}: no {key!r} in the checkpoint; expected a Lightning fit's file")
+    return {k: v for k, v in saved.items() if not k.startswith("_")}

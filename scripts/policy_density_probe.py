@@ -21,21 +21,19 @@ import math
 
 import torch
 
-from lightning_modules.checkpoint_file import read_checkpoint
+from lightning_modules.checkpoint_file import read_checkpoint, saved_init_args
 from lightning_modules.latent_ma_airl import LatentMultiAgentAIRL
 
 
 def build(path: str):
     """The model and its DataModule, from the hyper-parameters the checkpoint holds."""
     checkpoint = read_checkpoint(path, field="checkpoint")
-    hparams = {k: v for k, v in checkpoint["hyper_parameters"].items() if not k.startswith("_")}
-    model = LatentMultiAgentAIRL(**hparams)
+    model = LatentMultiAgentAIRL(**saved_init_args(checkpoint, "hyper_parameters", path))
     model.on_load_checkpoint(checkpoint)  # an earlier version's keys
     model.load_state_dict(checkpoint["state_dict"])
     model.eval()
-    dm_hparams = dict(checkpoint["datamodule_hyper_parameters"])
-    module, _, name = dm_hparams.pop("_class_path").rpartition(".")
-    dm_hparams = {k: v for k, v in dm_hparams.items() if not k.startswith("_")}
+    dm_hparams = saved_init_args(checkpoint, "datamodule_hyper_parameters", path)
+    module, _, name = checkpoint["datamodule_hyper_parameters"]["_class_path"].rpartition(".")
     dm = getattr(importlib.import_module(module), name)(**dm_hparams)
     return model, dm
 

@@ -29,15 +29,8 @@ import torch
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from datamodules.video import VideoDataModule  # noqa: E402
-from lightning_modules.checkpoint_file import read_checkpoint  # noqa: E402
+from lightning_modules.checkpoint_file import read_checkpoint, saved_init_args  # noqa: E402
 from lightning_modules.conditional_vrnn import ConditionalVRNN  # noqa: E402
-
-
-def init_args(checkpoint: dict, field: str, path: Path) -> dict:
-    saved = checkpoint.get(field)
-    if not isinstance(saved, dict):
-        raise SystemExit(f"{path}: no {field!r} in the checkpoint; expected a Lightning fit's file")
-    return {k: v for k, v in saved.items() if not k.startswith("_")}
 
 
 def spread(x: torch.Tensor) -> float:
@@ -49,10 +42,10 @@ def spread(x: torch.Tensor) -> float:
 def probe(path: Path, clips: int) -> dict:
     """The probe's numbers for one checkpoint (see the module's docstring), printed as well."""
     checkpoint = read_checkpoint(path)
-    model = ConditionalVRNN(**init_args(checkpoint, "hyper_parameters", path))
+    model = ConditionalVRNN(**saved_init_args(checkpoint, "hyper_parameters", path))
     model.load_state_dict(checkpoint["state_dict"])
     model.eval()
-    data = VideoDataModule(**init_args(checkpoint, "datamodule_hyper_parameters", path))
+    data = VideoDataModule(**saved_init_args(checkpoint, "datamodule_hyper_parameters", path))
     data.prepare_data()
     data.setup("test")
     batch = next(iter(data.test_dataloader()))

@@ -54,5 +54,5 @@ def test_a_saturated_encoder_reads_no_spread_and_a_healthy_one_does(tmp_path):
 def test_a_file_without_the_fits_settings_is_refused_naming_the_field(tmp_path):
     path = tmp_path / "bare.ckpt"
     torch.save({"state_dict": {}}, path)
-    with pytest.raises(SystemExit, match="hyper_parameters"):
+    with pytest.raises(ValueError, match="bare.ckpt: no 'hyper_parameters'"):
         vrnn_encoder_probe.probe(path, clips=8)
