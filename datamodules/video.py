@@ -31,7 +31,7 @@ from datamodules.formats.file_set_cache import FileSetCache
 from datamodules.formats.towel_pick_h5 import TowelPickFile, write_towel_pick
 from datamodules.renamed_options import renamed_option
 from datamodules.sims.push_policy import PushPolicySettings
-from datamodules.sims.push_scene import PushSceneSettings
+from datamodules.sims.push_scene import LIGHTINGS, PushSceneSettings
 from datamodules.sims.video_dataset import generate_video_episodes, generation_settings
 from lightning_modules.objectives.schedule import check_schedule, schedule_value
 
@@ -154,8 +154,8 @@ class VideoDataModule(BatchedLoaders, pl.LightningDataModule):
         towel_pick_file: a real file in the towel_pick layout (groups ``train`` / ``test`` with ``imgs``
             [T, N, H, W, 3] uint8 and ``actions`` [T, N, 4]); when given nothing is generated and
             ``episodes``, ``test_episodes``, ``frames``, ``image_size``, ``simple``,
-            ``action_noise``, ``object_scale``, ``camera_distance``, ``antialias`` and
-            ``pusher_rgb`` are unused.
+            ``action_noise``, ``object_scale``, ``camera_distance``, ``antialias``,
+            ``pusher_rgb`` and ``lighting`` are unused.
         episodes: training episodes to generate (the ``train`` group; validation is carved from it).
         test_episodes: episodes of the generated ``test`` group.
         frames: frames per generated episode.
@@ -175,6 +175,9 @@ class VideoDataModule(BatchedLoaders, pl.LightningDataModule):
             brightness). A colour such as ``[1.0, 0.55, 0.0]`` (orange) sets it apart in hue
             but is shaded face by face; at 16 x 16 each colour measured lowered the colour
             ceiling of the segmentation (docs/results/ocssm_video.md, "A coloured pusher").
+        lighting: ``directional`` (a headlight and an overhead light shade each face by its
+            angle) or ``flat`` (ambient light only: every geom is drawn in its own colour, so
+            that segments differ only in colour; docs/results/ocssm_video.md, "Flat lighting").
         context: T, context frames per clip.
         rollout: H, frames to roll out (the longest; see ``curriculum``).
         curriculum: ``[[start_step, rollout_length], ...]`` (e.g. ``[[0, 1], [200000, 3],
@@ -208,6 +211,7 @@ class VideoDataModule(BatchedLoaders, pl.LightningDataModule):
         camera_distance: float | None = None,
         antialias: bool = True,
         pusher_rgb: tuple[float, float, float] | None = None,
+        lighting: str = "directional",
         context: int = 2,
         rollout: int = 8,
         curriculum: list[list[int]] | None = None,
@@ -270,6 +274,10 @@ class VideoDataModule(BatchedLoaders, pl.LightningDataModule):
                     "data.pusher_rgb must be three values in [0, 1] (red, green, blue), "
                     f"got {pusher_rgb}"
                 )
+            if lighting not in LIGHTINGS:
+                raise ValueError(
+                    f"data.lighting must be one of {', '.join(LIGHTINGS)}, got {lighting!r}"
+                )
         self.curriculum = check_curriculum(curriculum, rollout)
         self.save_hyperparameters(logger=False)
         self.hparams.update(
@@ -285,6 +293,7 @@ class VideoDataModule(BatchedLoaders, pl.LightningDataModule):
                 camera_distance=camera_distance,
                 antialias=antialias,
                 pusher_rgb=None if pusher_rgb is None else tuple(float(c) for c in pusher_rgb),
+                lighting=lighting,
             )
             self.policy_settings = PushPolicySettings()
             self.cache = FileSetCache(

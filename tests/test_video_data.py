@@ -501,3 +501,42 @@ def test_pusher_colour_paints_every_pusher_pixel_and_keys_its_own_cache(tmp_path
     assert default.cache.key != coloured.cache.key
     with pytest.raises(ValueError, match="data.pusher_rgb must be three values in"):
         tiny(tmp_path, pusher_rgb=[1.0, 0.5, 2.0])
+
+
+def test_flat_lighting_draws_each_segment_in_one_colour_and_keys_its_own_cache(tmp_path):
+    """``lighting="flat"`` (ambient light only) draws every pixel of a segment in the same colour,
+    the table's its own rgba (0.62 grey), where the default lighting shades faces apart; the
+    default keeps its MJCF and cache key; an unknown lighting is refused by name."""
+    from datamodules.sims.push_scene import scene_xml
+    from datamodules.sims.video_dataset import generation_settings
+
+    def spreads(lighting):
+        """Per episode and segment, the largest per-channel std of its pixels' colours (0-1)."""
+        settings = PushSceneSettings(image_size=16, simple=True, antialias=False, lighting=lighting)
+        video = generate(3, 4, seed=6, scene=settings)
+        imgs, masks = video["imgs"].astype(float) / 255.0, video["masks"]
+        out = {}
+        for e in range(imgs.shape[1]):
+            for label in np.unique(masks[:, e]).tolist():
+                pixels = imgs[:, e][masks[:, e] == label]
+                out[e, label] = (pixels.std(0).max(), pixels.mean(0))
+        return out, masks
+
+    lit, lit_masks = spreads("directional")
+    flat, flat_masks = spreads("flat")
+    assert np.array_equal(lit_masks, flat_masks)  # the same scenes, the same labels
+    assert max(std for std, _ in flat.values()) < 0.01
+    assert max(std for std, _ in lit.values()) > 0.05  # shaded faces differ
+    tables = [mean for (_, label), (_, mean) in flat.items() if label == 0]
+    assert np.allclose(tables, 0.62, atol=0.01)
+    flat_settings = PushSceneSettings(simple=True, lighting="flat")
+    assert 'ambient="1 1 1" diffuse="0 0 0"' in scene_xml(flat_settings)
+    assert 'ambient="0.45 0.45 0.45"' in scene_xml(PushSceneSettings(simple=True))
+    default, flattened = tiny(tmp_path), tiny(tmp_path, lighting="flat")
+    default_key = generation_settings(default.scene_settings, PushPolicySettings(), 4, 2, 8, 0)
+    assert "lighting" not in default_key["scene"]
+    assert default.cache.key != flattened.cache.key
+    with pytest.raises(ValueError, match="data.lighting must be one of directional, flat"):
+        tiny(tmp_path, lighting="soft")
+    with pytest.raises(ValueError, match="lighting must be one of 'directional', 'flat'"):
+        PushSceneSettings(lighting="soft")

@@ -77,6 +77,7 @@ SIMPLE_PALETTE = np.array(
 
 TABLE_HALF = 0.34  # table top half extent (x and y); the rim stands on its edge
 RIM_HEIGHT = 0.025
+LIGHTINGS = ("directional", "flat")
 PARK_Y = -6.0  # unused slots wait here, behind the camera
 
 
@@ -97,6 +98,10 @@ class PushSceneSettings:
     but is shaded face by face where the near-black one is not: on the 16 x 16 simple scene every
     colour measured (purple, orange, lime, white) lowers the nearest-colour fg-ARI of
     ``scripts/colour_ceiling.py`` (0.61-0.75 against 0.78; docs/results/ocssm_video.md).
+    ``lighting``: ``"directional"`` (a headlight and one overhead light, so that faces are shaded
+    by their angle to them) or ``"flat"`` (ambient light only: every geom is drawn in its own
+    colour, whatever its faces' angles, as in flat-shaded multi-object scenes such as
+    multi-dSprites). Flat lighting leaves segments that differ from one another only in colour.
     """
 
     image_size: int = 64
@@ -120,6 +125,13 @@ class PushSceneSettings:
     camera_azimuth: float = 90.0
     antialias: bool = True
     pusher_rgb: tuple[float, float, float] | None = None
+    lighting: str = "directional"
+
+    def __post_init__(self) -> None:
+        if self.lighting not in LIGHTINGS:
+            raise ValueError(
+                f"lighting must be one of {', '.join(map(repr, LIGHTINGS))}, got {self.lighting!r}"
+            )
 
     @property
     def camera(self) -> tuple[tuple[float, float, float], float, float]:
@@ -246,16 +258,23 @@ def scene_xml(settings: PushSceneSettings) -> str:
     )
     size = settings.image_size
     samples = "" if settings.antialias else ' offsamples="0"'
+    if settings.lighting == "flat":
+        headlight, light = 'ambient="1 1 1" diffuse="0 0 0"', 'diffuse="0 0 0" specular="0 0 0"'
+    else:
+        headlight, light = (
+            'ambient="0.45 0.45 0.45" diffuse="0.45 0.45 0.45"',
+            'diffuse="0.45 0.45 0.45"',
+        )
     return f"""
 <mujoco model="push">
   <option timestep="{settings.timestep:g}"/>
   <visual>
     <quality shadowsize="0"{samples}/>
     <global offwidth="{size}" offheight="{size}"/>
-    <headlight ambient="0.45 0.45 0.45" diffuse="0.45 0.45 0.45" specular="0 0 0"/>
+    <headlight {headlight} specular="0 0 0"/>
   </visual>{assets}
   <worldbody>
-    <light pos="0 -0.4 1.2" dir="0 0.3 -1" diffuse="0.45 0.45 0.45" castshadow="false"/>
+    <light pos="0 -0.4 1.2" dir="0 0.3 -1" {light} castshadow="false"/>
     <geom name="floor" type="plane" pos="0 0 -0.6" size="4 4 0.1" {floor_material} contype="0" conaffinity="0"/>
     <geom name="table" type="box" pos="0 0 -0.02" size="{h:g} {h:g} 0.02" {table_material}
           contype="1" conaffinity="1"/>

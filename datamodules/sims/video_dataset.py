@@ -31,7 +31,7 @@ GENERATOR_VERSION = (
 
 # scene settings added after data sets were cached under the key; they enter it only when set
 # away from their default, so that those data sets keep their names
-KEYED_AWAY_FROM_DEFAULT = ("antialias", "pusher_rgb")
+KEYED_AWAY_FROM_DEFAULT = ("antialias", "pusher_rgb", "lighting")
 
 
 def generation_settings(
