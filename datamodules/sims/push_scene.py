@@ -77,7 +77,15 @@ SIMPLE_PALETTE = np.array(
 
 TABLE_HALF = 0.34  # table top half extent (x and y); the rim stands on its edge
 RIM_HEIGHT = 0.025
-LIGHTINGS = ("directional", "flat")
+# (headlight, overhead light) attributes of each ``PushSceneSettings.lighting``
+LIGHT_ATTRIBUTES = {
+    "directional": (
+        'ambient="0.45 0.45 0.45" diffuse="0.45 0.45 0.45"',
+        'diffuse="0.45 0.45 0.45"',
+    ),
+    "flat": ('ambient="1 1 1" diffuse="0 0 0"', 'diffuse="0 0 0" specular="0 0 0"'),
+}
+LIGHTINGS = tuple(LIGHT_ATTRIBUTES)
 PARK_Y = -6.0  # unused slots wait here, behind the camera
 
 
@@ -258,13 +266,7 @@ def scene_xml(settings: PushSceneSettings) -> str:
     )
     size = settings.image_size
     samples = "" if settings.antialias else ' offsamples="0"'
-    if settings.lighting == "flat":
-        headlight, light = 'ambient="1 1 1" diffuse="0 0 0"', 'diffuse="0 0 0" specular="0 0 0"'
-    else:
-        headlight, light = (
-            'ambient="0.45 0.45 0.45" diffuse="0.45 0.45 0.45"',
-            'diffuse="0.45 0.45 0.45"',
-        )
+    headlight, light = LIGHT_ATTRIBUTES[settings.lighting]
     return f"""
 <mujoco model="push">
   <option timestep="{settings.timestep:g}"/>
