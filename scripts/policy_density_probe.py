@@ -21,7 +21,7 @@ import math
 
 import torch
 
-from lightning_modules.checkpoint_file import read_checkpoint, saved_init_args
+from lightning_modules.checkpoint_file import checkpoint_classes, read_checkpoint, saved_init_args
 from lightning_modules.latent_ma_airl import LatentMultiAgentAIRL
 
 
@@ -33,7 +33,10 @@ def build(path: str):
     model.load_state_dict(checkpoint["state_dict"])
     model.eval()
     dm_hparams = saved_init_args(checkpoint, "datamodule_hyper_parameters", path)
-    module, _, name = checkpoint["datamodule_hyper_parameters"]["_class_path"].rpartition(".")
+    data_class = checkpoint_classes(checkpoint)[1]
+    if data_class is None:
+        raise ValueError(f"{path}: no DataModule class path in the checkpoint's hyper-parameters")
+    module, _, name = data_class.rpartition(".")
     dm = getattr(importlib.import_module(module), name)(**dm_hparams)
     return model, dm
 
