@@ -361,3 +361,22 @@ def test_model_from_refuses_a_kernel_size_that_is_not_a_number(monkeypatch, tmp_
     torch.save(state, saved)
     with pytest.raises(SystemExit, match=r"a.pt: its decoder_kernel 'five' is not a kernel size"):
         run_probe(monkeypatch, tmp_path, file, "--model-from", str(saved), "--decoder-kernel", "5")
+
+
+def test_step_benchmark_times_the_probes_own_step_and_refuses_bad_counts(capsys):
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
+    import discovery_step
+
+    args = discovery_step.benchmark_parser().parse_args(
+        ["--slots", "2", "--iterations", "2", "--batch", "2", "--warmup", "0", "--repeats", "2"]
+    )
+    threads = torch.get_num_threads()
+    try:
+        row = discovery_step.step_seconds(args, 1)
+    finally:
+        torch.set_num_threads(threads)
+    assert row["threads"] == 1 and row["steps"] == 2 and row["median_s"] > 0
+    with pytest.raises(SystemExit, match="--threads"):
+        discovery_step.main(["--threads", "0"])
+    with pytest.raises(SystemExit, match="--repeats 0"):
+        discovery_step.main(["--repeats", "0"])
