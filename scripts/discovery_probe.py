@@ -175,14 +175,23 @@ def evaluate(model, frames, labels, iterations: int, step: int, batch: int) -> d
     """Scores of discovery on held-out frames: fg-ARI, mask entropy, NLL, KL, the posteriors'
     mean std after refinement (``posterior_std``) and the learnt sigma_O they start from
     (``sigma_o``), :func:`segment_scores`, the table's slot's mask weight on the plain table
-    (``background_weight_plain``, :func:`background_slot_weight`) and :func:`nll_by_kind`."""
-    aris, entropies, nlls, kls, rgbs, logprobs, stds = [], [], [], [], [], [], []
+    (``background_weight_plain``, :func:`background_slot_weight`) and :func:`nll_by_kind`.
+
+    The slot masks scored are those decoded from a sample of the refined posteriors, as training
+    decodes them; ``fg_ari_mean`` scores the masks decoded from the refined posteriors' means
+    instead (the same refinement, without the last sample's noise)."""
+    aris, aris_mean, entropies, nlls, kls, rgbs, logprobs, stds = [], [], [], [], [], [], [], []
     for start in range(0, len(frames), batch):
         out = discover(model, frames[start : start + batch], iterations, step)
         rgbs.append(out["rgb"].detach())
         logprobs.append(out["mask_logprobs"].detach())
         masks = logprobs[-1].exp()[:, :, 0]
         aris.append(foreground_ari(labels[start : start + batch], masks))
+        with torch.no_grad():
+            _, mean_logprobs = model.decode(out["lam"].detach().chunk(2, dim=-1)[0])
+        aris_mean.append(
+            foreground_ari(labels[start : start + batch], mean_logprobs.exp()[:, :, 0])
+        )
         entropies.append(mask_entropy(masks))
         nlls.append(out["nll"].detach())
         kls.append(out["kl"].detach())
@@ -191,6 +200,7 @@ def evaluate(model, frames, labels, iterations: int, step: int, batch: int) -> d
     slot_masks = mask_logprobs.exp()[:, :, 0]  # every frame's, where ``masks`` is a batch's
     return {
         "fg_ari": torch.cat(aris).mean().item(),
+        "fg_ari_mean": torch.cat(aris_mean).mean().item(),
         "mask_entropy": torch.cat(entropies).mean().item(),
         "nll": torch.cat(nlls).mean().item(),
         "kl": torch.cat(kls).mean().item(),
@@ -412,6 +422,7 @@ def log_evaluation(model, test, labels, args: argparse.Namespace, step: int, sta
     mlflow.log_metrics(metrics, step=step)
     print(
         f"step {step:6d}  {metrics['seconds']:7.0f} s  fg-ARI {metrics['fg_ari']:.3f}  "
+        f"(means {metrics['fg_ari_mean']:.3f})  "
         f"mask entropy {metrics['mask_entropy']:.3f}  NLL {metrics['nll']:8.0f}  "
         f"KL {metrics['kl']:6.1f}  posterior std {metrics['posterior_std']:.3f}  "
         f"GECO weight {metrics['geco_weight']:.2f}  "

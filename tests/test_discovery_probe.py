@@ -149,6 +149,7 @@ def test_evaluate_only_scores_a_saved_state_without_training_it(monkeypatch, tmp
     # one more evaluation, at the saved step, in the probe's own run
     for name in (
         "fg_ari",
+        "fg_ari_mean",
         "object_iou",
         "objects_found",
         "objects_in_background",
@@ -156,7 +157,7 @@ def test_evaluate_only_scores_a_saved_state_without_training_it(monkeypatch, tmp
     ):
         history = client.get_metric_history(before["run_id"], name)
         assert [m.step for m in history] == [2, 2], name
-        assert all(0.0 <= m.value <= 1.0 for m in history if name != "fg_ari"), name
+        assert all(0.0 <= m.value <= 1.0 for m in history if "ari" not in name), name
     # the test frames have no pusher: its IoU is not a number, not a made-up 0
     assert np.isnan(client.get_metric_history(before["run_id"], "pusher_iou")[-1].value)
     assert len(mlflow.search_runs(experiment_names=["ocssm-discovery-probe"])) == 1
@@ -380,3 +381,33 @@ def test_step_benchmark_times_the_probes_own_step_and_refuses_bad_counts(capsys)
         discovery_step.main(["--threads", "0"])
     with pytest.raises(SystemExit, match="--repeats 0"):
         discovery_step.main(["--repeats", "0"])
+
+
+def test_mean_decoded_ari_scores_the_masks_of_the_refined_posteriors_means(monkeypatch):
+    model, k, d = probe_model(), 3, 4
+    labels = torch.zeros(1, 16, 16, dtype=torch.int64)
+    labels[:, :, :8], labels[:, :, 8:] = 1, 2  # two segments, no background
+    split = torch.full((1, k, 1, 16, 16), -30.0)
+    split[:, 0, :, :, :8], split[:, 1, :, :, 8:] = 0.0, 0.0  # one slot a segment
+    merged = torch.full((1, k, 1, 16, 16), -30.0)
+    merged[:, 0] = 0.0  # one slot for both
+    lam = torch.cat([torch.full((1, k, d), 0.5), torch.zeros(1, k, d)], dim=-1)
+    sampled = {
+        "lam": lam,
+        "rgb": torch.rand(1, k, 3, 16, 16),
+        "mask_logprobs": merged,
+        "nll": torch.zeros(1),
+        "kl": torch.zeros(1),
+    }
+    monkeypatch.setattr(discovery_probe, "discover", lambda *a: sampled)
+    decoded = []
+
+    def decode(z):
+        decoded.append(z)
+        return sampled["rgb"], split
+
+    monkeypatch.setattr(model, "decode", decode)
+    metrics = discovery_probe.evaluate(model, torch.rand(1, 3, 16, 16), labels, 2, 10, 32)
+    assert torch.equal(decoded[0], torch.full((1, k, d), 0.5))  # the means, not the std half
+    assert metrics["fg_ari"] == pytest.approx(0.0)  # the sample's masks merge the segments
+    assert metrics["fg_ari_mean"] == pytest.approx(1.0)  # the means' masks split them
