@@ -372,11 +372,18 @@ class ObjectCentricSSM(VideoWorldModel):
         return torch.stack(drawn, 1).clamp(0.0, 1.0)
 
     @torch.no_grad()
-    def context_masks(self, images: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
-        """Slot masks [B, T, K, H, W] of the T context frames after discovery."""
+    def context_masks(self, images: torch.Tensor, actions: torch.Tensor) -> dict[str, torch.Tensor]:
+        """Slot masks [B, T, K, H, W] of the T context frames after discovery, from one inference:
+        ``sample``, decoded from the sample of each refined posterior (what training decodes),
+        and ``mean``, decoded from the refined posteriors' means (the same refinement without the
+        last draw's noise)."""
         with torch.enable_grad():
             frames, _ = self.infer_context(images, actions, self.global_step)
-        return torch.stack([f["mask_logprobs"].detach().exp()[:, :, 0] for f in frames], 1)
+        sampled = [f["mask_logprobs"].detach().exp()[:, :, 0] for f in frames]
+        means = [
+            self.decode(f["lam"].detach().chunk(2, dim=-1)[0])[1].exp()[:, :, 0] for f in frames
+        ]
+        return {"sample": torch.stack(sampled, 1), "mean": torch.stack(means, 1)}
 
     @torch.no_grad()
     def decompose(self, images: torch.Tensor, actions: torch.Tensor):

@@ -214,13 +214,16 @@ class VideoWorldModel(pl.LightningModule):
         if "slot_masks" in out:
             self.log_object_discovery("val", out["slot_masks"], batch)
 
-    def log_object_discovery(self, stage: str, slot_masks: torch.Tensor, batch: dict) -> None:
+    def log_object_discovery(
+        self, stage: str, slot_masks: torch.Tensor, batch: dict, suffix: str = ""
+    ) -> None:
         """``<stage>/mask_entropy`` of the context frames' slot masks [B, T, K, H, W] and, where the
         data carry a ground-truth segmentation, ``<stage>/fg_ari`` (foreground ARI, objects and
         pusher against the table), ``<stage>/segment_iou`` (the best slot's IoU per foreground
         segment, averaged: the mean best overlap) and ``<stage>/segments_found`` (the share of
         segments a slot covers at IoU >= 0.5). The ARI scores the partition as a whole; the last
-        two say whether segments have slots of their own."""
+        two say whether segments have slots of their own. ``suffix`` ends every name (``_mean``:
+        the masks decoded from the posteriors' means)."""
         from lightning_modules.metrics.segmentation import (
             foreground_ari,
             foreground_segment_iou,
@@ -229,14 +232,15 @@ class VideoWorldModel(pl.LightningModule):
 
         b, t = slot_masks.shape[:2]
         flat = slot_masks.flatten(0, 1)
-        self.log(f"{stage}/mask_entropy", mask_entropy(flat).mean(), batch_size=b)
+        self.log(f"{stage}/mask_entropy{suffix}", mask_entropy(flat).mean(), batch_size=b)
         if "mask" in batch:
             truth = batch["mask"][:, :t].flatten(0, 1)
-            self.log(f"{stage}/fg_ari", foreground_ari(truth, flat).mean(), batch_size=b)
+            self.log(f"{stage}/fg_ari{suffix}", foreground_ari(truth, flat).mean(), batch_size=b)
             iou = foreground_segment_iou(truth, flat)
             if len(iou):
-                self.log(f"{stage}/segment_iou", iou.mean(), batch_size=b)
-                self.log(f"{stage}/segments_found", (iou >= 0.5).float().mean(), batch_size=b)
+                self.log(f"{stage}/segment_iou{suffix}", iou.mean(), batch_size=b)
+                found = (iou >= 0.5).float().mean()
+                self.log(f"{stage}/segments_found{suffix}", found, batch_size=b)
 
     def configure_optimizers(self):
         return torch.optim.Adam(
@@ -264,7 +268,8 @@ class VideoWorldModel(pl.LightningModule):
         rollouts = self.sample_rollouts(images, actions, horizon, self.hparams.eval_rollouts)
         slot_masks = self.context_masks(images, actions)
         if slot_masks is not None:
-            self.log_object_discovery("test", slot_masks, batch)
+            self.log_object_discovery("test", slot_masks["sample"], batch)
+            self.log_object_discovery("test", slot_masks["mean"], batch, suffix="_mean")
         target = images[:, context:]
         ssim, psnr = rollout_scores(rollouts, target)
         self._test_metrics.update(ssim=ssim, psnr=psnr)
@@ -331,8 +336,11 @@ class VideoWorldModel(pl.LightningModule):
         """(recon [T, 3, H, W], masks [T, K, 1, H, W], slot_images [T, K, 3, H, W]) or None."""
         return None
 
-    def context_masks(self, images: torch.Tensor, actions: torch.Tensor) -> torch.Tensor | None:
-        """Slot masks [B, T, K, H, W] of the context frames, for models with slots (else None)."""
+    def context_masks(
+        self, images: torch.Tensor, actions: torch.Tensor
+    ) -> dict[str, torch.Tensor] | None:
+        """For models with slots (else None), the slot masks [B, T, K, H, W] of the context frames
+        decoded from a posterior sample (``sample``) and from the posteriors' means (``mean``)."""
         return None
 
     # -- to implement ----------------------------------------------------------------------------

@@ -101,13 +101,14 @@ def test_fit_logs_table1_metrics_and_figures(workdir, variant, extra):
     assert ("figures/slots_clip0.png" in figures) == (variant == "ours")
     # object discovery against the generated ground truth, for the slot model only
     discovery = ("val/fg_ari", "test/fg_ari", "test/mask_entropy", "train/mask_entropy")
-    for key in (*discovery, "test/segment_iou", "test/segments_found"):
+    for key in (*discovery, "test/segment_iou", "test/segments_found", "test/fg_ari_mean"):
         assert (key in m) == (variant == "ours"), key
     if variant == "ours":
         assert (
             -1.0 <= m["test/fg_ari"] <= 1.0 and 0.0 <= m["test/mask_entropy"] <= math.log(3) + 1e-4
         )
         assert 0.0 < m["test/segment_iou"] <= 1.0 and 0.0 <= m["test/segments_found"] <= 1.0
+        assert -1.0 <= m["test/fg_ari_mean"] <= 1.0 and "test/segments_found_mean" in m
 
 
 @pytest.mark.slow

@@ -560,3 +560,32 @@ def test_kl_weight_schedule_scales_the_discovery_kl_and_validates():
         assert with_kl - weighted == pytest.approx((1 - beta) * kl, rel=1e-4, abs=1e-4), step
     with pytest.raises(ValueError, match=r"model.kl_weight: every value must be >= 0"):
         ObjectCentricSSM(**TINY, kl_weight=[[0, -0.1]])
+
+
+def test_context_masks_decode_a_sample_and_the_refined_means_of_one_inference(monkeypatch):
+    model, k, d = ObjectCentricSSM(**TINY), TINY["slots"], TINY["latent_dim"]
+    merged = torch.full((2, k, 1, 16, 16), -30.0)
+    merged[:, 0] = 0.0  # the sample's masks: every pixel in slot 0
+    split = torch.full((2, k, 1, 16, 16), -30.0)
+    split[:, 0, ..., :8], split[:, 1, ..., 8:] = 0.0, 0.0  # the means': a slot a half
+    lam = torch.cat([torch.full((2, k, d), 0.25), torch.zeros(2, k, d)], dim=-1)
+    inferred = []
+
+    def infer_context(images, actions, step):
+        inferred.append(step)
+        return [{"mask_logprobs": merged, "lam": lam} for _ in range(3)], None
+
+    decoded = []
+
+    def decode(z):
+        decoded.append(z)
+        return torch.rand(2, k, 3, 16, 16), split
+
+    monkeypatch.setattr(model, "infer_context", infer_context)
+    monkeypatch.setattr(model, "decode", decode)
+    masks = model.context_masks(torch.rand(2, 5, 3, 16, 16), torch.zeros(2, 5, 4))
+    assert len(inferred) == 1 and len(decoded) == 3  # one inference, the means of each frame
+    assert all(torch.equal(z, torch.full((2, k, d), 0.25)) for z in decoded)
+    assert masks["sample"].shape == masks["mean"].shape == (2, 3, k, 16, 16)
+    assert torch.equal(masks["sample"], merged.exp()[:, None, :, 0].expand(2, 3, k, 16, 16))
+    assert torch.equal(masks["mean"], split.exp()[:, None, :, 0].expand(2, 3, k, 16, 16))
