@@ -1,8 +1,8 @@
 """Seconds per training step of the discovery probe (``scripts/discovery_probe.py``), per thread count.
 
-A step is what the probe's loop does: discovery (eq. 2, refined ``--iterations`` times) on a batch
-of random frames, the backward pass of its weighted loss, gradient clipping, Adam and the GECO
-update. The model is the probe's own (``discovery_probe.build_model`` from the probe's defaults
+A step is the probe's own ``train_step``: discovery (eq. 2, refined ``--iterations`` times) on a
+batch of random frames, the backward pass of its weighted loss, gradient clipping, Adam and the
+GECO update. The model is the probe's own (``discovery_probe.build_model`` from the probe's defaults
 and the options below), on random frames of ``--image-size``; the data's content does not change
 a step's cost. Each thread count runs in a fresh process (``torch.set_num_threads`` is set
 before any work), and each reports the median of ``--repeats`` steps after ``--warmup``.
@@ -39,12 +39,7 @@ def step_seconds(args: argparse.Namespace, threads: int) -> dict:
     times = []
     for step in range(1, args.warmup + args.repeats + 1):
         start = time.perf_counter()
-        out = probe.discover(model, frames, args.iterations, step)
-        optimiser.zero_grad(set_to_none=True)
-        out["loss"].backward()
-        torch.nn.utils.clip_grad_norm_(model.parameters(), 5.0)
-        optimiser.step()
-        model.geco.update(out["nll"].mean().detach(), step)
+        probe.train_step(model, optimiser, frames, args.iterations, step)
         if step > args.warmup:
             times.append(time.perf_counter() - start)
     return {"threads": threads, "median_s": statistics.median(times), "steps": len(times)}

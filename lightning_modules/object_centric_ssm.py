@@ -199,6 +199,11 @@ class ObjectCentricSSM(VideoWorldModel):
         size = rgb.shape[-1]
         return rgb.view(n, k, 3, size, size), F.log_softmax(logits.view(n, k, 1, size, size), dim=1)
 
+    def masks_of_means(self, lam: torch.Tensor) -> torch.Tensor:
+        """The slot masks [B, K, H, W] decoded from the means of posteriors lambda [B, K, 2D]
+        (not a sample of them)."""
+        return self.decode(lam.chunk(2, dim=-1)[0])[1].exp()[:, :, 0]
+
     @staticmethod
     def compose(rgb: torch.Tensor, mask_logprobs: torch.Tensor) -> torch.Tensor:
         """The mixture's mean image [N, 3, H, W]."""
@@ -380,9 +385,7 @@ class ObjectCentricSSM(VideoWorldModel):
         with torch.enable_grad():
             frames, _ = self.infer_context(images, actions, self.global_step)
         sampled = [f["mask_logprobs"].detach().exp()[:, :, 0] for f in frames]
-        means = [
-            self.decode(f["lam"].detach().chunk(2, dim=-1)[0])[1].exp()[:, :, 0] for f in frames
-        ]
+        means = [self.masks_of_means(f["lam"].detach()) for f in frames]
         return {"sample": torch.stack(sampled, 1), "mean": torch.stack(means, 1)}
 
     @torch.no_grad()

@@ -188,10 +188,8 @@ def evaluate(model, frames, labels, iterations: int, step: int, batch: int) -> d
         masks = logprobs[-1].exp()[:, :, 0]
         aris.append(foreground_ari(labels[start : start + batch], masks))
         with torch.no_grad():
-            _, mean_logprobs = model.decode(out["lam"].detach().chunk(2, dim=-1)[0])
-        aris_mean.append(
-            foreground_ari(labels[start : start + batch], mean_logprobs.exp()[:, :, 0])
-        )
+            mean_masks = model.masks_of_means(out["lam"].detach())
+        aris_mean.append(foreground_ari(labels[start : start + batch], mean_masks))
         entropies.append(mask_entropy(masks))
         nlls.append(out["nll"].detach())
         kls.append(out["kl"].detach())
@@ -210,6 +208,21 @@ def evaluate(model, frames, labels, iterations: int, step: int, batch: int) -> d
         "background_weight_plain": background_slot_weight(labels, slot_masks).nanmean().item(),
         **nll_by_kind(labels, frames, torch.cat(rgbs), mask_logprobs, model.log_sigmas),
     }
+
+
+def train_step(
+    model: ObjectCentricSSM, optimiser, images: torch.Tensor, iterations: int, step: int
+):
+    """One training step of discovery on a batch of frames: eq. 2 refined ``iterations`` times,
+    the backward pass of its weighted loss, gradient clipping at norm 5, the optimiser's step and
+    GECO's update; returns discovery's outputs."""
+    out = discover(model, images, iterations, step)
+    optimiser.zero_grad(set_to_none=True)
+    out["loss"].backward()
+    torch.nn.utils.clip_grad_norm_(model.parameters(), 5.0)
+    optimiser.step()
+    model.geco.update(out["nll"].mean().detach(), step)
+    return out
 
 
 def decomposition_figure(model, frames, iterations: int, step: int, title: str):
@@ -621,12 +634,7 @@ def main() -> None:
             return
         for step in range(first, args.steps + 1):
             index = torch.from_numpy(rng.integers(0, len(train), args.batch))
-            out = discover(model, train[index], args.iterations, step)
-            optimiser.zero_grad(set_to_none=True)
-            out["loss"].backward()
-            torch.nn.utils.clip_grad_norm_(model.parameters(), 5.0)
-            optimiser.step()
-            model.geco.update(out["nll"].mean().detach(), step)
+            train_step(model, optimiser, train[index], args.iterations, step)
             if step % args.eval_every == 0 or step == args.steps:
                 metrics = log_evaluation(model, test, labels, args, step, started)
                 if args.resume is not None:
