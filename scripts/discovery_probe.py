@@ -254,7 +254,7 @@ def load_decoder(decoder: torch.nn.Module, path: Path) -> None:
 
 
 # arguments a resumed probe may change; every other one must equal the saved run's
-FREE_ON_RESUME = {"steps", "resume", "figure", "run_name", "evaluate_only"}
+FREE_ON_RESUME = {"steps", "minutes", "resume", "figure", "run_name", "evaluate_only"}
 # arguments added after states were first written: a state without one was run at this value
 ADDED_ARGUMENTS = {
     "mixture": "channel",
@@ -536,6 +536,14 @@ def probe_parser() -> argparse.ArgumentParser:
         "in the same MLflow run (same arguments; --steps may grow)",
     )
     parser.add_argument(
+        "--minutes",
+        type=float,
+        default=None,
+        help="a time budget: stop training once the run's clock (the logged seconds: every "
+        "step and evaluation, summed over resumes) has passed this many minutes, and "
+        "evaluate and save the state at that step; the goal's '90 minutes of this machine'",
+    )
+    parser.add_argument(
         "--evaluate-only",
         action="store_true",
         help="with --resume: score the saved state once (every metric, logged in its MLflow run "
@@ -583,6 +591,8 @@ def main() -> None:
             "--freeze-decoder needs --decoder-from or --model-from (a decoder that can draw)"
         )
     kl_schedule(args.kl_warmup, args.kl_warmup_weight)  # refused before any data is read
+    if args.minutes is not None and not args.minutes > 0:
+        raise SystemExit(f"--minutes {args.minutes:g}: a time budget, > 0")
     if args.model_from is not None and args.decoder_from is not None:
         raise SystemExit("--model-from holds a decoder already; give it or --decoder-from")
     if args.keep_optimiser and args.model_from is None:
@@ -618,6 +628,7 @@ def main() -> None:
         torch.set_rng_state(state["torch_rng"])
         first, run_id, offset = state["step"] + 1, state["run_id"], state["seconds"]
         print(f"{args.resume}: resuming after step {state['step']}", flush=True)
+    print(f"{torch.get_num_threads()} torch threads", flush=True)
     use_experiment("ocssm-discovery-probe")
     started = time.perf_counter() - offset
     # a stopped probe ends its MLflow run as failed instead of leaving it "running"
@@ -635,7 +646,10 @@ def main() -> None:
         for step in range(first, args.steps + 1):
             index = torch.from_numpy(rng.integers(0, len(train), args.batch))
             train_step(model, optimiser, train[index], args.iterations, step)
-            if step % args.eval_every == 0 or step == args.steps:
+            out_of_time = args.minutes is not None and (
+                time.perf_counter() - started >= 60 * args.minutes
+            )
+            if step % args.eval_every == 0 or step == args.steps or out_of_time:
                 metrics = log_evaluation(model, test, labels, args, step, started)
                 if args.resume is not None:
                     save_state(
@@ -648,6 +662,9 @@ def main() -> None:
                         metrics["seconds"],
                         args,
                     )
+            if out_of_time:
+                print(f"--minutes {args.minutes:g}: the budget ends after step {step}", flush=True)
+                break
 
 
 if __name__ == "__main__":

@@ -121,6 +121,25 @@ def test_a_resumed_probe_ends_where_an_unbroken_one_does(monkeypatch, tmp_path):
     assert not list(tmp_path.glob(".broken.pt.*"))  # no temporary file left beside the state
 
 
+def test_a_time_budget_stops_training_evaluates_and_saves_at_that_step(monkeypatch, tmp_path):
+    file = video(tmp_path / "v.h5", masks=True)
+    state = tmp_path / "state.pt"
+    # a budget that has passed after the first step: evaluated and saved at step 1, not 2 or 4
+    run_probe(monkeypatch, tmp_path, file, "--resume", str(state), "--minutes", "1e-9")
+    saved = torch.load(state, weights_only=True)
+    assert saved["step"] == 1
+    client = mlflow.tracking.MlflowClient(f"sqlite:///{tmp_path}/mlruns/mlflow.db")
+    assert [m.step for m in client.get_metric_history(saved["run_id"], "fg_ari")] == [1]
+    # a budget may change on resume; a larger one goes on to --steps in the same run
+    run_probe(monkeypatch, tmp_path, file, "--resume", str(state), "--minutes", "60")
+    saved = torch.load(state, weights_only=True)
+    assert saved["step"] == 4
+    assert [m.step for m in client.get_metric_history(saved["run_id"], "fg_ari")] == [1, 2, 4]
+    for bad in ("0", "-5", "nan"):
+        with pytest.raises(SystemExit, match=f"--minutes {bad}: a time budget, > 0"):
+            run_probe(monkeypatch, tmp_path, file, "--minutes", bad)
+
+
 def test_resume_refuses_other_arguments_and_foreign_files(monkeypatch, tmp_path):
     file = video(tmp_path / "v.h5", masks=True)
     state = tmp_path / "state.pt"
