@@ -348,6 +348,7 @@ class ObjectCentricSSM(VideoWorldModel):
             "slot_masks": torch.stack(
                 [f["mask_logprobs"].detach().exp()[:, :, 0] for f in frames], 1
             ),  # [B, T, K, H, W]
+            "posteriors": torch.stack([f["lam"].detach() for f in frames], 1),  # [B, T, K, 2D]
         }
 
     # -- sampling and figures ------------------------------------------------------------------------
@@ -387,6 +388,14 @@ class ObjectCentricSSM(VideoWorldModel):
         sampled = [f["mask_logprobs"].detach().exp()[:, :, 0] for f in frames]
         means = [self.masks_of_means(f["lam"].detach()) for f in frames]
         return {"sample": torch.stack(sampled, 1), "mean": torch.stack(means, 1)}
+
+    @torch.no_grad()
+    def mean_masks(self, out: dict) -> torch.Tensor:
+        """The context frames' slot masks [B, T, K, H, W] decoded from the refined posteriors'
+        means that ``loss`` returned (``out["posteriors"]``), beside its sampled ``slot_masks``."""
+        lam = out["posteriors"]
+        masks = self.masks_of_means(lam.flatten(0, 1))
+        return masks.view(*lam.shape[:2], *masks.shape[1:])
 
     @torch.no_grad()
     def decompose(self, images: torch.Tensor, actions: torch.Tensor):

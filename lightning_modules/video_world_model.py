@@ -20,7 +20,8 @@ curriculum read from the data module (appendix B.2), the Table 1 metrics on the 
 ceiling ``test/filtered_ssim`` / ``test/filtered_psnr`` of the future frames as the model draws them
 having seen them: its decoder's and inference's best, which no rollout is expected to beat), object
 discovery for slot models (``val/fg_ari``, ``test/fg_ari`` against the generated data's ground-truth
-masks, and ``val/mask_entropy``, ``test/mask_entropy``) and the figures.
+masks, and ``val/mask_entropy``, ``test/mask_entropy``; each also with ``_mean``, the masks decoded
+from the refined posteriors' means instead of a sample) and the figures.
 """
 
 from __future__ import annotations
@@ -213,6 +214,7 @@ class VideoWorldModel(pl.LightningModule):
         self.log("val/loss", out["loss"].detach(), batch_size=images.shape[0])
         if "slot_masks" in out:
             self.log_object_discovery("val", out["slot_masks"], batch)
+            self.log_object_discovery("val", self.mean_masks(out), batch, suffix="_mean")
 
     def log_object_discovery(
         self, stage: str, slot_masks: torch.Tensor, batch: dict, suffix: str = ""
@@ -342,6 +344,11 @@ class VideoWorldModel(pl.LightningModule):
         """For models with slots (else None), the slot masks [B, T, K, H, W] of the context frames
         decoded from a posterior sample (``sample``) and from the posteriors' means (``mean``)."""
         return None
+
+    def mean_masks(self, out: dict) -> torch.Tensor:
+        """For models with slots (whose ``loss`` returns ``slot_masks``): the same context frames'
+        masks [B, T, K, H, W] decoded from the refined posteriors' means instead of a sample."""
+        raise NotImplementedError
 
     # -- to implement ----------------------------------------------------------------------------
     def loss(self, images: torch.Tensor, actions: torch.Tensor, horizon: int, step: int) -> dict:

@@ -589,3 +589,26 @@ def test_context_masks_decode_a_sample_and_the_refined_means_of_one_inference(mo
     assert masks["sample"].shape == masks["mean"].shape == (2, 3, k, 16, 16)
     assert torch.equal(masks["sample"], merged.exp()[:, None, :, 0].expand(2, 3, k, 16, 16))
     assert torch.equal(masks["mean"], split.exp()[:, None, :, 0].expand(2, 3, k, 16, 16))
+
+
+def test_mean_masks_decode_the_posteriors_means_that_the_loss_returns(monkeypatch):
+    model, k, d = ObjectCentricSSM(**TINY), TINY["slots"], TINY["latent_dim"]
+    out = model.loss(torch.rand(2, 4, 3, 16, 16), torch.zeros(2, 4, 4), horizon=1, step=0)
+    context = model.hparams.context
+    assert out["posteriors"].shape == (2, context, k, 2 * d) and not out["posteriors"].requires_grad
+    means = torch.arange(2 * context * k * d, dtype=torch.float32).view(2, context, k, d)
+    posteriors = torch.cat([means, torch.full_like(means, -7.0)], dim=-1)
+    split = torch.full((2 * context, k, 1, 16, 16), -30.0)
+    split[:, 0, ..., :8], split[:, 1, ..., 8:] = 0.0, 0.0
+    decoded = []
+
+    def decode(z):
+        decoded.append(z)
+        return torch.rand(z.shape[0], k, 3, 16, 16), split
+
+    monkeypatch.setattr(model, "decode", decode)
+    masks = model.mean_masks({**out, "posteriors": posteriors})
+    (z,) = decoded  # the means of every frame in one decode, the stds (-7) not drawn from
+    assert torch.equal(z, means.flatten(0, 1))
+    assert masks.shape == (2, context, k, 16, 16)
+    assert torch.equal(masks, split.exp()[:, :, 0].view(2, context, k, 16, 16))
