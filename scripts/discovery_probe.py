@@ -643,14 +643,25 @@ def main() -> None:
             mlflow.log_metrics(metrics, step=first - 1)
             print(f"step {first - 1}: " + "  ".join(f"{k} {v:.3f}" for k, v in metrics.items()))
             return
+        if args.minutes is not None and offset >= 60 * args.minutes:  # a resume, budget spent
+            print(
+                f"--minutes {args.minutes:g}: spent already ({offset / 60:.1f} min to step "
+                f"{first - 1}); nothing trained",
+                flush=True,
+            )
+            return
         for step in range(first, args.steps + 1):
             index = torch.from_numpy(rng.integers(0, len(train), args.batch))
             train_step(model, optimiser, train[index], args.iterations, step)
             out_of_time = args.minutes is not None and (
                 time.perf_counter() - started >= 60 * args.minutes
             )
-            if step % args.eval_every == 0 or step == args.steps or out_of_time:
-                metrics = log_evaluation(model, test, labels, args, step, started)
+            on_grid = step % args.eval_every == 0 or step == args.steps
+            if on_grid or out_of_time:
+                # an evaluation off the grid (the budget's end) leaves the random stream as an
+                # unbroken run has it, so that a resume with a larger budget goes on the same way
+                with torch.random.fork_rng(devices=[], enabled=not on_grid):
+                    metrics = log_evaluation(model, test, labels, args, step, started)
                 if args.resume is not None:
                     save_state(
                         args.resume,

@@ -123,18 +123,29 @@ def test_a_resumed_probe_ends_where_an_unbroken_one_does(monkeypatch, tmp_path):
 
 def test_a_time_budget_stops_training_evaluates_and_saves_at_that_step(monkeypatch, tmp_path):
     file = video(tmp_path / "v.h5", masks=True)
-    state = tmp_path / "state.pt"
+    whole, state = tmp_path / "whole.pt", tmp_path / "state.pt"
+    run_probe(monkeypatch, tmp_path, file, "--resume", str(whole))  # no budget: to step 4
     # a budget that has passed after the first step: evaluated and saved at step 1, not 2 or 4
     run_probe(monkeypatch, tmp_path, file, "--resume", str(state), "--minutes", "1e-9")
     saved = torch.load(state, weights_only=True)
     assert saved["step"] == 1
     client = mlflow.tracking.MlflowClient(f"sqlite:///{tmp_path}/mlruns/mlflow.db")
     assert [m.step for m in client.get_metric_history(saved["run_id"], "fg_ari")] == [1]
-    # a budget may change on resume; a larger one goes on to --steps in the same run
+    # a larger budget goes on to --steps in the same run, as the unbroken run did: the
+    # budget's own evaluation at step 1 took nothing from the random stream
     run_probe(monkeypatch, tmp_path, file, "--resume", str(state), "--minutes", "60")
-    saved = torch.load(state, weights_only=True)
-    assert saved["step"] == 4
+    resumed, unbroken = torch.load(state, weights_only=True), torch.load(whole, weights_only=True)
+    assert resumed["step"] == 4
     assert [m.step for m in client.get_metric_history(saved["run_id"], "fg_ari")] == [1, 2, 4]
+    for name, tensor in unbroken["model"].items():
+        assert torch.equal(tensor, resumed["model"][name]), name
+    # the budget counts the saved clock (copies of the state at step 1): spent already, nothing
+    # is trained; a ten-thousandth of a second left, one step
+    for seconds, steps in ((1e6, 1), (3600 - 1e-4, 2)):
+        clocked = tmp_path / f"clocked-{seconds}.pt"
+        torch.save({**saved, "seconds": seconds}, clocked)
+        run_probe(monkeypatch, tmp_path, file, "--resume", str(clocked), "--minutes", "60")
+        assert torch.load(clocked, weights_only=True)["step"] == steps
     for bad in ("0", "-5", "nan"):
         with pytest.raises(SystemExit, match=f"--minutes {bad}: a time budget, > 0"):
             run_probe(monkeypatch, tmp_path, file, "--minutes", bad)

@@ -593,13 +593,20 @@ def test_context_masks_decode_a_sample_and_the_refined_means_of_one_inference(mo
 
 def test_mean_masks_decode_the_posteriors_means_that_the_loss_returns(monkeypatch):
     model, k, d = ObjectCentricSSM(**TINY), TINY["slots"], TINY["latent_dim"]
-    out = model.loss(torch.rand(2, 4, 3, 16, 16), torch.zeros(2, 4, 4), horizon=1, step=0)
+    images, actions = torch.rand(2, 4, 3, 16, 16), torch.zeros(2, 4, 4)
+    torch.manual_seed(3)
+    out = model.loss(images, actions, horizon=1, step=0)
     context = model.hparams.context
     assert out["posteriors"].shape == (2, context, k, 2 * d) and not out["posteriors"].requires_grad
+    # the refined posteriors of the loss's own inference: the same as context_masks' after the
+    # same draws (both infer the context first)
+    torch.manual_seed(3)
+    assert torch.allclose(model.mean_masks(out), model.context_masks(images, actions)["mean"])
     means = torch.arange(2 * context * k * d, dtype=torch.float32).view(2, context, k, d)
     posteriors = torch.cat([means, torch.full_like(means, -7.0)], dim=-1)
     split = torch.full((2 * context, k, 1, 16, 16), -30.0)
-    split[:, 0, ..., :8], split[:, 1, ..., 8:] = 0.0, 0.0
+    for n in range(2 * context):  # each clip and frame its own split, to catch a B / T mix-up
+        split[n, n % k, ..., : n + 1], split[n, (n + 1) % k, ..., n + 1 :] = 0.0, 0.0
     decoded = []
 
     def decode(z):
