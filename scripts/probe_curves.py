@@ -49,6 +49,17 @@ def run_curves(experiment: str, names: list[str], metric: str) -> dict[str, list
     return curves
 
 
+def in_minutes(points: list[tuple], seconds: list[tuple], name: str) -> list[tuple]:
+    """``points`` [(step, value), ...] with each step replaced by the run's clock there in
+    minutes, read from its ``seconds`` curve [(step, seconds), ...] (the discovery probe logs it
+    at every evaluation); a step without a clock reading is refused naming the run."""
+    clock = dict(seconds)
+    missing = [step for step, _ in points if step not in clock]
+    if missing:
+        raise SystemExit(f"{name}: no 'seconds' logged at step {missing[0]:,}; plot it by step")
+    return [(clock[step] / 60.0, value) for step, value in points]
+
+
 def onset_step(points: list[tuple], threshold: float) -> int | None:
     """The first step of ``[(step, value), ...]`` (sorted by step) whose value exceeds
     ``threshold``; None when no value does."""
@@ -74,6 +85,13 @@ def main() -> None:
     parser.add_argument("--title", default=None)
     parser.add_argument("--onset", type=float, default=None, help="print each run's onset step")
     parser.add_argument("--out", type=Path, default=None, help="write the figure here")
+    parser.add_argument(
+        "--against",
+        choices=("step", "minutes"),
+        default="step",
+        help="the x axis: the training step, or the run's clock in minutes (its logged seconds: "
+        "runs of different speeds compared at equal time)",
+    )
     args = parser.parse_args()
     if args.out is None and args.onset is None:
         raise SystemExit("nothing to do: give --out (a figure), --onset (a table) or both")
@@ -84,11 +102,14 @@ def main() -> None:
         print(onset_table(curves, args.metric, args.onset))
     if args.out is None:
         return
+    if args.against == "minutes":
+        clocks = run_curves(args.experiment, args.runs, "seconds")
+        curves = {name: in_minutes(points, clocks[name], name) for name, points in curves.items()}
     figure, axes = plt.subplots(figsize=(6.4, 3.8))
     for i, (name, points) in enumerate(curves.items()):
         steps, values = zip(*points)
         axes.plot(steps, values, marker=".", label=args.labels[i] if args.labels else name)
-    axes.set_xlabel("training step")
+    axes.set_xlabel("training step" if args.against == "step" else "minutes of the run's clock")
     axes.set_ylabel(args.metric)
     axes.set_title(args.title or f"{args.experiment}: {args.metric}")
     axes.grid(alpha=0.3)

@@ -59,3 +59,27 @@ def test_onset_is_the_first_step_above_the_threshold_and_printed(monkeypatch, tm
     monkeypatch.setattr(sys, "argv", argv)
     with pytest.raises(SystemExit, match="give --out"):
         probe_curves.main()
+
+
+def test_minutes_put_each_step_at_the_runs_clock_and_refuse_a_step_without_one(
+    monkeypatch, tmp_path
+):
+    points = [(500, 0.1), (1000, 0.4)]
+    assert probe_curves.in_minutes(points, [(1000, 300.0), (500, 90.0)], "a") == [
+        (1.5, 0.1),
+        (5.0, 0.4),
+    ]
+    with pytest.raises(SystemExit, match="a: no 'seconds' logged at step 1,000"):
+        probe_curves.in_minutes(points, [(500, 90.0)], "a")
+    uri = f"sqlite:///{tmp_path}/mlflow.db"
+    monkeypatch.setenv("MLFLOW_TRACKING_URI", uri)
+    mlflow.set_tracking_uri(uri)
+    mlflow.set_experiment("probes")
+    with mlflow.start_run(run_name="a"):
+        for (step, value), seconds in zip(points, (90.0, 300.0)):
+            mlflow.log_metrics({"fg_ari": value, "seconds": seconds}, step=step)
+    out = tmp_path / "minutes.png"
+    argv = ["probe_curves.py", "--experiment", "probes", "--runs", "a", "--out", str(out)]
+    monkeypatch.setattr(sys, "argv", [*argv, "--against", "minutes"])
+    probe_curves.main()
+    assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
