@@ -80,8 +80,15 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--experiment", default="ocssm-discovery-probe")
     parser.add_argument("--runs", nargs="+", required=True, help="run names, one curve each")
-    parser.add_argument("--labels", nargs="+", default=None, help="legend text, one per run")
-    parser.add_argument("--metric", default="fg_ari")
+    parser.add_argument(
+        "--labels", nargs="+", default=None, help="legend text, one per run (and metric)"
+    )
+    parser.add_argument(
+        "--metric",
+        nargs="+",
+        default=["fg_ari"],
+        help="one or more logged metrics: one curve a run and metric (labels run by run)",
+    )
     parser.add_argument("--title", default=None)
     parser.add_argument("--onset", type=float, default=None, help="print each run's onset step")
     parser.add_argument("--out", type=Path, default=None, help="write the figure here")
@@ -95,23 +102,33 @@ def main() -> None:
     args = parser.parse_args()
     if args.out is None and args.onset is None:
         raise SystemExit("nothing to do: give --out (a figure), --onset (a table) or both")
-    if args.labels is not None and len(args.labels) != len(args.runs):
-        raise SystemExit(f"--labels has {len(args.labels)} entries for {len(args.runs)} --runs")
-    curves = run_curves(args.experiment, args.runs, args.metric)
+    count = len(args.runs) * len(args.metric)
+    if args.labels is not None and len(args.labels) != count:
+        raise SystemExit(
+            f"--labels has {len(args.labels)} entries for {len(args.runs)} --runs x "
+            f"{len(args.metric)} --metric"
+        )
+    by_metric = {metric: run_curves(args.experiment, args.runs, metric) for metric in args.metric}
     if args.onset is not None:
-        print(onset_table(curves, args.metric, args.onset))
+        for metric, curves in by_metric.items():
+            print(onset_table(curves, metric, args.onset))
     if args.out is None:
         return
     if args.against == "minutes":
         clocks = run_curves(args.experiment, args.runs, "seconds")
-        curves = {name: in_minutes(points, clocks[name], name) for name, points in curves.items()}
+        by_metric = {
+            metric: {name: in_minutes(points, clocks[name], name) for name, points in c.items()}
+            for metric, c in by_metric.items()
+        }
     figure, axes = plt.subplots(figsize=(6.4, 3.8))
-    for i, (name, points) in enumerate(curves.items()):
-        steps, values = zip(*points)
-        axes.plot(steps, values, marker=".", label=args.labels[i] if args.labels else name)
+    series = [(name, metric) for name in args.runs for metric in args.metric]
+    for i, (name, metric) in enumerate(series):
+        steps, values = zip(*by_metric[metric][name])
+        default = name if len(args.metric) == 1 else f"{name}: {metric}"
+        axes.plot(steps, values, marker=".", label=args.labels[i] if args.labels else default)
     axes.set_xlabel("training step" if args.against == "step" else "minutes of the run's clock")
-    axes.set_ylabel(args.metric)
-    axes.set_title(args.title or f"{args.experiment}: {args.metric}")
+    axes.set_ylabel(", ".join(args.metric))
+    axes.set_title(args.title or f"{args.experiment}: {', '.join(args.metric)}")
     axes.grid(alpha=0.3)
     axes.legend(fontsize=8)
     args.out.parent.mkdir(parents=True, exist_ok=True)

@@ -83,3 +83,17 @@ def test_minutes_put_each_step_at_the_runs_clock_and_refuse_a_step_without_one(
     monkeypatch.setattr(sys, "argv", [*argv, "--against", "minutes"])
     probe_curves.main()
     assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    drawn = []
+    monkeypatch.setattr(
+        probe_curves.plt.Axes, "plot", lambda self, x, y, **kw: drawn.append((x, y, kw["label"]))
+    )
+    two = [*argv, "--against", "minutes", "--metric", "fg_ari", "seconds"]
+    monkeypatch.setattr(sys, "argv", two)
+    probe_curves.main()  # two metrics of one run: two curves on the run's clock
+    assert drawn == [
+        ((1.5, 5.0), (0.1, 0.4), "a: fg_ari"),
+        ((1.5, 5.0), (90.0, 300.0), "a: seconds"),
+    ]
+    monkeypatch.setattr(sys, "argv", [*two, "--labels", "only one"])
+    with pytest.raises(SystemExit, match="--labels has 1 entries for 1 --runs x 2 --metric"):
+        probe_curves.main()
