@@ -1,0 +1,173 @@
+"""Which objects the slots take and which they miss: each object's best-slot IoU by shape and colour.
+
+A probe's ``object_iou`` averages over every object of every held-out frame. This splits it. For
+each discovery-probe state (``discovery_probe.py --resume`` file), discovery runs on the probe's
+held-out test frames (the same frames, the same I refinement steps it trained with) and, for every
+object segment of every frame, records:
+
+* its shape: the segmentation labels an object by the object slot it fills
+  (:data:`datamodules.sims.push_scene.SLOT_NAMES`: cube, brick, puck, ...);
+* its colour: the palette entry (:data:`~datamodules.sims.push_scene.SIMPLE_PALETTE` or
+  ``FULL_PALETTE``, ``--palette``) nearest in direction to its own colour
+  (:func:`colour_ceiling.own_colour`), so that a colour darkened by the lighting is still named;
+* its size in pixels;
+* the best slot's IoU (:func:`~lightning_modules.metrics.segmentation.best_slot_iou`) of the masks
+  decoded from a sample of the refined posteriors (as training decodes) and from their means.
+
+It prints, per state, each shape's and each colour's count, mean IoU and share found (IoU >= 0.5),
+for the sample and the means, and writes every segment's row with ``--out`` (JSON).
+
+    .venv/bin/python scripts/objects_found.py checkpoints/ocssm-probe/NAME.pt [more states] \\
+        --out logs/objects_found.json
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+from collections import defaultdict
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from datamodules.formats.dataset_cache import atomic_write
+from datamodules.sims.push_scene import FULL_PALETTE, SIMPLE_PALETTE, SLOT_NAMES
+from lightning_modules.metrics.segmentation import best_slot_iou
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+import discovery_probe as probe  # noqa: E402
+from colour_ceiling import own_colour  # noqa: E402
+from inference_gap import (  # noqa: E402
+    refuse_missing_states,
+    saved_arguments,
+    state_file_parser,
+    trained_model,
+)
+
+PALETTES = {"simple": SIMPLE_PALETTE, "full": FULL_PALETTE}
+FOUND = 0.5  # a segment a slot has taken: best IoU at least this
+
+
+def colour_index(colour: np.ndarray, palette: np.ndarray) -> int:
+    """The palette entry nearest in direction (cosine) to ``colour [3]``: the same entry for a
+    colour scaled by the lighting."""
+    unit = palette / np.linalg.norm(palette, axis=1, keepdims=True)
+    return int((unit @ (colour / max(float(np.linalg.norm(colour)), 1e-12))).argmax())
+
+
+def object_segments(frames: torch.Tensor, labels: torch.Tensor, palette: np.ndarray) -> list[dict]:
+    """One row per object segment of frames [N, 3, H, W] (0-1) with labels [N, H, W]: ``frame``,
+    ``label``, ``shape`` (its slot's name), ``colour`` (palette index) and ``pixels``."""
+    rows = []
+    images = frames.permute(0, 2, 3, 1).double().numpy()
+    for n, (img, lab) in enumerate(zip(images, labels.numpy())):
+        table = np.median(img[lab == 0], 0)
+        for label in range(1, len(SLOT_NAMES) + 1):
+            segment = lab == label
+            if segment.any():
+                colour = colour_index(own_colour(img, segment, table), palette)
+                rows.append(
+                    {
+                        "frame": n,
+                        "label": label,
+                        "shape": SLOT_NAMES[label - 1],
+                        "colour": colour,
+                        "pixels": int(segment.sum()),
+                    }
+                )
+    return rows
+
+
+def with_ious(rows: list[dict], labels: torch.Tensor, masks: dict[str, torch.Tensor]) -> list[dict]:
+    """``rows`` with each decoding's best-slot IoU (``iou_<name>``) for masks [N, K, H, W]."""
+    objects = tuple(range(1, len(SLOT_NAMES) + 1))
+    ious = {name: best_slot_iou(labels, m, objects) for name, m in masks.items()}
+    return [
+        r | {f"iou_{name}": float(iou[r["frame"], r["label"] - 1]) for name, iou in ious.items()}
+        for r in rows
+    ]
+
+
+def grouped(rows: list[dict], key: str, decoding: str) -> dict:
+    """Per value of ``key``: the segments' count, mean IoU and share found under ``decoding``."""
+    groups = defaultdict(list)
+    for r in rows:
+        groups[r[key]].append(r[f"iou_{decoding}"])
+    return {
+        value: {
+            "count": len(v),
+            "iou": float(np.mean(v)),
+            "found": float(np.mean(np.asarray(v) >= FOUND)),
+        }
+        for value, v in sorted(groups.items())
+    }
+
+
+def colour_name(index: int, palette: np.ndarray) -> str:
+    """A palette entry as ``#rrggbb``."""
+    return "#" + "".join(f"{round(255 * c):02x}" for c in palette[index])
+
+
+def report(name: str, rows: list[dict], palette: np.ndarray) -> str:
+    """One state's table: every shape and colour with its count, and IoU / found share of a
+    sample and of the means."""
+    lines = [
+        f"{name}: {len(rows)} object segments",
+        "| group | n | IoU sample | found sample | IoU means | found means |",
+        "|---|---|---|---|---|---|",
+    ]
+    for key in ("shape", "colour"):
+        sample, means = grouped(rows, key, "sample"), grouped(rows, key, "means")
+        for value, s in sample.items():
+            m = means[value]
+            label = colour_name(value, palette) if key == "colour" else value
+            lines.append(
+                f"| {label} | {s['count']} | {s['iou']:.2f} | {s['found']:.2f} |"
+                f" {m['iou']:.2f} | {m['found']:.2f} |"
+            )
+    return "\n".join(lines)
+
+
+def state_rows(path: Path, args) -> list[dict]:
+    """Every object segment of the held-out frames with its IoUs under one state."""
+    state = probe.read_probe_state(path, "STATE", ("step", "model", "args"))
+    saved = saved_arguments(path, state)
+    frames, labels = probe.held_out_frames(args.video or saved.video, args.eval_frames)
+    model = trained_model(path, state, saved, frames.shape[-1])
+    step = int(state["step"])
+    torch.manual_seed(0)  # the first refinement step samples
+    sample, means = [], []
+    for start in range(0, len(frames), 32):
+        with torch.enable_grad():  # the refinement's inputs hold the loss's gradient
+            out = probe.discover(model, frames[start : start + 32], saved.iterations, step)
+        sample.append(out["mask_logprobs"].detach().exp()[:, :, 0])
+        with torch.no_grad():
+            means.append(model.masks_of_means(out["lam"].detach()))
+    rows = object_segments(frames, labels, PALETTES[args.palette])
+    rows = with_ious(rows, labels, {"sample": torch.cat(sample), "means": torch.cat(means)})
+    return [{"state": str(path), "step": step, **r} for r in rows]
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = state_file_parser(__doc__.split("\n\n")[0])
+    parser.add_argument(
+        "--palette",
+        choices=tuple(PALETTES),
+        default="simple",
+        help="the scene's palette (simple: the simple scene's six colours)",
+    )
+    args = parser.parse_args(argv)
+    if args.eval_frames < 1:
+        raise SystemExit(f"--eval-frames {args.eval_frames}: out of range (at least 1)")
+    refuse_missing_states(args.states)
+    rows = []
+    for path in args.states:
+        rows += (new := state_rows(path, args))
+        print(report(path.stem, new, PALETTES[args.palette]), flush=True)
+    if args.out is not None:
+        atomic_write(args.out, lambda f: json.dump(rows, f, indent=1), mode="w")
+
+
+if __name__ == "__main__":
+    main()

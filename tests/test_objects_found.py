@@ -1,0 +1,90 @@
+"""scripts/objects_found.py: each object segment named by shape and palette colour (a darkened
+colour still named), its best-slot IoU under hand-made masks, the groups' counts, IoUs and found
+shares by hand, and a probe state's rows written and read back."""
+
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from datamodules.sims.push_scene import SIMPLE_PALETTE, SLOT_NAMES
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "scripts"))
+import objects_found  # noqa: E402
+from test_discovery_probe import restore_tracking_uri, run_probe, video  # noqa: E402, F401
+
+GREY = 0.6
+
+
+def hand_made():
+    """Two 6 x 6 frames on a grey table: frame 0 a 2 x 2 object of palette colour 0 (label 1) and
+    a 1 x 3 bar of colour 4 at 60 % brightness (label 5); frame 1 only the 2 x 2 object, now of
+    colour 3 (label 1). Masks of 2 slots: slot 1 holds frame 0's square, one of its bar's three
+    pixels and one table pixel, and in frame 1 one pixel of the square."""
+    frames = torch.full((2, 3, 6, 6), GREY, dtype=torch.float64)
+    labels = torch.zeros(2, 6, 6, dtype=torch.int64)
+    frames[0, :, 0:2, 0:2] = torch.tensor(SIMPLE_PALETTE[0])[:, None, None]
+    labels[0, 0:2, 0:2] = 1
+    frames[0, :, 4, 1:4] = 0.6 * torch.tensor(SIMPLE_PALETTE[4])[:, None]
+    labels[0, 4, 1:4] = 5
+    frames[1, :, 2:4, 2:4] = torch.tensor(SIMPLE_PALETTE[3])[:, None, None]
+    labels[1, 2:4, 2:4] = 1
+    masks = torch.zeros(2, 2, 6, 6)
+    masks[:, 0] = 1.0
+    masks[0, :, 0:2, 0:2] = torch.tensor([0.0, 1.0])[:, None, None]
+    masks[0, :, 4, 1:2] = torch.tensor([0.0, 1.0])[:, None]  # one of the bar's 3 pixels
+    masks[0, :, 5, 1] = torch.tensor([0.0, 1.0])  # and a table pixel
+    masks[1, :, 2, 2] = torch.tensor([0.0, 1.0])
+    return frames.float(), labels, masks
+
+
+def test_segments_are_named_by_shape_and_colour_and_scored():
+    frames, labels, masks = hand_made()
+    rows = objects_found.object_segments(frames, labels, SIMPLE_PALETTE)
+    assert [(r["frame"], r["shape"], r["colour"], r["pixels"]) for r in rows] == [
+        (0, SLOT_NAMES[0], 0, 4),
+        (0, SLOT_NAMES[4], 4, 3),  # named though drawn at 60 % brightness
+        (1, SLOT_NAMES[0], 3, 4),
+    ]
+    rows = objects_found.with_ious(rows, labels, {"sample": masks})
+    # slot 1 of frame 0 = {4 square, 1 bar, 1 table pixels}: square 4 / 6; bar 1 / 8 (slot 0
+    # holds its other 2 among 30: 2 / 31); frame 1's square: slot 1 its one pixel alone, 1 / 4
+    # (slot 0 holds 3 of its 4 among 35: 3 / 36)
+    assert [r["iou_sample"] for r in rows] == pytest.approx([4 / 6, 1 / 8, 1 / 4])
+    by_shape = objects_found.grouped(rows, "shape", "sample")
+    expected = {"count": 2, "iou": (4 / 6 + 1 / 4) / 2, "found": 0.5}
+    assert by_shape[SLOT_NAMES[0]] == pytest.approx(expected)
+    assert by_shape[SLOT_NAMES[4]] == pytest.approx({"count": 1, "iou": 0.125, "found": 0.0})
+    by_colour = objects_found.grouped(rows, "colour", "sample")
+    assert list(by_colour) == [0, 3, 4]
+    assert objects_found.colour_name(0, SIMPLE_PALETTE) == "#e61a1a"
+
+
+def test_a_state_is_scored_and_its_rows_written_and_read_back(monkeypatch, tmp_path, capsys):
+    state = tmp_path / "probe.pt"
+    file = video(tmp_path / "v.h5", masks=True)
+    run_probe(monkeypatch, tmp_path, file, "--iterations", "2", "--resume", str(state))
+    out = tmp_path / "found.json"
+    objects_found.main([str(state), "--eval-frames", "4", "--out", str(out)])
+    rows = json.loads(out.read_text())
+    # the tiny video's one red square (label 1) in each of the 4 held-out frames
+    assert [(r["shape"], r["colour"], r["pixels"]) for r in rows] == [(SLOT_NAMES[0], 0, 25)] * 4
+    assert all(
+        r["step"] == 4 and 0 <= r["iou_sample"] <= 1 and 0 <= r["iou_means"] <= 1 for r in rows
+    )
+    assert "4 object segments" in capsys.readouterr().out
+
+
+def test_missing_states_and_bad_counts_are_refused(tmp_path):
+    with pytest.raises(SystemExit, match="no such state file"):
+        objects_found.main([str(tmp_path / "missing.pt")])
+    with pytest.raises(SystemExit, match="--eval-frames 0"):
+        objects_found.main([str(tmp_path / "missing.pt"), "--eval-frames", "0"])
+
+
+def test_colour_index_ignores_brightness():
+    for index, colour in enumerate(SIMPLE_PALETTE):
+        assert objects_found.colour_index(0.4 * np.asarray(colour), SIMPLE_PALETTE) == index
