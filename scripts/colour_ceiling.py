@@ -44,29 +44,48 @@ def own_colour(img: np.ndarray, segment: np.ndarray, table: np.ndarray) -> np.nd
     return pixels[np.linalg.norm(pixels - table, axis=1).argmax()]
 
 
-def frame_scores(img: np.ndarray, labels: np.ndarray) -> tuple[dict[str, np.ndarray], float]:
-    """``alpha`` per foreground pixel by kind (``objects``, ``pusher``) and the nearest-colour
-    segmentation's foreground ARI, for one frame ``img [H, W, 3]`` in [0, 1], ``labels [H, W]``."""
+def reference_colours(img: np.ndarray, labels: np.ndarray) -> tuple[list[np.ndarray], list[int]]:
+    """The colours a nearest-colour segmentation of ``img [H, W, 3]`` chooses among and the label
+    each stands for: the table's (the median background colour, label 0), the floor's (the
+    background pixels far from the table's, label 0, when there are any) and every foreground
+    segment's :func:`own_colour`."""
     background = img[labels == 0]
     table = np.median(background, 0)
-    alphas: dict[str, list] = {"objects": [], "pusher": []}
     colours, owners = [table], [0]
     darker = background[np.linalg.norm(background - table, axis=1) > 0.1]  # the floor
     if len(darker):
         colours.append(np.median(darker, 0))
         owners.append(0)
     for label in np.unique(labels).tolist():
+        if label != 0:
+            colours.append(own_colour(img, labels == label, table))
+            owners.append(label)
+    return colours, owners
+
+
+def nearest_colour_labels(img: np.ndarray, labels: np.ndarray) -> np.ndarray:
+    """The nearest-colour segmentation [H, W] of ``img [H, W, 3]``: each pixel labelled as the
+    :func:`reference_colours` entry nearest to its colour."""
+    colours, owners = reference_colours(img, labels)
+    distance = np.stack([np.linalg.norm(img - c, axis=-1) for c in colours], -1)
+    return np.asarray(owners)[distance.argmin(-1)]
+
+
+def frame_scores(img: np.ndarray, labels: np.ndarray) -> tuple[dict[str, np.ndarray], float]:
+    """``alpha`` per foreground pixel by kind (``objects``, ``pusher``) and the nearest-colour
+    segmentation's foreground ARI, for one frame ``img [H, W, 3]`` in [0, 1], ``labels [H, W]``."""
+    colours, owners = reference_colours(img, labels)
+    table = colours[0]
+    alphas: dict[str, list] = {"objects": [], "pusher": []}
+    for own, label in zip(colours, owners):
         if label == 0:
             continue
-        segment = labels == label
-        own = own_colour(img, segment, table)
         direction = own - table
-        alpha = (img[segment] - table) @ direction / max(float(direction @ direction), 1e-12)
+        alpha = (
+            (img[labels == label] - table) @ direction / max(float(direction @ direction), 1e-12)
+        )
         alphas["pusher" if label == PUSHER_LABEL else "objects"].append(alpha)
-        colours.append(own)
-        owners.append(label)
-    distance = np.stack([np.linalg.norm(img - c, axis=-1) for c in colours], -1)
-    nearest = np.asarray(owners)[distance.argmin(-1)]
+    nearest = nearest_colour_labels(img, labels)
     true = torch.as_tensor(labels.reshape(1, -1).astype(np.int64))
     ari = adjusted_rand_index(true, torch.as_tensor(nearest.reshape(1, -1)), valid=true != 0)
     return {k: np.concatenate(v) if v else np.zeros(0) for k, v in alphas.items()}, float(ari[0])

@@ -12,10 +12,16 @@ object segment of every frame, records:
   (:func:`colour_ceiling.own_colour`), so that a colour darkened by the lighting is still named;
 * its size in pixels;
 * the best slot's IoU (:func:`~lightning_modules.metrics.segmentation.best_slot_iou`) of the masks
-  decoded from a sample of the refined posteriors (as training decodes) and from their means.
+  decoded from a sample of the refined posteriors (as training decodes, ``iou_sample``) and from
+  their means (``iou_means``);
+* and, as the oracle to read them against, the IoU of the nearest-colour segmentation
+  (:func:`colour_ceiling.nearest_colour_labels`: each pixel given to the segment whose own colour
+  is nearest, ``iou_colours``): what a decomposition that draws every segment in its own colour
+  can score, so a shape the model misses but colours find is the model's failure, and one that
+  colours miss too is the frames' (edge pixels blended with the table at 16 x 16).
 
-It prints, per state, each shape's and each colour's count, mean IoU and share found (IoU >= 0.5),
-for the sample and the means, and writes every segment's row with ``--out`` (JSON).
+It prints, per state, each shape's and each colour's count, mean IoU and share found (IoU >= 0.5)
+for the sample and the means, and the colours' IoU; ``--out`` writes every segment's row (JSON).
 
     .venv/bin/python scripts/objects_found.py checkpoints/ocssm-probe/NAME.pt [more states] \\
         --out logs/objects_found.json
@@ -32,12 +38,12 @@ import numpy as np
 import torch
 
 from datamodules.formats.dataset_cache import atomic_write
-from datamodules.sims.push_scene import FULL_PALETTE, SIMPLE_PALETTE, SLOT_NAMES
+from datamodules.sims.push_scene import FULL_PALETTE, PUSHER_LABEL, SIMPLE_PALETTE, SLOT_NAMES
 from lightning_modules.metrics.segmentation import best_slot_iou
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import discovery_probe as probe  # noqa: E402
-from colour_ceiling import own_colour  # noqa: E402
+from colour_ceiling import nearest_colour_labels, own_colour  # noqa: E402
 from inference_gap import (  # noqa: E402
     refuse_missing_states,
     saved_arguments,
@@ -79,6 +85,15 @@ def object_segments(frames: torch.Tensor, labels: torch.Tensor, palette: np.ndar
     return rows
 
 
+def colour_masks(frames: torch.Tensor, labels: torch.Tensor) -> torch.Tensor:
+    """The nearest-colour segmentation of frames [N, 3, H, W] as one-hot masks [N, L, H, W], one
+    channel per segmentation label (0 to the pusher's)."""
+    images = frames.permute(0, 2, 3, 1).double().numpy()
+    nearest = np.stack([nearest_colour_labels(i, lab) for i, lab in zip(images, labels.numpy())])
+    one_hot = torch.nn.functional.one_hot(torch.from_numpy(nearest), PUSHER_LABEL + 1)
+    return one_hot.permute(0, 3, 1, 2).float()
+
+
 def with_ious(rows: list[dict], labels: torch.Tensor, masks: dict[str, torch.Tensor]) -> list[dict]:
     """``rows`` with each decoding's best-slot IoU (``iou_<name>``) for masks [N, K, H, W]."""
     objects = tuple(range(1, len(SLOT_NAMES) + 1))
@@ -110,21 +125,21 @@ def colour_name(index: int, palette: np.ndarray) -> str:
 
 
 def report(name: str, rows: list[dict], palette: np.ndarray) -> str:
-    """One state's table: every shape and colour with its count, and IoU / found share of a
-    sample and of the means."""
+    """One state's table: every shape and colour with its count, the IoU and found share of a
+    sample and of the means, and the nearest-colour segmentation's IoU."""
     lines = [
         f"{name}: {len(rows)} object segments",
-        "| group | n | IoU sample | found sample | IoU means | found means |",
-        "|---|---|---|---|---|---|",
+        "| group | n | IoU sample | found sample | IoU means | found means | IoU colours |",
+        "|---|---|---|---|---|---|---|",
     ]
     for key in ("shape", "colour"):
-        sample, means = grouped(rows, key, "sample"), grouped(rows, key, "means")
-        for value, s in sample.items():
-            m = means[value]
+        groups = {d: grouped(rows, key, d) for d in ("sample", "means", "colours")}
+        for value, s in groups["sample"].items():
+            m, c = groups["means"][value], groups["colours"][value]
             label = colour_name(value, palette) if key == "colour" else value
             lines.append(
                 f"| {label} | {s['count']} | {s['iou']:.2f} | {s['found']:.2f} |"
-                f" {m['iou']:.2f} | {m['found']:.2f} |"
+                f" {m['iou']:.2f} | {m['found']:.2f} | {c['iou']:.2f} |"
             )
     return "\n".join(lines)
 
@@ -145,7 +160,8 @@ def state_rows(path: Path, args) -> list[dict]:
         with torch.no_grad():
             means.append(model.masks_of_means(out["lam"].detach()))
     rows = object_segments(frames, labels, PALETTES[args.palette])
-    rows = with_ious(rows, labels, {"sample": torch.cat(sample), "means": torch.cat(means)})
+    masks = {"sample": torch.cat(sample), "means": torch.cat(means)}
+    rows = with_ious(rows, labels, masks | {"colours": colour_masks(frames, labels)})
     return [{"state": str(path), "step": step, **r} for r in rows]
 
 

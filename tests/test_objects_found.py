@@ -49,7 +49,11 @@ def test_segments_are_named_by_shape_and_colour_and_scored():
         (0, SLOT_NAMES[4], 4, 3),  # named though drawn at 60 % brightness
         (1, SLOT_NAMES[0], 3, 4),
     ]
-    rows = objects_found.with_ious(rows, labels, {"sample": masks})
+    rows = objects_found.with_ious(
+        rows, labels, {"sample": masks, "colours": objects_found.colour_masks(frames, labels)}
+    )
+    # every pixel shows its segment's own colour: the nearest-colour segmentation is exact
+    assert [r["iou_colours"] for r in rows] == [1.0, 1.0, 1.0]
     # slot 1 of frame 0 = {4 square, 1 bar, 1 table pixels}: square 4 / 6; bar 1 / 8 (slot 0
     # holds its other 2 among 30: 2 / 31); frame 1's square: slot 1 its one pixel alone, 1 / 4
     # (slot 0 holds 3 of its 4 among 35: 3 / 36)
@@ -72,6 +76,7 @@ def test_a_state_is_scored_and_its_rows_written_and_read_back(monkeypatch, tmp_p
     rows = json.loads(out.read_text())
     # the tiny video's one red square (label 1) in each of the 4 held-out frames
     assert [(r["shape"], r["colour"], r["pixels"]) for r in rows] == [(SLOT_NAMES[0], 0, 25)] * 4
+    assert all(r["iou_colours"] == 1.0 for r in rows)  # a flat red square on flat grey
     assert all(
         r["step"] == 4 and 0 <= r["iou_sample"] <= 1 and 0 <= r["iou_means"] <= 1 for r in rows
     )
@@ -88,3 +93,13 @@ def test_missing_states_and_bad_counts_are_refused(tmp_path):
 def test_colour_index_ignores_brightness():
     for index, colour in enumerate(SIMPLE_PALETTE):
         assert objects_found.colour_index(0.4 * np.asarray(colour), SIMPLE_PALETTE) == index
+
+
+def test_a_blended_edge_pixel_costs_the_colours_iou():
+    """A pixel labelled as the square but showing 80 % table goes to the table: IoU 3 / 4."""
+    frames, labels, _ = hand_made()
+    frames[1, :, 2, 2] = 0.8 * GREY + 0.2 * torch.tensor(SIMPLE_PALETTE[3]).float()
+    masks = objects_found.colour_masks(frames, labels)
+    rows = objects_found.object_segments(frames, labels, SIMPLE_PALETTE)
+    rows = objects_found.with_ious(rows, labels, {"colours": masks})
+    assert [r["iou_colours"] for r in rows] == pytest.approx([1.0, 1.0, 3 / 4])
