@@ -10,7 +10,7 @@ object segment of every frame, records:
 * its colour: the palette entry (:data:`~datamodules.sims.push_scene.SIMPLE_PALETTE` or
   ``FULL_PALETTE``, ``--palette``) nearest in direction to its own colour
   (:func:`colour_ceiling.own_colour`), so that a colour darkened by the lighting is still named;
-* its size in pixels;
+* its size in pixels, and the angle and elongation of its principal axis (a bar's direction);
 * the best slot's IoU (:func:`~lightning_modules.metrics.segmentation.best_slot_iou`) of the masks
   decoded from a sample of the refined posteriors (as training decodes, ``iou_sample``) and from
   their means (``iou_means``);
@@ -62,9 +62,24 @@ def colour_index(colour: np.ndarray, palette: np.ndarray) -> int:
     return int((unit @ (colour / max(float(np.linalg.norm(colour)), 1e-12))).argmax())
 
 
+def axes(segment: np.ndarray) -> tuple[float, float]:
+    """The principal axis of a segment's pixels [H, W] (bool): its angle in degrees from the
+    image's x axis, in [0, 180), and its elongation, the ratio of the pixels' standard deviations
+    along and across it (1 for a segment with no preferred direction)."""
+    ys, xs = np.nonzero(segment)
+    if len(xs) < 2:
+        return 0.0, 1.0
+    covariance = np.cov(np.stack([xs, ys]).astype(np.float64))
+    values, vectors = np.linalg.eigh(covariance)  # ascending
+    major = vectors[:, 1]
+    angle = float(np.degrees(np.arctan2(major[1], major[0])) % 180.0)
+    return angle, float(np.sqrt(values[1] / max(values[0], 1e-12)))
+
+
 def object_segments(frames: torch.Tensor, labels: torch.Tensor, palette: np.ndarray) -> list[dict]:
     """One row per object segment of frames [N, 3, H, W] (0-1) with labels [N, H, W]: ``frame``,
-    ``label``, ``shape`` (its slot's name), ``colour`` (palette index) and ``pixels``."""
+    ``label``, ``shape`` (its slot's name), ``colour`` (palette index), ``pixels`` and its
+    :func:`axes` (``angle``, ``elongation``)."""
     rows = []
     images = frames.permute(0, 2, 3, 1).double().numpy()
     for n, (img, lab) in enumerate(zip(images, labels.numpy())):
@@ -73,6 +88,7 @@ def object_segments(frames: torch.Tensor, labels: torch.Tensor, palette: np.ndar
             segment = lab == label
             if segment.any():
                 colour = colour_index(own_colour(img, segment, table), palette)
+                angle, elongation = axes(segment)
                 rows.append(
                     {
                         "frame": n,
@@ -80,6 +96,8 @@ def object_segments(frames: torch.Tensor, labels: torch.Tensor, palette: np.ndar
                         "shape": SLOT_NAMES[label - 1],
                         "colour": colour,
                         "pixels": int(segment.sum()),
+                        "angle": angle,
+                        "elongation": elongation,
                     }
                 )
     return rows

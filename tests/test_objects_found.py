@@ -103,3 +103,21 @@ def test_a_blended_edge_pixel_costs_the_colours_iou():
     rows = objects_found.object_segments(frames, labels, SIMPLE_PALETTE)
     rows = objects_found.with_ious(rows, labels, {"colours": masks})
     assert [r["iou_colours"] for r in rows] == pytest.approx([1.0, 1.0, 3 / 4])
+
+
+def test_a_bar_along_x_and_a_diagonal_bar_have_their_angles_and_a_square_none():
+    bar = np.zeros((6, 6), bool)
+    bar[4, 1:4] = True  # 3 pixels along x: variance across it 0
+    angle, elongation = objects_found.axes(bar)
+    assert angle == pytest.approx(0.0, abs=1e-6) and elongation > 1e3
+    diagonal = np.eye(4, dtype=bool)  # (0, 0) .. (3, 3): y grows with x in image rows
+    angle, elongation = objects_found.axes(diagonal)
+    assert angle == pytest.approx(45.0) and elongation > 1e3
+    square = np.zeros((6, 6), bool)
+    square[1:3, 1:3] = True
+    assert objects_found.axes(square)[1] == pytest.approx(1.0)
+    # a 3 x 2 block: variances 4 / 5 along x (-1, 0, 1 twice) and 1.5 / 5 across (+-0.5)
+    block = np.zeros((6, 6), bool)
+    block[1:3, 1:4] = True
+    angle, elongation = objects_found.axes(block)
+    assert angle == pytest.approx(0.0, abs=1e-6) and elongation == pytest.approx(np.sqrt(0.8 / 0.3))
