@@ -13,7 +13,9 @@ object segment of every frame, records:
 * its size in pixels, and the angle and elongation of its principal axis (a bar's direction);
 * the best slot's IoU (:func:`~lightning_modules.metrics.segmentation.best_slot_iou`) of the masks
   decoded from a sample of the refined posteriors (as training decodes, ``iou_sample``) and from
-  their means (``iou_means``);
+  their means (``iou_means``) and, with ``--optimise-steps``, from those means optimised on each
+  frame's loss with the model untouched (``iou_optimised``: whether the decoder can draw a
+  segment that inference leaves out);
 * and, as the oracle to read them against, the IoU of the nearest-colour segmentation
   (:func:`colour_ceiling.nearest_colour_labels`: each pixel given to the segment whose own colour
   is nearest, ``iou_colours``): what a decomposition that draws every segment in its own colour
@@ -39,12 +41,14 @@ import torch
 
 from datamodules.formats.dataset_cache import atomic_write
 from datamodules.sims.push_scene import FULL_PALETTE, PUSHER_LABEL, SIMPLE_PALETTE, SLOT_NAMES
+from lightning_modules.components.variance import softplus_std
 from lightning_modules.metrics.segmentation import best_slot_iou
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import discovery_probe as probe  # noqa: E402
 from colour_ceiling import nearest_colour_labels, own_colour  # noqa: E402
 from inference_gap import (  # noqa: E402
+    optimised_latents,
     refuse_missing_states,
     saved_arguments,
     state_file_parser,
@@ -144,22 +148,43 @@ def colour_name(index: int, palette: np.ndarray) -> str:
 
 def report(name: str, rows: list[dict], palette: np.ndarray) -> str:
     """One state's table: every shape and colour with its count, the IoU and found share of a
-    sample and of the means, and the nearest-colour segmentation's IoU."""
+    sample and of the means, the optimised means' IoU (when scored) and the nearest-colour
+    segmentation's IoU."""
+    optimised = bool(rows) and "iou_optimised" in rows[0]
+    extra = " IoU optimised |" if optimised else ""
     lines = [
         f"{name}: {len(rows)} object segments",
-        "| group | n | IoU sample | found sample | IoU means | found means | IoU colours |",
-        "|---|---|---|---|---|---|---|",
+        "| group | n | IoU sample | found sample | IoU means | found means |"
+        + extra
+        + " IoU colours |",
+        "|---|---|---|---|---|---|---|" + ("---|" if optimised else ""),
     ]
     for key in ("shape", "colour"):
-        groups = {d: grouped(rows, key, d) for d in ("sample", "means", "colours")}
+        decodings = ("sample", "means", "colours") + (("optimised",) if optimised else ())
+        groups = {d: grouped(rows, key, d) for d in decodings}
         for value, s in groups["sample"].items():
             m, c = groups["means"][value], groups["colours"][value]
             label = colour_name(value, palette) if key == "colour" else value
+            o = f" {groups['optimised'][value]['iou']:.2f} |" if optimised else ""
             lines.append(
                 f"| {label} | {s['count']} | {s['iou']:.2f} | {s['found']:.2f} |"
-                f" {m['iou']:.2f} | {m['found']:.2f} | {c['iou']:.2f} |"
+                f" {m['iou']:.2f} | {m['found']:.2f} |{o} {c['iou']:.2f} |"
             )
     return "\n".join(lines)
+
+
+def optimised_masks(model, frames, lam: torch.Tensor, step: int, args) -> torch.Tensor:
+    """The masks [N, K, H, W] of the refined means ``lam [N, K, 2D]`` after
+    ``--optimise-steps`` of Adam on discovery's loss of each frame, the model untouched
+    (:func:`inference_gap.optimised_latents`): what the trained decoder draws at the best latents
+    near those inference found."""
+    mean, raw = lam.chunk(2, dim=-1)
+    steps = args.optimise_steps
+    z = optimised_latents(
+        model, frames, mean, softplus_std(raw), step, steps, args.optimise_lr, steps
+    )
+    with torch.no_grad():
+        return model.decode(z[steps])[1].exp()[:, :, 0]
 
 
 def state_rows(path: Path, args) -> list[dict]:
@@ -170,15 +195,18 @@ def state_rows(path: Path, args) -> list[dict]:
     model = trained_model(path, state, saved, frames.shape[-1])
     step = int(state["step"])
     torch.manual_seed(0)  # the first refinement step samples
-    sample, means = [], []
+    sample, means, lams = [], [], []
     for start in range(0, len(frames), 32):
         with torch.enable_grad():  # the refinement's inputs hold the loss's gradient
             out = probe.discover(model, frames[start : start + 32], saved.iterations, step)
         sample.append(out["mask_logprobs"].detach().exp()[:, :, 0])
+        lams.append(out["lam"].detach())
         with torch.no_grad():
-            means.append(model.masks_of_means(out["lam"].detach()))
+            means.append(model.masks_of_means(lams[-1]))
     rows = object_segments(frames, labels, PALETTES[args.palette])
     masks = {"sample": torch.cat(sample), "means": torch.cat(means)}
+    if args.optimise_steps:
+        masks["optimised"] = optimised_masks(model, frames, torch.cat(lams), step, args)
     rows = with_ious(rows, labels, masks | {"colours": colour_masks(frames, labels)})
     return [{"state": str(path), "step": step, **r} for r in rows]
 
@@ -191,9 +219,21 @@ def main(argv: list[str] | None = None) -> None:
         default="simple",
         help="the scene's palette (simple: the simple scene's six colours)",
     )
+    parser.add_argument(
+        "--optimise-steps",
+        type=int,
+        default=0,
+        help="also score the refined means after this many steps of Adam on each frame's loss",
+    )
+    parser.add_argument("--optimise-lr", type=float, default=0.05, help="Adam's rate on z")
     args = parser.parse_args(argv)
     if args.eval_frames < 1:
         raise SystemExit(f"--eval-frames {args.eval_frames}: out of range (at least 1)")
+    if args.optimise_steps < 0 or not args.optimise_lr > 0:
+        raise SystemExit(
+            f"--optimise-steps {args.optimise_steps} / --optimise-lr {args.optimise_lr}: "
+            "the steps at least 0, the rate above 0"
+        )
     refuse_missing_states(args.states)
     rows = []
     for path in args.states:

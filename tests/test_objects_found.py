@@ -81,6 +81,14 @@ def test_a_state_is_scored_and_its_rows_written_and_read_back(monkeypatch, tmp_p
         r["step"] == 4 and 0 <= r["iou_sample"] <= 1 and 0 <= r["iou_means"] <= 1 for r in rows
     )
     assert "4 object segments" in capsys.readouterr().out
+    # with the means optimised: one more IoU a segment and one more column, the rest unchanged
+    objects_found.main(
+        [str(state), "--eval-frames", "4", "--optimise-steps", "3", "--out", str(out)]
+    )
+    optimised = json.loads(out.read_text())
+    assert [{k: v for k, v in r.items() if k != "iou_optimised"} for r in optimised] == rows
+    assert all(0 <= r["iou_optimised"] <= 1 for r in optimised)
+    assert "IoU optimised" in capsys.readouterr().out
 
 
 def test_missing_states_and_bad_counts_are_refused(tmp_path):
@@ -88,6 +96,8 @@ def test_missing_states_and_bad_counts_are_refused(tmp_path):
         objects_found.main([str(tmp_path / "missing.pt")])
     with pytest.raises(SystemExit, match="--eval-frames 0"):
         objects_found.main([str(tmp_path / "missing.pt"), "--eval-frames", "0"])
+    with pytest.raises(SystemExit, match="--optimise-steps -1"):
+        objects_found.main([str(tmp_path / "missing.pt"), "--optimise-steps", "-1"])
 
 
 def test_colour_index_ignores_brightness():
