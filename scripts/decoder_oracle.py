@@ -29,6 +29,7 @@ import numpy as np
 import torch
 
 from datamodules.formats.dataset_cache import atomic_write
+from datamodules.sims.push_scene import SIMPLE_PALETTE
 from intentlab.tracking_store import use_experiment
 from lightning_modules.components.broadcast_decoder import SpatialBroadcastDecoder
 from lightning_modules.components.weight_init import xavier_normal_small
@@ -37,16 +38,21 @@ from lightning_modules.objectives.image_likelihood import gaussian_mixture_nll, 
 from lightning_modules.plots.video import slot_decomposition_strip
 
 FEATURES = 9  # present, centroid x / y, spread x / y, pixel share, mean r / g / b
+# with --orientation a tenth: the covariance of x and y (with the spreads, the segment's direction)
 
 
-def segment_latents(frames: torch.Tensor, labels: torch.Tensor, slots: int) -> torch.Tensor:
+def segment_latents(
+    frames: torch.Tensor, labels: torch.Tensor, slots: int, orientation: bool = False
+) -> torch.Tensor:
     """``frames [N, 3, H, W]``, ``labels [N, H, W]`` (0 the table) -> ``[N, slots, 9]``: slot 0
     the table, slots 1.. the foreground segments in id order (zeros where a frame has fewer; a
-    frame with more than ``slots - 1`` raises, naming the count)."""
+    frame with more than ``slots - 1`` raises, naming the count). With ``orientation`` a tenth
+    feature, the pixels' covariance of x and y: a spread in x and y alone does not tell a bar
+    lying along one diagonal from one along the other."""
     n, _, h, w = frames.shape
     ys = torch.linspace(-1.0, 1.0, h).view(h, 1).expand(h, w)
     xs = torch.linspace(-1.0, 1.0, w).view(1, w).expand(h, w)
-    out = torch.zeros(n, slots, FEATURES)
+    out = torch.zeros(n, slots, FEATURES + int(orientation))
     for i in range(n):
         ids = [0] + [int(v) for v in torch.unique(labels[i]) if int(v) != 0]
         if len(ids) > slots:
@@ -60,9 +66,10 @@ def segment_latents(frames: torch.Tensor, labels: torch.Tensor, slots: int) -> t
             sx = ((weight * (xs - cx) ** 2).sum()).sqrt()
             sy = ((weight * (ys - cy) ** 2).sum()).sqrt()
             colour = (frames[i] * weight).sum((1, 2))
-            out[i, slot] = torch.cat(
-                [torch.stack([torch.tensor(1.0), cx, cy, sx, sy, where.float().mean()]), colour]
-            )
+            features = [torch.tensor(1.0), cx, cy, sx, sy, where.float().mean()]
+            out[i, slot, :FEATURES] = torch.cat([torch.stack(features), colour])
+            if orientation:
+                out[i, slot, FEATURES] = (weight * (xs - cx) * (ys - cy)).sum()
     return out
 
 
@@ -107,15 +114,16 @@ def gradient_inference(
     lr: float = 0.05,
     seed: int = 0,
     mixture: str = "channel",
+    features: int = FEATURES,
 ) -> torch.Tensor:
     """Inference without a refinement network: Adam on each frame's slot latents, from a draw of
     N(0, 1) (the model's t = 0 prior, which also breaks the slots' symmetry), minimising the
     mixture NLL + 0.5 ||z||^2 (the MAP objective under that prior) through the frozen decoder.
-    Returns the latents ``[N, slots, 9]``. Iterative amortized inference learns to take such
+    Returns the latents ``[N, slots, features]``. Iterative amortized inference learns to take such
     steps; if plain gradient steps do not reach the segments, a learned refinement has little to
     imitate."""
     generator = torch.Generator().manual_seed(seed)
-    z = torch.randn(frames.shape[0], slots, FEATURES, generator=generator).requires_grad_(True)
+    z = torch.randn(frames.shape[0], slots, features, generator=generator).requires_grad_(True)
     optimiser = torch.optim.Adam([z], lr=lr)
     log_sigmas = slot_log_sigmas(slots)
     decoder.requires_grad_(False)
@@ -128,6 +136,15 @@ def gradient_inference(
         optimiser.step()
     decoder.requires_grad_(True)
     return z.detach()
+
+
+def by_elongation(frames, labels, masks) -> dict[str, dict]:
+    """The objects' best-slot IoU and found share under ``masks [N, K, H, W]`` in the
+    elongation bands of :func:`objects_found.elongation_band`."""
+    from objects_found import grouped, object_segments, with_ious
+
+    rows = object_segments(frames, labels, SIMPLE_PALETTE)
+    return grouped(with_ious(rows, labels, {"oracle": masks}), "elongation_band", "oracle")
 
 
 def main() -> None:
@@ -167,6 +184,12 @@ def main() -> None:
         help="after training, this many Adam steps on the test frames' latents from N(0, 1) "
         "through the frozen decoder (logged as gradient_inference_fg_ari / _nll)",
     )
+    parser.add_argument(
+        "--orientation",
+        action="store_true",
+        help="give each latent a tenth feature, its segment's covariance of x and y, so that the "
+        "answer holds a bar's direction; the end also scores every object by elongation",
+    )
     args = parser.parse_args()
     if args.latent_noise < 0:
         raise SystemExit(f"--latent-noise {args.latent_noise}: a standard deviation, >= 0")
@@ -174,10 +197,10 @@ def main() -> None:
     torch.manual_seed(args.seed)
     rng = np.random.default_rng(args.seed)
     train, train_labels, test, test_labels = load_frames(args.video, args.eval_frames, rng)
-    train_z = segment_latents(train, train_labels, args.slots)
-    test_z = segment_latents(test, test_labels, args.slots)
+    train_z = segment_latents(train, train_labels, args.slots, args.orientation)
+    test_z = segment_latents(test, test_labels, args.slots, args.orientation)
     decoder = SpatialBroadcastDecoder(
-        FEATURES,
+        test_z.shape[-1],
         train.shape[-1],
         args.decoder_channels,
         kernel_size=args.decoder_kernel,
@@ -239,12 +262,25 @@ def main() -> None:
             test[:8], (masks * rgb).sum(1)[:8], masks[:8], rgb[:8], title=title
         )
         mlflow.log_figure(figure, "slots_oracle.png")
+        elongation = by_elongation(test, test_labels, masks[:, :, 0])
+        mlflow.log_metrics(
+            {f"object_iou_elongation_{band}": v["iou"] for band, v in elongation.items()}
+        )
+        for band, v in elongation.items():
+            print(
+                f"elongation {band}: {v['count']} objects, IoU {v['iou']:.3f}, found {v['found']:.2f}"
+            )
         if args.figure is not None:
             figure.savefig(args.figure, dpi=120, bbox_inches="tight")
         plt.close(figure)
         if args.gradient_inference > 0:
             z = gradient_inference(
-                decoder, test, args.slots, args.gradient_inference, mixture=args.mixture
+                decoder,
+                test,
+                args.slots,
+                args.gradient_inference,
+                mixture=args.mixture,
+                features=test_z.shape[-1],
             )
             with torch.no_grad():
                 rgb, mask_logprobs = decode(decoder, z)

@@ -57,6 +57,17 @@ from inference_gap import (  # noqa: E402
 
 PALETTES = {"simple": SIMPLE_PALETTE, "full": FULL_PALETTE}
 FOUND = 0.5  # a segment a slot has taken: best IoU at least this
+ELONGATION_BANDS = (1.5, 2.5)  # the edges between round, elongated and long segments
+
+
+def elongation_band(elongation: float) -> str:
+    """The band of :data:`ELONGATION_BANDS` an elongation (at least 1) falls in: ``1.0-1.5``
+    (round), ``1.5-2.5`` or ``2.5-inf`` (long); the labels sort in that order and are valid
+    metric names."""
+    low, high = ELONGATION_BANDS
+    if elongation < low:
+        return f"1.0-{low}"
+    return f"{low}-{high}" if elongation < high else f"{high}-inf"
 
 
 def colour_index(colour: np.ndarray, palette: np.ndarray) -> int:
@@ -82,8 +93,8 @@ def axes(segment: np.ndarray) -> tuple[float, float]:
 
 def object_segments(frames: torch.Tensor, labels: torch.Tensor, palette: np.ndarray) -> list[dict]:
     """One row per object segment of frames [N, 3, H, W] (0-1) with labels [N, H, W]: ``frame``,
-    ``label``, ``shape`` (its slot's name), ``colour`` (palette index), ``pixels`` and its
-    :func:`axes` (``angle``, ``elongation``)."""
+    ``label``, ``shape`` (its slot's name), ``colour`` (palette index), ``pixels``, its
+    :func:`axes` (``angle``, ``elongation``) and :func:`elongation_band`."""
     rows = []
     images = frames.permute(0, 2, 3, 1).double().numpy()
     for n, (img, lab) in enumerate(zip(images, labels.numpy())):
@@ -102,6 +113,7 @@ def object_segments(frames: torch.Tensor, labels: torch.Tensor, palette: np.ndar
                         "pixels": int(segment.sum()),
                         "angle": angle,
                         "elongation": elongation,
+                        "elongation_band": elongation_band(elongation),
                     }
                 )
     return rows
@@ -159,12 +171,13 @@ def report(name: str, rows: list[dict], palette: np.ndarray) -> str:
         + " IoU colours |",
         "|---|---|---|---|---|---|---|" + ("---|" if optimised else ""),
     ]
-    for key in ("shape", "colour"):
+    for key in ("shape", "colour", "elongation_band"):
         decodings = ("sample", "means", "colours") + (("optimised",) if optimised else ())
         groups = {d: grouped(rows, key, d) for d in decodings}
         for value, s in groups["sample"].items():
             m, c = groups["means"][value], groups["colours"][value]
             label = colour_name(value, palette) if key == "colour" else value
+            label = f"elongation {label}" if key == "elongation_band" else label
             o = f" {groups['optimised'][value]['iou']:.2f} |" if optimised else ""
             lines.append(
                 f"| {label} | {s['count']} | {s['iou']:.2f} | {s['found']:.2f} |"

@@ -36,6 +36,20 @@ def test_segment_latents_by_hand():
     assert torch.equal(z[0, 2], torch.zeros(decoder_oracle.FEATURES))  # no third segment
 
 
+def test_orientation_adds_the_covariance_that_tells_the_diagonals_apart():
+    frames = torch.full((2, 3, 4, 4), 0.5)
+    labels = torch.zeros(2, 4, 4, dtype=torch.long)
+    labels[0, [0, 1, 2, 3], [0, 1, 2, 3]] = 1  # the main diagonal: y grows with x
+    labels[1, [0, 1, 2, 3], [3, 2, 1, 0]] = 1  # the other one
+    plain = decoder_oracle.segment_latents(frames, labels, slots=2)
+    z = decoder_oracle.segment_latents(frames, labels, slots=2, orientation=True)
+    assert z.shape == (2, 2, decoder_oracle.FEATURES + 1)
+    torch.testing.assert_close(z[..., : decoder_oracle.FEATURES], plain)
+    torch.testing.assert_close(plain[0, 1], plain[1, 1])  # without it the bars are one answer
+    # coordinates -1, -1/3, 1/3, 1 along both axes: covariance (1 + 1/9) * 2 / 4 = 5/9, and -5/9
+    torch.testing.assert_close(z[:, 1, -1], torch.tensor([5 / 9, -5 / 9]))
+
+
 def test_segment_latents_refuses_more_segments_than_slots():
     labels = torch.tensor([[[0, 1], [2, 3]]])
     with pytest.raises(ValueError, match="3 foreground segments; --slots must be >= 4"):
@@ -61,6 +75,11 @@ def test_oracle_logs_metrics_and_figure(monkeypatch, tmp_path):
     beside = tmp_path / "mlruns" / "artifacts" / "ocssm-decoder-oracle" / run.info.run_id
     assert (beside / "artifacts" / "slots_oracle.png").is_file()  # beside the store, not ./mlruns
     assert figure.stat().st_size > 0
+    # the end scores the objects by elongation: the tiny video's 5 x 5 squares are round
+    logged = client.get_run(run.info.run_id).data.metrics
+    assert set(k for k in logged if k.startswith("object_iou_elongation_")) == {
+        "object_iou_elongation_1.0-1.5"
+    }
 
 
 def test_saved_decoder_loads_into_the_probe_and_a_mismatch_is_named(monkeypatch, tmp_path):

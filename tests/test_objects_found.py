@@ -131,3 +131,9 @@ def test_a_bar_along_x_and_a_diagonal_bar_have_their_angles_and_a_square_none():
     block[1:3, 1:4] = True
     angle, elongation = objects_found.axes(block)
     assert angle == pytest.approx(0.0, abs=1e-6) and elongation == pytest.approx(np.sqrt(0.8 / 0.3))
+
+
+def test_elongation_bands_sort_in_order():
+    bands = [objects_found.elongation_band(e) for e in (1.0, 1.49, 1.5, 2.49, 2.5, 1e6)]
+    assert bands == ["1.0-1.5", "1.0-1.5", "1.5-2.5", "1.5-2.5", "2.5-inf", "2.5-inf"]
+    assert sorted(set(bands)) == ["1.0-1.5", "1.5-2.5", "2.5-inf"]
