@@ -63,10 +63,13 @@ def reference_colours(img: np.ndarray, labels: np.ndarray) -> tuple[list[np.ndar
     return colours, owners
 
 
-def nearest_colour_labels(img: np.ndarray, labels: np.ndarray) -> np.ndarray:
+def nearest_colour_labels(
+    img: np.ndarray, labels: np.ndarray, references: tuple[list, list] | None = None
+) -> np.ndarray:
     """The nearest-colour segmentation [H, W] of ``img [H, W, 3]``: each pixel labelled as the
-    :func:`reference_colours` entry nearest to its colour."""
-    colours, owners = reference_colours(img, labels)
+    :func:`reference_colours` entry nearest to its colour (``references``: those entries when
+    the caller has them already)."""
+    colours, owners = references or reference_colours(img, labels)
     distance = np.stack([np.linalg.norm(img - c, axis=-1) for c in colours], -1)
     return np.asarray(owners)[distance.argmin(-1)]
 
@@ -85,7 +88,7 @@ def frame_scores(img: np.ndarray, labels: np.ndarray) -> tuple[dict[str, np.ndar
             (img[labels == label] - table) @ direction / max(float(direction @ direction), 1e-12)
         )
         alphas["pusher" if label == PUSHER_LABEL else "objects"].append(alpha)
-    nearest = nearest_colour_labels(img, labels)
+    nearest = nearest_colour_labels(img, labels, (colours, owners))
     true = torch.as_tensor(labels.reshape(1, -1).astype(np.int64))
     ari = adjusted_rand_index(true, torch.as_tensor(nearest.reshape(1, -1)), valid=true != 0)
     return {k: np.concatenate(v) if v else np.zeros(0) for k, v in alphas.items()}, float(ari[0])

@@ -14,6 +14,10 @@ If the masks then match the objects (fg-ARI near 1) and the NLL falls well below
 only solution that discovery settles in, the decoder can represent the segmentation and the
 likelihood rewards it: what fails in discovery is inference putting the objects into z.
 
+At the end it also scores the test frames' objects by elongation band
+(``object_iou_elongation_<band>``, :func:`objects_found.elongation_band`): whether the decoder
+draws long segments as well as round ones.
+
     .venv/bin/python scripts/decoder_oracle.py --video data/video-<key>/video.h5 --steps 3000
 """
 
@@ -188,7 +192,7 @@ def main() -> None:
         "--orientation",
         action="store_true",
         help="give each latent a tenth feature, its segment's covariance of x and y, so that the "
-        "answer holds a bar's direction; the end also scores every object by elongation",
+        "answer holds a bar's direction",
     )
     args = parser.parse_args()
     if args.latent_noise < 0:

@@ -9,7 +9,7 @@ object segment of every frame, records:
   (:data:`datamodules.sims.push_scene.SLOT_NAMES`: cube, brick, puck, ...);
 * its colour: the palette entry (:data:`~datamodules.sims.push_scene.SIMPLE_PALETTE` or
   ``FULL_PALETTE``, ``--palette``) nearest in direction to its own colour
-  (:func:`colour_ceiling.own_colour`), so that a colour darkened by the lighting is still named;
+  (:func:`colour_ceiling.reference_colours`), so that a colour darkened by the lighting is still named;
 * its size in pixels, and the angle and elongation of its principal axis (a bar's direction);
 * the best slot's IoU (:func:`~lightning_modules.metrics.segmentation.best_slot_iou`) of the masks
   decoded from a sample of the refined posteriors (as training decodes, ``iou_sample``) and from
@@ -46,7 +46,7 @@ from lightning_modules.metrics.segmentation import best_slot_iou
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import discovery_probe as probe  # noqa: E402
-from colour_ceiling import nearest_colour_labels, own_colour  # noqa: E402
+from colour_ceiling import nearest_colour_labels, reference_colours  # noqa: E402
 from inference_gap import (  # noqa: E402
     optimised_latents,
     refuse_missing_states,
@@ -98,11 +98,11 @@ def object_segments(frames: torch.Tensor, labels: torch.Tensor, palette: np.ndar
     rows = []
     images = frames.permute(0, 2, 3, 1).double().numpy()
     for n, (img, lab) in enumerate(zip(images, labels.numpy())):
-        table = np.median(img[lab == 0], 0)
+        own = dict(zip(*reversed(reference_colours(img, lab))))  # label -> its own colour
         for label in range(1, len(SLOT_NAMES) + 1):
             segment = lab == label
             if segment.any():
-                colour = colour_index(own_colour(img, segment, table), palette)
+                colour = colour_index(own[label], palette)
                 angle, elongation = axes(segment)
                 rows.append(
                     {
@@ -171,8 +171,8 @@ def report(name: str, rows: list[dict], palette: np.ndarray) -> str:
         + " IoU colours |",
         "|---|---|---|---|---|---|---|" + ("---|" if optimised else ""),
     ]
+    decodings = ("sample", "means", "colours") + (("optimised",) if optimised else ())
     for key in ("shape", "colour", "elongation_band"):
-        decodings = ("sample", "means", "colours") + (("optimised",) if optimised else ())
         groups = {d: grouped(rows, key, d) for d in decodings}
         for value, s in groups["sample"].items():
             m, c = groups["means"][value], groups["colours"][value]
