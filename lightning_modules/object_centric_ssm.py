@@ -386,13 +386,14 @@ class ObjectCentricSSM(VideoWorldModel):
         with torch.enable_grad():
             frames, _ = self.infer_context(images, actions, self.global_step)
         sampled = [f["mask_logprobs"].detach().exp()[:, :, 0] for f in frames]
-        means = [self.masks_of_means(f["lam"].detach()) for f in frames]
-        return {"sample": torch.stack(sampled, 1), "mean": torch.stack(means, 1)}
+        lam = torch.stack([f["lam"].detach() for f in frames], 1)
+        return {"sample": torch.stack(sampled, 1), "mean": self.mean_masks({"posteriors": lam})}
 
     @torch.no_grad()
     def mean_masks(self, out: dict) -> torch.Tensor:
-        """The context frames' slot masks [B, T, K, H, W] decoded from the refined posteriors'
-        means that ``loss`` returned (``out["posteriors"]``), beside its sampled ``slot_masks``."""
+        """The context frames' slot masks [B, T, K, H, W] decoded, all frames in one batch, from
+        the refined posteriors' means that ``loss`` returned (``out["posteriors"]``, [B, T, K, 2D]),
+        beside its sampled ``slot_masks``."""
         lam = out["posteriors"]
         masks = self.masks_of_means(lam.flatten(0, 1))
         return masks.view(*lam.shape[:2], *masks.shape[1:])

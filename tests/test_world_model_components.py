@@ -579,13 +579,14 @@ def test_context_masks_decode_a_sample_and_the_refined_means_of_one_inference(mo
 
     def decode(z):
         decoded.append(z)
-        return torch.rand(2, k, 3, 16, 16), split
+        return torch.rand(z.shape[0], k, 3, 16, 16), split.repeat(z.shape[0] // 2, 1, 1, 1, 1)
 
     monkeypatch.setattr(model, "infer_context", infer_context)
     monkeypatch.setattr(model, "decode", decode)
     masks = model.context_masks(torch.rand(2, 5, 3, 16, 16), torch.zeros(2, 5, 4))
-    assert len(inferred) == 1 and len(decoded) == 3  # one inference, the means of each frame
-    assert all(torch.equal(z, torch.full((2, k, d), 0.25)) for z in decoded)
+    # one inference, then the means of the three frames in one decode, the stds not drawn from
+    assert len(inferred) == 1 and len(decoded) == 1
+    assert torch.equal(decoded[0], torch.full((6, k, d), 0.25))
     assert masks["sample"].shape == masks["mean"].shape == (2, 3, k, 16, 16)
     assert torch.equal(masks["sample"], merged.exp()[:, None, :, 0].expand(2, 3, k, 16, 16))
     assert torch.equal(masks["mean"], split.exp()[:, None, :, 0].expand(2, 3, k, 16, 16))
