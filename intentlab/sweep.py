@@ -17,7 +17,8 @@ A sweep file::
     seeds: [0, 1]                        # each sets seed_everything (the data set stays the same)
     metrics: [test/min_dist, test/coverage]   # report columns, in this order
     reference: nn                        # optional: the report tests every variant against it
-    overrides: {trainer.max_epochs: 10}  # optional: applied to every child
+    overrides: {trainer.max_epochs: 10}  # optional: applied to every child; in a string value
+                                         # "{seed}" is the child's seed (a per-seed file)
     reuse: [configs/sweeps/other.yaml]   # optional: adopt the same children finished there
 
 Each child is one ``intentlab fit`` process, tagged with the sweep name, variant, seed and a hash
@@ -54,6 +55,7 @@ PARENT_TAG, WALL_TAG, SWEEP_HASH_TAG = "sweep_parent", "wall_time_s", "sweep_has
 TRAIN_TIME_TAG = "train_time_s"  # a fit's training seconds over all attempts (training_clock.py)
 # the seconds a clock saw after a resume from a checkpoint without one: a lower bound
 TRAIN_TIME_PARTIAL_TAG = "train_time_partial_s"
+SEED_FIELD = "{seed}"  # in a string override: the child's seed (restarts share their seed's)
 RESTART_SEED_STEP = 1000  # restart r of seed s trains with seed_everything = s + 1000 r
 
 
@@ -196,11 +198,14 @@ class Sweep:
                 ):
                     suffix = ",".join(f"{k.split('.')[-1]}={v}" for k, v in zip(grid_keys, values))
                     name = f"{variant}@{suffix}" if suffix else variant
-                    overrides = {
-                        **self.overrides,
-                        **dict(zip(grid_keys, values)),
-                        **spec.get("overrides", {}),
-                    }
+                    overrides = with_seed(
+                        {
+                            **self.overrides,
+                            **dict(zip(grid_keys, values)),
+                            **spec.get("overrides", {}),
+                        },
+                        seed,
+                    )
                     needs = {
                         key: (f"{up}@{suffix}" if suffix else up) + f"-seed{seed}"
                         for key, up in (spec.get("checkpoints") or {}).items()
@@ -220,6 +225,15 @@ class Sweep:
                             )
                         )
         return out
+
+
+def with_seed(overrides: dict[str, Any], seed: int) -> dict[str, Any]:
+    """``overrides`` with ``{seed}`` in a string value replaced by the child's seed (a per-seed
+    file, e.g. ``model.init_args.discovery_from: states/seed{seed}.pt``); other values as given."""
+    return {
+        k: v.replace(SEED_FIELD, str(seed)) if isinstance(v, str) else v
+        for k, v in overrides.items()
+    }
 
 
 def child_checkpoint_dir(sweep_name: str, child: Child) -> Path:

@@ -45,6 +45,7 @@ from lightning_modules.components.interaction_network import InteractionNetwork
 from lightning_modules.components.refinement_network import RefinementNetwork, refinement_inputs
 from lightning_modules.components.variance import raw_for_std, softplus_std
 from lightning_modules.components.weight_init import xavier_normal_small
+from lightning_modules.discovery_state import DISCOVERY_PARTS, discovery_weights
 from lightning_modules.objectives.best_of_many import best_of_many
 from lightning_modules.objectives.image_likelihood import (
     MIXTURES,
@@ -97,6 +98,12 @@ class ObjectCentricSSM(VideoWorldModel):
         kl_weight: the weight of eq. 2's KL term as a schedule [[step, weight], ...] (default
             [[0, 1]], the paper's objective). A KL warm-up such as [[0, 0], [2000, 1]] lets the
             posteriors narrow before the decoder has learnt to draw anything from them.
+        discovery_from: a file holding a trained discovery (``scripts/discovery_probe.py``'s state,
+            or a checkpoint of this model) whose decoder, refinement network and lambda_0 start
+            this model; the dynamics and GECO start afresh. Read weights-only before any data is
+            generated, and refused, naming the options to match, if its shapes differ from this
+            model's (:mod:`lightning_modules.discovery_state`). A resumed fit keeps its own
+            weights. ``None``: everything from ``weight_init``, as the paper trains it.
     """
 
     def __init__(
@@ -122,6 +129,7 @@ class ObjectCentricSSM(VideoWorldModel):
         channels_last: bool = True,
         discovery_std_init: float | None = None,
         kl_weight: list[list[float]] | None = None,
+        discovery_from: str | None = None,
         **shared,
     ) -> None:
         super().__init__(**shared)
@@ -182,6 +190,41 @@ class ObjectCentricSSM(VideoWorldModel):
         raw = 1.0 if discovery_std_init is None else raw_for_std(discovery_std_init)
         self.discovery_raw_variance = nn.Parameter(torch.full((latent_dim,), raw))
         self.register_buffer("log_sigmas", slot_log_sigmas(slots, *slot_sigmas), persistent=False)
+        self._discovery_loaded_from: str | None = None  # discovery_from, once loaded
+
+    # -- a trained discovery to start from ---------------------------------------------------------
+    def load_pretrained(self) -> None:
+        """Load ``discovery_from`` once per fit (the CLI calls it before any data is generated,
+        so a missing or mismatched file fails first; ``setup`` skips it then)."""
+        path = self.hparams.discovery_from
+        if path and self._discovery_loaded_from != path:
+            self.load_discovery(path)
+            self._discovery_loaded_from = path
+
+    def load_discovery(self, path: str) -> None:
+        """Copy the decoder, refinement network and lambda_0 saved at ``path`` into this model."""
+        field = "model.init_args.discovery_from"
+        saved = discovery_weights(path, field)
+        own = {k: v for k, v in self.state_dict().items() if k.startswith(DISCOVERY_PARTS)}
+        missing = [k for k in own if k not in saved]
+        other = [k for k in own if k in saved and saved[k].shape != own[k].shape]
+        if missing or other:
+            named = "; ".join(
+                [f"{k}: {tuple(saved[k].shape)} there, {tuple(own[k].shape)} here" for k in other]
+                + [f"{k}: not in the file" for k in missing]
+            )
+            raise ValueError(
+                f"{field}={path}: its discovery does not fit this model ({named[:400]}); build the "
+                "model with the latent_dim, image_size, decoder_channels, decoder_kernel, "
+                "decoder_first_layer, refinement_channels, refinement_kernel and hidden it was "
+                "trained with"
+            )
+        self.load_state_dict({k: saved[k] for k in own}, strict=False)
+
+    def setup(self, stage: str) -> None:
+        if stage == "fit":
+            self.load_pretrained()  # a resumed fit restores its own weights afterwards
+        super().setup(stage)
 
     # -- decoding ---------------------------------------------------------------------------------
     def image_nll(

@@ -66,6 +66,39 @@ def test_children_come_seed_major_so_a_stopped_sweep_leaves_whole_seeds(workdir)
     assert order == [("nn-seed0", 0), ("ids-seed0", 0), ("nn-seed1", 1), ("ids-seed1", 1)]
 
 
+def test_seed_in_a_string_override_names_each_child_s_own_file(workdir):
+    from intentlab.sweep import Sweep
+
+    spec = {
+        "name": "per-seed",
+        "base": [str(GOAL / "base.yaml")],
+        "variants": {
+            "nn": {
+                "configs": [str(GOAL / "nn.yaml")],
+                "overrides": {"model.init_args.init_trunk_from": "states/nn-seed{seed}.ckpt"},
+            }
+        },
+        "seeds": [3, 7],
+        "metrics": ["test/coverage"],
+        "overrides": {"data.init_args.cache_dir": "data/{seed}/{seed}", "trainer.max_epochs": 2},
+    }
+    path = workdir / "per-seed.yaml"
+    path.write_text(yaml.safe_dump(spec))
+    rows = [
+        (
+            c.seed,
+            c.overrides["model.init_args.init_trunk_from"],
+            c.overrides["data.init_args.cache_dir"],
+            c.overrides["trainer.max_epochs"],
+        )
+        for c in Sweep.load(path).children()
+    ]
+    assert rows == [
+        (3, "states/nn-seed3.ckpt", "data/3/3", 2),
+        (7, "states/nn-seed7.ckpt", "data/7/7", 2),
+    ]
+
+
 def test_dry_run_lists_children_and_a_typo_fails_before_anything_runs(workdir, capsys):
     path = write_sweep(
         workdir,

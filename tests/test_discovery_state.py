@@ -1,0 +1,111 @@
+"""``model.discovery_from``: a world model starts from a discovery trained alone (the probe's
+state or a checkpoint), its dynamics and GECO afresh; a file that does not fit is refused first."""
+
+import pytest
+import torch
+from test_checkpoint_safety import crafted_checkpoint
+from test_ocssm_cli import model_configs, tiny_config
+
+from lightning_modules.checkpoint_file import UnsafeCheckpointError
+from lightning_modules.object_centric_ssm import ObjectCentricSSM
+
+SMALL = dict(
+    slots=3,
+    latent_dim=8,
+    image_size=16,
+    decoder_channels=8,
+    refinement_channels=8,
+    hidden=16,
+    geco_target=[[0, -500.0]],
+)
+DISCOVERY = ("decoder.", "refinement.", "initial_mean", "discovery_raw_variance")
+
+
+def trained(seed: int) -> ObjectCentricSSM:
+    """A model whose every weight differs from a fresh one's (as after training)."""
+    torch.manual_seed(seed)
+    model = ObjectCentricSSM(**SMALL)
+    with torch.no_grad():
+        for p in model.parameters():
+            p.add_(torch.randn_like(p))
+        model.geco.zeta.fill_(2.5)
+    return model
+
+
+@pytest.mark.parametrize("layout", ["model", "state_dict"])  # the probe's state, a checkpoint
+def test_the_discovery_part_is_copied_and_the_dynamics_and_geco_are_left(tmp_path, layout):
+    source = trained(1)
+    path = tmp_path / "discovery.pt"
+    torch.save({layout: source.state_dict(), "step": 24748}, path)
+    torch.manual_seed(2)
+    model = ObjectCentricSSM(**SMALL)
+    fresh = {k: v.clone() for k, v in model.state_dict().items()}
+    model.hparams.discovery_from = str(path)
+    model.load_pretrained()
+    saved, now = source.state_dict(), model.state_dict()
+    copied = [k for k in now if k.startswith(DISCOVERY)]
+    assert {k.split(".")[0] for k in copied} == {
+        "decoder",
+        "refinement",
+        "initial_mean",
+        "discovery_raw_variance",
+    }
+    assert all(torch.equal(now[k], saved[k]) for k in copied)
+    left = [k for k in now if not k.startswith(DISCOVERY)]
+    assert any(k.startswith("dynamics.") for k in left) and "geco.zeta" in left
+    assert all(torch.equal(now[k], fresh[k]) for k in left)
+    assert not any(torch.equal(now[k], saved[k]) for k in left if k.startswith("dynamics."))
+    # loaded once per fit: a second call (setup after the CLI's) does not read the file again
+    path.unlink()
+    model.load_pretrained()
+
+
+def test_a_discovery_of_another_shape_is_refused_naming_the_weights_and_the_options(tmp_path):
+    path = tmp_path / "wide.pt"
+    torch.save({"model": ObjectCentricSSM(**{**SMALL, "decoder_channels": 16}).state_dict()}, path)
+    model = ObjectCentricSSM(**SMALL, discovery_from=str(path))
+    with pytest.raises(
+        ValueError,
+        match=r"model.init_args.discovery_from=.*wide.pt: its discovery does not fit this model "
+        r"\(decoder.latent_part.weight: \(16, 8\) there, \(8, 8\) here.*decoder_channels",
+    ):
+        model.load_pretrained()
+    # the slots share their weights: a discovery trained with another K fits
+    torch.save({"model": ObjectCentricSSM(**{**SMALL, "slots": 5}).state_dict()}, path)
+    ObjectCentricSSM(**SMALL, discovery_from=str(path)).load_pretrained()
+
+
+def test_files_without_a_usable_discovery_are_refused_naming_the_file(tmp_path):
+    def refused(content, match):
+        path = tmp_path / "bad.pt"
+        torch.save(content, path)
+        with pytest.raises(ValueError, match=rf"discovery_from={path}: {match}"):
+            ObjectCentricSSM(**SMALL, discovery_from=str(path)).load_pretrained()
+
+    refused({"weights": {}}, "neither a discovery probe's state")
+    refused([1, 2], "neither a discovery probe's state")
+    refused({"model": {"dynamics.x": torch.zeros(2)}}, "no discovery weights in it")
+    diverged = trained(3).state_dict()
+    diverged["decoder.latent_part.weight"][0, 0] = float("nan")
+    refused({"model": diverged}, "non-finite values in decoder.latent_part.weight")
+    with pytest.raises(FileNotFoundError, match=r"discovery_from=.*missing.pt: no such"):
+        ObjectCentricSSM(**SMALL, discovery_from=str(tmp_path / "missing.pt")).load_pretrained()
+
+
+def test_a_crafted_file_is_refused_and_runs_nothing(tmp_path):
+    marker = tmp_path / "pwned"
+    path = crafted_checkpoint(tmp_path, marker)
+    with pytest.raises(UnsafeCheckpointError, match=r"discovery_from=.*refused to load"):
+        ObjectCentricSSM(**SMALL, discovery_from=str(path)).load_pretrained()
+    assert not marker.exists()
+
+
+def test_the_cli_refuses_a_discovery_that_does_not_fit_before_any_data(workdir):
+    from intentlab.cli import IntentlabCLI
+
+    path = workdir / "other.pt"
+    torch.save({"model": ObjectCentricSSM(**{**SMALL, "latent_dim": 4}).state_dict()}, path)
+    tiny = tiny_config(workdir, {"slots": 3, "hidden": 16, "discovery_from": str(path)})
+    with pytest.raises(ValueError, match=r"discovery_from=.*other.pt: its discovery does not fit"):
+        IntentlabCLI(args=["fit", *model_configs("ours"), "--config", str(tiny)])
+    assert not (workdir / "data").exists()  # refused before generating anything
