@@ -22,8 +22,9 @@ from lightning_modules.checkpoint_file import read_weights_only
 DISCOVERY_PARTS = ("decoder.", "refinement.", "initial_mean", "discovery_raw_variance")
 
 
-def discovery_weights(path: str | Path, field: str) -> dict[str, torch.Tensor]:
-    """The discovery weights (names starting with :data:`DISCOVERY_PARTS`) saved at ``path``.
+def discovery_weights(path: str | Path, field: str) -> tuple[dict[str, torch.Tensor], str]:
+    """The discovery weights (names starting with :data:`DISCOVERY_PARTS`) saved at ``path``, and
+    what the file is (``a discovery probe's state after step 24748``), for the log.
 
     Args:
         path: a discovery probe's state file (``scripts/discovery_probe.py --resume``: the model's
@@ -37,11 +38,13 @@ def discovery_weights(path: str | Path, field: str) -> dict[str, torch.Tensor]:
         ValueError: the file holds neither layout, no discovery weights, or non-finite ones.
     """
     saved = read_weights_only(path, field)
-    weights = None
+    weights, origin = None, ""
     if isinstance(saved, dict):
-        for key in ("state_dict", "model"):
+        for key, kind in (("state_dict", "a checkpoint"), ("model", "a discovery probe's state")):
             if isinstance(saved.get(key), dict):
                 weights = saved[key]
+                step = saved.get("global_step", saved.get("step"))
+                origin = kind + (f" after step {step}" if isinstance(step, int) else "")
                 break
     if weights is None:
         raise ValueError(
@@ -65,4 +68,4 @@ def discovery_weights(path: str | Path, field: str) -> dict[str, torch.Tensor]:
             f"{field}={path}: non-finite values in {', '.join(sorted(broken)[:3])}: a diverged "
             "state; start from an earlier one"
         )
-    return part
+    return part, origin

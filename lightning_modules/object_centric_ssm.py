@@ -37,6 +37,7 @@ from typing import Literal
 import torch
 import torch.nn.functional as F
 from jsonargparse.typing import PositiveInt
+from lightning.pytorch.utilities import rank_zero_info
 from torch import nn
 from torch.distributions import Normal, kl_divergence
 
@@ -204,7 +205,7 @@ class ObjectCentricSSM(VideoWorldModel):
     def load_discovery(self, path: str) -> None:
         """Copy the decoder, refinement network and lambda_0 saved at ``path`` into this model."""
         field = "model.init_args.discovery_from"
-        saved = discovery_weights(path, field)
+        saved, origin = discovery_weights(path, field)
         own = {k: v for k, v in self.state_dict().items() if k.startswith(DISCOVERY_PARTS)}
         missing = [k for k in own if k not in saved]
         other = [k for k in own if k in saved and saved[k].shape != own[k].shape]
@@ -220,6 +221,10 @@ class ObjectCentricSSM(VideoWorldModel):
                 "trained with"
             )
         self.load_state_dict({k: saved[k] for k in own}, strict=False)
+        rank_zero_info(
+            f"{field}={path}: decoder, refinement network and lambda_0 loaded from {origin}; "
+            "the dynamics and GECO start afresh"
+        )
 
     def setup(self, stage: str) -> None:
         if stage == "fit":

@@ -32,16 +32,28 @@ def trained(seed: int) -> ObjectCentricSSM:
     return model
 
 
-@pytest.mark.parametrize("layout", ["model", "state_dict"])  # the probe's state, a checkpoint
-def test_the_discovery_part_is_copied_and_the_dynamics_and_geco_are_left(tmp_path, layout):
+@pytest.mark.parametrize(
+    "layout, step, origin",
+    [
+        ("model", "step", "a discovery probe's state after step 24748"),
+        ("state_dict", "global_step", "a checkpoint after step 24748"),
+    ],
+)
+def test_the_discovery_part_is_copied_and_the_dynamics_and_geco_are_left(
+    tmp_path, caplog, layout, step, origin
+):
     source = trained(1)
     path = tmp_path / "discovery.pt"
-    torch.save({layout: source.state_dict(), "step": 24748}, path)
+    torch.save({layout: source.state_dict(), step: 24748}, path)
     torch.manual_seed(2)
     model = ObjectCentricSSM(**SMALL)
     fresh = {k: v.clone() for k, v in model.state_dict().items()}
     model.hparams.discovery_from = str(path)
-    model.load_pretrained()
+    with caplog.at_level("INFO"):
+        model.load_pretrained()
+    assert f"discovery.pt: decoder, refinement network and lambda_0 loaded from {origin}" in (
+        caplog.text
+    )
     saved, now = source.state_dict(), model.state_dict()
     copied = [k for k in now if k.startswith(DISCOVERY)]
     assert {k.split(".")[0] for k in copied} == {
