@@ -224,8 +224,11 @@ class VideoWorldModel(pl.LightningModule):
         pusher against the table), ``<stage>/segment_iou`` (the best slot's IoU per foreground
         segment, averaged: the mean best overlap) and ``<stage>/segments_found`` (the share of
         segments a slot covers at IoU >= 0.5). The ARI scores the partition as a whole; the last
-        two say whether segments have slots of their own. ``suffix`` ends every name (``_mean``:
-        the masks decoded from the posteriors' means)."""
+        two say whether segments have slots of their own. ``<stage>/fg_ari_first_frame`` is the
+        ARI of the first frame alone, which discovery infers from the t = 0 prior; the later
+        context frames start from the dynamics' prediction, so the two tell discovery from
+        filtering. ``suffix`` ends every name (``_mean``: the masks decoded from the posteriors'
+        means)."""
         from lightning_modules.metrics.segmentation import (
             foreground_ari,
             foreground_segment_iou,
@@ -237,7 +240,9 @@ class VideoWorldModel(pl.LightningModule):
         self.log(f"{stage}/mask_entropy{suffix}", mask_entropy(flat).mean(), batch_size=b)
         if "mask" in batch:
             truth = batch["mask"][:, :t].flatten(0, 1)
-            self.log(f"{stage}/fg_ari{suffix}", foreground_ari(truth, flat).mean(), batch_size=b)
+            ari = foreground_ari(truth, flat).view(b, t)
+            self.log(f"{stage}/fg_ari{suffix}", ari.mean(), batch_size=b)
+            self.log(f"{stage}/fg_ari_first_frame{suffix}", ari[:, 0].mean(), batch_size=b)
             iou = foreground_segment_iou(truth, flat)
             if len(iou):
                 self.log(f"{stage}/segment_iou{suffix}", iou.mean(), batch_size=b)

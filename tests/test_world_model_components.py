@@ -620,3 +620,17 @@ def test_mean_masks_decode_the_posteriors_means_that_the_loss_returns(monkeypatc
     assert torch.equal(z, means.flatten(0, 1))
     assert masks.shape == (2, context, k, 16, 16)
     assert torch.equal(masks, split.exp()[:, :, 0].view(2, context, k, 16, 16))
+
+
+def test_the_first_frame_s_fg_ari_is_logged_apart_from_the_context_s(monkeypatch):
+    model, k = ObjectCentricSSM(**TINY), TINY["slots"]
+    truth = torch.zeros(2, 3, 16, 16, dtype=torch.long)  # 3 frames stored, 2 of context scored
+    truth[:, :, 4:, :8], truth[:, :, 4:, 8:] = 1, 2  # two objects below a strip of table
+    masks = torch.zeros(2, 2, k, 16, 16)
+    masks[:, 0, 1, :, :8], masks[:, 0, 2, :, 8:] = 1.0, 1.0  # frame 0: an object a slot
+    masks[:, 1, 0] = 1.0  # frame 1: everything in one slot
+    logged = {}
+    monkeypatch.setattr(model, "log", lambda name, value, **_: logged.update({name: float(value)}))
+    model.log_object_discovery("val", masks, {"mask": truth}, suffix="_mean")
+    assert logged["val/fg_ari_first_frame_mean"] == pytest.approx(1.0)
+    assert logged["val/fg_ari_mean"] == pytest.approx(0.5)  # ARI 1 and 0, averaged

@@ -70,6 +70,7 @@ metrics:
   - test/diversity_ssim
   - test/fg_ari
   - test/fg_ari_mean
+  - test/fg_ari_first_frame   # discovery's frame alone (t = 0); the later one starts from the dynamics
   - test/segment_iou
   - test/segments_found
   - test/copy_last_ssim
