@@ -21,8 +21,8 @@
 #     --decoder-first-layer factorised --weight-init pytorch --geco-target -1625 --lr 1e-3 \
 #     --mixture pixel --slots 5 --iterations 6 --eval-every 500 --steps 24748 --seed S \
 #     --run-name discovery-flat-seedS --resume checkpoints/ocssm-discovery-flat-24748/seedS.pt
-# Cost of this sweep here with --workers 2: about 7 h (ours about 2 h a child, OP3-style about
-# 1.5 h, the VRNN 0.6-1 h). Seed-major and resumable (a killed child goes on from the newer of its
+# Cost of this sweep here with --workers 2: about 4 h (seed 0, measured beside other work: ours
+# 77 min to step 5,000, OP3-style about 60 min, the VRNN 14 min). Seed-major and resumable (a killed child goes on from the newer of its
 # last.ckpt and its resume.ckpt, every 10 minutes): run it again to continue.
 name: ocssm-table1-cpu-16px-pixel-flat-discovery
 base: [configs/ocssm/base.yaml]
