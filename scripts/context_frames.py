@@ -3,7 +3,8 @@
 Scores a Lightning checkpoint of the object-centric SSM (ours or OP3-style) on its data's
 validation or test clips: the foreground ARI of each context frame's slot masks, decoded from a
 sample and from the refined posteriors' means, and of the second frame discovered afresh from the
-t = 0 prior (``discovered``: what the filter would give if it ignored the dynamics). Options swap
+t = 0 prior (``discovered``: what the filter would give if it ignored the dynamics) and of the
+dynamics' prediction of it before refinement (``predicted``). Options swap
 one part of the filter of the later frames (eq. 2 from the dynamics' prediction) at a time:
 ``--later-steps`` refinement steps, ``--later-prior dynamics`` (the dynamics' own variance for the
 prior and guess), ``--later-prior still`` (the dynamics' mean replaced by the previous frame's
@@ -64,7 +65,9 @@ def swap_later_prior(model: ObjectCentricSSM, prior: str, std: float | None) -> 
 def frame_scores(model: ObjectCentricSSM, batches) -> dict[str, float]:
     """Mean fg-ARI over the clips of ``batches`` (dicts with ``image``, ``action``, ``mask``):
     ``sample_t<i>`` / ``mean_t<i>`` for each context frame i, ``discovered_t1`` for the second
-    frame discovered from the t = 0 prior with the first frame's refinement steps."""
+    frame discovered from the t = 0 prior with the first frame's refinement steps, and
+    ``predicted_t1`` for the dynamics' prediction of it from the first frame's sample, decoded
+    before any refinement (what the filter starts from)."""
     scores: dict[str, list[torch.Tensor]] = {}
     for batch in batches:
         images, actions, truth = batch["image"], batch["action"], batch["mask"]
@@ -79,6 +82,12 @@ def frame_scores(model: ObjectCentricSSM, batches) -> dict[str, float]:
             found = model.discover(images[:, 1], prior, guess, steps, 10**9)
         masks = model.masks_of_means(found["lam"].detach())
         scores.setdefault("discovered_t1", []).append(foreground_ari(truth[:, 1], masks))
+        with torch.enable_grad():
+            first, state = model.infer_context(images, actions, 10**9, 1)
+        with torch.no_grad():
+            predicted, _, _ = model.dynamics(first[0]["z"].detach(), actions[:, 0], state.detach())
+            masks = model.decode(predicted)[1].exp()[:, :, 0]
+        scores.setdefault("predicted_t1", []).append(foreground_ari(truth[:, 1], masks))
     return {k: float(torch.cat(v).nanmean()) for k, v in scores.items()}
 
 
