@@ -26,7 +26,7 @@ import torch
 from torch.distributions import Normal
 
 from lightning_modules.checkpoint_file import read_checkpoint, saved_init_args
-from lightning_modules.components.variance import raw_for_std
+from lightning_modules.components.variance import raw_for_std, softplus_std
 from lightning_modules.metrics.segmentation import foreground_ari
 from lightning_modules.object_centric_ssm import ObjectCentricSSM
 
@@ -62,12 +62,14 @@ def swap_later_prior(model: ObjectCentricSSM, prior: str, std: float | None) -> 
             model.discovery_raw_variance.fill_(raw_for_std(std))
 
 
-def frame_scores(model: ObjectCentricSSM, batches) -> dict[str, float]:
+def frame_scores(model: ObjectCentricSSM, batches, samples: int = 0) -> dict[str, float]:
     """Mean fg-ARI over the clips of ``batches`` (dicts with ``image``, ``action``, ``mask``):
     ``sample_t<i>`` / ``mean_t<i>`` for each context frame i, ``discovered_t1`` for the second
     frame discovered from the t = 0 prior with the first frame's refinement steps, and
     ``predicted_t1`` for the dynamics' prediction of it from the first frame's sample, decoded
-    before any refinement (what the filter starts from)."""
+    before any refinement (what the filter starts from); with ``samples`` J, also
+    ``predicted_best_of_<J>_t1``, the best of J draws of the dynamics' distribution by the next
+    frame's NLL (the rollout BMR keeps), decoded."""
     scores: dict[str, list[torch.Tensor]] = {}
     for batch in batches:
         images, actions, truth = batch["image"], batch["action"], batch["mask"]
@@ -85,9 +87,23 @@ def frame_scores(model: ObjectCentricSSM, batches) -> dict[str, float]:
         with torch.enable_grad():
             first, state = model.infer_context(images, actions, 10**9, 1)
         with torch.no_grad():
-            predicted, _, _ = model.dynamics(first[0]["z"].detach(), actions[:, 0], state.detach())
+            z = first[0]["z"].detach()
+            predicted, raw, _ = model.dynamics(z, actions[:, 0], state.detach())
             masks = model.decode(predicted)[1].exp()[:, :, 0]
-        scores.setdefault("predicted_t1", []).append(foreground_ari(truth[:, 1], masks))
+            scores.setdefault("predicted_t1", []).append(foreground_ari(truth[:, 1], masks))
+            if samples:  # the best of J draws of p_D by the next frame's NLL, as BMR picks
+                draws = predicted + softplus_std(raw) * torch.randn(samples, *predicted.shape)
+                rgb, logprobs = model.decode(draws.flatten(0, 1))
+                target = images[:, 1].expand(samples, *images[:, 1].shape).flatten(0, 1)
+                nll = model.image_nll(target, rgb, logprobs).view(samples, -1)
+                best = nll.argmin(0)
+                masks = logprobs.exp()[:, :, 0].view(
+                    samples, len(best), *logprobs.shape[1:2], *logprobs.shape[-2:]
+                )
+                masks = masks[best, torch.arange(len(best))]
+                scores.setdefault(f"predicted_best_of_{samples}_t1", []).append(
+                    foreground_ari(truth[:, 1], masks)
+                )
     return {k: float(torch.cat(v).nanmean()) for k, v in scores.items()}
 
 
@@ -100,11 +116,14 @@ def main() -> None:
     parser.add_argument("--later-steps", type=int, default=None)
     parser.add_argument("--later-prior", choices=["own", "dynamics", "still"], default="own")
     parser.add_argument("--later-std", type=float, default=None)
+    parser.add_argument("--samples", type=int, default=5, help="J draws of p_D (0: none)")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--out", type=Path, default=None, help="also write the scores as JSON")
     args = parser.parse_args()
     if args.batches < 1 or (args.later_steps is not None and args.later_steps < 1):
         raise SystemExit("--batches and --later-steps: whole numbers >= 1")
+    if args.samples < 0:
+        raise SystemExit(f"--samples {args.samples}: a whole number >= 0")
     if args.later_std is not None and not args.later_std > 0.0032:
         raise SystemExit(f"--later-std {args.later_std}: a standard deviation above 0.0032")
     from datamodules.video import VideoDataModule
@@ -130,7 +149,7 @@ def main() -> None:
     loader = datamodule.val_dataloader() if args.split == "val" else datamodule.test_dataloader()
     torch.manual_seed(args.seed)
     batches = (b for i, b in enumerate(loader) if i < args.batches)
-    scores = frame_scores(model, batches)
+    scores = frame_scores(model, batches, args.samples)
     source = args.discovery_from or f"{args.checkpoint} (step {checkpoint.get('global_step')})"
     print(f"{source}, {args.split} clips:")
     for key, value in scores.items():

@@ -37,14 +37,19 @@ def test_each_frame_is_scored_apart_and_the_second_also_discovered_afresh(monkey
     monkeypatch.setattr(model, "context_masks", lambda images, actions: masks)
     monkeypatch.setattr(model, "masks_of_means", lambda lam: merged)
     logits = torch.where(right > 0, 0.0, -30.0)[:, :, None]  # the prediction decodes to `right`
-    monkeypatch.setattr(model, "decode", lambda z: (torch.rand(2, k, 3, 16, 16), logits))
+
+    def decode(z):  # every latent decodes to `right`, so any draw BMR keeps scores ARI 1
+        n = z.shape[0]
+        return torch.rand(n, k, 3, 16, 16), logits.repeat(n // 2, 1, 1, 1, 1)
+
+    monkeypatch.setattr(model, "decode", decode)
     d = SMALL["latent_dim"]
     monkeypatch.setattr(model, "discover", lambda *args: {"lam": torch.zeros(2, k, 2 * d)})
     state = model.dynamics.initial_state(2, k, "cpu", torch.float32)
     inferred = [({"z": torch.zeros(2, k, d)},), state]
     monkeypatch.setattr(model, "infer_context", lambda images, actions, step, count: inferred)
     batch = {"image": torch.rand(2, 4, 3, 16, 16), "action": torch.zeros(2, 4, 4), "mask": truth}
-    scores = frame_scores(model, [batch, batch])
+    scores = frame_scores(model, [batch, batch], samples=3)
     assert scores == pytest.approx(
         {
             "sample_t0": 1.0,
@@ -53,6 +58,7 @@ def test_each_frame_is_scored_apart_and_the_second_also_discovered_afresh(monkey
             "mean_t1": 1.0,
             "discovered_t1": 0.0,
             "predicted_t1": 1.0,
+            "predicted_best_of_3_t1": 1.0,
         }
     )
 
