@@ -9,9 +9,14 @@
 # Cost here: as that sweep's, about 15 h for the 9 children with --workers 2 (ours 3.4-4.6 h,
 # OP3-style 2.6-3.8 h, the VRNN 0.6-1 h a child). Seed-major and resumable (a killed child goes
 # on from the newer of its last.ckpt, written at every validation, and its resume.ckpt, every
-# 10 minutes): run it again to continue.
+# 10 minutes): run it again to continue. A child's folder and run are keyed by the hash of its
+# whole resolved config, defaults included, so a model option added later (model.discovery_from)
+# starts the children afresh: the first 2 h of ours-seed0 / op3-seed0 (steps 3,000 / 4,000,
+# folders *-f0af96ba, *-3b01c1d8) are not resumed.
 name: ocssm-table1-cpu-16px-pixel-flat
 base: [configs/ocssm/base.yaml]
+# its VRNN children are ocssm_table1_cpu_16px_pixel_flat_discovery.yaml's: one finished there is adopted
+reuse: [configs/sweeps/ocssm_table1_cpu_16px_pixel_flat_discovery.yaml]
 overrides:
   data.init_args.image_size: 16
   data.init_args.batch_size: 16
