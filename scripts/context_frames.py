@@ -97,9 +97,7 @@ def frame_scores(model: ObjectCentricSSM, batches, samples: int = 0) -> dict[str
                 target = images[:, 1].expand(samples, *images[:, 1].shape).flatten(0, 1)
                 nll = model.image_nll(target, rgb, logprobs).view(samples, -1)
                 best = nll.argmin(0)
-                masks = logprobs.exp()[:, :, 0].view(
-                    samples, len(best), *logprobs.shape[1:2], *logprobs.shape[-2:]
-                )
+                masks = logprobs.exp()[:, :, 0].unflatten(0, (samples, -1))
                 masks = masks[best, torch.arange(len(best))]
                 scores.setdefault(f"predicted_best_of_{samples}_t1", []).append(
                     foreground_ari(truth[:, 1], masks)
