@@ -14,6 +14,17 @@ if os.environ.get("PYTEST_XDIST_WORKER"):
 REPO = Path(__file__).resolve().parents[1]
 GOAL = REPO / "configs" / "isnn" / "goal"
 
+# An object-centric SSM small enough to build and run in milliseconds (K = 3, D = 8, 16 x 16).
+SMALL_SSM = dict(
+    slots=3,
+    latent_dim=8,
+    image_size=16,
+    decoder_channels=8,
+    refinement_channels=8,
+    hidden=16,
+    geco_target=[[0, -500.0]],
+)
+
 # A tiny Predict-the-Goal scale: seconds per run.
 TINY_GOAL = [
     "--data.init_args.num_train",

@@ -6,6 +6,7 @@ from pathlib import Path
 
 import pytest
 import torch
+from conftest import SMALL_SSM
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "scripts"))
 
@@ -14,19 +15,9 @@ from context_frames import frame_scores, swap_later_prior  # noqa: E402
 from lightning_modules.components.variance import raw_for_std, softplus_std  # noqa: E402
 from lightning_modules.object_centric_ssm import ObjectCentricSSM  # noqa: E402
 
-SMALL = dict(
-    slots=3,
-    latent_dim=8,
-    image_size=16,
-    decoder_channels=8,
-    refinement_channels=8,
-    hidden=16,
-    geco_target=[[0, -500.0]],
-)
-
 
 def test_each_frame_is_scored_apart_and_the_second_also_discovered_afresh(monkeypatch):
-    model, k = ObjectCentricSSM(**SMALL), SMALL["slots"]
+    model, k = ObjectCentricSSM(**SMALL_SSM), SMALL_SSM["slots"]
     truth = torch.zeros(2, 4, 16, 16, dtype=torch.long)
     truth[:, :, 4:, :8], truth[:, :, 4:, 8:] = 1, 2
     right = torch.zeros(2, k, 16, 16)
@@ -43,7 +34,7 @@ def test_each_frame_is_scored_apart_and_the_second_also_discovered_afresh(monkey
         return torch.rand(n, k, 3, 16, 16), logits.repeat(n // 2, 1, 1, 1, 1)
 
     monkeypatch.setattr(model, "decode", decode)
-    d = SMALL["latent_dim"]
+    d = SMALL_SSM["latent_dim"]
     monkeypatch.setattr(model, "discover", lambda *args: {"lam": torch.zeros(2, k, 2 * d)})
     state = model.dynamics.initial_state(2, k, "cpu", torch.float32)
     inferred = [({"z": torch.zeros(2, k, d)},), state]
@@ -65,7 +56,7 @@ def test_each_frame_is_scored_apart_and_the_second_also_discovered_afresh(monkey
 
 def test_the_swaps_change_the_later_frames_start_and_leave_the_first_as_trained():
     torch.manual_seed(0)
-    model = ObjectCentricSSM(**SMALL)
+    model = ObjectCentricSSM(**SMALL_SSM)
     trained = model.discovery_raw_variance.detach().clone()
     swap_later_prior(model, "still", 0.1)
     z, state = torch.randn(2, 3, 8), model.dynamics.initial_state(2, 3, "cpu", torch.float32)
@@ -76,6 +67,6 @@ def test_the_swaps_change_the_later_frames_start_and_leave_the_first_as_trained(
     assert torch.equal(guess[..., 8:], trained.expand(2, 3, 8))  # the first frame as trained
     assert guess.requires_grad  # refinement differentiates through the guess
     assert model.discovery_raw_variance.detach()[0] == pytest.approx(raw_for_std(0.1))
-    other = ObjectCentricSSM(**SMALL)
+    other = ObjectCentricSSM(**SMALL_SSM)
     swap_later_prior(other, "dynamics", None)
     assert other.hparams.discovery_prior == "dynamics"

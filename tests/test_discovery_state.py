@@ -3,28 +3,20 @@ state or a checkpoint), its dynamics and GECO afresh; a file that does not fit i
 
 import pytest
 import torch
+from conftest import SMALL_SSM
 from test_checkpoint_safety import crafted_checkpoint
 from test_ocssm_cli import model_configs, tiny_config
 
 from lightning_modules.checkpoint_file import UnsafeCheckpointError
 from lightning_modules.object_centric_ssm import ObjectCentricSSM
 
-SMALL = dict(
-    slots=3,
-    latent_dim=8,
-    image_size=16,
-    decoder_channels=8,
-    refinement_channels=8,
-    hidden=16,
-    geco_target=[[0, -500.0]],
-)
 DISCOVERY = ("decoder.", "refinement.", "initial_mean", "discovery_raw_variance")
 
 
 def trained(seed: int) -> ObjectCentricSSM:
     """A model whose every weight differs from a fresh one's (as after training)."""
     torch.manual_seed(seed)
-    model = ObjectCentricSSM(**SMALL)
+    model = ObjectCentricSSM(**SMALL_SSM)
     with torch.no_grad():
         for p in model.parameters():
             p.add_(torch.randn_like(p))
@@ -46,7 +38,7 @@ def test_the_discovery_part_is_copied_and_the_dynamics_and_geco_are_left(
     path = tmp_path / "discovery.pt"
     torch.save({layout: source.state_dict(), step: 24748}, path)
     torch.manual_seed(2)
-    model = ObjectCentricSSM(**SMALL)
+    model = ObjectCentricSSM(**SMALL_SSM)
     fresh = {k: v.clone() for k, v in model.state_dict().items()}
     model.hparams.discovery_from = str(path)
     with caplog.at_level("INFO"):
@@ -74,8 +66,10 @@ def test_the_discovery_part_is_copied_and_the_dynamics_and_geco_are_left(
 
 def test_a_discovery_of_another_shape_is_refused_naming_the_weights_and_the_options(tmp_path):
     path = tmp_path / "wide.pt"
-    torch.save({"model": ObjectCentricSSM(**{**SMALL, "decoder_channels": 16}).state_dict()}, path)
-    model = ObjectCentricSSM(**SMALL, discovery_from=str(path))
+    torch.save(
+        {"model": ObjectCentricSSM(**{**SMALL_SSM, "decoder_channels": 16}).state_dict()}, path
+    )
+    model = ObjectCentricSSM(**SMALL_SSM, discovery_from=str(path))
     with pytest.raises(
         ValueError,
         match=r"model.init_args.discovery_from=.*wide.pt: its discovery does not fit this model "
@@ -83,8 +77,8 @@ def test_a_discovery_of_another_shape_is_refused_naming_the_weights_and_the_opti
     ):
         model.load_pretrained()
     # the slots share their weights: a discovery trained with another K fits
-    torch.save({"model": ObjectCentricSSM(**{**SMALL, "slots": 5}).state_dict()}, path)
-    ObjectCentricSSM(**SMALL, discovery_from=str(path)).load_pretrained()
+    torch.save({"model": ObjectCentricSSM(**{**SMALL_SSM, "slots": 5}).state_dict()}, path)
+    ObjectCentricSSM(**SMALL_SSM, discovery_from=str(path)).load_pretrained()
 
 
 def test_files_without_a_usable_discovery_are_refused_naming_the_file(tmp_path):
@@ -92,7 +86,7 @@ def test_files_without_a_usable_discovery_are_refused_naming_the_file(tmp_path):
         path = tmp_path / "bad.pt"
         torch.save(content, path)
         with pytest.raises(ValueError, match=rf"discovery_from={path}: {match}"):
-            ObjectCentricSSM(**SMALL, discovery_from=str(path)).load_pretrained()
+            ObjectCentricSSM(**SMALL_SSM, discovery_from=str(path)).load_pretrained()
 
     refused({"weights": {}}, "neither a discovery probe's state")
     refused([1, 2], "neither a discovery probe's state")
@@ -101,14 +95,14 @@ def test_files_without_a_usable_discovery_are_refused_naming_the_file(tmp_path):
     diverged["decoder.latent_part.weight"][0, 0] = float("nan")
     refused({"model": diverged}, "non-finite values in decoder.latent_part.weight")
     with pytest.raises(FileNotFoundError, match=r"discovery_from=.*missing.pt: no such"):
-        ObjectCentricSSM(**SMALL, discovery_from=str(tmp_path / "missing.pt")).load_pretrained()
+        ObjectCentricSSM(**SMALL_SSM, discovery_from=str(tmp_path / "missing.pt")).load_pretrained()
 
 
 def test_a_crafted_file_is_refused_and_runs_nothing(tmp_path):
     marker = tmp_path / "pwned"
     path = crafted_checkpoint(tmp_path, marker)
     with pytest.raises(UnsafeCheckpointError, match=r"discovery_from=.*refused to load"):
-        ObjectCentricSSM(**SMALL, discovery_from=str(path)).load_pretrained()
+        ObjectCentricSSM(**SMALL_SSM, discovery_from=str(path)).load_pretrained()
     assert not marker.exists()
 
 
@@ -116,7 +110,7 @@ def test_the_cli_refuses_a_discovery_that_does_not_fit_before_any_data(workdir):
     from intentlab.cli import IntentlabCLI
 
     path = workdir / "other.pt"
-    torch.save({"model": ObjectCentricSSM(**{**SMALL, "latent_dim": 4}).state_dict()}, path)
+    torch.save({"model": ObjectCentricSSM(**{**SMALL_SSM, "latent_dim": 4}).state_dict()}, path)
     tiny = tiny_config(workdir, {"slots": 3, "hidden": 16, "discovery_from": str(path)})
     with pytest.raises(ValueError, match=r"discovery_from=.*other.pt: its discovery does not fit"):
         IntentlabCLI(args=["fit", *model_configs("ours"), "--config", str(tiny)])

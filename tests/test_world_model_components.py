@@ -5,6 +5,7 @@ import math
 
 import pytest
 import torch
+from conftest import SMALL_SSM
 
 from lightning_modules.components.broadcast_decoder import SpatialBroadcastDecoder, widened_state
 from lightning_modules.components.interaction_network import InteractionNetwork
@@ -19,17 +20,7 @@ from lightning_modules.objectives.image_likelihood import (
 )
 from lightning_modules.objectives.schedule import check_schedule, schedule_value
 
-TINY = dict(
-    slots=3,
-    latent_dim=8,
-    image_size=16,
-    decoder_channels=8,
-    refinement_channels=8,
-    hidden=16,
-    refinement_steps=(2, 2),
-    geco_target=[[0, -500.0]],
-    eval_rollouts=3,
-)
+TINY = dict(**SMALL_SSM, refinement_steps=(2, 2), eval_rollouts=3)
 
 
 def test_broadcast_decoder_shapes_ranges_and_first_layer_identity():
