@@ -281,7 +281,9 @@ class IntentlabCLI(LightningCLI):
         self._check_data()
         prepare = getattr(self.model, "load_pretrained", None)
         if prepare is not None:
-            prepare()  # a pretrained part is read (and checked) before any data is generated
+            # a pretrained part is read (and checked) before any data is generated; a resumed
+            # fit's checkpoint holds it as trained since (lightning_modules/pretrained_part.py)
+            prepare(resuming=self.config[self.subcommand].get("ckpt_path") is not None)
         logger = mlflow_logger(self.trainer)
         if logger is not None and self._tests_after_fit():
             logger.hold_open = True  # the run is FINISHED only once the final test has ended

@@ -38,12 +38,13 @@ from lightning_modules.metrics.goal import Coverage, MinDistance
 from lightning_modules.metrics.mode_allocation import ModeAllocation, scalar_summary
 from lightning_modules.objectives.best_of_many import best_of_many
 from lightning_modules.objectives.optimistic_buffer import OptimisticBuffer
+from lightning_modules.pretrained_part import PretrainedPart
 
 KeptFraction = restricted_number_type("KeptFraction", float, [(">", 0), ("<=", 1)])
 Objective = Literal["ids", "snn", "mc", "deterministic", "cvae"]
 
 
-class IntentionPolicy(pl.LightningModule):
+class IntentionPolicy(PretrainedPart, pl.LightningModule):
     """I-SNN policy and its baselines.
 
     Args:
@@ -88,6 +89,7 @@ class IntentionPolicy(pl.LightningModule):
         lr_final_fraction: the cosine schedule's last learning rate as a fraction of ``lr``.
         init_trunk_from: a checkpoint (e.g. of the deterministic network) whose conv trunk and
             spatial softmax initialise this one at the start of fit, as the paper does (section 5.2).
+            A resumed fit (``--ckpt_path``) does not read it: its checkpoint holds the trunk.
     """
 
     def __init__(
@@ -172,7 +174,6 @@ class IntentionPolicy(pl.LightningModule):
         )
         self._figure_batch: dict | None = None
         self._allocation: dict[str, ModeAllocation] = {}  # per stage, made at the first batch
-        self._trunk_loaded_from: str | None = None  # init_trunk_from, once loaded
 
     # ---- pieces -------------------------------------------------------------------------------
     @property
@@ -215,15 +216,9 @@ class IntentionPolicy(pl.LightningModule):
                     f"{getattr(datamodule, field)}; set model.init_args.{field}: {getattr(datamodule, field)}"
                 )
 
-    def load_pretrained(self) -> None:
-        """Load ``init_trunk_from`` once per fit (the CLI calls it before any data is generated,
-        so a missing or mismatched checkpoint fails first; ``setup`` skips it then)."""
-        path = self.hparams.init_trunk_from
-        if path and self._trunk_loaded_from != path:
-            self.load_trunk(path)
-            self._trunk_loaded_from = path
+    pretrained_option = "init_trunk_from"  # loaded once per fit (PretrainedPart)
 
-    def load_trunk(self, path: str) -> None:
+    def load_part(self, path: str) -> None:
         """Copy ``net.trunk.*`` and ``net.keypoints.*`` from a Lightning checkpoint."""
         field = "model.init_args.init_trunk_from"
         state = read_checkpoint(path, field)["state_dict"]  # weights only: the file cannot run code

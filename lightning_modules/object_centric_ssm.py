@@ -54,10 +54,11 @@ from lightning_modules.objectives.image_likelihood import (
     slot_log_sigmas,
 )
 from lightning_modules.objectives.schedule import check_schedule, schedule_value
+from lightning_modules.pretrained_part import PretrainedPart
 from lightning_modules.video_world_model import VideoWorldModel
 
 
-class ObjectCentricSSM(VideoWorldModel):
+class ObjectCentricSSM(PretrainedPart, VideoWorldModel):
     """The object-centric SSM (ours) and its OP3-style variant.
 
     The arguments shared by the video world models are :class:`VideoWorldModel`'s.
@@ -103,8 +104,9 @@ class ObjectCentricSSM(VideoWorldModel):
             or a checkpoint of this model) whose decoder, refinement network and lambda_0 start
             this model; the dynamics and GECO start afresh. Read weights-only before any data is
             generated, and refused, naming the options to match, if its shapes differ from this
-            model's (:mod:`lightning_modules.discovery_state`). A resumed fit keeps its own
-            weights. ``None``: everything from ``weight_init``, as the paper trains it.
+            model's (:mod:`lightning_modules.discovery_state`). A resumed fit (``--ckpt_path``)
+            does not read it: its checkpoint holds these weights as trained since. ``None``:
+            everything from ``weight_init``, as the paper trains it.
     """
 
     def __init__(
@@ -191,18 +193,11 @@ class ObjectCentricSSM(VideoWorldModel):
         raw = 1.0 if discovery_std_init is None else raw_for_std(discovery_std_init)
         self.discovery_raw_variance = nn.Parameter(torch.full((latent_dim,), raw))
         self.register_buffer("log_sigmas", slot_log_sigmas(slots, *slot_sigmas), persistent=False)
-        self._discovery_loaded_from: str | None = None  # discovery_from, once loaded
 
     # -- a trained discovery to start from ---------------------------------------------------------
-    def load_pretrained(self) -> None:
-        """Load ``discovery_from`` once per fit (the CLI calls it before any data is generated,
-        so a missing or mismatched file fails first; ``setup`` skips it then)."""
-        path = self.hparams.discovery_from
-        if path and self._discovery_loaded_from != path:
-            self.load_discovery(path)
-            self._discovery_loaded_from = path
+    pretrained_option = "discovery_from"  # loaded once per fit (PretrainedPart)
 
-    def load_discovery(self, path: str) -> None:
+    def load_part(self, path: str) -> None:
         """Copy the decoder, refinement network and lambda_0 saved at ``path`` into this model."""
         field = "model.init_args.discovery_from"
         saved, origin = discovery_weights(path, field)

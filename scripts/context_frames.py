@@ -137,7 +137,7 @@ def main() -> None:
     except TypeError as error:
         raise SystemExit(f"{args.checkpoint}: not an object-centric SSM's ({error})") from error
     if args.discovery_from is not None:
-        model.load_discovery(str(args.discovery_from))
+        model.load_part(str(args.discovery_from))
     else:
         model.load_state_dict(checkpoint["state_dict"])
     swap_later_prior(model, args.later_prior, args.later_std)

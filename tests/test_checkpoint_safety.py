@@ -57,7 +57,7 @@ def test_init_trunk_from_a_crafted_checkpoint_is_refused(workdir):
     with pytest.raises(
         UnsafeCheckpointError, match=r"model.init_args.init_trunk_from=.*refused to load"
     ):
-        policy.load_trunk(str(path))
+        policy.load_part(str(path))
     assert not marker.exists()
 
 

@@ -3,11 +3,11 @@ state or a checkpoint), its dynamics and GECO afresh; a file that does not fit i
 
 import pytest
 import torch
-from conftest import SMALL_SSM
+from conftest import SMALL_SSM, run_here
 from test_checkpoint_safety import crafted_checkpoint
 from test_ocssm_cli import model_configs, tiny_config
 
-from lightning_modules.checkpoint_file import UnsafeCheckpointError
+from lightning_modules.checkpoint_file import UnsafeCheckpointError, read_checkpoint
 from lightning_modules.object_centric_ssm import ObjectCentricSSM
 
 DISCOVERY = ("decoder.", "refinement.", "initial_mean", "discovery_raw_variance")
@@ -115,3 +115,36 @@ def test_the_cli_refuses_a_discovery_that_does_not_fit_before_any_data(workdir):
     with pytest.raises(ValueError, match=r"discovery_from=.*other.pt: its discovery does not fit"):
         IntentlabCLI(args=["fit", *model_configs("ours"), "--config", str(tiny)])
     assert not (workdir / "data").exists()  # refused before generating anything
+
+
+def test_a_resumed_fit_does_not_read_the_file(tmp_path, caplog):
+    missing = tmp_path / "moved.pt"
+    model = ObjectCentricSSM(**SMALL_SSM, discovery_from=str(missing))
+    before = {k: v.clone() for k, v in model.state_dict().items()}
+    with caplog.at_level("INFO"):
+        model.load_pretrained(resuming=True)  # the CLI, with --ckpt_path
+    assert "moved.pt: not read, the fit resumes from its checkpoint" in caplog.text
+    model.load_pretrained()  # setup("fit") afterwards: done already, so the file is not opened
+    assert all(torch.equal(before[k], v) for k, v in model.state_dict().items())
+    with pytest.raises(FileNotFoundError, match="moved.pt: no such"):
+        ObjectCentricSSM(**SMALL_SSM, discovery_from=str(missing)).load_pretrained()
+
+
+@pytest.mark.slow
+def test_a_fit_resumes_after_its_discovery_file_was_moved(workdir, caplog):
+    from intentlab.cli import IntentlabCLI
+
+    path = workdir / "discovery.pt"
+    tiny = tiny_config(workdir, {"slots": 3, "hidden": 16, "discovery_from": str(path)})
+    configs = [*model_configs("ours"), "--config", str(tiny)]
+    own = IntentlabCLI(args=configs, run=False).model  # a discovery of the model's own shapes
+    torch.save({"model": own.state_dict(), "step": 9}, path)
+    args = ["fit", *configs, "--test_after_fit", "false"]
+    args += ["--trainer.max_epochs", "10"]
+    run_here([*args, "--trainer.max_steps", "2"], workdir)
+    path.rename(workdir / "elsewhere.pt")
+    with caplog.at_level("INFO"):
+        run_here([*args, "--trainer.max_steps", "3", "--ckpt_path", "last"], workdir)
+    assert "discovery.pt: not read, the fit resumes from its checkpoint" in caplog.text
+    last = read_checkpoint(next(workdir.glob("checkpoints/**/last.ckpt")))
+    assert last["global_step"] == 3

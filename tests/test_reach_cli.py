@@ -109,7 +109,7 @@ def test_reach_fit_evaluates_in_closed_loop_and_trunk_init_works(workdir):
         trunk_kernel_sizes=(5, 5, 3),
         trunk_strides=(2, 2, 1),
     )
-    ids.load_trunk(str(nn_ckpt))
+    ids.load_part(str(nn_ckpt))
     for key, value in ids.net.trunk.state_dict().items():
         assert torch.equal(value, nn_state[f"net.trunk.{key}"])
     other = IntentionPolicy(
@@ -121,4 +121,4 @@ def test_reach_fit_evaluates_in_closed_loop_and_trunk_init_works(workdir):
         trunk_strides=(2, 2, 1),
     )
     with pytest.raises(ValueError, match="init_trunk_from.*does not match"):
-        other.load_trunk(str(nn_ckpt))
+        other.load_part(str(nn_ckpt))
