@@ -97,16 +97,20 @@ def explicit_model_options(command_line: list[str]) -> list[str]:
     return keys
 
 
-def run_in_store(run_id: str, tracking_uri: str) -> bool:
-    """Whether the store at ``tracking_uri`` holds an active run ``run_id``."""
+def run_experiment(run_id: str, tracking_uri: str) -> str | None:
+    """The experiment name of the active run ``run_id`` in the store at ``tracking_uri``; None if
+    the store has no such run (or it was deleted)."""
     from mlflow import MlflowClient
     from mlflow.exceptions import MlflowException
 
+    client = MlflowClient(tracking_uri)
     try:
-        run = MlflowClient(tracking_uri).get_run(run_id)
+        run = client.get_run(run_id)
     except MlflowException:
-        return False
-    return run.info.lifecycle_stage == "active"
+        return None
+    if run.info.lifecycle_stage != "active":
+        return None
+    return client.get_experiment(run.info.experiment_id).name
 
 
 class IntentlabCLI(LightningCLI):
@@ -250,17 +254,25 @@ class IntentlabCLI(LightningCLI):
         if not run_id:
             return
         uri = _get(logger_args, "tracking_uri") or active_tracking_uri()
-        if getattr(self, "_evaluation_overrides", None):
-            # another evaluation than the run's own: its metrics go to a run of their own, so the
-            # trained run (and the sweep tables read from it) keep the numbers they were made with
+        experiment = run_experiment(run_id, uri)
+        named = _get(logger_args, "experiment_name")
+        elsewhere = self.subcommand != "fit" and experiment is not None and named != experiment
+        if getattr(self, "_evaluation_overrides", None) or elsewhere:
+            # another evaluation than the run's own, or into another experiment: its metrics go
+            # to a run of their own, so the trained run (and the sweep tables read from it) keep
+            # the numbers they were made with
             logger_args.tags = {**(_get(logger_args, "tags") or {}), TESTED_FROM_TAG: run_id}
+            why = (
+                f"{', '.join(self._evaluation_overrides)} differ from the checkpoint's"
+                if getattr(self, "_evaluation_overrides", None)
+                else f"experiment {named}, not the run's own {experiment}"
+            )
             print(
-                f"note: {', '.join(self._evaluation_overrides)} differ from the checkpoint's: "
-                f"testing into a new MLflow run tagged {TESTED_FROM_TAG}={run_id}",
+                f"note: {why}: testing into a new MLflow run tagged {TESTED_FROM_TAG}={run_id}",
                 file=sys.stderr,
             )
             return
-        if run_in_store(run_id, uri):
+        if experiment is not None:
             logger_args.run_id = run_id  # continue the same MLflow run
             return
         print(

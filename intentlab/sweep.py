@@ -342,7 +342,18 @@ def main(argv: list[str] | None = None) -> None:
         "for example the comparison that matters first; the rest run when the sweep is run "
         "again without --only",
     )
-    args = parser.parse_args(argv)
+    parser.add_argument(
+        "--retest",
+        default=None,
+        metavar="CHILD[,CHILD]",
+        help="test these finished children's best.ckpt again under their own configuration, "
+        "each a run in the experiment <name>-retest (for metrics added since they ran; then "
+        "`intentlab report FILE --retests`); --KEY VALUE options after it are passed to "
+        "`intentlab test`, e.g. --model.init_args.figure_clips 1 (intentlab/sweep_retest.py)",
+    )
+    args, passed_on = parser.parse_known_args(argv)
+    if passed_on and not args.retest:
+        parser.error(f"unrecognized arguments: {' '.join(passed_on)}")
     sweep = Sweep.load(args.file)
     print(f"validating {len(sweep.children())} child configs ...", flush=True)
     children, errors = resolve(sweep)
@@ -360,6 +371,21 @@ def main(argv: list[str] | None = None) -> None:
             print(f"{child.name}  [{child.config_hash}]{reused}  {' '.join(child.cli_args())}")
         print(f"{len(children)} children, all configs valid")
         return
+    if args.retest:
+        from intentlab.sweep_retest import check_options, retest_children, run_retests
+        from intentlab.sweep_runner import threads_per_child
+
+        try:
+            check_options(passed_on)
+            chosen = retest_children(children, args.retest.split(","), sweep)
+        except ValueError as err:
+            raise SystemExit(f"intentlab sweep: {err}") from None
+        failed = run_retests(sweep, chosen, passed_on, threads_per_child(1))
+        print(
+            f"retested {len(chosen) - failed} of {len(chosen)}; the table with them: "
+            f"intentlab report {args.file} --retests"
+        )
+        raise SystemExit(1 if failed else 0)
     slurm = dict(kv.split("=", 1) for kv in args.slurm)
     only = [v.strip() for v in args.only.split(",") if v.strip()] if args.only else None
     try:
