@@ -108,14 +108,35 @@ def frame_scores(model: ObjectCentricSSM, batches, samples: int = 0) -> dict[str
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("checkpoint", type=Path, help="a fit's .ckpt of an object-centric SSM")
-    parser.add_argument("--discovery-from", type=Path, default=None)
-    parser.add_argument("--split", choices=["val", "test"], default="test")
-    parser.add_argument("--batches", type=int, default=10)
-    parser.add_argument("--later-steps", type=int, default=None)
-    parser.add_argument("--later-prior", choices=["own", "dynamics", "still"], default="own")
-    parser.add_argument("--later-std", type=float, default=None)
+    parser.add_argument(
+        "--discovery-from",
+        type=Path,
+        default=None,
+        help="score a fresh model of the checkpoint's shape with only this discovery state loaded",
+    )
+    parser.add_argument("--split", choices=["val", "test"], default="test", help="which clips")
+    parser.add_argument("--batches", type=int, default=10, help="batches of the split scored")
+    parser.add_argument(
+        "--later-steps",
+        type=int,
+        default=None,
+        help="refinement steps of the later frames (default: the checkpoint's own)",
+    )
+    parser.add_argument(
+        "--later-prior",
+        choices=["own", "dynamics", "still"],
+        default="own",
+        help="the later frames' prior and guess: as trained, the dynamics' own variance, or the "
+        "previous frame's sample for the dynamics' mean",
+    )
+    parser.add_argument(
+        "--later-std",
+        type=float,
+        default=None,
+        help="a fixed std for the later frames' prior and guess instead of the trained one",
+    )
     parser.add_argument("--samples", type=int, default=5, help="J draws of p_D (0: none)")
-    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--seed", type=int, default=0, help="seed of the posteriors' draws")
     parser.add_argument("--out", type=Path, default=None, help="also write the scores as JSON")
     args = parser.parse_args()
     if args.batches < 1 or (args.later_steps is not None and args.later_steps < 1):
