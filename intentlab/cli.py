@@ -113,6 +113,9 @@ def run_experiment(run_id: str, tracking_uri: str) -> str | None:
     return client.get_experiment(run.info.experiment_id).name
 
 
+RESUMED_FROM_TAG = "resumed_from_run_id"  # a fit on from another run's checkpoint, in a new run
+
+
 class IntentlabCLI(LightningCLI):
     def __init__(self, args: list[str] | None = None, run: bool = True) -> None:
         super().__init__(
@@ -256,15 +259,15 @@ class IntentlabCLI(LightningCLI):
         uri = _get(logger_args, "tracking_uri") or active_tracking_uri()
         experiment = run_experiment(run_id, uri)
         named = _get(logger_args, "experiment_name")
-        elsewhere = self.subcommand != "fit" and experiment is not None and named != experiment
-        if getattr(self, "_evaluation_overrides", None) or elsewhere:
+        overrides = getattr(self, "_evaluation_overrides", None)
+        if self.subcommand != "fit" and (overrides or (experiment and named != experiment)):
             # another evaluation than the run's own, or into another experiment: its metrics go
             # to a run of their own, so the trained run (and the sweep tables read from it) keep
             # the numbers they were made with
             logger_args.tags = {**(_get(logger_args, "tags") or {}), TESTED_FROM_TAG: run_id}
             why = (
-                f"{', '.join(self._evaluation_overrides)} differ from the checkpoint's"
-                if getattr(self, "_evaluation_overrides", None)
+                f"{', '.join(overrides)} differ from the checkpoint's"
+                if overrides
                 else f"experiment {named}, not the run's own {experiment}"
             )
             print(
@@ -272,16 +275,24 @@ class IntentlabCLI(LightningCLI):
                 file=sys.stderr,
             )
             return
-        if experiment is not None:
+        if experiment is not None and named == experiment:
             logger_args.run_id = run_id  # continue the same MLflow run
             return
-        print(
-            f"note: ckpt_path={path} belongs to MLflow run {run_id}, which is not in the store {uri} "
-            "(a checkpoint copied from another machine or store?); the training state is resumed into a new "
-            "run, tagged resumed_from_run_id",
-            file=sys.stderr,
-        )
-        logger_args.tags = {**(_get(logger_args, "tags") or {}), "resumed_from_run_id": run_id}
+        if experiment is not None:
+            print(
+                f"note: ckpt_path={path} belongs to MLflow run {run_id} of experiment {experiment}; "
+                f"training on into experiment {named}, in a new run tagged {RESUMED_FROM_TAG} "
+                "(the run it came from is left as it is)",
+                file=sys.stderr,
+            )
+        else:
+            print(
+                f"note: ckpt_path={path} belongs to MLflow run {run_id}, which is not in the store "
+                f"{uri} (a checkpoint copied from another machine or store?); the training state "
+                f"is resumed into a new run, tagged {RESUMED_FROM_TAG}",
+                file=sys.stderr,
+            )
+        logger_args.tags = {**(_get(logger_args, "tags") or {}), RESUMED_FROM_TAG: run_id}
 
     # ---- data and model agree, before any data is generated or read --------------------------------
     def _check_data(self) -> None:

@@ -137,6 +137,25 @@ def test_a_checkpoint_whose_run_is_not_in_the_store_resumes_into_a_new_run(
     assert len(client.get_metric_history(run.info.run_id, "train/loss_epoch")) == 1
 
 
+@pytest.mark.slow
+def test_a_fit_on_into_another_experiment_is_a_new_run_and_leaves_the_first(
+    goal_checkpoint, workdir
+):
+    ckpt, client, old_run = goal_checkpoint
+    more = ["--trainer.max_epochs", "2", "--trainer.logger.init_args.experiment_name", "more"]
+    proc = run_here(
+        ["fit", *goal_configs("ids"), *TINY_GOAL, *more, "--ckpt_path", str(ckpt)], workdir
+    )
+    assert f"belongs to MLflow run {old_run.info.run_id} of experiment isnn-goal" in proc.stderr
+    (run,) = client.search_runs([client.get_experiment_by_name("more").experiment_id])
+    assert run.info.run_id != old_run.info.run_id and run.info.status == "FINISHED"
+    assert run.data.tags["resumed_from_run_id"] == old_run.info.run_id
+    assert len(client.get_metric_history(run.info.run_id, "train/loss_epoch")) == 1  # epoch 1
+    left = client.get_run(old_run.info.run_id)
+    assert left.info.end_time == old_run.info.end_time and left.data.metrics == old_run.data.metrics
+    assert (workdir / "checkpoints" / "more" / "goal-ids" / "last.ckpt").is_file()
+
+
 @pytest.mark.parametrize("variant", ["ids_pretrained", "snn_pretrained"])
 def test_a_pretrained_variant_without_its_checkpoint_stops_before_any_data(workdir, variant):
     reach = REPO / "configs" / "isnn" / "reach"
