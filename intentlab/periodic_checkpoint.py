@@ -116,7 +116,7 @@ class PeriodicCheckpoint(pl.Callback):
         path = self.path(trainer)
         if path is None:
             return
-        trainer.save_checkpoint(path)  # the whole training state, whatever the callback keeps
+        trainer.save_checkpoint(path, weights_only=False)  # the whole training state
         self.since, self.superseded = time.monotonic(), False
 
     def on_fit_end(self, trainer: pl.Trainer, pl_module: pl.LightningModule) -> None:
