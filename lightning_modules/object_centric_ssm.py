@@ -335,8 +335,9 @@ class ObjectCentricSSM(PretrainedPart, VideoWorldModel):
     ) -> dict:
         """``samples`` futures per clip from p_D, sharing the context sample z [B, K, D].
 
-        Returns ``images`` [B, samples, horizon, 3, H, W] and, with targets [B, horizon, 3, H, W],
-        ``nll`` [B, samples, horizon]."""
+        Returns ``images`` [B, samples, horizon, 3, H, W] or, with targets [B, horizon, 3, H, W],
+        ``nll`` [B, samples, horizon]; and ``first_masks`` [B, K, H, W], the slot masks of the
+        first future frame as the first sample draws it (the dynamics' one-step prediction)."""
         b, k, d = z.shape
         z = z.repeat_interleave(samples, dim=0)
         state = state.repeat_interleave(samples, dim=0)
@@ -347,12 +348,14 @@ class ObjectCentricSSM(PretrainedPart, VideoWorldModel):
             mean, raw, state = self.dynamics(z, acts[:, t - 1], state)
             z = mean + softplus_std(raw) * torch.randn_like(mean)
             rgb, mask_logprobs = self.decode(z)
+            if h == 0:
+                first_masks = mask_logprobs.detach().exp()[:, :, 0].unflatten(0, (b, samples))[:, 0]
             if targets is not None:
                 target = targets[:, h].repeat_interleave(samples, dim=0)
                 nlls.append(self.image_nll(target, rgb, mask_logprobs).view(b, samples))
             else:
                 images.append(self.compose(rgb, mask_logprobs).view(b, samples, *rgb.shape[2:]))
-        out = {}
+        out = {"first_masks": first_masks} if horizon else {}
         if nlls:
             out["nll"] = torch.stack(nlls, dim=2)
         if images:
@@ -392,6 +395,7 @@ class ObjectCentricSSM(PretrainedPart, VideoWorldModel):
                 [f["mask_logprobs"].detach().exp()[:, :, 0] for f in frames], 1
             ),  # [B, T, K, H, W]
             "posteriors": torch.stack([f["lam"].detach() for f in frames], 1),  # [B, T, K, 2D]
+            "predicted_masks": future["first_masks"],  # [B, K, H, W], the first future frame
         }
 
     # -- sampling and figures ------------------------------------------------------------------------

@@ -215,6 +215,21 @@ class VideoWorldModel(pl.LightningModule):
         if "slot_masks" in out:
             self.log_object_discovery("val", out["slot_masks"], batch)
             self.log_object_discovery("val", self.mean_masks(out), batch, suffix="_mean")
+        if "predicted_masks" in out:
+            self.log_predicted_discovery("val", out["predicted_masks"], batch)
+
+    def log_predicted_discovery(self, stage: str, masks: torch.Tensor, batch: dict) -> None:
+        """``<stage>/fg_ari_predicted``: the foreground ARI of the first future frame's slot masks
+        [B, K, H, W] as the dynamics predict it from the filtered context, before any refinement,
+        against that frame's ground truth (where the data carry one). Near 0 while the context
+        frames segment, it says the dynamics lose the objects (the rollouts draw the table alone),
+        which the NLL hardly shows: the objects cover few pixels."""
+        from lightning_modules.metrics.segmentation import foreground_ari
+
+        if "mask" in batch:
+            truth = batch["mask"][:, self.hparams.context]
+            ari = foreground_ari(truth, masks)
+            self.log(f"{stage}/fg_ari_predicted", ari.mean(), batch_size=masks.shape[0])
 
     def log_object_discovery(
         self, stage: str, slot_masks: torch.Tensor, batch: dict, suffix: str = ""

@@ -101,7 +101,12 @@ def test_fit_logs_table1_metrics_and_figures(workdir, variant, extra):
     assert ("figures/slots_clip0.png" in figures) == (variant == "ours")
     # object discovery against the generated ground truth, for the slot model only
     discovery = ("val/fg_ari", "test/fg_ari", "test/fg_ari_first_frame", "test/mask_entropy")
-    discovery = (*discovery, "train/mask_entropy", "val/fg_ari_first_frame_mean")
+    discovery = (
+        *discovery,
+        "train/mask_entropy",
+        "val/fg_ari_first_frame_mean",
+        "val/fg_ari_predicted",
+    )
     means = ("test/fg_ari_mean", "val/fg_ari_mean", "val/mask_entropy_mean")
     for key in (*discovery, "test/segment_iou", "test/segments_found", *means):
         assert (key in m) == (variant == "ours"), key

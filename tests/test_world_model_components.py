@@ -10,6 +10,7 @@ from conftest import SMALL_SSM
 from lightning_modules.components.broadcast_decoder import SpatialBroadcastDecoder, widened_state
 from lightning_modules.components.interaction_network import InteractionNetwork
 from lightning_modules.components.refinement_network import RefinementNetwork, refinement_inputs
+from lightning_modules.components.variance import softplus_std
 from lightning_modules.conditional_vrnn import ConditionalVRNN
 from lightning_modules.object_centric_ssm import ObjectCentricSSM
 from lightning_modules.objectives.geco import GECO
@@ -625,3 +626,31 @@ def test_the_first_frame_s_fg_ari_is_logged_apart_from_the_context_s(monkeypatch
     model.log_object_discovery("val", masks, {"mask": truth}, suffix="_mean")
     assert logged["val/fg_ari_first_frame_mean"] == pytest.approx(1.0)
     assert logged["val/fg_ari_mean"] == pytest.approx(0.5)  # ARI 1 and 0, averaged
+
+
+def test_the_dynamics_one_step_prediction_is_scored_on_the_first_future_frame(monkeypatch):
+    model, k, context = ObjectCentricSSM(**TINY), TINY["slots"], 2
+    images, actions = torch.rand(2, 4, 3, 16, 16), torch.rand(2, 4, model.hparams.action_dim)
+    torch.manual_seed(0)
+    out = model.loss(images, actions, 2, 0)
+    assert out["predicted_masks"].shape == (2, k, 16, 16)
+    # the masks of the first rollout step's first sample: the same draws, step by step
+    torch.manual_seed(0)
+    frames, state = model.infer_context(images, actions, 0)
+    z, samples = frames[-1]["z"], int(schedule_value(model.rollout_schedule, 0))
+    mean, raw, _ = model.dynamics(z, actions[:, context - 1], state)
+    first = mean + softplus_std(raw) * torch.randn(2, samples, k, z.shape[-1])[:, 0]
+    assert torch.allclose(out["predicted_masks"], model.decode(first)[1].exp()[:, :, 0], atol=1e-5)
+    truth = torch.zeros(2, 4, 16, 16, dtype=torch.long)
+    truth[:, context, 4:, :8], truth[:, context, 4:, 8:] = 1, 2  # only the first future frame
+    split = torch.zeros(2, k, 16, 16)
+    split[:, 1, :, :8], split[:, 2, :, 8:] = 1.0, 1.0
+    logged = {}
+    monkeypatch.setattr(model, "log", lambda name, value, **_: logged.update({name: float(value)}))
+    model.log_predicted_discovery("val", split, {"mask": truth})
+    assert logged["val/fg_ari_predicted"] == pytest.approx(1.0)
+    model.log_predicted_discovery("val", torch.ones(2, k, 16, 16) / k, {"mask": truth})
+    assert logged["val/fg_ari_predicted"] == pytest.approx(0.0)  # one segment: all in slot 0
+    logged.clear()
+    model.log_predicted_discovery("val", split, {})  # no ground truth: nothing logged
+    assert logged == {}
