@@ -17,14 +17,19 @@ import sys
 import time
 from pathlib import Path
 
+from intentlab.best_checkpoint import BEST_FILE, best_checkpoint
 from intentlab.sweep import Child, Sweep, child_checkpoint_dir
 
 RETEST_SUFFIX = "-retest"
 
 
-def retest_children(children: list[Child], names: list[str], sweep: Sweep) -> list[Child]:
-    """The children named (``ours-seed0``, ...), each with a ``best.ckpt``; raises ``ValueError``
-    naming a child the sweep does not have or one that has no checkpoint yet."""
+def retest_children(
+    children: list[Child], names: list[str], sweep: Sweep
+) -> list[tuple[Child, Path]]:
+    """The children named (``ours-seed0``, ...), each with its best checkpoint
+    (:func:`intentlab.best_checkpoint.best_checkpoint`, as a variant started from another child
+    reads it); raises ``ValueError`` naming a child the sweep does not have or one that has no
+    checkpoint yet."""
     by_name = {c.name: c for c in children}
     unknown = [n for n in names if n not in by_name]
     if unknown:
@@ -32,22 +37,23 @@ def retest_children(children: list[Child], names: list[str], sweep: Sweep) -> li
             f"--retest {','.join(unknown)}: no such child in {sweep.name} "
             f"(its children: {', '.join(by_name)})"
         )
-    chosen = [by_name[n] for n in names]
-    missing = [
-        f"{c.name} ({child_checkpoint_dir(sweep.name, c) / 'best.ckpt'})"
-        for c in chosen
-        if not (child_checkpoint_dir(sweep.name, c) / "best.ckpt").is_file()
-    ]
+    chosen, missing = [], []
+    for child in (by_name[n] for n in names):
+        folder = child_checkpoint_dir(sweep.name, child)
+        try:
+            chosen.append((child, best_checkpoint(folder)))
+        except FileNotFoundError:
+            missing.append(f"{child.name} ({folder / BEST_FILE})")
     if missing:
         raise ValueError(
-            f"--retest: no best.ckpt for {', '.join(missing)}; the child has not finished "
+            f"--retest: no {BEST_FILE} for {', '.join(missing)}; the child has not finished "
             f"here: run `intentlab sweep {sweep.path or sweep.name}` first"
         )
     return chosen
 
 
-def retest_command(sweep: Sweep, child: Child, options: list[str]) -> list[str]:
-    """The ``intentlab test`` process for one child's ``best.ckpt``, with ``options`` last."""
+def retest_command(sweep: Sweep, child: Child, checkpoint: Path, options: list[str]) -> list[str]:
+    """The ``intentlab test`` process for one child's ``checkpoint``, with ``options`` last."""
     return [
         sys.executable,
         "-m",
@@ -55,7 +61,7 @@ def retest_command(sweep: Sweep, child: Child, options: list[str]) -> list[str]:
         "test",
         *child.cli_args(),
         "--ckpt_path",
-        str(child_checkpoint_dir(sweep.name, child) / "best.ckpt"),
+        str(checkpoint),
         "--trainer.logger.init_args.experiment_name",
         sweep.name + RETEST_SUFFIX,
         "--trainer.logger.init_args.run_name",
@@ -83,19 +89,22 @@ def check_options(options: list[str]) -> None:
         )
 
 
-def run_retests(sweep: Sweep, children: list[Child], options: list[str], threads: int) -> int:
-    """Test each child in turn; returns how many failed (each failure's log is named)."""
+def run_retests(
+    sweep: Sweep, children: list[tuple[Child, Path]], options: list[str], threads: int
+) -> int:
+    """Test each (child, checkpoint) in turn; returns how many failed (each failure's log is
+    named)."""
     from intentlab.sweep_runner import run_child_process
 
     log_dir = Path("logs") / (sweep.name + RETEST_SUFFIX)
     log_dir.mkdir(parents=True, exist_ok=True)
     env = {"OMP_NUM_THREADS": str(threads), "MKL_NUM_THREADS": str(threads)}
     failed = 0
-    for i, child in enumerate(children, 1):
+    for i, (child, checkpoint) in enumerate(children, 1):
         log = log_dir / f"{child.name}.log"
         print(f"[{i}/{len(children)}] {child.name}: testing its best.ckpt (log: {log})", flush=True)
         started = time.time()
-        code = run_child_process(retest_command(sweep, child, options), str(log), env)
+        code = run_child_process(retest_command(sweep, child, checkpoint, options), str(log), env)
         took = (time.time() - started) / 60
         if code:
             failed += 1
