@@ -34,7 +34,7 @@ from intentlab.tracking import (
     RunRecorder,
     mlflow_logger,
 )
-from intentlab.tracking_store import TESTED_FROM_TAG, active_tracking_uri
+from intentlab.tracking_store import RESUMED_FROM_TAG, TESTED_FROM_TAG, active_tracking_uri
 from intentlab.training_clock import TrainingClock
 from lightning_modules.checkpoint_file import checkpoint_classes, read_checkpoint
 
@@ -111,9 +111,6 @@ def run_experiment(run_id: str, tracking_uri: str) -> str | None:
     if run.info.lifecycle_stage != "active":
         return None
     return client.get_experiment(run.info.experiment_id).name
-
-
-RESUMED_FROM_TAG = "resumed_from_run_id"  # a fit on from another run's checkpoint, in a new run
 
 
 class IntentlabCLI(LightningCLI):

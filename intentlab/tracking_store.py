@@ -13,8 +13,12 @@ from pathlib import Path
 from typing import Any
 
 DEFAULT_TRACKING_URI = "sqlite:///mlruns/mlflow.db"
-# the tag of a run that tested another run's checkpoint with other evaluation options (cli.py)
+# the tag of a run that tested another run's checkpoint with other evaluation options or into
+# another experiment (cli.py)
 TESTED_FROM_TAG = "tested_from_run_id"
+# the tag of a fit resumed from another run's checkpoint into a new run: the checkpoint's run is
+# not in the store, or the fit goes on into another experiment (cli.py)
+RESUMED_FROM_TAG = "resumed_from_run_id"
 
 
 def is_retest(run: Any) -> bool:
