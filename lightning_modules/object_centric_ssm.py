@@ -349,7 +349,8 @@ class ObjectCentricSSM(PretrainedPart, VideoWorldModel):
             z = mean + softplus_std(raw) * torch.randn_like(mean)
             rgb, mask_logprobs = self.decode(z)
             if h == 0:
-                first_masks = mask_logprobs.detach().exp()[:, :, 0].unflatten(0, (b, samples))[:, 0]
+                first = mask_logprobs.detach()[:, :, 0].unflatten(0, (b, samples))[:, 0]
+                first_masks = first.exp()  # only the first sample's, every step of training
             if targets is not None:
                 target = targets[:, h].repeat_interleave(samples, dim=0)
                 nlls.append(self.image_nll(target, rgb, mask_logprobs).view(b, samples))
