@@ -430,12 +430,17 @@ class ObjectCentricSSM(PretrainedPart, VideoWorldModel):
         """Slot masks [B, T, K, H, W] of the T context frames after discovery, from one inference:
         ``sample``, decoded from the sample of each refined posterior (what training decodes),
         and ``mean``, decoded from the refined posteriors' means (the same refinement without the
-        last draw's noise)."""
+        last draw's noise); and ``predicted`` [B, K, H, W], the first future frame's masks as one
+        draw of the dynamics (p_D, eq. 1) predicts it from the last context sample, before any
+        refinement (what ``loss`` returns as ``predicted_masks``)."""
         with torch.enable_grad():
-            frames, _ = self.infer_context(images, actions, self.global_step)
+            frames, state = self.infer_context(images, actions, self.global_step)
         sampled = [f["mask_logprobs"].detach().exp()[:, :, 0] for f in frames]
         lam = torch.stack([f["lam"].detach() for f in frames], 1)
-        return {"sample": torch.stack(sampled, 1), "mean": self.mean_masks({"posteriors": lam})}
+        masks = {"sample": torch.stack(sampled, 1), "mean": self.mean_masks({"posteriors": lam})}
+        z, context = frames[-1]["z"].detach(), self.hparams.context
+        future = self.roll_out(z, state.detach(), actions, context, 1, 1)
+        return {**masks, "predicted": future["first_masks"]}
 
     @torch.no_grad()
     def mean_masks(self, out: dict) -> torch.Tensor:

@@ -292,6 +292,7 @@ class VideoWorldModel(pl.LightningModule):
         if slot_masks is not None:
             self.log_object_discovery("test", slot_masks["sample"], batch)
             self.log_object_discovery("test", slot_masks["mean"], batch, suffix="_mean")
+            self.log_predicted_discovery("test", slot_masks["predicted"], batch)
         target = images[:, context:]
         ssim, psnr = rollout_scores(rollouts, target)
         self._test_metrics.update(ssim=ssim, psnr=psnr)
@@ -362,7 +363,9 @@ class VideoWorldModel(pl.LightningModule):
         self, images: torch.Tensor, actions: torch.Tensor
     ) -> dict[str, torch.Tensor] | None:
         """For models with slots (else None), the slot masks [B, T, K, H, W] of the context frames
-        decoded from a posterior sample (``sample``) and from the posteriors' means (``mean``)."""
+        decoded from a posterior sample (``sample``) and from the posteriors' means (``mean``),
+        and those [B, K, H, W] of the dynamics' prediction of the first future frame
+        (``predicted``)."""
         return None
 
     def mean_masks(self, out: dict) -> torch.Tensor:

@@ -106,6 +106,7 @@ def test_fit_logs_table1_metrics_and_figures(workdir, variant, extra):
         "train/mask_entropy",
         "val/fg_ari_first_frame_mean",
         "val/fg_ari_predicted",
+        "test/fg_ari_predicted",
     )
     means = ("test/fg_ari_mean", "val/fg_ari_mean", "val/mask_entropy_mean")
     for key in (*discovery, "test/segment_iou", "test/segments_found", *means):

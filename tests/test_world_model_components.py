@@ -563,25 +563,39 @@ def test_context_masks_decode_a_sample_and_the_refined_means_of_one_inference(mo
     lam = torch.cat([torch.full((2, k, d), 0.25), torch.zeros(2, k, d)], dim=-1)
     inferred = []
 
+    last = torch.randn(2, k, d)  # the last context frame's sample
+    state = model.dynamics.initial_state(2, k, "cpu", torch.float32)
+
     def infer_context(images, actions, step):
         inferred.append(step)
-        return [{"mask_logprobs": merged, "lam": lam} for _ in range(3)], None
+        return [{"mask_logprobs": merged, "lam": lam, "z": last} for _ in range(3)], state
 
     decoded = []
+    predicted = torch.full((2, k, 1, 16, 16), -30.0)
+    predicted[:, 2] = 0.0  # the prediction's masks: every pixel in slot 2
 
     def decode(z):
         decoded.append(z)
-        return torch.rand(z.shape[0], k, 3, 16, 16), split.repeat(z.shape[0] // 2, 1, 1, 1, 1)
+        logits = split.repeat(z.shape[0] // 2, 1, 1, 1, 1) if len(decoded) == 1 else predicted
+        return torch.zeros(z.shape[0], k, 3, 16, 16), logits  # no draw: the noise is replayed
 
+    actions = torch.rand(2, 5, model.hparams.action_dim)
     monkeypatch.setattr(model, "infer_context", infer_context)
     monkeypatch.setattr(model, "decode", decode)
-    masks = model.context_masks(torch.rand(2, 5, 3, 16, 16), torch.zeros(2, 5, 4))
+    torch.manual_seed(5)
+    masks = model.context_masks(torch.rand(2, 5, 3, 16, 16), actions)
     # one inference, then the means of the three frames in one decode, the stds not drawn from
-    assert len(inferred) == 1 and len(decoded) == 1
+    assert len(inferred) == 1 and len(decoded) == 2
     assert torch.equal(decoded[0], torch.full((6, k, d), 0.25))
     assert masks["sample"].shape == masks["mean"].shape == (2, 3, k, 16, 16)
     assert torch.equal(masks["sample"], merged.exp()[:, None, :, 0].expand(2, 3, k, 16, 16))
     assert torch.equal(masks["mean"], split.exp()[:, None, :, 0].expand(2, 3, k, 16, 16))
+    # then one draw of p_D from the last sample under the last context action, decoded
+    torch.manual_seed(5)
+    torch.rand(2, 5, 3, 16, 16)
+    mean, raw, _ = model.dynamics(last, actions[:, model.hparams.context - 1], state)
+    assert torch.allclose(decoded[1], mean + softplus_std(raw) * torch.randn_like(mean))
+    assert torch.equal(masks["predicted"], predicted.exp()[:, :, 0])
 
 
 def test_mean_masks_decode_the_posteriors_means_that_the_loss_returns(monkeypatch):
