@@ -71,6 +71,7 @@ metrics:
   - test/fg_ari
   - test/fg_ari_mean
   - test/fg_ari_first_frame   # discovery's frame alone (t = 0); the later one starts from the dynamics
+  - test/fg_ari_predicted     # the dynamics' one-step prediction of the first future frame
   - test/segment_iou
   - test/segments_found
   - test/copy_last_ssim
