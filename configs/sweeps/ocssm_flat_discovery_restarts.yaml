@@ -45,4 +45,5 @@ metrics:
   - test/fg_ari
   - test/fg_ari_first_frame
   - val/fg_ari_predicted   # the last validation's: near 0 when the dynamics lose the objects
+  - test/fg_ari_predicted
   - test/copy_last_ssim
